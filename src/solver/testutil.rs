@@ -1,0 +1,99 @@
+//! Test data and references computed another way than the solver does.
+#![cfg(test)]
+
+/// A tiny deterministic generator (64-bit LCG, top bits), so tests need no RNG crate.
+pub struct Lcg(u64);
+
+impl Lcg {
+    pub fn new(seed: u64) -> Self {
+        Lcg(seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407))
+    }
+    pub fn uniform(&mut self) -> f64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+    pub fn normal(&mut self) -> f64 {
+        let (u1, u2) = (self.uniform().max(1e-300), self.uniform());
+        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+    }
+}
+
+/// n probe vectors of length m (column-major), made of `rank` positive random patterns mixed with
+/// positive weights, plus noise at 1e-6: values around 0..1, singular values spread over decades.
+pub fn random_probes(m: usize, n: usize, rank: usize, rng: &mut Lcg) -> Vec<f64> {
+    random_probes_with_noise(m, n, rank, 1e-6, rng)
+}
+
+/// As [`random_probes`] with a given noise level (0 gives exact rank).
+pub fn random_probes_with_noise(
+    m: usize,
+    n: usize,
+    rank: usize,
+    noise: f64,
+    rng: &mut Lcg,
+) -> Vec<f64> {
+    let patterns: Vec<Vec<f64>> = (0..rank)
+        .map(|_| (0..m).map(|_| rng.uniform()).collect())
+        .collect();
+    let mut s = vec![0.0; m * n];
+    for i in 0..n {
+        for (q, pat) in patterns.iter().enumerate() {
+            let w = rng.uniform() / (1.0 + q as f64);
+            for r in 0..m {
+                s[i * m + r] += w * pat[r];
+            }
+        }
+        for r in 0..m {
+            s[i * m + r] += noise * rng.normal();
+        }
+    }
+    s
+}
+
+/// λ from the dense normal equations `(AᵀA + nη I) x = Aᵀ(S − S̄)`, `λ = x + (1 − Σx)/n`,
+/// solved by Gaussian elimination with partial pivoting on the n × n system.
+pub fn dense_map_reference(s: &[f64], m: usize, n: usize, probe: &[f64], eta: f64) -> Vec<f64> {
+    let mean: Vec<f64> = (0..m)
+        .map(|r| (0..n).map(|i| s[i * m + r]).sum::<f64>() / n as f64)
+        .collect();
+    let a = |r: usize, i: usize| s[i * m + r] - mean[r];
+    let mut sys = vec![vec![0.0; n + 1]; n];
+    for i in 0..n {
+        for j in 0..n {
+            sys[i][j] = (0..m).map(|r| a(r, i) * a(r, j)).sum::<f64>()
+                + if i == j { n as f64 * eta } else { 0.0 };
+        }
+        sys[i][n] = (0..m).map(|r| a(r, i) * (probe[r] - mean[r])).sum();
+    }
+    let x = gauss_solve(sys);
+    let sum: f64 = x.iter().sum();
+    x.iter().map(|xi| xi + (1.0 - sum) / n as f64).collect()
+}
+
+/// Solves the augmented system `[M | b]` in place.
+pub fn gauss_solve(mut sys: Vec<Vec<f64>>) -> Vec<f64> {
+    let n = sys.len();
+    for col in 0..n {
+        let piv = (col..n)
+            .max_by(|&a, &b| sys[a][col].abs().total_cmp(&sys[b][col].abs()))
+            .unwrap();
+        sys.swap(col, piv);
+        for row in col + 1..n {
+            let f = sys[row][col] / sys[col][col];
+            for c in col..=n {
+                sys[row][c] -= f * sys[col][c];
+            }
+        }
+    }
+    let mut x = vec![0.0; n];
+    for row in (0..n).rev() {
+        let s: f64 = (row + 1..n).map(|c| sys[row][c] * x[c]).sum();
+        x[row] = (sys[row][n] - s) / sys[row][row];
+    }
+    x
+}
