@@ -1,1 +1,9 @@
+//! probelight: Bayesian Relighting (Fuchs, Blanz, Seidel 2005) for a small capture box.
+//!
+//! See `DESIGN.md` in the project notes and README.md. Module map: [`solver`] (the maths, no I/O),
+//! [`probe`] (probe images and synthetic probes), [`image_io`] (reading and writing images),
+//! [`session`] (the on-disk session store), [`synth`] (the physically based renderer).
+
+pub mod image_io;
+pub mod probe;
 pub mod solver;
