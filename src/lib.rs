@@ -4,6 +4,12 @@
 //! [`probe`] (probe images and synthetic probes), [`image_io`] (reading and writing images),
 //! [`session`] (the on-disk session store), [`synth`] (the physically based renderer).
 
+// Index loops mirror the maths (A_ij, V_jk) and are clearer than iterator chains there.
+#![allow(clippy::needless_range_loop)]
+
+pub mod demo;
 pub mod image_io;
 pub mod probe;
+pub mod session;
 pub mod solver;
+pub mod synth;

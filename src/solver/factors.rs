@@ -109,6 +109,11 @@ pub struct BandWorkspace {
 }
 
 impl BandWorkspace {
+    /// Pixels per capture this workspace holds.
+    pub fn pixels(&self) -> usize {
+        self.pixels
+    }
+
     /// Stores capture i's band, given interleaved RGB (pixels × 3) relative to white.
     pub fn set_capture(&mut self, i: usize, rgb: &[f32]) {
         let p = self.pixels;

@@ -129,7 +129,8 @@ impl ChannelPrior {
         };
         let total_variance: f64 = w.iter().map(|w| w * w).sum::<f64>() * inv_n;
         let w1 = w.first().copied().unwrap_or(0.0);
-        if !(w1 > 0.0) || !total_variance.is_finite() {
+        if w1.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) || !total_variance.is_finite()
+        {
             return Err(SolverError::NoVariance);
         }
         let k = choose_rank(&w, params, total_variance * n as f64);
@@ -310,7 +311,7 @@ mod tests {
             assert!(p.v_sum[a].abs() < 1e-9);
         }
         // At most n − 1 components: the centred matrix has rank ≤ n − 1.
-        assert!(p.rank() <= n - 1);
+        assert!(p.rank() < n);
     }
 
     #[test]

@@ -1,0 +1,123 @@
+//! Argument definitions (names and flags as DESIGN.md gives them).
+
+use clap::{Parser, Subcommand};
+use probelight::probe::{transfer::Transfer, ProbeBox};
+use probelight::solver::Eta;
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(
+    name = "probelight",
+    version,
+    about = "Bayesian Relighting appliance: capture, train, relight"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand)]
+pub enum Command {
+    /// The embedded default: synthetic capture, import, train, relight, figures.
+    Demo {
+        #[arg(long, default_value = "demo-out")]
+        out: PathBuf,
+        /// Number of captures in the synthetic sweep.
+        #[arg(long, default_value_t = 120)]
+        captures: usize,
+    },
+    /// Render a synthetic capture (frames, metadata, ground truth).
+    Synth {
+        #[arg(long, default_value = "still-life")]
+        scene: String,
+        #[arg(long, default_value_t = 120)]
+        captures: usize,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// Import a folder of photographs as a session.
+    Import {
+        dir: PathBuf,
+        #[arg(long, value_parser = parse_box, required_unless_present = "probe_dir")]
+        probe_box: Option<ProbeBox>,
+        /// Probe shot in separate pictures, matched to the frames by sorted name.
+        #[arg(long, conflicts_with = "probe_box")]
+        probe_dir: Option<PathBuf>,
+        #[arg(long)]
+        session: PathBuf,
+        #[arg(long, value_parser = parse_box)]
+        target_box: Option<ProbeBox>,
+        #[arg(long, default_value = "auto")]
+        transfer: Transfer,
+    },
+    /// Learn the probe prior and the low-rank target factors.
+    Train {
+        session: PathBuf,
+        #[arg(long, default_value_t = 64)]
+        rank: usize,
+    },
+    /// Relight the target for a novel probe.
+    Relight {
+        session: PathBuf,
+        #[arg(long, group = "source")]
+        probe_photo: Option<PathBuf>,
+        #[arg(long, group = "source")]
+        probe_image: Option<PathBuf>,
+        /// X,Y,Z[:EXPONENT], camera space (+X right, +Y up, +Z towards the camera).
+        #[arg(long, group = "source")]
+        light: Option<String>,
+        #[arg(long, group = "source")]
+        envmap: Option<PathBuf>,
+        /// Turn the environment map about +Y, in degrees.
+        #[arg(long, default_value_t = 0.0)]
+        yaw: f64,
+        /// η relative to σ₁², or `auto` (generalised cross-validation per probe).
+        #[arg(long, default_value = "auto")]
+        eta: Eta,
+        /// Run the negative-pixel second pass with η₂ = FACTOR · η.
+        #[arg(long)]
+        second_pass: Option<f64>,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long)]
+        coefficients: Option<PathBuf>,
+    },
+    /// Leave-one-out table over the captures (and fidelity against ground truth, if known).
+    Eval {
+        session: PathBuf,
+        #[arg(long, default_value = "auto")]
+        eta: Eta,
+    },
+}
+
+fn parse_box(s: &str) -> Result<ProbeBox, String> {
+    s.parse::<ProbeBox>().map_err(|e| e.to_string())
+}
+
+/// Parses `X,Y,Z[:EXPONENT]`.
+pub fn parse_light(s: &str) -> Result<([f64; 3], f64), String> {
+    let (dir, exp) = match s.split_once(':') {
+        Some((d, e)) => (
+            d,
+            e.trim()
+                .parse::<f64>()
+                .map_err(|_| format!("bad exponent in `{s}`"))?,
+        ),
+        None => (s, 200.0),
+    };
+    let v: Vec<f64> = dir
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("bad light `{s}`: expected X,Y,Z[:EXPONENT]"))?;
+    match v[..] {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) && exp.is_finite() && exp >= 0.0 => {
+            Ok(([x, y, z], exp))
+        }
+        _ => Err(format!(
+            "bad light `{s}`: expected X,Y,Z[:EXPONENT] with finite numbers"
+        )),
+    }
+}

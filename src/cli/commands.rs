@@ -1,0 +1,200 @@
+//! What each subcommand does.
+
+use super::args::{parse_light, Command};
+use super::CliResult;
+use probelight::demo::{self, DemoOptions};
+use probelight::session::eval;
+use probelight::session::import::{self, ImportOptions, ProbeLocation};
+use probelight::session::relight::{self, ProbeSource, Trained};
+use probelight::session::train::{self, TrainOptions};
+use probelight::session::Session;
+use probelight::solver::MapOptions;
+use probelight::synth::{self, SynthOptions};
+
+pub fn dispatch(cmd: Command) -> CliResult {
+    match cmd {
+        Command::Import {
+            dir,
+            probe_box,
+            probe_dir,
+            session,
+            target_box,
+            transfer,
+        } => {
+            let probe = match (probe_box, probe_dir) {
+                (Some(b), _) => ProbeLocation::InFrame(b),
+                (None, Some(d)) => ProbeLocation::Separate(d),
+                (None, None) => return Err("give --probe-box X,Y,W,H or --probe-dir DIR".into()),
+            };
+            let bar = progress_bar("import");
+            let s = import::import(
+                &dir,
+                &session,
+                &ImportOptions {
+                    probe,
+                    target_box,
+                    transfer,
+                },
+                |i, n| {
+                    bar.set_length(n as u64);
+                    bar.set_position(i as u64);
+                },
+            )?;
+            bar.finish_and_clear();
+            println!(
+                "imported {} captures of {}x{} into {}",
+                s.captures.len(),
+                s.manifest.width,
+                s.manifest.height,
+                session.display()
+            );
+            Ok(())
+        }
+        Command::Train { session, rank } => {
+            let s = Session::open(&session)?;
+            let report = train::train(
+                &s,
+                &TrainOptions {
+                    rank,
+                    ..TrainOptions::default()
+                },
+            )?;
+            let m = &report.meta;
+            println!(
+                "trained {} captures: rank {} (per channel {:?}, variance kept {}), prior {:.1} ms, factors {:.2} s ({} rows a band)",
+                m.n,
+                m.k,
+                m.ranks,
+                m.energy.iter().map(|e| format!("{:.4}", e)).collect::<Vec<_>>().join("/"),
+                report.prior_seconds * 1e3,
+                report.factor_seconds,
+                report.band_rows
+            );
+            Ok(())
+        }
+        Command::Relight {
+            session,
+            probe_photo,
+            probe_image,
+            light,
+            envmap,
+            yaw,
+            eta,
+            second_pass,
+            out,
+            coefficients,
+        } => {
+            let source = if let Some(p) = probe_photo {
+                ProbeSource::Photo(p)
+            } else if let Some(p) = probe_image {
+                ProbeSource::Image(p)
+            } else if let Some(l) = light {
+                let (direction, exponent) = parse_light(&l)?;
+                ProbeSource::Light {
+                    direction,
+                    exponent,
+                }
+            } else if let Some(p) = envmap {
+                ProbeSource::Envmap {
+                    path: p,
+                    yaw: yaw.to_radians(),
+                }
+            } else {
+                return Err("give one of --probe-photo, --probe-image, --light or --envmap".into());
+            };
+            let s = Session::open(&session)?;
+            let trained = Trained::load(&s)?;
+            let grid = relight::probe_grid(&s, &trained, &source)?;
+            let sols = trained.solve(&grid, &MapOptions { eta, second_pass })?;
+            let written = relight::relight_to_file(&s, &trained, &sols, &out)?;
+            if let Some(csv) = coefficients {
+                relight::write_coefficients(&csv, &s, &trained, &sols)?;
+            }
+            let etas: Vec<String> = sols
+                .iter()
+                .map(|s| format!("{:.3e}", s.eta_relative))
+                .collect();
+            println!(
+                "wrote {} and {} (η/σ₁² per channel {}, storage error ≤ {:.1e})",
+                written.image.display(),
+                written.preview.display(),
+                etas.join("/"),
+                written.error_bound.iter().cloned().fold(0.0, f64::max)
+            );
+            Ok(())
+        }
+        Command::Synth {
+            scene,
+            captures,
+            out,
+            seed,
+        } => {
+            let bar = progress_bar("render");
+            let opts = SynthOptions {
+                scene,
+                captures,
+                width: 400,
+                height: 300,
+                seed,
+            };
+            let o = synth::synthesize(&opts, &out, |i, n| {
+                bar.set_length(n as u64);
+                bar.set_position(i as u64);
+            })?;
+            bar.finish_and_clear();
+            println!(
+                "wrote {} frames and {} truth lights to {}; import with --probe-box {} --target-box {}",
+                o.info.captures,
+                o.truth.len(),
+                out.display(),
+                o.info.probe_box,
+                o.info.target_box
+            );
+            Ok(())
+        }
+        Command::Eval { session, eta } => {
+            let s = Session::open(&session)?;
+            let trained = Trained::load(&s)?;
+            let report = eval::evaluate(&s, &trained, eta)?;
+            print!("{}", demo::format_report(&report));
+            Ok(())
+        }
+        Command::Demo { out, captures } => {
+            let t0 = std::time::Instant::now();
+            let bar = progress_bar("demo");
+            let opts = DemoOptions {
+                out: out.clone(),
+                captures,
+                scene: "still-life".into(),
+                width: 400,
+                height: 300,
+            };
+            let result = demo::run(
+                &opts,
+                |step| bar.println(format!("[{:6.1} s] {step}", t0.elapsed().as_secs_f64())),
+                |i, n| {
+                    bar.set_length(n as u64);
+                    bar.set_position(i as u64);
+                },
+            )?;
+            bar.finish_and_clear();
+            print!("{}", demo::format_report(&result.report));
+            println!("\nrelit images: {}", out.join("relit").display());
+            println!("contact sheet: {}", result.contact_sheet.display());
+            println!("fidelity table: {}", result.table.display());
+            println!("done in {:.1} s", t0.elapsed().as_secs_f64());
+            Ok(())
+        }
+    }
+}
+
+fn progress_bar(what: &'static str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{prefix:>8} [{bar:40}] {pos}/{len} {elapsed}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    bar.set_prefix(what);
+    bar
+}

@@ -1,0 +1,13 @@
+//! Subcommands of the `probelight` binary.
+
+mod args;
+mod commands;
+
+use clap::Parser;
+
+pub type CliResult = Result<(), Box<dyn std::error::Error + Send + Sync>>;
+
+pub fn run() -> CliResult {
+    let cli = args::Cli::parse();
+    commands::dispatch(cli.command)
+}

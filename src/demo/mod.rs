@@ -1,0 +1,216 @@
+//! `probelight demo`: the main job on its embedded default. Renders a synthetic sweep, imports
+//! it, trains, evaluates against the ground truth, relights under novel illuminations (probe
+//! photos of held-out lights, a synthetic light, each environment map), and writes previews, a
+//! contact sheet and the fidelity table.
+
+pub mod contact;
+
+use crate::image_io::{self, LinearImage};
+use crate::probe::transfer::Transfer;
+use crate::session::eval::{self, EvalReport};
+use crate::session::import::{self, ImportOptions, ProbeLocation};
+use crate::session::relight::{self, ProbeSource, Trained};
+use crate::session::train::{self, TrainOptions};
+use crate::solver::{Eta, MapOptions};
+use crate::synth::{self, SynthOptions};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+pub type DemoResult<T> = Result<T, Box<dyn std::error::Error + Send + Sync>>;
+
+#[derive(Debug, Clone)]
+pub struct DemoOptions {
+    pub out: PathBuf,
+    pub captures: usize,
+    pub scene: String,
+    pub width: u32,
+    pub height: u32,
+}
+
+/// What the demo wrote.
+pub struct DemoOutput {
+    pub contact_sheet: PathBuf,
+    pub table: PathBuf,
+    pub relit: Vec<PathBuf>,
+    pub report: EvalReport,
+}
+
+/// Renders the fidelity tables as Markdown.
+pub fn format_report(r: &EvalReport) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "## Leave-one-out over the {} captures ({} target pixels)\n",
+        r.n, r.pixels
+    );
+    let _ = writeln!(
+        s,
+        "| method | mean PSNR (dB) | worst PSNR (dB) |\n|---|---|---|"
+    );
+    for row in &r.loo {
+        let _ = writeln!(s, "| {} | {:.2} | {:.2} |", row.method, row.psnr, row.worst);
+    }
+    if r.truth.is_empty() {
+        return s;
+    }
+    let _ = writeln!(
+        s,
+        "\n## Fidelity against ground truth (PSNR in dB, peak = sensor white)\n"
+    );
+    let methods: Vec<&str> = r.truth[0]
+        .scores
+        .iter()
+        .map(|x| x.method.as_str())
+        .collect();
+    let _ = write!(s, "| method |");
+    for l in &r.truth {
+        let _ = write!(s, " {} |", l.light);
+    }
+    let _ = write!(s, "\n|---|");
+    for _ in &r.truth {
+        let _ = write!(s, "---|");
+    }
+    let _ = writeln!(s);
+    for (i, m) in methods.iter().enumerate() {
+        let _ = write!(s, "| {m} |");
+        for l in &r.truth {
+            let _ = write!(s, " {:.2} |", l.scores[i].psnr);
+        }
+        let _ = writeln!(s);
+    }
+    s
+}
+
+/// Runs the demo; `step(name)` announces each stage, `progress(done, total)` reports long ones.
+pub fn run(
+    opts: &DemoOptions,
+    mut step: impl FnMut(&str),
+    mut progress: impl FnMut(usize, usize),
+) -> DemoResult<DemoOutput> {
+    let capture = opts.out.join("capture");
+    let session_dir = opts.out.join("session");
+    let relit_dir = opts.out.join("relit");
+    for d in [&capture, &session_dir] {
+        if d.exists() {
+            std::fs::remove_dir_all(d)?;
+        }
+    }
+    std::fs::create_dir_all(&relit_dir)?;
+    step("rendering the synthetic sweep");
+    let synth_opts = SynthOptions {
+        scene: opts.scene.clone(),
+        captures: opts.captures,
+        width: opts.width,
+        height: opts.height,
+        seed: 1,
+    };
+    let out = synth::synthesize(&synth_opts, &capture, &mut progress)?;
+    step("importing");
+    let import_opts = ImportOptions {
+        probe: ProbeLocation::InFrame(out.info.probe_box),
+        target_box: Some(out.info.target_box),
+        transfer: Transfer::Linear,
+    };
+    let session = import::import(&capture, &session_dir, &import_opts, &mut progress)?;
+    step("training");
+    let report = train::train(&session, &TrainOptions::default())?;
+    step(&format!(
+        "trained rank {} in {:.0} ms (prior) + {:.2} s (factors)",
+        report.meta.k,
+        report.prior_seconds * 1e3,
+        report.factor_seconds
+    ));
+    let trained = Trained::load(&session)?;
+    step("evaluating against the ground truth");
+    let eval = eval::evaluate(&session, &trained, Eta::Auto)?;
+    let table = opts.out.join("fidelity.md");
+    std::fs::write(&table, format_report(&eval))?;
+
+    step("relighting");
+    let env_dir = opts.out.join("envmaps");
+    std::fs::create_dir_all(&env_dir)?;
+    let mut sources: Vec<(String, ProbeSource, Option<PathBuf>)> = Vec::new();
+    for t in &out.truth {
+        if t.envmap.is_none() {
+            sources.push((
+                format!("{}-photo", t.name),
+                ProbeSource::Photo(capture.join(&t.frame)),
+                Some(capture.join(&t.target)),
+            ));
+        }
+    }
+    sources.push((
+        "light-upper-left".into(),
+        ProbeSource::Light {
+            direction: [-0.5, 0.7, 0.5],
+            exponent: 60.0,
+        },
+        None,
+    ));
+    for (name, bytes) in synth::ENVMAPS {
+        let path = env_dir.join(format!("{name}.hdr"));
+        std::fs::write(&path, bytes)?;
+        let truth = out
+            .truth
+            .iter()
+            .find(|t| t.name == *name)
+            .map(|t| capture.join(&t.target));
+        sources.push((
+            format!("{name}-envmap"),
+            ProbeSource::Envmap { path, yaw: 0.0 },
+            truth.clone(),
+        ));
+        if let Some(t) = out.truth.iter().find(|t| t.name == *name) {
+            sources.push((
+                format!("{name}-photo"),
+                ProbeSource::Photo(capture.join(&t.frame)),
+                truth,
+            ));
+        }
+    }
+    let mut rows: Vec<Vec<LinearImage>> = Vec::new();
+    let region = trained.meta.region;
+    let first: Vec<LinearImage> = (0..4)
+        .map(|i| {
+            let idx = i * (session.captures.len() - 1) / 3;
+            session
+                .frame_reader(idx)
+                .and_then(|mut r| Ok(r.read_all()?))
+                .map(|f| f.crop(region.x, region.y, region.w, region.h))
+        })
+        .collect::<Result<_, _>>()?;
+    rows.push(first);
+    let mut relit = Vec::new();
+    for (i, (name, source, truth)) in sources.iter().enumerate() {
+        let grid = relight::probe_grid(&session, &trained, source)?;
+        let sols = trained.solve(&grid, &MapOptions::default())?;
+        let path = relit_dir.join(format!("{name}.png"));
+        relight::relight_to_file(&session, &trained, &sols, &path)?;
+        let img = image_io::load(&path, Transfer::Linear)?;
+        let probe_tile = crate::probe::grid_image(&grid);
+        let mut row = vec![probe_tile, img.clone()];
+        if let Some(t) = truth {
+            let t = image_io::load(t, Transfer::Linear)?;
+            row.push(t.clone());
+            row.push(contact::error_map(&img, &t, 4.0));
+        }
+        rows.push(row);
+        relit.push(path);
+        progress(i + 1, sources.len());
+    }
+    let sheet = opts.out.join("contact-sheet.png");
+    let tile_h = 160;
+    let tile_w = (tile_h as f64 * f64::from(region.w) / f64::from(region.h)).round() as u32;
+    contact::save_sheet(&sheet, &rows, tile_w, tile_h)?;
+    Ok(DemoOutput {
+        contact_sheet: sheet,
+        table,
+        relit,
+        report: eval,
+    })
+}
+
+/// Where the demo writes by default.
+pub fn default_out() -> &'static Path {
+    Path::new("demo-out")
+}

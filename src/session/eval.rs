@@ -1,0 +1,400 @@
+//! Evaluation: leave-one-out over the captures, and fidelity against ground truth when the
+//! session is synthetic.
+//!
+//! One streaming pass over the frames gives, per channel, the target Gram `R = TᵀT` (n × n over
+//! the relit region) and for each truth light `b = Tᵀ I_true`. Any combination λ then has the
+//! error `‖Tλ − I‖² = λᵀRλ − 2λᵀb + ‖I‖²` in closed form, so every method is scored exactly
+//! without relighting. PSNR is relative to sensor white (peak 1), over all channels; the truth is
+//! clipped to [0, 1] as a noise-free camera would record it.
+//!
+//! Leave-one-out uses [`crate::solver::loo`] on the centred `R`; its baselines are the mean of the
+//! other captures (`‖I_j − Ī_{−j}‖² = (n/(n−1))² G_jj`) and the capture nearest in probe space.
+
+use super::relight::Trained;
+use super::{Session, SessionError};
+use crate::image_io::{self, ImageIoError};
+use crate::probe::{self, transfer::Transfer};
+use crate::solver::factors::CHANNELS;
+use crate::solver::loo;
+use crate::solver::map::MapOptions;
+use crate::solver::{Eta, SolverError};
+use faer::{linalg::matmul::matmul, Accum, Mat, Par};
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    #[error(transparent)]
+    Session(#[from] SessionError),
+    #[error(transparent)]
+    Image(#[from] ImageIoError),
+    #[error("truth file {path}: {why}")]
+    Truth { path: PathBuf, why: String },
+    #[error("solving: {0}")]
+    Solver(#[from] SolverError),
+    #[error(transparent)]
+    Relight(#[from] super::relight::RelightError),
+}
+
+/// One row of a table: a method and its PSNR (mean and worst over captures, or per light).
+#[derive(Debug, Clone)]
+pub struct Score {
+    pub method: String,
+    pub psnr: f64,
+    pub worst: f64,
+}
+
+/// Fidelity for one ground-truth light.
+#[derive(Debug, Clone)]
+pub struct LightScores {
+    pub light: String,
+    pub scores: Vec<Score>,
+}
+
+#[derive(Debug, Clone)]
+pub struct EvalReport {
+    pub n: usize,
+    pub pixels: usize,
+    pub loo_eta: f64,
+    pub loo: Vec<Score>,
+    pub truth: Vec<LightScores>,
+}
+
+#[derive(serde::Deserialize)]
+struct TruthEntry {
+    name: String,
+    frame: String,
+    target: String,
+}
+
+/// Fixed η values (relative to σ₁²) that the tables sweep.
+pub const ETA_SWEEP: &[f64] = &[1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1];
+
+fn psnr(mse: f64) -> f64 {
+    if mse <= 0.0 {
+        f64::INFINITY
+    } else {
+        -10.0 * mse.log10()
+    }
+}
+
+/// Evaluates a trained session.
+pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalReport, EvalError> {
+    let n = trained.meta.n;
+    let region = trained.meta.region;
+    let pixels = region.w as usize * region.h as usize;
+    let root = session.manifest.truth.clone();
+    let entries: Vec<TruthEntry> = match &root {
+        Some(dir) => {
+            let p = dir.join("lights.json");
+            let bytes = std::fs::read(&p).map_err(|e| SessionError::io(&p, e))?;
+            serde_json::from_slice(&bytes).map_err(|e| EvalError::Truth {
+                path: p,
+                why: e.to_string(),
+            })?
+        }
+        None => Vec::new(),
+    };
+    let base = root
+        .as_deref()
+        .and_then(Path::parent)
+        .map(Path::to_owned)
+        .unwrap_or_default();
+    let truths = entries
+        .iter()
+        .map(|e| {
+            let mut img = image_io::load(&base.join(&e.target), Transfer::Linear)?;
+            // Score against what a noise-free camera records: every capture is clipped at white,
+            // so no combination of captures can reach unclipped highlights.
+            img.data.iter_mut().for_each(|x| *x = x.clamp(0.0, 1.0));
+            if (img.width, img.height) != (region.w, region.h) {
+                return Err(EvalError::Truth {
+                    path: base.join(&e.target),
+                    why: "size differs from the relit region".into(),
+                });
+            }
+            Ok(img)
+        })
+        .collect::<Result<Vec<_>, EvalError>>()?;
+
+    // One pass: R_c = TᵀT and b_{c,l} = Tᵀ I_l.
+    let mut gram = vec![Mat::<f64>::zeros(n, n); CHANNELS];
+    let mut rhs = vec![vec![vec![0.0f64; n]; truths.len()]; CHANNELS];
+    let mut readers = (0..n)
+        .map(|i| session.frame_reader(i))
+        .collect::<Result<Vec<_>, _>>()?;
+    let band_rows =
+        (((8usize << 20) / (region.w as usize * n * 8).max(1)) as u32).clamp(1, region.h);
+    let mut buf = vec![0.0f32; band_rows as usize * region.w as usize * CHANNELS];
+    let mut y = 0;
+    while y < region.h {
+        let rows = band_rows.min(region.h - y);
+        let p = rows as usize * region.w as usize;
+        let mut x = vec![Mat::<f64>::zeros(p, n); CHANNELS];
+        for (i, r) in readers.iter_mut().enumerate() {
+            let band = &mut buf[..p * CHANNELS];
+            r.read_rows(region.y + y, region.y + y + rows, region.x, region.w, band)
+                .map_err(SessionError::from)?;
+            for (px, rgb) in band.chunks_exact(CHANNELS).enumerate() {
+                for c in 0..CHANNELS {
+                    x[c][(px, i)] = f64::from(rgb[c]);
+                }
+            }
+        }
+        for c in 0..CHANNELS {
+            matmul(
+                gram[c].as_mut(),
+                Accum::Add,
+                x[c].transpose(),
+                x[c].as_ref(),
+                1.0,
+                Par::Seq,
+            );
+            for (l, t) in truths.iter().enumerate() {
+                let start = y as usize * region.w as usize;
+                for i in 0..n {
+                    rhs[c][l][i] += (0..p)
+                        .map(|px| x[c][(px, i)] * f64::from(t.data[(start + px) * CHANNELS + c]))
+                        .sum::<f64>();
+                }
+            }
+        }
+        y += rows;
+    }
+    let raw: Vec<Vec<f64>> = gram
+        .iter()
+        .map(|g| (0..n * n).map(|ij| g[(ij / n, ij % n)]).collect())
+        .collect();
+    let centred: Vec<Vec<f64>> = raw.iter().map(|r| loo::centre_gram(r, n)).collect();
+    let values = (pixels * CHANNELS) as f64;
+
+    // Leave-one-out over the captures.
+    let grid = loo::log_grid(1e-8, 1.0, 33);
+    let chans: Vec<(&crate::solver::ChannelPrior, &[f64])> = trained
+        .priors
+        .iter()
+        .zip(&centred)
+        .map(|(p, g)| (p, g.as_slice()))
+        .collect();
+    let loo_eta = match eta {
+        Eta::Relative(r) => r,
+        Eta::Auto => loo::choose_eta(&chans, &grid).0,
+    };
+    let loo_scores = |rel: f64| -> Vec<f64> {
+        let per: Vec<Vec<f64>> = chans
+            .iter()
+            .map(|(p, g)| loo::loo_errors(p, g, rel * p.sigma[0].powi(2)))
+            .collect();
+        (0..n)
+            .map(|j| psnr(per.iter().map(|e| e[j]).sum::<f64>() / values))
+            .collect()
+    };
+    let summarise = |method: String, v: Vec<f64>| Score {
+        method,
+        psnr: v.iter().sum::<f64>() / v.len() as f64,
+        worst: v.iter().cloned().fold(f64::INFINITY, f64::min),
+    };
+    let mut loo_rows = vec![summarise(
+        format!(
+            "probelight η={loo_eta:.1e} ({})",
+            if eta == Eta::Auto {
+                "LOO-chosen"
+            } else {
+                "given"
+            }
+        ),
+        loo_scores(loo_eta),
+    )];
+    for &rel in ETA_SWEEP {
+        loo_rows.push(summarise(
+            format!("probelight η={rel:.0e}"),
+            loo_scores(rel),
+        ));
+    }
+    let nf = n as f64;
+    let mean_other: Vec<f64> = (0..n)
+        .map(|j| {
+            psnr(
+                centred.iter().map(|g| g[j * n + j]).sum::<f64>() * (nf / (nf - 1.0)).powi(2)
+                    / values,
+            )
+        })
+        .collect();
+    loo_rows.push(summarise("mean of the other captures".into(), mean_other));
+    let grids = (0..n)
+        .map(|i| session.probe(i))
+        .collect::<Result<Vec<_>, _>>()?;
+    let nearest: Vec<f64> = (0..n)
+        .map(|j| {
+            let q = nearest_probe(&grids, j, None);
+            psnr(
+                raw.iter()
+                    .map(|r| r[j * n + j] + r[q * n + q] - 2.0 * r[j * n + q])
+                    .sum::<f64>()
+                    / values,
+            )
+        })
+        .collect();
+    loo_rows.push(summarise(
+        "nearest capture (probe distance)".into(),
+        nearest,
+    ));
+
+    // Fidelity against ground truth.
+    let mut truth_rows = Vec::new();
+    for (l, e) in entries.iter().enumerate() {
+        let t = &truths[l];
+        let norms: Vec<f64> = (0..CHANNELS)
+            .map(|c| {
+                t.data
+                    .iter()
+                    .skip(c)
+                    .step_by(CHANNELS)
+                    .map(|&v| f64::from(v).powi(2))
+                    .sum()
+            })
+            .collect();
+        let err = |lambdas: &[Vec<f64>]| -> f64 {
+            let mut total = 0.0;
+            for c in 0..CHANNELS {
+                let lam = &lambdas[c];
+                let quad: f64 = (0..n)
+                    .map(|i| lam[i] * (0..n).map(|j| raw[c][i * n + j] * lam[j]).sum::<f64>())
+                    .sum();
+                let lin: f64 = lam.iter().zip(&rhs[c][l]).map(|(a, b)| a * b).sum();
+                total += quad - 2.0 * lin + norms[c];
+            }
+            psnr(total.max(0.0) / values)
+        };
+        let photo = image_io::load(&base.join(&e.frame), session.manifest.transfer)?;
+        let bx = session.manifest.probe_box.ok_or_else(|| EvalError::Truth {
+            path: base.join(&e.frame),
+            why: "session has no probe box".into(),
+        })?;
+        let grid_l = probe::extract(&photo, bx).map_err(|err| EvalError::Truth {
+            path: base.join(&e.frame),
+            why: err.to_string(),
+        })?;
+        let solve = |eta: Eta, second: Option<f64>| -> Result<Vec<Vec<f64>>, EvalError> {
+            let sols = trained.solve(
+                &grid_l,
+                &MapOptions {
+                    eta,
+                    second_pass: second,
+                },
+            )?;
+            Ok(sols
+                .iter()
+                .zip(&trained.priors)
+                .map(|(s, p)| s.lambda(p))
+                .collect())
+        };
+        let mut scores = Vec::new();
+        let single = |method: String, v: f64| Score {
+            method,
+            psnr: v,
+            worst: v,
+        };
+        scores.push(single(
+            "probelight η=auto (GCV)".into(),
+            err(&solve(Eta::Auto, None)?),
+        ));
+        scores.push(single(
+            "probelight η=auto + second pass".into(),
+            err(&solve(Eta::Auto, Some(0.1))?),
+        ));
+        scores.push(single(
+            format!("probelight η={loo_eta:.1e} (session LOO)"),
+            err(&solve(Eta::Relative(loo_eta), None)?),
+        ));
+        for &rel in ETA_SWEEP {
+            scores.push(single(
+                format!("probelight η={rel:.0e}"),
+                err(&solve(Eta::Relative(rel), None)?),
+            ));
+        }
+        scores.push(single(
+            "η=0 (pseudo-inverse)".into(),
+            err(&solve(Eta::Relative(0.0), None)?),
+        ));
+        let q = nearest_probe(&grids, usize::MAX, Some(&grid_l));
+        let one_hot: Vec<f64> = (0..n).map(|i| if i == q { 1.0 } else { 0.0 }).collect();
+        scores.push(single(
+            "nearest capture".into(),
+            err(&vec![one_hot; CHANNELS]),
+        ));
+        scores.push(single(
+            "mean image".into(),
+            err(&vec![vec![1.0 / nf; n]; CHANNELS]),
+        ));
+        let oracle: Vec<Vec<f64>> = (0..CHANNELS)
+            .map(|c| ridge_solve(&raw[c], &rhs[c][l], n))
+            .collect();
+        scores.push(single(
+            "oracle (least squares on the truth)".into(),
+            err(&oracle),
+        ));
+        truth_rows.push(LightScores {
+            light: e.name.clone(),
+            scores,
+        });
+    }
+    Ok(EvalReport {
+        n,
+        pixels,
+        loo_eta,
+        loo: loo_rows,
+        truth: truth_rows,
+    })
+}
+
+/// Index of the capture whose probe is nearest to capture `skip`'s (or to `probe`), skipping `skip`.
+fn nearest_probe(grids: &[Vec<f32>], skip: usize, probe: Option<&Vec<f32>>) -> usize {
+    let target = probe.unwrap_or_else(|| &grids[skip]);
+    let mut best = (0, f64::INFINITY);
+    for (i, g) in grids.iter().enumerate() {
+        if i == skip {
+            continue;
+        }
+        let d: f64 = g
+            .iter()
+            .zip(target)
+            .map(|(a, b)| f64::from(a - b).powi(2))
+            .sum();
+        if d < best.1 {
+            best = (i, d);
+        }
+    }
+    best.0
+}
+
+/// Least squares `min ‖Tλ − I‖²` from `R = TᵀT` and `b = TᵀI`, by Cholesky with a ridge of
+/// 1e-10 · trace(R)/n to keep it definite when captures are collinear.
+fn ridge_solve(r: &[f64], b: &[f64], n: usize) -> Vec<f64> {
+    let eps = 1e-10 * (0..n).map(|i| r[i * n + i]).sum::<f64>() / n as f64;
+    let a = Mat::from_fn(n, n, |i, j| r[i * n + j] + if i == j { eps } else { 0.0 });
+    let mut l = Mat::<f64>::zeros(n, n);
+    for j in 0..n {
+        let mut d = a[(j, j)];
+        for k in 0..j {
+            d -= l[(j, k)] * l[(j, k)];
+        }
+        let d = d.max(eps).sqrt();
+        l[(j, j)] = d;
+        for i in j + 1..n {
+            let mut s = a[(i, j)];
+            for k in 0..j {
+                s -= l[(i, k)] * l[(j, k)];
+            }
+            l[(i, j)] = s / d;
+        }
+    }
+    let mut y = vec![0.0; n];
+    for i in 0..n {
+        y[i] = (b[i] - (0..i).map(|k| l[(i, k)] * y[k]).sum::<f64>()) / l[(i, i)];
+    }
+    let mut x = vec![0.0; n];
+    for i in (0..n).rev() {
+        x[i] = (y[i] - (i + 1..n).map(|k| l[(k, i)] * x[k]).sum::<f64>()) / l[(i, i)];
+    }
+    x
+}

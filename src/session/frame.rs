@@ -1,0 +1,268 @@
+//! Frames on disk: binary 16-bit PPM (Netpbm `P6`, maxval 65535, big-endian samples), linear,
+//! relative to sensor white. Any image tool opens them; rows sit at a fixed offset, so a band of
+//! rows is read with one seek and no decoding. Each band of [`CRC_BAND_ROWS`] rows has a CRC32
+//! (kept in the capture log), checked as the rows stream past.
+
+use crate::image_io::{to_u16, LinearImage};
+use std::fs::File;
+use std::io::{self, BufRead, BufReader, Read, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+/// Rows per checksummed band.
+pub const CRC_BAND_ROWS: u32 = 16;
+
+#[derive(Debug, thiserror::Error)]
+pub enum FrameError {
+    #[error("cannot read frame {path}: {source}")]
+    Io { path: PathBuf, source: io::Error },
+    #[error("frame {path} is not a 16-bit binary PPM: {why}")]
+    Format { path: PathBuf, why: String },
+    #[error("frame {path} is {got_w}x{got_h}, the session is {want_w}x{want_h}")]
+    Size {
+        path: PathBuf,
+        got_w: u32,
+        got_h: u32,
+        want_w: u32,
+        want_h: u32,
+    },
+    #[error("frame {path}: rows {row0}..{row1} fail their checksum (the file changed on disk)")]
+    Checksum { path: PathBuf, row0: u32, row1: u32 },
+}
+
+/// Writes a frame and returns the CRC of each band of rows.
+pub fn write_ppm16(w: &mut impl Write, img: &LinearImage) -> io::Result<Vec<u32>> {
+    write!(w, "P6\n{} {}\n65535\n", img.width, img.height)?;
+    let mut crcs = Vec::new();
+    let mut hasher = crc32fast::Hasher::new();
+    let row_len = img.width as usize * 3;
+    let mut row = vec![0u8; row_len * 2];
+    for y in 0..img.height {
+        let src = &img.data[y as usize * row_len..(y as usize + 1) * row_len];
+        for (dst, &x) in row.chunks_exact_mut(2).zip(src) {
+            dst.copy_from_slice(&to_u16(x).to_be_bytes());
+        }
+        w.write_all(&row)?;
+        hasher.update(&row);
+        if (y + 1) % CRC_BAND_ROWS == 0 || y + 1 == img.height {
+            crcs.push(std::mem::take(&mut hasher).finalize());
+        }
+    }
+    Ok(crcs)
+}
+
+/// A frame open for band reads, checking band CRCs as rows are read in order.
+pub struct FrameReader {
+    path: PathBuf,
+    file: File,
+    pub width: u32,
+    pub height: u32,
+    data_offset: u64,
+    crcs: Vec<u32>,
+    hasher: crc32fast::Hasher,
+    next_row: u32,
+    buf: Vec<u8>,
+}
+
+impl FrameReader {
+    /// Opens a frame; `crcs` are the band checksums from the log (empty: no checking).
+    pub fn open(path: &Path, crcs: Vec<u32>) -> Result<Self, FrameError> {
+        let io_err = |source| FrameError::Io {
+            path: path.to_owned(),
+            source,
+        };
+        let fmt_err = |why: &str| FrameError::Format {
+            path: path.to_owned(),
+            why: why.to_owned(),
+        };
+        let file = File::open(path).map_err(io_err)?;
+        let mut reader = BufReader::new(file);
+        let mut header = Vec::new();
+        // P6 <ws> W <ws> H <ws> 65535 <single ws>; no comments in our own files.
+        let mut fields = Vec::new();
+        while fields.len() < 4 {
+            let mut tok = Vec::new();
+            loop {
+                let mut byte = [0u8];
+                reader
+                    .read_exact(&mut byte)
+                    .map_err(|_| fmt_err("header ends early"))?;
+                header.push(byte[0]);
+                if byte[0].is_ascii_whitespace() {
+                    if !tok.is_empty() {
+                        break;
+                    }
+                } else {
+                    tok.push(byte[0]);
+                }
+                if header.len() > 64 {
+                    return Err(fmt_err("header too long"));
+                }
+            }
+            fields.push(String::from_utf8_lossy(&tok).into_owned());
+        }
+        if fields[0] != "P6" || fields[3] != "65535" {
+            return Err(fmt_err("expected P6 with maxval 65535"));
+        }
+        let width: u32 = fields[1].parse().map_err(|_| fmt_err("bad width"))?;
+        let height: u32 = fields[2].parse().map_err(|_| fmt_err("bad height"))?;
+        let data_offset = header.len() as u64;
+        let mut file = reader.into_inner();
+        let len = file.seek(SeekFrom::End(0)).map_err(io_err)?;
+        if len != data_offset + u64::from(width) * u64::from(height) * 6 {
+            return Err(fmt_err(
+                "file length does not match its header (truncated?)",
+            ));
+        }
+        Ok(FrameReader {
+            path: path.to_owned(),
+            file,
+            width,
+            height,
+            data_offset,
+            crcs,
+            hasher: crc32fast::Hasher::new(),
+            next_row: 0,
+            buf: Vec::new(),
+        })
+    }
+
+    /// Checks the frame's size against the session's.
+    pub fn expect_size(&self, width: u32, height: u32) -> Result<(), FrameError> {
+        if (self.width, self.height) != (width, height) {
+            return Err(FrameError::Size {
+                path: self.path.clone(),
+                got_w: self.width,
+                got_h: self.height,
+                want_w: width,
+                want_h: height,
+            });
+        }
+        Ok(())
+    }
+
+    /// Reads rows `y0..y1`, columns `x0..x0+w`, as linear RGB into `out` (w × rows × 3).
+    /// Bands are checksummed when rows are read from the top in order (as training does).
+    pub fn read_rows(
+        &mut self,
+        y0: u32,
+        y1: u32,
+        x0: u32,
+        w: u32,
+        out: &mut [f32],
+    ) -> Result<(), FrameError> {
+        assert!(y1 <= self.height && x0 + w <= self.width);
+        assert_eq!(out.len(), (y1 - y0) as usize * w as usize * 3);
+        let row_bytes = self.width as usize * 6;
+        self.buf.resize((y1 - y0) as usize * row_bytes, 0);
+        let io_err = |source| FrameError::Io {
+            path: self.path.clone(),
+            source,
+        };
+        self.file
+            .seek(SeekFrom::Start(
+                self.data_offset + u64::from(y0) * row_bytes as u64,
+            ))
+            .map_err(io_err)?;
+        self.file.read_exact(&mut self.buf).map_err(io_err)?;
+        if !self.crcs.is_empty() && y0 == self.next_row {
+            for y in y0..y1 {
+                let r = (y - y0) as usize;
+                self.hasher
+                    .update(&self.buf[r * row_bytes..(r + 1) * row_bytes]);
+                if (y + 1) % CRC_BAND_ROWS == 0 || y + 1 == self.height {
+                    let band = (y / CRC_BAND_ROWS) as usize;
+                    let got = std::mem::take(&mut self.hasher).finalize();
+                    if self.crcs.get(band) != Some(&got) {
+                        return Err(FrameError::Checksum {
+                            path: self.path.clone(),
+                            row0: band as u32 * CRC_BAND_ROWS,
+                            row1: y + 1,
+                        });
+                    }
+                }
+            }
+            self.next_row = y1;
+        }
+        for r in 0..(y1 - y0) as usize {
+            let src =
+                &self.buf[r * row_bytes + x0 as usize * 6..r * row_bytes + (x0 + w) as usize * 6];
+            let dst = &mut out[r * w as usize * 3..(r + 1) * w as usize * 3];
+            for (d, s) in dst.iter_mut().zip(src.chunks_exact(2)) {
+                *d = f32::from(u16::from_be_bytes([s[0], s[1]])) / 65535.0;
+            }
+        }
+        Ok(())
+    }
+
+    /// Reads the whole frame.
+    pub fn read_all(&mut self) -> Result<LinearImage, FrameError> {
+        let mut img = LinearImage::new(self.width, self.height);
+        let (w, h) = (self.width, self.height);
+        self.read_rows(0, h, 0, w, &mut img.data)?;
+        Ok(img)
+    }
+}
+
+/// Reads the header line count of a Netpbm file quickly to tell our frames from other images.
+pub fn looks_like_ppm16(path: &Path) -> bool {
+    let Ok(f) = File::open(path) else {
+        return false;
+    };
+    let mut line = String::new();
+    BufReader::new(f).read_line(&mut line).is_ok() && line.trim() == "P6"
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(w: u32, h: u32) -> LinearImage {
+        let mut img = LinearImage::new(w, h);
+        for (i, x) in img.data.iter_mut().enumerate() {
+            *x = (i % 1000) as f32 / 999.0;
+        }
+        img
+    }
+
+    #[test]
+    fn band_reads_match_and_checksums_catch_a_flipped_byte() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("f.ppm");
+        let img = sample(37, 41);
+        let mut bytes = Vec::new();
+        let crcs = write_ppm16(&mut bytes, &img).unwrap();
+        assert_eq!(crcs.len(), 3);
+        std::fs::write(&path, &bytes).unwrap();
+        // The image crate (an ordinary tool) reads it too.
+        let other = crate::image_io::load(&path, crate::probe::transfer::Transfer::Auto).unwrap();
+        assert_eq!(other.width, 37);
+        let mut r = FrameReader::open(&path, crcs.clone()).unwrap();
+        let mut all = Vec::new();
+        for (y0, y1) in [(0, 5), (5, 20), (20, 41)] {
+            let mut out = vec![0.0; (y1 - y0) as usize * 37 * 3];
+            r.read_rows(y0, y1, 0, 37, &mut out).unwrap();
+            all.extend(out);
+        }
+        for (a, b) in all.iter().zip(&img.data) {
+            assert!((a - b).abs() <= 0.5 / 65535.0 + 1e-7);
+        }
+        let mut sub = vec![0.0; 2 * 4 * 3];
+        r.read_rows(10, 12, 3, 4, &mut sub).unwrap();
+        assert!((sub[0] - img.pixel(3, 10)[0]).abs() < 1e-4);
+
+        let last = bytes.len() - 3;
+        bytes[last] ^= 0x40;
+        std::fs::write(&path, &bytes).unwrap();
+        let mut r = FrameReader::open(&path, crcs).unwrap();
+        let mut out = vec![0.0; 41 * 37 * 3];
+        match r.read_rows(0, 41, 0, 37, &mut out) {
+            Err(FrameError::Checksum { row0: 32, .. }) => {}
+            other => panic!("expected a checksum error in the last band, got {other:?}"),
+        }
+        std::fs::write(&path, &bytes[..bytes.len() - 10]).unwrap();
+        assert!(matches!(
+            FrameReader::open(&path, vec![]),
+            Err(FrameError::Format { .. })
+        ));
+    }
+}

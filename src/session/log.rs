@@ -1,0 +1,224 @@
+//! The append-only capture log.
+//!
+//! One record per line: `CRC32 JSON\n`, the CRC (8 lowercase hex digits) over the JSON bytes. A
+//! record counts once its line, newline included, is on disk (written then fsynced). On open, a
+//! last line without its newline or whose CRC does not match is a torn tail: it is reported and
+//! dropped (the file is truncated back to the last good record before anything is appended). A bad
+//! record before the last is corruption, not a torn write, and is an error.
+
+use serde::{de::DeserializeOwned, Serialize};
+use std::fs::{File, OpenOptions};
+use std::io::{self, Read, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    #[error("cannot read capture log {path}: {source}")]
+    Io { path: PathBuf, source: io::Error },
+    #[error("capture log {path} is corrupt at line {line} (not the last line, so not a torn write): {why}")]
+    Corrupt {
+        path: PathBuf,
+        line: usize,
+        why: String,
+    },
+}
+
+/// What opening found.
+#[derive(Debug)]
+pub struct Opened<T> {
+    pub records: Vec<T>,
+    /// Bytes of a torn last record that were dropped.
+    pub dropped_tail: Option<usize>,
+}
+
+/// An open log, ready to append.
+pub struct CaptureLog {
+    path: PathBuf,
+    file: File,
+}
+
+fn encode_line<T: Serialize>(record: &T) -> Vec<u8> {
+    let json = serde_json::to_vec(record).expect("log records serialise");
+    let crc = crc32fast::hash(&json);
+    let mut line = format!("{crc:08x} ").into_bytes();
+    line.extend_from_slice(&json);
+    line.push(b'\n');
+    line
+}
+
+fn decode_line<T: DeserializeOwned>(line: &[u8]) -> Result<T, String> {
+    if line.len() < 10 || line[8] != b' ' {
+        return Err("no checksum prefix".into());
+    }
+    let crc_text = std::str::from_utf8(&line[..8]).map_err(|_| "checksum is not text")?;
+    let crc = u32::from_str_radix(crc_text, 16).map_err(|_| "checksum is not hex")?;
+    let json = &line[9..];
+    if crc32fast::hash(json) != crc {
+        return Err("checksum mismatch".into());
+    }
+    serde_json::from_slice(json).map_err(|e| format!("bad record: {e}"))
+}
+
+impl CaptureLog {
+    /// Opens (creating if absent) and reads every record, dropping a torn tail.
+    pub fn open<T: DeserializeOwned>(path: &Path) -> Result<(Self, Opened<T>), LogError> {
+        let io_err = |source| LogError::Io {
+            path: path.to_owned(),
+            source,
+        };
+        let mut file = OpenOptions::new()
+            .read(true)
+            .append(true)
+            .create(true)
+            .open(path)
+            .map_err(io_err)?;
+        let mut bytes = Vec::new();
+        file.read_to_end(&mut bytes).map_err(io_err)?;
+        let mut records = Vec::new();
+        let mut good_end = 0usize;
+        let mut dropped_tail = None;
+        let mut start = 0usize;
+        let mut line_no = 0usize;
+        while start < bytes.len() {
+            line_no += 1;
+            let end = bytes[start..]
+                .iter()
+                .position(|&b| b == b'\n')
+                .map(|p| start + p);
+            let is_last = end.is_none_or(|e| e + 1 >= bytes.len());
+            let line = &bytes[start..end.unwrap_or(bytes.len())];
+            match (end, decode_line::<T>(line)) {
+                (Some(e), Ok(r)) => {
+                    records.push(r);
+                    good_end = e + 1;
+                    start = e + 1;
+                }
+                (_, Err(_)) | (None, Ok(_)) if is_last => {
+                    dropped_tail = Some(bytes.len() - start);
+                    break;
+                }
+                (_, Err(why)) => {
+                    return Err(LogError::Corrupt {
+                        path: path.to_owned(),
+                        line: line_no,
+                        why,
+                    });
+                }
+                (None, Ok(_)) => unreachable!("a line without newline is the last"),
+            }
+        }
+        if dropped_tail.is_some() {
+            file.set_len(good_end as u64).map_err(io_err)?;
+            file.sync_all().map_err(io_err)?;
+        }
+        file.seek(SeekFrom::End(0)).map_err(io_err)?;
+        Ok((
+            CaptureLog {
+                path: path.to_owned(),
+                file,
+            },
+            Opened {
+                records,
+                dropped_tail,
+            },
+        ))
+    }
+
+    /// Appends a record and makes it durable before returning.
+    pub fn append<T: Serialize>(&mut self, record: &T) -> Result<(), LogError> {
+        let io_err = |source| LogError::Io {
+            path: self.path.clone(),
+            source,
+        };
+        self.file.write_all(&encode_line(record)).map_err(io_err)?;
+        self.file.sync_data().map_err(io_err)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, serde::Serialize, serde::Deserialize, PartialEq)]
+    struct R {
+        seq: u32,
+        name: String,
+    }
+
+    #[test]
+    fn records_survive_and_a_torn_tail_is_dropped_at_every_cut() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("log");
+        {
+            let (mut log, opened) = CaptureLog::open::<R>(&path).unwrap();
+            assert!(opened.records.is_empty());
+            for seq in 0..3 {
+                log.append(&R {
+                    seq,
+                    name: format!("f{seq}"),
+                })
+                .unwrap();
+            }
+        }
+        let full = std::fs::read(&path).unwrap();
+        let second_end = full
+            .iter()
+            .enumerate()
+            .filter(|(_, &b)| b == b'\n')
+            .nth(1)
+            .unwrap()
+            .0
+            + 1;
+        // Cut the file at every byte inside the third record: two records stay, the tail goes.
+        for cut in second_end..full.len() {
+            std::fs::write(&path, &full[..cut]).unwrap();
+            let (mut log, opened) = CaptureLog::open::<R>(&path).unwrap();
+            assert_eq!(opened.records.len(), 2, "cut at {cut}");
+            assert_eq!(
+                opened.dropped_tail.is_some(),
+                cut > second_end,
+                "cut at {cut}"
+            );
+            log.append(&R {
+                seq: 9,
+                name: "after".into(),
+            })
+            .unwrap();
+            let (_, again) = CaptureLog::open::<R>(&path).unwrap();
+            assert_eq!(again.records.len(), 3);
+            assert_eq!(
+                again.records[2],
+                R {
+                    seq: 9,
+                    name: "after".into()
+                }
+            );
+        }
+    }
+
+    #[test]
+    fn corruption_before_the_tail_is_an_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("log");
+        {
+            let (mut log, _) = CaptureLog::open::<R>(&path).unwrap();
+            for seq in 0..3 {
+                log.append(&R {
+                    seq,
+                    name: "x".into(),
+                })
+                .unwrap();
+            }
+        }
+        let mut bytes = std::fs::read(&path).unwrap();
+        bytes[12] ^= 0x01;
+        std::fs::write(&path, &bytes).unwrap();
+        match CaptureLog::open::<R>(&path) {
+            Err(LogError::Corrupt { line: 1, .. }) => {}
+            other => panic!(
+                "expected corruption at line 1, got {:?}",
+                other.map(|o| o.1.records)
+            ),
+        }
+    }
+}

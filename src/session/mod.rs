@@ -1,0 +1,413 @@
+//! The on-disk session store.
+//!
+//! A session is a directory:
+//!
+//! ```text
+//! manifest.json     versioned description (size, probe box, target box, transfer, …)
+//! captures.log      append-only, one checksummed record per acknowledged capture (see [`log`])
+//! frames/NNNNNN.ppm the frames, 16-bit linear PPM, band checksums in the log (see [`frame`])
+//! probes/NNNNNN.ppm the probe vectors, 64 × 64 16-bit PPM whose samples are the Q16 values
+//!                   (`x = v / 65535`, see [`crate::solver::fixed`])
+//! factors/          the trained prior and low-rank factors (see [`factors`])
+//! ```
+//!
+//! A capture is written frame first (temp, fsync, rename), then its probe, then its log record
+//! (append, fsync). Only a capture whose record is on disk is acknowledged; files without a
+//! record are leftovers of an interrupted capture and are ignored (and overwritten by the next).
+
+pub mod atomic;
+pub mod eval;
+
+pub mod factors;
+pub mod frame;
+pub mod import;
+
+pub mod log;
+pub mod relight;
+pub mod train;
+
+use crate::image_io::LinearImage;
+use crate::probe::{transfer::Transfer, ProbeBox};
+use crate::solver::fixed::{ProbeVector, PROBE_LEN, PROBE_RES};
+use frame::{FrameError, FrameReader};
+use serde::{Deserialize, Serialize};
+use std::io;
+use std::path::{Path, PathBuf};
+
+/// Version of the on-disk format this build writes and reads.
+pub const FORMAT_VERSION: u32 = 1;
+
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: io::Error },
+    #[error("{path}: the disk is full; free space or choose another --session location (nothing acknowledged was lost)")]
+    DiskFull { path: PathBuf },
+    #[error("{path} is not a probelight session (no manifest.json)")]
+    NotASession { path: PathBuf },
+    #[error("{path} already exists and is not empty; choose a new --session directory")]
+    Exists { path: PathBuf },
+    #[error("manifest {path} is unreadable: {why}")]
+    BadManifest { path: PathBuf, why: String },
+    #[error("session {path} has format version {found}; this probelight reads up to {FORMAT_VERSION}: upgrade probelight")]
+    NewerFormat { path: PathBuf, found: u32 },
+    #[error(transparent)]
+    Log(#[from] log::LogError),
+    #[error(transparent)]
+    Frame(#[from] FrameError),
+    #[error("capture {seq}: frame is {got_w}x{got_h}, the session's frames are {want_w}x{want_h}")]
+    FrameSize {
+        seq: u32,
+        got_w: u32,
+        got_h: u32,
+        want_w: u32,
+        want_h: u32,
+    },
+    #[error("capture {seq}: {source}")]
+    Probe {
+        seq: u32,
+        source: crate::solver::fixed::NotANumber,
+    },
+    #[error(
+        "session {path} has {got} captures; at least {min} are needed: capture or import more"
+    )]
+    TooFewCaptures {
+        path: PathBuf,
+        got: usize,
+        min: usize,
+    },
+    #[error("session {path} is not trained yet: run `probelight train {path}`")]
+    NotTrained { path: PathBuf },
+}
+
+impl SessionError {
+    /// Maps an I/O error on `path`, telling a full disk apart.
+    pub fn io(path: &Path, source: io::Error) -> Self {
+        if source.raw_os_error() == Some(libc_enospc()) {
+            SessionError::DiskFull {
+                path: path.to_owned(),
+            }
+        } else {
+            SessionError::Io {
+                path: path.to_owned(),
+                source,
+            }
+        }
+    }
+}
+
+/// ENOSPC on Linux (all architectures we build for).
+const fn libc_enospc() -> i32 {
+    28
+}
+
+/// The manifest, `manifest.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    pub format_version: u32,
+    pub width: u32,
+    pub height: u32,
+    /// Where the probe sits in each frame; `None` when the probe was shot in separate pictures.
+    pub probe_box: Option<ProbeBox>,
+    /// The region that is relit; `None` is the whole frame.
+    pub target_box: Option<ProbeBox>,
+    pub transfer: Transfer,
+    /// Free text: where the captures came from.
+    pub source: String,
+    /// A folder of ground truth (synthetic sessions), if any.
+    #[serde(default)]
+    pub truth: Option<PathBuf>,
+}
+
+impl Manifest {
+    /// The relit region (target box or whole frame).
+    pub fn region(&self) -> ProbeBox {
+        self.target_box.unwrap_or(ProbeBox {
+            x: 0,
+            y: 0,
+            w: self.width,
+            h: self.height,
+        })
+    }
+}
+
+/// Sensor settings a frame was taken with, as far as they are known.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct CaptureMeta {
+    pub exposure_us: Option<f64>,
+    pub analogue_gain: Option<f64>,
+    pub timestamp_ns: Option<u64>,
+    /// The file or device the capture came from.
+    pub origin: String,
+}
+
+/// One acknowledged capture, a line of `captures.log`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CaptureRecord {
+    pub seq: u32,
+    pub frame: String,
+    pub frame_crcs: Vec<u32>,
+    pub probe: String,
+    pub probe_crcs: Vec<u32>,
+    /// Probe values that lay outside [0, 1] and were clamped.
+    pub probe_clamped: u32,
+    pub meta: CaptureMeta,
+}
+
+/// An open session.
+pub struct Session {
+    pub dir: PathBuf,
+    pub manifest: Manifest,
+    pub captures: Vec<CaptureRecord>,
+    /// Bytes of a torn log tail dropped on open.
+    pub dropped_tail: Option<usize>,
+    log: log::CaptureLog,
+}
+
+const MANIFEST: &str = "manifest.json";
+const LOG: &str = "captures.log";
+
+impl Session {
+    /// Creates a new session directory (which must not exist, or be empty).
+    pub fn create(dir: &Path, manifest: Manifest) -> Result<Self, SessionError> {
+        if dir.exists()
+            && std::fs::read_dir(dir)
+                .map_err(|e| SessionError::io(dir, e))?
+                .next()
+                .is_some()
+        {
+            return Err(SessionError::Exists {
+                path: dir.to_owned(),
+            });
+        }
+        for sub in ["frames", "probes"] {
+            let p = dir.join(sub);
+            std::fs::create_dir_all(&p).map_err(|e| SessionError::io(&p, e))?;
+        }
+        write_manifest(dir, &manifest)?;
+        if let Some(parent) = dir.parent().filter(|p| !p.as_os_str().is_empty()) {
+            atomic::sync_dir(parent).map_err(|e| SessionError::io(parent, e))?;
+        }
+        Self::open(dir)
+    }
+
+    /// Opens a session, dropping a torn log tail.
+    pub fn open(dir: &Path) -> Result<Self, SessionError> {
+        let mpath = dir.join(MANIFEST);
+        if !mpath.exists() {
+            return Err(SessionError::NotASession {
+                path: dir.to_owned(),
+            });
+        }
+        let bytes = std::fs::read(&mpath).map_err(|e| SessionError::io(&mpath, e))?;
+        let value: serde_json::Value =
+            serde_json::from_slice(&bytes).map_err(|e| SessionError::BadManifest {
+                path: mpath.clone(),
+                why: e.to_string(),
+            })?;
+        let found = value
+            .get("format_version")
+            .and_then(|v| v.as_u64())
+            .unwrap_or(0) as u32;
+        if found > FORMAT_VERSION {
+            return Err(SessionError::NewerFormat {
+                path: dir.to_owned(),
+                found,
+            });
+        }
+        let manifest: Manifest =
+            serde_json::from_value(value).map_err(|e| SessionError::BadManifest {
+                path: mpath.clone(),
+                why: e.to_string(),
+            })?;
+        let (log, opened) = log::CaptureLog::open::<CaptureRecord>(&dir.join(LOG))?;
+        if let Some(bytes) = opened.dropped_tail {
+            tracing::warn!(session = %dir.display(), bytes, "dropped a torn capture record (an interrupted write)");
+        }
+        Ok(Session {
+            dir: dir.to_owned(),
+            manifest,
+            captures: opened.records,
+            dropped_tail: opened.dropped_tail,
+            log,
+        })
+    }
+
+    /// Stores a capture: frame, probe, then the log record. Returns once it is durable.
+    pub fn add_capture(
+        &mut self,
+        frame: &LinearImage,
+        probe: &[f32],
+        meta: CaptureMeta,
+    ) -> Result<&CaptureRecord, SessionError> {
+        let seq = self.captures.last().map_or(1, |r| r.seq + 1);
+        if (frame.width, frame.height) != (self.manifest.width, self.manifest.height) {
+            return Err(SessionError::FrameSize {
+                seq,
+                got_w: frame.width,
+                got_h: frame.height,
+                want_w: self.manifest.width,
+                want_h: self.manifest.height,
+            });
+        }
+        assert_eq!(probe.len(), PROBE_LEN);
+        let encoded =
+            ProbeVector::encode(probe).map_err(|source| SessionError::Probe { seq, source })?;
+        let frame_name = format!("frames/{seq:06}.ppm");
+        let probe_name = format!("probes/{seq:06}.ppm");
+        let frame_crcs = write_image(&self.dir.join(&frame_name), frame)?;
+        let probe_img = LinearImage {
+            width: PROBE_RES as u32,
+            height: PROBE_RES as u32,
+            data: encoded.vector.decode(),
+        };
+        let probe_crcs = write_image(&self.dir.join(&probe_name), &probe_img)?;
+        let record = CaptureRecord {
+            seq,
+            frame: frame_name,
+            frame_crcs,
+            probe: probe_name,
+            probe_crcs,
+            probe_clamped: encoded.clamped as u32,
+            meta,
+        };
+        let lpath = self.dir.join(LOG);
+        self.log.append(&record).map_err(|e| match e {
+            log::LogError::Io { source, .. } => SessionError::io(&lpath, source),
+            other => SessionError::Log(other),
+        })?;
+        self.captures.push(record);
+        Ok(self.captures.last().expect("just pushed"))
+    }
+
+    /// Opens capture i's frame for band reads, checking its size and checksums.
+    pub fn frame_reader(&self, i: usize) -> Result<FrameReader, SessionError> {
+        let rec = &self.captures[i];
+        let r = FrameReader::open(&self.dir.join(&rec.frame), rec.frame_crcs.clone())?;
+        r.expect_size(self.manifest.width, self.manifest.height)?;
+        Ok(r)
+    }
+
+    /// Capture i's probe vector (the 64 × 64 × 3 grid, decoded from Q16).
+    pub fn probe(&self, i: usize) -> Result<Vec<f32>, SessionError> {
+        let rec = &self.captures[i];
+        let mut r = FrameReader::open(&self.dir.join(&rec.probe), rec.probe_crcs.clone())?;
+        r.expect_size(PROBE_RES as u32, PROBE_RES as u32)?;
+        Ok(r.read_all()?.data)
+    }
+
+    /// Rewrites the manifest (atomically).
+    pub fn save_manifest(&self) -> Result<(), SessionError> {
+        write_manifest(&self.dir, &self.manifest)
+    }
+
+    /// Fails unless the session has enough captures to train.
+    pub fn require_captures(&self, min: usize) -> Result<(), SessionError> {
+        if self.captures.len() < min {
+            return Err(SessionError::TooFewCaptures {
+                path: self.dir.clone(),
+                got: self.captures.len(),
+                min,
+            });
+        }
+        Ok(())
+    }
+}
+
+fn write_manifest(dir: &Path, manifest: &Manifest) -> Result<(), SessionError> {
+    let path = dir.join(MANIFEST);
+    let bytes = serde_json::to_vec_pretty(manifest).expect("manifest serialises");
+    atomic::write_bytes(&path, &bytes).map_err(|e| SessionError::io(&path, e))
+}
+
+fn write_image(path: &Path, img: &LinearImage) -> Result<Vec<u32>, SessionError> {
+    let mut crcs = Vec::new();
+    atomic::write_with(path, |w| {
+        crcs = frame::write_ppm16(w, img)?;
+        Ok(())
+    })
+    .map_err(|e| SessionError::io(path, e))?;
+    Ok(crcs)
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    pub fn manifest(w: u32, h: u32) -> Manifest {
+        Manifest {
+            format_version: FORMAT_VERSION,
+            width: w,
+            height: h,
+            probe_box: Some(ProbeBox {
+                x: 0,
+                y: 0,
+                w: 16,
+                h: 16,
+            }),
+            target_box: None,
+            transfer: Transfer::Linear,
+            source: "test".into(),
+            truth: None,
+        }
+    }
+
+    #[test]
+    fn captures_round_trip_and_survive_reopen() {
+        let dir = tempfile::tempdir().unwrap();
+        let sdir = dir.path().join("s");
+        let mut s = Session::create(&sdir, manifest(20, 18)).unwrap();
+        let mut frame = LinearImage::new(20, 18);
+        frame
+            .data
+            .iter_mut()
+            .enumerate()
+            .for_each(|(i, x)| *x = (i % 7) as f32 / 7.0);
+        let probe: Vec<f32> = (0..PROBE_LEN).map(|i| (i % 11) as f32 / 10.0).collect();
+        for _ in 0..3 {
+            s.add_capture(&frame, &probe, CaptureMeta::default())
+                .unwrap();
+        }
+        drop(s);
+        let s = Session::open(&sdir).unwrap();
+        assert_eq!(s.captures.len(), 3);
+        assert_eq!(s.captures[2].seq, 3);
+        let p = s.probe(1).unwrap();
+        let want = ProbeVector::encode(&probe).unwrap().vector.decode();
+        assert_eq!(p, want);
+        let f = s.frame_reader(0).unwrap().read_all().unwrap();
+        assert!((f.data[5] - frame.data[5]).abs() < 1e-4);
+    }
+
+    #[test]
+    fn wrong_sizes_newer_formats_and_non_sessions_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let sdir = dir.path().join("s");
+        let mut s = Session::create(&sdir, manifest(20, 18)).unwrap();
+        let err = s.add_capture(
+            &LinearImage::new(21, 18),
+            &vec![0.0; PROBE_LEN],
+            CaptureMeta::default(),
+        );
+        assert!(matches!(
+            err,
+            Err(SessionError::FrameSize { got_w: 21, .. })
+        ));
+        assert!(s.captures.is_empty());
+        assert!(matches!(
+            Session::create(&sdir, manifest(20, 18)),
+            Err(SessionError::Exists { .. })
+        ));
+        let mut m = manifest(20, 18);
+        m.format_version = 7;
+        std::fs::write(sdir.join(MANIFEST), serde_json::to_vec(&m).unwrap()).unwrap();
+        assert!(matches!(
+            Session::open(&sdir),
+            Err(SessionError::NewerFormat { found: 7, .. })
+        ));
+        assert!(matches!(
+            Session::open(dir.path()),
+            Err(SessionError::NotASession { .. })
+        ));
+    }
+}

@@ -1,0 +1,409 @@
+//! Relighting a trained session for a novel probe, streaming the factors band by band.
+
+use super::factors::{self, FactorMeta};
+use super::{Session, SessionError};
+use crate::image_io::{self, ImageIoError, LinearImage};
+use crate::probe::{self, ball, brdf::Material, directions::DirectionSet, envmap, ProbeError};
+use crate::solver::factors::{FactorBasis, Relighter, CHANNELS};
+use crate::solver::map::{self, MapOptions, MapWorkspace};
+use crate::solver::{ChannelPrior, MapSolution, SolverError};
+use std::fs::File;
+use std::io::{BufReader, Read, Write};
+use std::path::{Path, PathBuf};
+
+/// Directions used for synthetic probes.
+pub const SYNTH_DIRECTIONS: usize = 4096;
+
+/// Where the novel illumination comes from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ProbeSource {
+    /// A full frame from the session's camera; cropped with the session's probe box.
+    Photo(PathBuf),
+    /// A picture of the probe alone; its extent is the ball's bounding box.
+    Image(PathBuf),
+    /// A light lobe towards `direction` (camera space: +X right, +Y up, +Z towards the camera).
+    Light { direction: [f64; 3], exponent: f64 },
+    /// An equirectangular HDR map, turned by `yaw` radians.
+    Envmap { path: PathBuf, yaw: f64 },
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum RelightError {
+    #[error(transparent)]
+    Session(#[from] SessionError),
+    #[error(transparent)]
+    Image(#[from] ImageIoError),
+    #[error("probe photo {path}: {source}")]
+    Probe { path: PathBuf, source: ProbeError },
+    #[error("probe photo {path} is {got_w}x{got_h}; the session's frames are {want_w}x{want_h} (use --probe-image for a picture of the ball alone)")]
+    PhotoSize {
+        path: PathBuf,
+        got_w: u32,
+        got_h: u32,
+        want_w: u32,
+        want_h: u32,
+    },
+    #[error(
+        "session {path} has no probe box (its probes were shot separately): use --probe-image"
+    )]
+    NoProbeBox { path: PathBuf },
+    #[error("solving channel {channel}: {source}")]
+    Solver { channel: usize, source: SolverError },
+    #[error("factor file {path} is damaged ({why}); run `probelight train` again")]
+    Factors { path: PathBuf, why: String },
+    #[error("{path}: {source}")]
+    Write {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("the light direction must be a non-zero finite vector X,Y,Z")]
+    BadLight,
+}
+
+/// A trained session, ready to relight.
+pub struct Trained {
+    pub meta: FactorMeta,
+    pub priors: Vec<ChannelPrior>,
+    pub mask: Vec<usize>,
+}
+
+impl Trained {
+    pub fn load(session: &Session) -> Result<Self, SessionError> {
+        let meta = factors::load_meta(&session.dir)?;
+        let priors = factors::load_priors(&session.dir, &meta)?;
+        Ok(Trained {
+            meta,
+            priors,
+            mask: probe::mask_indices(),
+        })
+    }
+
+    /// Sum of the mean probe over channels and mask: the energy synthetic probes are scaled to.
+    pub fn mean_probe_energy(&self) -> f64 {
+        self.priors.iter().map(|p| p.mean.iter().sum::<f64>()).sum()
+    }
+
+    /// MAP solutions for a probe grid, one per channel.
+    pub fn solve(&self, grid: &[f32], opts: &MapOptions) -> Result<Vec<MapSolution>, RelightError> {
+        (0..CHANNELS)
+            .map(|c| {
+                let s = probe::channel_vector(grid, &self.mask, c);
+                let mut ws = MapWorkspace::new(&self.priors[c]);
+                map::solve(&self.priors[c], &s, opts, &mut ws)
+                    .map_err(|source| RelightError::Solver { channel: c, source })
+            })
+            .collect()
+    }
+}
+
+/// Renders a synthetic probe and scales it to `energy` (the summed mean probe), if given.
+pub fn synthetic_grid(radiance: &[[f32; 3]], set: &DirectionSet, energy: Option<f64>) -> Vec<f32> {
+    let mut grid = ball::render_ball(&Material::SNOOKER_BALL, set, radiance);
+    if let Some(e) = energy {
+        let have: f64 = grid.iter().map(|&x| f64::from(x)).sum();
+        if have > 0.0 {
+            let s = (e / have) as f32;
+            grid.iter_mut().for_each(|x| *x *= s);
+        }
+    }
+    grid
+}
+
+/// The probe grid (64 × 64 × 3) for a source.
+pub fn probe_grid(
+    session: &Session,
+    trained: &Trained,
+    source: &ProbeSource,
+) -> Result<Vec<f32>, RelightError> {
+    let m = &session.manifest;
+    match source {
+        ProbeSource::Photo(path) => {
+            let img = image_io::load(path, m.transfer)?;
+            if (img.width, img.height) != (m.width, m.height) {
+                return Err(RelightError::PhotoSize {
+                    path: path.clone(),
+                    got_w: img.width,
+                    got_h: img.height,
+                    want_w: m.width,
+                    want_h: m.height,
+                });
+            }
+            let bx = m.probe_box.ok_or_else(|| RelightError::NoProbeBox {
+                path: session.dir.clone(),
+            })?;
+            probe::extract(&img, bx).map_err(|source| RelightError::Probe {
+                path: path.clone(),
+                source,
+            })
+        }
+        ProbeSource::Image(path) => {
+            let img = image_io::load(path, m.transfer)?;
+            probe::extract_whole(&img).map_err(|source| RelightError::Probe {
+                path: path.clone(),
+                source,
+            })
+        }
+        ProbeSource::Light {
+            direction,
+            exponent,
+        } => {
+            let len = direction.iter().map(|x| x * x).sum::<f64>().sqrt();
+            if !(len.is_finite() && len > 0.0 && exponent.is_finite()) {
+                return Err(RelightError::BadLight);
+            }
+            let set = DirectionSet::fibonacci(SYNTH_DIRECTIONS);
+            let radiance = set.lobe_light(*direction, *exponent, [1.0; 3], 1.0);
+            Ok(synthetic_grid(
+                &radiance,
+                &set,
+                Some(trained.mean_probe_energy()),
+            ))
+        }
+        ProbeSource::Envmap { path, yaw } => {
+            let map = image_io::load(path, crate::probe::transfer::Transfer::Linear)?;
+            let set = DirectionSet::fibonacci(SYNTH_DIRECTIONS);
+            let radiance = envmap::to_directions(&map, &set, *yaw, 1.0);
+            Ok(synthetic_grid(
+                &radiance,
+                &set,
+                Some(trained.mean_probe_energy()),
+            ))
+        }
+    }
+}
+
+/// Streams the relit region, band by band, to `sink(first_row, rows_rgb)`.
+/// Returns the i16 error bound per channel.
+pub fn relight_stream(
+    session: &Session,
+    trained: &Trained,
+    solutions: &[MapSolution],
+    band_rows: u32,
+    mut sink: impl FnMut(u32, &[f32]) -> Result<(), RelightError>,
+) -> Result<[f64; CHANNELS], RelightError> {
+    let meta = &trained.meta;
+    let basis = FactorBasis::new(&trained.priors);
+    let relighter = Relighter::new(&basis, solutions);
+    let dir = session.dir.join(factors::DIR);
+    let open = |name: &str| -> Result<(PathBuf, BufReader<File>), RelightError> {
+        let p = dir.join(name);
+        let f = File::open(&p).map_err(|e| SessionError::io(&p, e))?;
+        Ok((p, BufReader::with_capacity(1 << 20, f)))
+    };
+    let ((b_path, mut b_file), (mean_path, mut mean_file)) = (open("b.i16")?, open("mean.f32")?);
+    let (w, h, k) = (meta.region.w as usize, meta.region.h, meta.k);
+    let (mut b_hash, mut mean_hash) = (crc32fast::Hasher::new(), crc32fast::Hasher::new());
+    let mut b_bytes = Vec::new();
+    let mut mean_bytes = Vec::new();
+    let mut b = Vec::new();
+    let mut mean = Vec::new();
+    let mut out = Vec::new();
+    let damaged = |path: &Path, why: &str| RelightError::Factors {
+        path: path.to_owned(),
+        why: why.to_owned(),
+    };
+    let mut y = 0;
+    while y < h {
+        let rows = band_rows.max(1).min(h - y) as usize;
+        let vals = rows * w * CHANNELS;
+        b_bytes.resize(vals * k * 2, 0);
+        mean_bytes.resize(vals * 4, 0);
+        b_file
+            .read_exact(&mut b_bytes)
+            .map_err(|_| damaged(&b_path, "shorter than its header says"))?;
+        mean_file
+            .read_exact(&mut mean_bytes)
+            .map_err(|_| damaged(&mean_path, "shorter than its header says"))?;
+        b_hash.update(&b_bytes);
+        mean_hash.update(&mean_bytes);
+        b.clear();
+        b.extend(
+            b_bytes
+                .chunks_exact(2)
+                .map(|c| i16::from_le_bytes([c[0], c[1]])),
+        );
+        mean.clear();
+        mean.extend(
+            mean_bytes
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])),
+        );
+        out.resize(vals, 0.0);
+        let split = (rows / 2) * w * CHANNELS;
+        let (o0, o1) = out.split_at_mut(split);
+        let (b0, b1) = b.split_at(split * k);
+        let (m0, m1) = mean.split_at(split);
+        let r = &relighter;
+        std::thread::scope(|s| {
+            s.spawn(move || r.relight_band(b1, m1, o1));
+            r.relight_band(b0, m0, o0);
+        });
+        sink(y, &out)?;
+        y += rows as u32;
+    }
+    if b_hash.finalize() != meta.b_crc {
+        return Err(damaged(&b_path, "checksum mismatch"));
+    }
+    if mean_hash.finalize() != meta.mean_crc {
+        return Err(damaged(&mean_path, "checksum mismatch"));
+    }
+    Ok(relighter.error_bound())
+}
+
+/// Output of a relight on disk.
+#[derive(Debug, Clone)]
+pub struct Written {
+    pub image: PathBuf,
+    pub preview: PathBuf,
+    pub error_bound: [f64; CHANNELS],
+}
+
+/// The preview's path beside an output: `out.png` → `out.preview.png`.
+pub fn preview_path(out: &Path) -> PathBuf {
+    let stem = out
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    out.with_file_name(format!("{stem}.preview.png"))
+}
+
+/// Relights into `out` (PNG streamed as 16-bit; TIFF/PPM/EXR through memory) plus an 8-bit sRGB
+/// preview. Both are written atomically (temp, fsync, rename).
+pub fn relight_to_file(
+    session: &Session,
+    trained: &Trained,
+    solutions: &[MapSolution],
+    out: &Path,
+) -> Result<Written, RelightError> {
+    let region = trained.meta.region;
+    let preview = preview_path(out);
+    let is_png = out
+        .extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("png"));
+    let wr = |p: &Path, e: std::io::Error| RelightError::Write {
+        path: p.to_owned(),
+        source: e,
+    };
+    let mut full = (!is_png).then(|| LinearImage::new(region.w, region.h));
+    let mut bound = [0.0; CHANNELS];
+    let out_tmp = super::atomic::temp_path(out);
+    let prev_tmp = super::atomic::temp_path(&preview);
+    let result = (|| -> Result<(), RelightError> {
+        let mut main = if is_png {
+            Some(png_stream(
+                &out_tmp,
+                region.w,
+                region.h,
+                png::BitDepth::Sixteen,
+            )?)
+        } else {
+            None
+        };
+        let mut prev = png_stream(&prev_tmp, region.w, region.h, png::BitDepth::Eight)?;
+        bound = relight_stream(session, trained, solutions, 16, |y, rows| {
+            if let Some(stream) = main.as_mut() {
+                let bytes: Vec<u8> = rows
+                    .iter()
+                    .flat_map(|&x| image_io::to_u16(x).to_be_bytes())
+                    .collect();
+                stream.write_all(&bytes).map_err(|e| wr(out, e))?;
+            }
+            if let Some(img) = full.as_mut() {
+                let start = y as usize * region.w as usize * CHANNELS;
+                img.data[start..start + rows.len()].copy_from_slice(rows);
+            }
+            let bytes: Vec<u8> = rows
+                .iter()
+                .map(|&x| (crate::probe::transfer::srgb_encode(x) * 255.0).round() as u8)
+                .collect();
+            prev.write_all(&bytes).map_err(|e| wr(&preview, e))
+        })?;
+        if let Some(stream) = main {
+            finish_png(stream, &out_tmp).map_err(|e| wr(out, e))?;
+        }
+        finish_png(prev, &prev_tmp).map_err(|e| wr(&preview, e))?;
+        if let Some(img) = full.as_ref() {
+            image_io::save_linear(&out_tmp_with_ext(out), img)?;
+            std::fs::rename(out_tmp_with_ext(out), out).map_err(|e| wr(out, e))?;
+        } else {
+            std::fs::rename(&out_tmp, out).map_err(|e| wr(out, e))?;
+        }
+        std::fs::rename(&prev_tmp, &preview).map_err(|e| wr(&preview, e))?;
+        Ok(())
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&out_tmp);
+        let _ = std::fs::remove_file(&prev_tmp);
+        let _ = std::fs::remove_file(out_tmp_with_ext(out));
+    }
+    result?;
+    Ok(Written {
+        image: out.to_owned(),
+        preview,
+        error_bound: bound,
+    })
+}
+
+/// A temporary name that keeps the extension (the image encoders choose by it).
+fn out_tmp_with_ext(out: &Path) -> PathBuf {
+    let name = out
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    out.with_file_name(format!(".tmp.{name}"))
+}
+
+type PngStream = png::StreamWriter<'static, std::io::BufWriter<File>>;
+
+fn png_stream(
+    path: &Path,
+    w: u32,
+    h: u32,
+    depth: png::BitDepth,
+) -> Result<PngStream, RelightError> {
+    let wr = |e: std::io::Error| RelightError::Write {
+        path: path.to_owned(),
+        source: e,
+    };
+    let file = File::create(path).map_err(wr)?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w, h);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(depth);
+    let writer = enc
+        .write_header()
+        .map_err(|e| wr(std::io::Error::other(e)))?;
+    writer
+        .into_stream_writer()
+        .map_err(|e| wr(std::io::Error::other(e)))
+}
+
+fn finish_png(stream: PngStream, path: &Path) -> std::io::Result<()> {
+    let _ = path;
+    stream.finish().map_err(std::io::Error::other)
+}
+
+/// Writes λ per capture and channel as CSV.
+pub fn write_coefficients(
+    path: &Path,
+    session: &Session,
+    trained: &Trained,
+    solutions: &[MapSolution],
+) -> Result<(), RelightError> {
+    let lambdas: Vec<Vec<f64>> = solutions
+        .iter()
+        .zip(&trained.priors)
+        .map(|(s, p)| s.lambda(p))
+        .collect();
+    let mut text = String::from("capture,seq,lambda_r,lambda_g,lambda_b\n");
+    for (i, rec) in session.captures.iter().enumerate().take(trained.meta.n) {
+        text.push_str(&format!(
+            "{i},{},{:.9e},{:.9e},{:.9e}\n",
+            rec.seq, lambdas[0][i], lambdas[1][i], lambdas[2][i]
+        ));
+    }
+    super::atomic::write_bytes(path, text.as_bytes()).map_err(|e| RelightError::Write {
+        path: path.to_owned(),
+        source: e,
+    })
+}

@@ -1,0 +1,488 @@
+//! Physically based synthetic captures: the frames a real capture box would record, with ground
+//! truth under novel lights.
+//!
+//! * Illumination is distant radiance on a [`DirectionSet`] of [`DIRECTIONS`] directions; images
+//!   are linear in it ([`render`]).
+//! * The sweep: a spotlight pointed at the walls and ceiling of a white room makes smooth patches
+//!   of light, `L(d) ∝ (1 − (θ/r)²)²` for `θ < r` around the patch centre, largest first (r from
+//!   55° down to 15°), each carrying the same irradiance, plus weak uniform ambient light.
+//! * The camera is fixed, with the [`sensor::Sensor`] model (exposure locked from the first
+//!   capture, shot and read noise, 12-bit quantisation, clipping).
+//! * Output: `frame_NNNN.ppm` (16-bit linear) and `frame_NNNN.json` (exposure, gain, sequence,
+//!   timestamp) per capture, `scene.json`, and `truth/` with `lights.json`, for each novel light a
+//!   frame as the camera sees it, the noise-free target (`.exr`) and the clean probe image.
+
+pub mod render;
+pub mod scene;
+pub mod sensor;
+
+use crate::image_io::{self, ImageIoError, LinearImage};
+use crate::probe::brdf::{dot, normalize, Vec3};
+use crate::probe::directions::DirectionSet;
+use crate::probe::{self, envmap, ProbeBox};
+use render::Prepared;
+use scene::Scene;
+use sensor::{Rng, Sensor};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Directions of the illumination.
+pub const DIRECTIONS: usize = 2048;
+/// Ambient radiance relative to the patch irradiance.
+pub const AMBIENT: f32 = 0.01;
+
+/// The two CC0 environment maps (Poly Haven, see data/envmaps/SOURCE.md), embedded.
+pub const ENVMAPS: &[(&str, &[u8])] = &[
+    (
+        "venice-sunset",
+        include_bytes!("../../data/envmaps/venice_sunset_1k.hdr"),
+    ),
+    (
+        "royal-esplanade",
+        include_bytes!("../../data/envmaps/royal_esplanade_1k.hdr"),
+    ),
+];
+
+#[derive(Debug, thiserror::Error)]
+pub enum SynthError {
+    #[error("unknown scene `{name}`; choose one of: {}", scene::SCENES.join(", "))]
+    UnknownScene { name: String },
+    #[error("need at least 3 captures, got {0}")]
+    TooFew(usize),
+    #[error(transparent)]
+    Image(#[from] ImageIoError),
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("decoding the embedded environment map {name}: {source}")]
+    Envmap {
+        name: String,
+        source: image::ImageError,
+    },
+}
+
+#[derive(Debug, Clone)]
+pub struct SynthOptions {
+    pub scene: String,
+    pub captures: usize,
+    pub width: u32,
+    pub height: u32,
+    pub seed: u64,
+}
+
+/// `scene.json`: what an import needs to know.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SceneInfo {
+    pub scene: String,
+    pub width: u32,
+    pub height: u32,
+    pub captures: usize,
+    pub probe_box: ProbeBox,
+    pub target_box: ProbeBox,
+    pub sensor: Sensor,
+    pub seed: u64,
+}
+
+/// Per-frame metadata, `frame_NNNN.json`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct FrameInfo {
+    pub sequence: u32,
+    pub timestamp_ns: u64,
+    pub exposure_us: f64,
+    pub analogue_gain: f64,
+    pub colour_gains: [f64; 2],
+    pub bit_depth: u32,
+}
+
+/// One novel light of the ground truth, an entry of `truth/lights.json`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TruthLight {
+    pub name: String,
+    /// The frame as the camera sees it (noise, clipping): use with `--probe-photo`.
+    pub frame: String,
+    /// Noise-free linear target region at the capture exposure (EXR).
+    pub target: String,
+    /// Noise-free probe grid (64 × 64, 16-bit PNG, linear): use with `--probe-image`.
+    pub probe: String,
+    /// For environment maps: the embedded map's name and the gain applied.
+    #[serde(default)]
+    pub envmap: Option<(String, f64)>,
+}
+
+/// A smooth patch of light around `centre` of angular radius `radius`, carrying irradiance `power`.
+pub fn patch(
+    set: &DirectionSet,
+    centre: Vec3,
+    radius: f64,
+    colour: [f64; 3],
+    power: f64,
+) -> Vec<[f32; 3]> {
+    let c = normalize(centre);
+    let w: Vec<f64> = set
+        .dirs
+        .iter()
+        .map(|&d| {
+            let t = dot(d, c).clamp(-1.0, 1.0).acos() / radius;
+            if t < 1.0 {
+                (1.0 - t * t).powi(2)
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let total: f64 = w.iter().sum::<f64>() * set.solid_angle;
+    w.iter()
+        .map(|&x| colour.map(|c| (x / total.max(1e-30) * power * c) as f32))
+        .collect()
+}
+
+/// A random patch centre on the walls and ceiling in front of the scene (where the operator can
+/// point the spotlight: elevation −5° to 85°, not behind the backdrop).
+fn wall_direction(rng: &mut Rng) -> Vec3 {
+    let elev = (-5.0 + 90.0 * rng.uniform()).to_radians();
+    let az = (-100.0 + 200.0 * rng.uniform()).to_radians();
+    [elev.cos() * az.sin(), elev.sin(), elev.cos() * az.cos()]
+}
+
+/// The sweep's lights, largest first.
+pub fn sweep_lights(set: &DirectionSet, n: usize, rng: &mut Rng) -> Vec<Vec<[f32; 3]>> {
+    (0..n)
+        .map(|i| {
+            let t = i as f64 / (n.max(2) - 1) as f64;
+            let radius = (55.0 - 40.0 * t).to_radians();
+            patch(set, wall_direction(rng), radius, [1.0; 3], 1.0)
+        })
+        .collect()
+}
+
+fn add(a: &[[f32; 3]], b: &[[f32; 3]]) -> Vec<[f32; 3]> {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| [x[0] + y[0], x[1] + y[1], x[2] + y[2]])
+        .collect()
+}
+
+/// Loads an embedded environment map.
+pub fn embedded_envmap(name: &str, bytes: &[u8]) -> Result<LinearImage, SynthError> {
+    let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Hdr)
+        .map_err(|source| SynthError::Envmap {
+            name: name.to_owned(),
+            source,
+        })?
+        .to_rgb32f();
+    Ok(LinearImage {
+        width: img.width(),
+        height: img.height(),
+        data: img.into_raw(),
+    })
+}
+
+/// A novel light: name, radiance, and the environment map it came from (name, gain).
+type NovelLight = (String, Vec<[f32; 3]>, Option<(String, f64)>);
+
+/// What a synthetic capture produced.
+pub struct SynthOutput {
+    pub info: SceneInfo,
+    pub truth: Vec<TruthLight>,
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> SynthError + '_ {
+    move |source| SynthError::Io {
+        path: path.to_owned(),
+        source,
+    }
+}
+
+fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), SynthError> {
+    std::fs::write(path, serde_json::to_vec_pretty(value).expect("serialises"))
+        .map_err(io_err(path))
+}
+
+/// Renders a sweep and its ground truth into `out`; `progress(done, total)` after each image.
+pub fn synthesize(
+    opts: &SynthOptions,
+    out: &Path,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<SynthOutput, SynthError> {
+    if opts.captures < 3 {
+        return Err(SynthError::TooFew(opts.captures));
+    }
+    let scene = Scene::named(&opts.scene, opts.width, opts.height).ok_or_else(|| {
+        SynthError::UnknownScene {
+            name: opts.scene.clone(),
+        }
+    })?;
+    std::fs::create_dir_all(out.join("truth")).map_err(io_err(out))?;
+    let set = DirectionSet::fibonacci(DIRECTIONS);
+    let prepared = Prepared::new(&scene, set.clone());
+    let (px, py, pw, ph) = prepared.probe_bounds().expect("every scene has a probe");
+    let probe_box = ProbeBox {
+        x: px,
+        y: py,
+        w: pw,
+        h: ph,
+    };
+    let target_box = ProbeBox {
+        x: 0,
+        y: 0,
+        w: px.saturating_sub(4).max(16),
+        h: opts.height,
+    };
+    let mut rng = Rng::new(opts.seed);
+    let ambient = vec![[AMBIENT; 3]; set.len()];
+    let lights: Vec<Vec<[f32; 3]>> = sweep_lights(&set, opts.captures, &mut rng)
+        .iter()
+        .map(|l| add(l, &ambient))
+        .collect();
+    let total = opts.captures + 6;
+
+    // Lock the exposure on the first (largest) capture: its brightest target pixels at 0.8 white.
+    let first = prepared.render(&lights[0]);
+    let target = first.crop(target_box.x, target_box.y, target_box.w, target_box.h);
+    let mut values: Vec<f32> = target.data.clone();
+    values.sort_by(f32::total_cmp);
+    let p99 = f64::from(values[values.len() * 99 / 100]).max(1e-6);
+    let sensor = Sensor {
+        full_well: 9000.0,
+        read_noise: 3.0,
+        bits: 12,
+        exposure: 0.8 / p99,
+    };
+
+    let mut probe_energy = 0.0;
+    for (i, light) in lights.iter().enumerate() {
+        let clean = if i == 0 {
+            first.clone()
+        } else {
+            prepared.render(light)
+        };
+        let frame = LinearImage {
+            data: sensor.expose(&clean.data, &mut rng),
+            ..clean
+        };
+        let name = format!("frame_{:04}", i + 1);
+        image_io::save_linear(&out.join(format!("{name}.ppm")), &frame)?;
+        let info = FrameInfo {
+            sequence: i as u32 + 1,
+            timestamp_ns: i as u64 * 250_000_000,
+            exposure_us: 10_000.0 * sensor.exposure,
+            analogue_gain: 1.0,
+            colour_gains: [1.0, 1.0],
+            bit_depth: sensor.bits,
+        };
+        write_json(&out.join(format!("{name}.json")), &info)?;
+        if let Ok(grid) = probe::extract(&frame, probe_box) {
+            probe_energy += grid.iter().map(|&x| f64::from(x)).sum::<f64>() / opts.captures as f64;
+        }
+        progress(i + 1, total);
+    }
+
+    // Novel lights for the ground truth.
+    let mut novel: Vec<NovelLight> = Vec::new();
+    let mut trng = Rng::new(opts.seed.wrapping_add(1000));
+    novel.push((
+        "held-out-wide".into(),
+        add(
+            &patch(
+                &set,
+                wall_direction(&mut trng),
+                35f64.to_radians(),
+                [1.0; 3],
+                1.0,
+            ),
+            &ambient,
+        ),
+        None,
+    ));
+    novel.push((
+        "held-out-small".into(),
+        add(
+            &patch(
+                &set,
+                wall_direction(&mut trng),
+                18f64.to_radians(),
+                [1.0; 3],
+                1.0,
+            ),
+            &ambient,
+        ),
+        None,
+    ));
+    let red = patch(
+        &set,
+        [-0.7, 0.5, 0.5],
+        25f64.to_radians(),
+        [1.0, 0.25, 0.1],
+        0.7,
+    );
+    let blue = patch(
+        &set,
+        [0.7, 0.4, 0.6],
+        25f64.to_radians(),
+        [0.1, 0.3, 1.0],
+        0.7,
+    );
+    novel.push(("two-colours".into(), add(&add(&red, &blue), &ambient), None));
+    novel.push((
+        "narrow".into(),
+        add(
+            &patch(&set, [0.3, 0.8, 0.5], 8f64.to_radians(), [1.0; 3], 1.0),
+            &ambient,
+        ),
+        None,
+    ));
+    for (name, bytes) in ENVMAPS {
+        let map = embedded_envmap(name, bytes)?;
+        let raw = envmap::to_directions(&map, &set, 0.0, 1.0);
+        // Scale the map so its probe carries the mean energy of the captured probes.
+        let img = prepared.render(&raw);
+        let frame = LinearImage {
+            data: img
+                .data
+                .iter()
+                .map(|&x| (f64::from(x) * sensor.exposure) as f32)
+                .collect(),
+            ..img
+        };
+        let energy = probe::extract(&frame, probe_box)
+            .map(|g| g.iter().map(|&x| f64::from(x)).sum::<f64>())
+            .unwrap_or(1.0);
+        let gain = probe_energy / energy.max(1e-30);
+        let scaled = raw
+            .iter()
+            .map(|r| r.map(|x| (f64::from(x) * gain) as f32))
+            .collect();
+        novel.push((name.to_string(), scaled, Some((name.to_string(), gain))));
+    }
+    let mut truth = Vec::new();
+    for (j, (name, light, env)) in novel.into_iter().enumerate() {
+        let clean = prepared.render(&light);
+        let scaled = LinearImage {
+            data: clean
+                .data
+                .iter()
+                .map(|&x| (f64::from(x) * sensor.exposure) as f32)
+                .collect(),
+            ..clean.clone()
+        };
+        let frame = LinearImage {
+            data: sensor.expose(&clean.data, &mut rng),
+            ..clean
+        };
+        let entry = TruthLight {
+            name: name.clone(),
+            frame: format!("truth/{name}_frame.ppm"),
+            target: format!("truth/{name}_target.exr"),
+            probe: format!("truth/{name}_probe.png"),
+            envmap: env,
+        };
+        image_io::save_linear(&out.join(&entry.frame), &frame)?;
+        image_io::save_linear(
+            &out.join(&entry.target),
+            &scaled.crop(target_box.x, target_box.y, target_box.w, target_box.h),
+        )?;
+        let grid = probe::extract(&scaled, probe_box).expect("the probe box lies in the frame");
+        image_io::save_linear(&out.join(&entry.probe), &probe::grid_image(&grid))?;
+        truth.push(entry);
+        progress(opts.captures + j + 1, total);
+    }
+    write_json(&out.join("truth/lights.json"), &truth)?;
+    let info = SceneInfo {
+        scene: opts.scene.clone(),
+        width: opts.width,
+        height: opts.height,
+        captures: opts.captures,
+        probe_box,
+        target_box,
+        sensor,
+        seed: opts.seed,
+    };
+    write_json(&out.join("scene.json"), &info)?;
+    Ok(SynthOutput { info, truth })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn small_scene() -> (Scene, Prepared) {
+        let scene = Scene::named("still-life", 64, 48).unwrap();
+        let prepared = Prepared::new(&scene, DirectionSet::fibonacci(1024));
+        (scene, prepared)
+    }
+
+    #[test]
+    fn rendering_is_linear_in_the_light() {
+        let (_, p) = small_scene();
+        let a = patch(&p.set, [0.2, 0.6, 0.7], 0.6, [1.0, 0.5, 0.2], 1.0);
+        let b = patch(&p.set, [-0.5, 0.3, 0.8], 0.4, [0.2, 0.4, 1.0], 2.0);
+        let (ra, rb, rab) = (p.render(&a), p.render(&b), p.render(&add(&a, &b)));
+        for i in 0..rab.data.len() {
+            let want = ra.data[i] + rb.data[i];
+            assert!(
+                (rab.data[i] - want).abs() <= 1e-5 * (1.0 + want.abs()),
+                "pixel {i}"
+            );
+        }
+        assert!(rab.data.iter().any(|&x| x > 0.01));
+    }
+
+    #[test]
+    fn white_furnace_on_a_white_diffuse_object_gives_its_albedo() {
+        // A lone white diffuse sphere under uniform radiance 1: outgoing radiance = albedo.
+        let mut scene = Scene::named("still-life", 40, 30).unwrap();
+        scene.objects = vec![scene::Object {
+            shape: scene::Shape::Sphere {
+                centre: [0.0, 0.42, 0.0],
+                radius: 0.6,
+            },
+            material: crate::probe::brdf::Material {
+                diffuse: [0.8, 0.8, 0.8],
+                specular: crate::probe::brdf::Specular::None,
+                exponent: 1.0,
+            },
+            texture: scene::Texture::Plain,
+            is_probe: false,
+        }];
+        let p = Prepared::new(&scene, DirectionSet::fibonacci(4096));
+        let img = p.render(&vec![[1.0; 3]; 4096]);
+        let centre = img.pixel(20, 15);
+        assert!((centre[0] - 0.8).abs() < 0.01, "{centre:?}");
+    }
+
+    #[test]
+    fn a_blocker_casts_a_shadow() {
+        // The floor right under the red sphere cannot see straight up; the open floor can.
+        let (scene, p) = small_scene();
+        let up = p.set.nearest([0.0, 1.0, 0.0]);
+        let mut shadowed = 0;
+        let mut lit = 0;
+        for y in 0..p.height {
+            for x in 0..p.width {
+                let d = scene.ray(x, y);
+                if let Some((i, t)) = scene.intersect(scene.eye, d) {
+                    let pt = [
+                        scene.eye[0] + t * d[0],
+                        scene.eye[1] + t * d[1],
+                        scene.eye[2] + t * d[2],
+                    ];
+                    if i == 0 && (pt[0] + 0.6).abs() < 0.1 && (pt[2] + 0.25).abs() < 0.1 {
+                        assert_eq!(
+                            p.sees(x, y, up),
+                            Some(false),
+                            "floor under the sphere at {pt:?}"
+                        );
+                        shadowed += 1;
+                    }
+                    if i == 0 && pt[0] > -0.1 && pt[0] < 0.3 && pt[2] > 0.75 {
+                        assert_eq!(p.sees(x, y, up), Some(true), "open floor at {pt:?}");
+                        lit += 1;
+                    }
+                }
+            }
+        }
+        assert!(shadowed > 0 && lit > 0, "shadowed {shadowed}, lit {lit}");
+    }
+}
