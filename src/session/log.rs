@@ -32,6 +32,7 @@ pub struct Opened<T> {
 }
 
 /// An open log, ready to append.
+#[derive(Debug)]
 pub struct CaptureLog {
     path: PathBuf,
     file: File,

@@ -155,6 +155,7 @@ pub struct CaptureRecord {
 }
 
 /// An open session.
+#[derive(Debug)]
 pub struct Session {
     pub dir: PathBuf,
     pub manifest: Manifest,

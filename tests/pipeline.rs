@@ -1,0 +1,235 @@
+//! End to end through the library: a tiny synthetic sweep is imported, trained, relit and scored;
+//! bad inputs give errors that name the file and leave no session behind.
+
+use probelight::image_io::{self, LinearImage};
+use probelight::probe::transfer::Transfer;
+use probelight::session::eval;
+use probelight::session::import::{self, ImportError, ImportOptions, ProbeLocation};
+use probelight::session::relight::{self, ProbeSource, Trained};
+use probelight::session::train::{self, TrainOptions};
+use probelight::session::Session;
+use probelight::solver::{Eta, MapOptions};
+use probelight::synth::{self, SynthOptions};
+use std::path::Path;
+
+fn tiny_capture(dir: &Path, captures: usize) -> synth::SynthOutput {
+    let opts = SynthOptions {
+        scene: "still-life".into(),
+        captures,
+        width: 120,
+        height: 90,
+        seed: 5,
+    };
+    synth::synthesize(&opts, dir, |_, _| {}).expect("synthesis")
+}
+
+fn import_opts(out: &synth::SynthOutput) -> ImportOptions {
+    ImportOptions {
+        probe: ProbeLocation::InFrame(out.info.probe_box),
+        target_box: Some(out.info.target_box),
+        transfer: Transfer::Linear,
+    }
+}
+
+#[test]
+fn sweep_imports_trains_relights_and_beats_the_baselines() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cap = tmp.path().join("cap");
+    let out = tiny_capture(&cap, 24);
+    let session =
+        import::import(&cap, &tmp.path().join("s"), &import_opts(&out), |_, _| {}).unwrap();
+    assert_eq!(session.captures.len(), 24);
+    let report = train::train(
+        &session,
+        &TrainOptions {
+            rank: 16,
+            ..TrainOptions::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(report.meta.k, 16);
+    let trained = Trained::load(&session).unwrap();
+
+    // Relight from a held-out probe photo; the image has the target box's size.
+    let photo = cap.join(&out.truth[0].frame);
+    let grid = relight::probe_grid(&session, &trained, &ProbeSource::Photo(photo)).unwrap();
+    let sols = trained.solve(&grid, &MapOptions::default()).unwrap();
+    let png = tmp.path().join("relit.png");
+    let written = relight::relight_to_file(&session, &trained, &sols, &png).unwrap();
+    let img = image_io::load(&written.image, Transfer::Linear).unwrap();
+    assert_eq!(
+        (img.width, img.height),
+        (out.info.target_box.w, out.info.target_box.h)
+    );
+    assert!(written.preview.exists());
+    let exr = tmp.path().join("relit.exr");
+    relight::relight_to_file(&session, &trained, &sols, &exr).unwrap();
+    let float = image_io::load(&exr, Transfer::Linear).unwrap();
+    // The 16-bit PNG and the float EXR hold the same image (PNG clamped and quantised).
+    for (a, b) in img.data.iter().zip(&float.data) {
+        assert!((a - b.clamp(0.0, 1.0)).abs() <= 1.0 / 65535.0);
+    }
+
+    // Scores: probelight beats the mean image under leave-one-out and on a held-out light, and
+    // the oracle bounds every method from above.
+    let r = eval::evaluate(&session, &trained, Eta::Auto).unwrap();
+    let loo = |prefix: &str| {
+        r.loo
+            .iter()
+            .find(|s| s.method.starts_with(prefix))
+            .unwrap()
+            .psnr
+    };
+    assert!(
+        loo("probelight") > loo("mean of the other") + 3.0,
+        "{:?}",
+        r.loo
+    );
+    let wide = &r.truth[0];
+    let score = |prefix: &str| {
+        wide.scores
+            .iter()
+            .find(|s| s.method.starts_with(prefix))
+            .unwrap()
+            .psnr
+    };
+    assert!(
+        score("probelight η=auto (GCV)") > score("mean image"),
+        "{:?}",
+        wide.scores
+    );
+    for s in &wide.scores {
+        assert!(
+            s.psnr <= score("oracle") + 1e-6,
+            "{} beats the oracle",
+            s.method
+        );
+    }
+}
+
+#[test]
+fn synthetic_lights_and_envmaps_relight_with_the_mean_probe_energy() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cap = tmp.path().join("cap");
+    let out = tiny_capture(&cap, 8);
+    let session =
+        import::import(&cap, &tmp.path().join("s"), &import_opts(&out), |_, _| {}).unwrap();
+    train::train(&session, &TrainOptions::default()).unwrap();
+    let trained = Trained::load(&session).unwrap();
+    let env = tmp.path().join("venice.hdr");
+    std::fs::write(&env, synth::ENVMAPS[0].1).unwrap();
+    for source in [
+        ProbeSource::Light {
+            direction: [0.2, 0.8, 0.5],
+            exponent: 40.0,
+        },
+        ProbeSource::Envmap {
+            path: env,
+            yaw: 0.5,
+        },
+    ] {
+        let grid = relight::probe_grid(&session, &trained, &source).unwrap();
+        let energy: f64 = grid.iter().map(|&x| f64::from(x)).sum();
+        assert!(
+            (energy / trained.mean_probe_energy() - 1.0).abs() < 1e-4,
+            "{source:?}"
+        );
+    }
+    let bad = ProbeSource::Light {
+        direction: [0.0, 0.0, 0.0],
+        exponent: 10.0,
+    };
+    assert!(relight::probe_grid(&session, &trained, &bad).is_err());
+}
+
+#[test]
+fn bad_inputs_are_named_and_leave_nothing_behind() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cap = tmp.path().join("cap");
+    let out = tiny_capture(&cap, 4);
+    let opts = import_opts(&out);
+    let target = tmp.path().join("s");
+    let leftovers = |t: &Path| t.exists() || t.with_extension("importing").exists();
+
+    let empty = tmp.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    assert!(matches!(
+        import::import(&empty, &target, &opts, |_, _| {}),
+        Err(ImportError::Empty { .. })
+    ));
+
+    // A truncated frame: the error names it; no session directory stays.
+    let frame = cap.join("frame_0003.ppm");
+    let bytes = std::fs::read(&frame).unwrap();
+    std::fs::write(&frame, &bytes[..bytes.len() / 3]).unwrap();
+    let err = import::import(&cap, &target, &opts, |_, _| {})
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("frame_0003.ppm"), "{err}");
+    assert!(!leftovers(&target));
+
+    // A frame of another size.
+    image_io::save_linear(&frame, &LinearImage::new(60, 45)).unwrap();
+    let err = import::import(&cap, &target, &opts, |_, _| {}).unwrap_err();
+    assert!(
+        matches!(err, ImportError::MixedSizes { got_w: 60, .. }),
+        "{err}"
+    );
+    assert!(!leftovers(&target));
+
+    // A probe box outside the frame.
+    std::fs::write(&frame, &bytes).unwrap();
+    let mut outside = opts.clone();
+    outside.probe = ProbeLocation::InFrame(probelight::probe::ProbeBox {
+        x: 110,
+        y: 0,
+        w: 40,
+        h: 40,
+    });
+    let err = import::import(&cap, &target, &outside, |_, _| {})
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("outside"), "{err}");
+
+    // Too few captures to train.
+    let few = tmp.path().join("few");
+    std::fs::create_dir(&few).unwrap();
+    for name in ["frame_0001.ppm", "frame_0002.ppm"] {
+        std::fs::copy(cap.join(name), few.join(name)).unwrap();
+    }
+    assert!(matches!(
+        import::import(&few, &target, &opts, |_, _| {}),
+        Err(ImportError::TooFew { got: 2, .. })
+    ));
+}
+
+#[test]
+fn a_torn_log_tail_is_dropped_and_the_session_still_trains() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cap = tmp.path().join("cap");
+    let out = tiny_capture(&cap, 5);
+    let sdir = tmp.path().join("s");
+    import::import(&cap, &sdir, &import_opts(&out), |_, _| {}).unwrap();
+    let log = sdir.join("captures.log");
+    let mut bytes = std::fs::read(&log).unwrap();
+    let torn: &[u8] = b"0badc0de {\"seq\":6,\"fra";
+    bytes.extend_from_slice(torn);
+    std::fs::write(&log, &bytes).unwrap();
+    let session = Session::open(&sdir).unwrap();
+    assert_eq!(session.captures.len(), 5);
+    assert_eq!(session.dropped_tail, Some(torn.len()));
+    train::train(&session, &TrainOptions::default()).unwrap();
+    // A damaged frame is caught by its band checksum when training streams it.
+    let frame = sdir.join(&session.captures[2].frame);
+    let mut f = std::fs::read(&frame).unwrap();
+    let at = f.len() / 2;
+    f[at] ^= 0xff;
+    std::fs::write(&frame, &f).unwrap();
+    let err = train::train(&session, &TrainOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("checksum") && err.contains("000003.ppm"),
+        "{err}"
+    );
+}
