@@ -15,28 +15,15 @@ pub const MAX_PIXELS: u64 = 120_000_000;
 #[derive(Debug, thiserror::Error)]
 pub enum ImageIoError {
     #[error("cannot read image {path}: {source}")]
-    Read {
-        path: PathBuf,
-        source: image::ImageError,
-    },
+    Read { path: PathBuf, source: image::ImageError },
     #[error("cannot open image {path}: {source}")]
-    Open {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Open { path: PathBuf, source: std::io::Error },
     #[error("image {path} is {width}x{height}, larger than the {MAX_PIXELS}-pixel limit")]
-    TooLarge {
-        path: PathBuf,
-        width: u32,
-        height: u32,
-    },
+    TooLarge { path: PathBuf, width: u32, height: u32 },
     #[error("image {path} holds a non-finite value at pixel ({x}, {y}); fix or re-export it")]
     NonFinite { path: PathBuf, x: u32, y: u32 },
     #[error("cannot write image {path}: {source}")]
-    Write {
-        path: PathBuf,
-        source: image::ImageError,
-    },
+    Write { path: PathBuf, source: image::ImageError },
     #[error("cannot write {path}: unknown extension (use .png, .tif, .tiff, .ppm or .exr)")]
     UnknownExtension { path: PathBuf },
 }
@@ -51,11 +38,7 @@ pub struct LinearImage {
 
 impl LinearImage {
     pub fn new(width: u32, height: u32) -> Self {
-        LinearImage {
-            width,
-            height,
-            data: vec![0.0; width as usize * height as usize * 3],
-        }
+        LinearImage { width, height, data: vec![0.0; width as usize * height as usize * 3] }
     }
 
     pub fn pixel(&self, x: u32, y: u32) -> [f32; 3] {
@@ -74,8 +57,7 @@ impl LinearImage {
         for row in 0..h {
             let src = ((y + row) as usize * self.width as usize + x as usize) * 3;
             let dst = row as usize * w as usize * 3;
-            out.data[dst..dst + w as usize * 3]
-                .copy_from_slice(&self.data[src..src + w as usize * 3]);
+            out.data[dst..dst + w as usize * 3].copy_from_slice(&self.data[src..src + w as usize * 3]);
         }
         out
     }
@@ -87,45 +69,20 @@ fn is_eight_bit(color: image::ColorType) -> bool {
     matches!(color, L8 | La8 | Rgb8 | Rgba8)
 }
 
+fn reader(path: &Path) -> Result<image::ImageReader<std::io::BufReader<std::fs::File>>, ImageIoError> {
+    image::ImageReader::open(path)
+        .and_then(|r| r.with_guessed_format())
+        .map_err(|source| ImageIoError::Open { path: path.to_owned(), source })
+}
+
 /// Loads an image as linear RGB.
 pub fn load(path: &Path, transfer: Transfer) -> Result<LinearImage, ImageIoError> {
-    let reader = image::ImageReader::open(path)
-        .map_err(|source| ImageIoError::Open {
-            path: path.to_owned(),
-            source,
-        })?
-        .with_guessed_format()
-        .map_err(|source| ImageIoError::Open {
-            path: path.to_owned(),
-            source,
-        })?;
-    let (width, height) = reader
-        .into_dimensions()
-        .map_err(|source| ImageIoError::Read {
-            path: path.to_owned(),
-            source,
-        })?;
+    let read_err = |source| ImageIoError::Read { path: path.to_owned(), source };
+    let (width, height) = reader(path)?.into_dimensions().map_err(read_err)?;
     if u64::from(width) * u64::from(height) > MAX_PIXELS {
-        return Err(ImageIoError::TooLarge {
-            path: path.to_owned(),
-            width,
-            height,
-        });
+        return Err(ImageIoError::TooLarge { path: path.to_owned(), width, height });
     }
-    let reader = image::ImageReader::open(path)
-        .map_err(|source| ImageIoError::Open {
-            path: path.to_owned(),
-            source,
-        })?
-        .with_guessed_format()
-        .map_err(|source| ImageIoError::Open {
-            path: path.to_owned(),
-            source,
-        })?;
-    let img = reader.decode().map_err(|source| ImageIoError::Read {
-        path: path.to_owned(),
-        source,
-    })?;
+    let img = reader(path)?.decode().map_err(read_err)?;
     let srgb = match transfer {
         Transfer::Srgb => true,
         Transfer::Linear => false,
@@ -143,70 +100,42 @@ pub fn load(path: &Path, transfer: Transfer) -> Result<LinearImage, ImageIoError
         let rgb = img.to_rgb32f();
         let mut v = rgb.into_raw();
         if srgb {
-            v.iter_mut()
-                .for_each(|x| *x = crate::probe::transfer::srgb_decode(*x));
+            v.iter_mut().for_each(|x| *x = crate::probe::transfer::srgb_decode(*x));
         }
         v
     };
     if let Some(i) = data.iter().position(|x| !x.is_finite()) {
         let p = (i / 3) as u32;
-        return Err(ImageIoError::NonFinite {
-            path: path.to_owned(),
-            x: p % width,
-            y: p / width,
-        });
+        return Err(ImageIoError::NonFinite { path: path.to_owned(), x: p % width, y: p / width });
     }
-    Ok(LinearImage {
-        width,
-        height,
-        data,
-    })
+    Ok(LinearImage { width, height, data })
 }
 
 /// Writes a linear image: 16-bit for PNG/TIFF/PPM (clamped to [0, 1]), float for EXR.
 pub fn save_linear(path: &Path, img: &LinearImage) -> Result<(), ImageIoError> {
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(str::to_ascii_lowercase);
-    let write_err = |source| ImageIoError::Write {
-        path: path.to_owned(),
-        source,
-    };
+    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    let write_err = |source| ImageIoError::Write { path: path.to_owned(), source };
     match ext.as_deref() {
         Some("exr") => {
             let buf = image::Rgb32FImage::from_raw(img.width, img.height, img.data.clone())
                 .expect("buffer length matches dimensions");
-            image::DynamicImage::ImageRgb32F(buf)
-                .save(path)
-                .map_err(write_err)
+            image::DynamicImage::ImageRgb32F(buf).save(path).map_err(write_err)
         }
         Some("png" | "tif" | "tiff" | "ppm") => {
             let raw: Vec<u16> = img.data.iter().map(|&x| to_u16(x)).collect();
-            let buf =
-                image::ImageBuffer::<image::Rgb<u16>, _>::from_raw(img.width, img.height, raw)
-                    .expect("buffer length matches dimensions");
+            let buf = image::ImageBuffer::<image::Rgb<u16>, _>::from_raw(img.width, img.height, raw)
+                .expect("buffer length matches dimensions");
             buf.save(path).map_err(write_err)
         }
-        _ => Err(ImageIoError::UnknownExtension {
-            path: path.to_owned(),
-        }),
+        _ => Err(ImageIoError::UnknownExtension { path: path.to_owned() }),
     }
 }
 
 /// Writes an 8-bit sRGB preview PNG, after scaling linear values by `exposure`.
 pub fn save_preview(path: &Path, img: &LinearImage, exposure: f32) -> Result<(), ImageIoError> {
-    let raw: Vec<u8> = img
-        .data
-        .iter()
-        .map(|&x| (srgb_encode(x * exposure) * 255.0).round() as u8)
-        .collect();
-    let buf = image::RgbImage::from_raw(img.width, img.height, raw)
-        .expect("buffer length matches dimensions");
-    buf.save(path).map_err(|source| ImageIoError::Write {
-        path: path.to_owned(),
-        source,
-    })
+    let raw: Vec<u8> = img.data.iter().map(|&x| (srgb_encode(x * exposure) * 255.0).round() as u8).collect();
+    let buf = image::RgbImage::from_raw(img.width, img.height, raw).expect("buffer length matches dimensions");
+    buf.save(path).map_err(|source| ImageIoError::Write { path: path.to_owned(), source })
 }
 
 /// Linear [0, 1] to u16, rounding, saturating; NaN becomes 0.
@@ -246,9 +175,7 @@ mod tests {
     fn eight_bit_is_srgb_decoded_unless_told() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("g.png");
-        image::RgbImage::from_pixel(2, 2, image::Rgb([128, 128, 128]))
-            .save(&p)
-            .unwrap();
+        image::RgbImage::from_pixel(2, 2, image::Rgb([128, 128, 128])).save(&p).unwrap();
         let auto = load(&p, Transfer::Auto).unwrap();
         assert!((auto.data[0] - crate::probe::transfer::srgb_decode(128.0 / 255.0)).abs() < 1e-6);
         let lin = load(&p, Transfer::Linear).unwrap();
@@ -264,9 +191,7 @@ mod tests {
         std::fs::write(&p, &bytes[..bytes.len() / 2]).unwrap();
         let err = load(&p, Transfer::Auto).unwrap_err().to_string();
         assert!(err.contains("t.png"), "{err}");
-        let err = load(&dir.path().join("none.png"), Transfer::Auto)
-            .unwrap_err()
-            .to_string();
+        let err = load(&dir.path().join("none.png"), Transfer::Auto).unwrap_err().to_string();
         assert!(err.contains("none.png"), "{err}");
     }
 

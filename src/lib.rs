@@ -7,6 +7,7 @@
 // Index loops mirror the maths (A_ij, V_jk) and are clearer than iterator chains there.
 #![allow(clippy::needless_range_loop)]
 
+pub mod bench;
 pub mod demo;
 pub mod image_io;
 pub mod probe;

@@ -13,13 +13,7 @@ use probelight::synth::{self, SynthOptions};
 use std::path::Path;
 
 fn tiny_capture(dir: &Path, captures: usize) -> synth::SynthOutput {
-    let opts = SynthOptions {
-        scene: "still-life".into(),
-        captures,
-        width: 120,
-        height: 90,
-        seed: 5,
-    };
+    let opts = SynthOptions { scene: "still-life".into(), captures, width: 120, height: 90, seed: 5 };
     synth::synthesize(&opts, dir, |_, _| {}).expect("synthesis")
 }
 
@@ -36,17 +30,9 @@ fn sweep_imports_trains_relights_and_beats_the_baselines() {
     let tmp = tempfile::tempdir().unwrap();
     let cap = tmp.path().join("cap");
     let out = tiny_capture(&cap, 24);
-    let session =
-        import::import(&cap, &tmp.path().join("s"), &import_opts(&out), |_, _| {}).unwrap();
+    let session = import::import(&cap, &tmp.path().join("s"), &import_opts(&out), |_, _| {}).unwrap();
     assert_eq!(session.captures.len(), 24);
-    let report = train::train(
-        &session,
-        &TrainOptions {
-            rank: 16,
-            ..TrainOptions::default()
-        },
-    )
-    .unwrap();
+    let report = train::train(&session, &TrainOptions { rank: 16, ..TrainOptions::default() }).unwrap();
     assert_eq!(report.meta.k, 16);
     let trained = Trained::load(&session).unwrap();
 
@@ -57,10 +43,7 @@ fn sweep_imports_trains_relights_and_beats_the_baselines() {
     let png = tmp.path().join("relit.png");
     let written = relight::relight_to_file(&session, &trained, &sols, &png).unwrap();
     let img = image_io::load(&written.image, Transfer::Linear).unwrap();
-    assert_eq!(
-        (img.width, img.height),
-        (out.info.target_box.w, out.info.target_box.h)
-    );
+    assert_eq!((img.width, img.height), (out.info.target_box.w, out.info.target_box.h));
     assert!(written.preview.exists());
     let exr = tmp.path().join("relit.exr");
     relight::relight_to_file(&session, &trained, &sols, &exr).unwrap();
@@ -73,37 +56,13 @@ fn sweep_imports_trains_relights_and_beats_the_baselines() {
     // Scores: probelight beats the mean image under leave-one-out and on a held-out light, and
     // the oracle bounds every method from above.
     let r = eval::evaluate(&session, &trained, Eta::Auto).unwrap();
-    let loo = |prefix: &str| {
-        r.loo
-            .iter()
-            .find(|s| s.method.starts_with(prefix))
-            .unwrap()
-            .psnr
-    };
-    assert!(
-        loo("probelight") > loo("mean of the other") + 3.0,
-        "{:?}",
-        r.loo
-    );
+    let loo = |prefix: &str| r.loo.iter().find(|s| s.method.starts_with(prefix)).unwrap().psnr;
+    assert!(loo("probelight") > loo("mean of the other") + 3.0, "{:?}", r.loo);
     let wide = &r.truth[0];
-    let score = |prefix: &str| {
-        wide.scores
-            .iter()
-            .find(|s| s.method.starts_with(prefix))
-            .unwrap()
-            .psnr
-    };
-    assert!(
-        score("probelight η=auto (GCV)") > score("mean image"),
-        "{:?}",
-        wide.scores
-    );
+    let score = |prefix: &str| wide.scores.iter().find(|s| s.method.starts_with(prefix)).unwrap().psnr;
+    assert!(score("probelight η=auto (GCV)") > score("mean image"), "{:?}", wide.scores);
     for s in &wide.scores {
-        assert!(
-            s.psnr <= score("oracle") + 1e-6,
-            "{} beats the oracle",
-            s.method
-        );
+        assert!(s.psnr <= score("oracle") + 1e-6, "{} beats the oracle", s.method);
     }
 }
 
@@ -112,33 +71,19 @@ fn synthetic_lights_and_envmaps_relight_with_the_mean_probe_energy() {
     let tmp = tempfile::tempdir().unwrap();
     let cap = tmp.path().join("cap");
     let out = tiny_capture(&cap, 8);
-    let session =
-        import::import(&cap, &tmp.path().join("s"), &import_opts(&out), |_, _| {}).unwrap();
+    let session = import::import(&cap, &tmp.path().join("s"), &import_opts(&out), |_, _| {}).unwrap();
     train::train(&session, &TrainOptions::default()).unwrap();
     let trained = Trained::load(&session).unwrap();
     let env = tmp.path().join("venice.hdr");
     std::fs::write(&env, synth::ENVMAPS[0].1).unwrap();
-    for source in [
-        ProbeSource::Light {
-            direction: [0.2, 0.8, 0.5],
-            exponent: 40.0,
-        },
-        ProbeSource::Envmap {
-            path: env,
-            yaw: 0.5,
-        },
-    ] {
+    for source in
+        [ProbeSource::Light { direction: [0.2, 0.8, 0.5], exponent: 40.0 }, ProbeSource::Envmap { path: env, yaw: 0.5 }]
+    {
         let grid = relight::probe_grid(&session, &trained, &source).unwrap();
         let energy: f64 = grid.iter().map(|&x| f64::from(x)).sum();
-        assert!(
-            (energy / trained.mean_probe_energy() - 1.0).abs() < 1e-4,
-            "{source:?}"
-        );
+        assert!((energy / trained.mean_probe_energy() - 1.0).abs() < 1e-4, "{source:?}");
     }
-    let bad = ProbeSource::Light {
-        direction: [0.0, 0.0, 0.0],
-        exponent: 10.0,
-    };
+    let bad = ProbeSource::Light { direction: [0.0, 0.0, 0.0], exponent: 10.0 };
     assert!(relight::probe_grid(&session, &trained, &bad).is_err());
 }
 
@@ -153,42 +98,27 @@ fn bad_inputs_are_named_and_leave_nothing_behind() {
 
     let empty = tmp.path().join("empty");
     std::fs::create_dir(&empty).unwrap();
-    assert!(matches!(
-        import::import(&empty, &target, &opts, |_, _| {}),
-        Err(ImportError::Empty { .. })
-    ));
+    assert!(matches!(import::import(&empty, &target, &opts, |_, _| {}), Err(ImportError::Empty { .. })));
 
     // A truncated frame: the error names it; no session directory stays.
     let frame = cap.join("frame_0003.ppm");
     let bytes = std::fs::read(&frame).unwrap();
     std::fs::write(&frame, &bytes[..bytes.len() / 3]).unwrap();
-    let err = import::import(&cap, &target, &opts, |_, _| {})
-        .unwrap_err()
-        .to_string();
+    let err = import::import(&cap, &target, &opts, |_, _| {}).unwrap_err().to_string();
     assert!(err.contains("frame_0003.ppm"), "{err}");
     assert!(!leftovers(&target));
 
     // A frame of another size.
     image_io::save_linear(&frame, &LinearImage::new(60, 45)).unwrap();
     let err = import::import(&cap, &target, &opts, |_, _| {}).unwrap_err();
-    assert!(
-        matches!(err, ImportError::MixedSizes { got_w: 60, .. }),
-        "{err}"
-    );
+    assert!(matches!(err, ImportError::MixedSizes { got_w: 60, .. }), "{err}");
     assert!(!leftovers(&target));
 
     // A probe box outside the frame.
     std::fs::write(&frame, &bytes).unwrap();
     let mut outside = opts.clone();
-    outside.probe = ProbeLocation::InFrame(probelight::probe::ProbeBox {
-        x: 110,
-        y: 0,
-        w: 40,
-        h: 40,
-    });
-    let err = import::import(&cap, &target, &outside, |_, _| {})
-        .unwrap_err()
-        .to_string();
+    outside.probe = ProbeLocation::InFrame(probelight::probe::ProbeBox { x: 110, y: 0, w: 40, h: 40 });
+    let err = import::import(&cap, &target, &outside, |_, _| {}).unwrap_err().to_string();
     assert!(err.contains("outside"), "{err}");
 
     // Too few captures to train.
@@ -197,10 +127,7 @@ fn bad_inputs_are_named_and_leave_nothing_behind() {
     for name in ["frame_0001.ppm", "frame_0002.ppm"] {
         std::fs::copy(cap.join(name), few.join(name)).unwrap();
     }
-    assert!(matches!(
-        import::import(&few, &target, &opts, |_, _| {}),
-        Err(ImportError::TooFew { got: 2, .. })
-    ));
+    assert!(matches!(import::import(&few, &target, &opts, |_, _| {}), Err(ImportError::TooFew { got: 2, .. })));
 }
 
 #[test]
@@ -225,11 +152,6 @@ fn a_torn_log_tail_is_dropped_and_the_session_still_trains() {
     let at = f.len() / 2;
     f[at] ^= 0xff;
     std::fs::write(&frame, &f).unwrap();
-    let err = train::train(&session, &TrainOptions::default())
-        .unwrap_err()
-        .to_string();
-    assert!(
-        err.contains("checksum") && err.contains("000003.ppm"),
-        "{err}"
-    );
+    let err = train::train(&session, &TrainOptions::default()).unwrap_err().to_string();
+    assert!(err.contains("checksum") && err.contains("000003.ppm"), "{err}");
 }

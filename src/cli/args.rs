@@ -6,11 +6,7 @@ use probelight::solver::Eta;
 use std::path::PathBuf;
 
 #[derive(Parser)]
-#[command(
-    name = "probelight",
-    version,
-    about = "Bayesian Relighting appliance: capture, train, relight"
-)]
+#[command(name = "probelight", version, about = "Bayesian Relighting appliance: capture, train, relight")]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
@@ -36,6 +32,10 @@ pub enum Command {
         out: PathBuf,
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        #[arg(long, default_value_t = 400)]
+        width: u32,
+        #[arg(long, default_value_t = 300)]
+        height: u32,
     },
     /// Import a folder of photographs as a session.
     Import {
@@ -73,9 +73,10 @@ pub enum Command {
         /// Turn the environment map about +Y, in degrees.
         #[arg(long, default_value_t = 0.0)]
         yaw: f64,
-        /// η relative to σ₁², or `auto` (generalised cross-validation per probe).
+        /// η relative to σ₁², `auto` (generalised cross-validation per probe), or `session` (the
+        /// leave-one-out η that `probelight eval` recorded for the session).
         #[arg(long, default_value = "auto")]
-        eta: Eta,
+        eta: String,
         /// Run the negative-pixel second pass with η₂ = FACTOR · η.
         #[arg(long)]
         second_pass: Option<f64>,
@@ -83,6 +84,30 @@ pub enum Command {
         out: PathBuf,
         #[arg(long)]
         coefficients: Option<PathBuf>,
+    },
+    /// Speed and memory figures on this machine (never asserted, only reported).
+    Bench {
+        /// Also measure training and relighting a large session stored in DIR (peak memory).
+        #[arg(long)]
+        store: Option<PathBuf>,
+        #[arg(long, default_value_t = 272)]
+        captures: usize,
+        #[arg(long, default_value_t = 2592)]
+        width: u32,
+        #[arg(long, default_value_t = 1944)]
+        height: u32,
+    },
+    #[command(hide = true)]
+    BenchPhase {
+        phase: String,
+        #[arg(long)]
+        dir: PathBuf,
+        #[arg(long)]
+        captures: usize,
+        #[arg(long)]
+        width: u32,
+        #[arg(long)]
+        height: u32,
     },
     /// Leave-one-out table over the captures (and fidelity against ground truth, if known).
     Eval {
@@ -99,12 +124,7 @@ fn parse_box(s: &str) -> Result<ProbeBox, String> {
 /// Parses `X,Y,Z[:EXPONENT]`.
 pub fn parse_light(s: &str) -> Result<([f64; 3], f64), String> {
     let (dir, exp) = match s.split_once(':') {
-        Some((d, e)) => (
-            d,
-            e.trim()
-                .parse::<f64>()
-                .map_err(|_| format!("bad exponent in `{s}`"))?,
-        ),
+        Some((d, e)) => (d, e.trim().parse::<f64>().map_err(|_| format!("bad exponent in `{s}`"))?),
         None => (s, 200.0),
     };
     let v: Vec<f64> = dir
@@ -113,11 +133,7 @@ pub fn parse_light(s: &str) -> Result<([f64; 3], f64), String> {
         .collect::<Result<_, _>>()
         .map_err(|_| format!("bad light `{s}`: expected X,Y,Z[:EXPONENT]"))?;
     match v[..] {
-        [x, y, z] if v.iter().all(|c| c.is_finite()) && exp.is_finite() && exp >= 0.0 => {
-            Ok(([x, y, z], exp))
-        }
-        _ => Err(format!(
-            "bad light `{s}`: expected X,Y,Z[:EXPONENT] with finite numbers"
-        )),
+        [x, y, z] if v.iter().all(|c| c.is_finite()) && exp.is_finite() && exp >= 0.0 => Ok(([x, y, z], exp)),
+        _ => Err(format!("bad light `{s}`: expected X,Y,Z[:EXPONENT] with finite numbers")),
     }
 }

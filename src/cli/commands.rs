@@ -8,38 +8,22 @@ use probelight::session::import::{self, ImportOptions, ProbeLocation};
 use probelight::session::relight::{self, ProbeSource, Trained};
 use probelight::session::train::{self, TrainOptions};
 use probelight::session::Session;
-use probelight::solver::MapOptions;
+use probelight::solver::{Eta, MapOptions};
 use probelight::synth::{self, SynthOptions};
 
 pub fn dispatch(cmd: Command) -> CliResult {
     match cmd {
-        Command::Import {
-            dir,
-            probe_box,
-            probe_dir,
-            session,
-            target_box,
-            transfer,
-        } => {
+        Command::Import { dir, probe_box, probe_dir, session, target_box, transfer } => {
             let probe = match (probe_box, probe_dir) {
                 (Some(b), _) => ProbeLocation::InFrame(b),
                 (None, Some(d)) => ProbeLocation::Separate(d),
                 (None, None) => return Err("give --probe-box X,Y,W,H or --probe-dir DIR".into()),
             };
             let bar = progress_bar("import");
-            let s = import::import(
-                &dir,
-                &session,
-                &ImportOptions {
-                    probe,
-                    target_box,
-                    transfer,
-                },
-                |i, n| {
-                    bar.set_length(n as u64);
-                    bar.set_position(i as u64);
-                },
-            )?;
+            let s = import::import(&dir, &session, &ImportOptions { probe, target_box, transfer }, |i, n| {
+                bar.set_length(n as u64);
+                bar.set_position(i as u64);
+            })?;
             bar.finish_and_clear();
             println!(
                 "imported {} captures of {}x{} into {}",
@@ -52,13 +36,7 @@ pub fn dispatch(cmd: Command) -> CliResult {
         }
         Command::Train { session, rank } => {
             let s = Session::open(&session)?;
-            let report = train::train(
-                &s,
-                &TrainOptions {
-                    rank,
-                    ..TrainOptions::default()
-                },
-            )?;
+            let report = train::train(&s, &TrainOptions { rank, ..TrainOptions::default() })?;
             let m = &report.meta;
             println!(
                 "trained {} captures: rank {} (per channel {:?}, variance kept {}), prior {:.1} ms, factors {:.2} s ({} rows a band)",
@@ -90,30 +68,30 @@ pub fn dispatch(cmd: Command) -> CliResult {
                 ProbeSource::Image(p)
             } else if let Some(l) = light {
                 let (direction, exponent) = parse_light(&l)?;
-                ProbeSource::Light {
-                    direction,
-                    exponent,
-                }
+                ProbeSource::Light { direction, exponent }
             } else if let Some(p) = envmap {
-                ProbeSource::Envmap {
-                    path: p,
-                    yaw: yaw.to_radians(),
-                }
+                ProbeSource::Envmap { path: p, yaw: yaw.to_radians() }
             } else {
                 return Err("give one of --probe-photo, --probe-image, --light or --envmap".into());
             };
             let s = Session::open(&session)?;
             let trained = Trained::load(&s)?;
+            let eta = match eta.as_str() {
+                "session" => Eta::Relative(
+                    trained
+                        .meta
+                        .session_eta
+                        .ok_or("this session has no recorded η: run `probelight eval` on it first")?,
+                ),
+                other => other.parse::<Eta>()?,
+            };
             let grid = relight::probe_grid(&s, &trained, &source)?;
             let sols = trained.solve(&grid, &MapOptions { eta, second_pass })?;
             let written = relight::relight_to_file(&s, &trained, &sols, &out)?;
             if let Some(csv) = coefficients {
                 relight::write_coefficients(&csv, &s, &trained, &sols)?;
             }
-            let etas: Vec<String> = sols
-                .iter()
-                .map(|s| format!("{:.3e}", s.eta_relative))
-                .collect();
+            let etas: Vec<String> = sols.iter().map(|s| format!("{:.3e}", s.eta_relative)).collect();
             println!(
                 "wrote {} and {} (η/σ₁² per channel {}, storage error ≤ {:.1e})",
                 written.image.display(),
@@ -123,20 +101,19 @@ pub fn dispatch(cmd: Command) -> CliResult {
             );
             Ok(())
         }
-        Command::Synth {
-            scene,
-            captures,
-            out,
-            seed,
-        } => {
+        Command::Bench { store, captures, width, height } => {
+            super::bench::compute()?;
+            match store {
+                Some(dir) => super::bench::store(&dir, captures, width, height),
+                None => Ok(()),
+            }
+        }
+        Command::BenchPhase { phase, dir, captures, width, height } => {
+            super::bench::phase(&phase, &dir, captures, width, height)
+        }
+        Command::Synth { scene, captures, out, seed, width, height } => {
             let bar = progress_bar("render");
-            let opts = SynthOptions {
-                scene,
-                captures,
-                width: 400,
-                height: 300,
-                seed,
-            };
+            let opts = SynthOptions { scene, captures, width, height, seed };
             let o = synth::synthesize(&opts, &out, |i, n| {
                 bar.set_length(n as u64);
                 bar.set_position(i as u64);
@@ -156,19 +133,15 @@ pub fn dispatch(cmd: Command) -> CliResult {
             let s = Session::open(&session)?;
             let trained = Trained::load(&s)?;
             let report = eval::evaluate(&s, &trained, eta)?;
+            eval::record_session_eta(&s, report.loo_eta)?;
             print!("{}", demo::format_report(&report));
+            println!("\nrecorded η = {:.2e} for `relight --eta session`", report.loo_eta);
             Ok(())
         }
         Command::Demo { out, captures } => {
             let t0 = std::time::Instant::now();
             let bar = progress_bar("demo");
-            let opts = DemoOptions {
-                out: out.clone(),
-                captures,
-                scene: "still-life".into(),
-                width: 400,
-                height: 300,
-            };
+            let opts = DemoOptions { out: out.clone(), captures, scene: "still-life".into(), width: 400, height: 300 };
             let result = demo::run(
                 &opts,
                 |step| bar.println(format!("[{:6.1} s] {step}", t0.elapsed().as_secs_f64())),

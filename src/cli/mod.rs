@@ -1,6 +1,7 @@
 //! Subcommands of the `probelight` binary.
 
 mod args;
+mod bench;
 mod commands;
 
 use clap::Parser;

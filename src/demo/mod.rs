@@ -38,30 +38,16 @@ pub struct DemoOutput {
 /// Renders the fidelity tables as Markdown.
 pub fn format_report(r: &EvalReport) -> String {
     let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "## Leave-one-out over the {} captures ({} target pixels)\n",
-        r.n, r.pixels
-    );
-    let _ = writeln!(
-        s,
-        "| method | mean PSNR (dB) | worst PSNR (dB) |\n|---|---|---|"
-    );
+    let _ = writeln!(s, "## Leave-one-out over the {} captures ({} target pixels)\n", r.n, r.pixels);
+    let _ = writeln!(s, "| method | mean PSNR (dB) | worst PSNR (dB) |\n|---|---|---|");
     for row in &r.loo {
         let _ = writeln!(s, "| {} | {:.2} | {:.2} |", row.method, row.psnr, row.worst);
     }
     if r.truth.is_empty() {
         return s;
     }
-    let _ = writeln!(
-        s,
-        "\n## Fidelity against ground truth (PSNR in dB, peak = sensor white)\n"
-    );
-    let methods: Vec<&str> = r.truth[0]
-        .scores
-        .iter()
-        .map(|x| x.method.as_str())
-        .collect();
+    let _ = writeln!(s, "\n## Fidelity against ground truth (PSNR in dB, peak = sensor white)\n");
+    let methods: Vec<&str> = r.truth[0].scores.iter().map(|x| x.method.as_str()).collect();
     let _ = write!(s, "| method |");
     for l in &r.truth {
         let _ = write!(s, " {} |", l.light);
@@ -123,6 +109,7 @@ pub fn run(
     let trained = Trained::load(&session)?;
     step("evaluating against the ground truth");
     let eval = eval::evaluate(&session, &trained, Eta::Auto)?;
+    eval::record_session_eta(&session, eval.loo_eta)?;
     let table = opts.out.join("fidelity.md");
     std::fs::write(&table, format_report(&eval))?;
 
@@ -139,33 +126,14 @@ pub fn run(
             ));
         }
     }
-    sources.push((
-        "light-upper-left".into(),
-        ProbeSource::Light {
-            direction: [-0.5, 0.7, 0.5],
-            exponent: 60.0,
-        },
-        None,
-    ));
+    sources.push(("light-upper-left".into(), ProbeSource::Light { direction: [-0.5, 0.7, 0.5], exponent: 60.0 }, None));
     for (name, bytes) in synth::ENVMAPS {
         let path = env_dir.join(format!("{name}.hdr"));
         std::fs::write(&path, bytes)?;
-        let truth = out
-            .truth
-            .iter()
-            .find(|t| t.name == *name)
-            .map(|t| capture.join(&t.target));
-        sources.push((
-            format!("{name}-envmap"),
-            ProbeSource::Envmap { path, yaw: 0.0 },
-            truth.clone(),
-        ));
+        let truth = out.truth.iter().find(|t| t.name == *name).map(|t| capture.join(&t.target));
+        sources.push((format!("{name}-envmap"), ProbeSource::Envmap { path, yaw: 0.0 }, truth.clone()));
         if let Some(t) = out.truth.iter().find(|t| t.name == *name) {
-            sources.push((
-                format!("{name}-photo"),
-                ProbeSource::Photo(capture.join(&t.frame)),
-                truth,
-            ));
+            sources.push((format!("{name}-photo"), ProbeSource::Photo(capture.join(&t.frame)), truth));
         }
     }
     let mut rows: Vec<Vec<LinearImage>> = Vec::new();
@@ -183,7 +151,8 @@ pub fn run(
     let mut relit = Vec::new();
     for (i, (name, source, truth)) in sources.iter().enumerate() {
         let grid = relight::probe_grid(&session, &trained, source)?;
-        let sols = trained.solve(&grid, &MapOptions::default())?;
+        // The session's leave-one-out η scores better than per-probe GCV (see fidelity.md).
+        let sols = trained.solve(&grid, &MapOptions { eta: Eta::Relative(eval.loo_eta), second_pass: None })?;
         let path = relit_dir.join(format!("{name}.png"));
         relight::relight_to_file(&session, &trained, &sols, &path)?;
         let img = image_io::load(&path, Transfer::Linear)?;
@@ -202,12 +171,7 @@ pub fn run(
     let tile_h = 160;
     let tile_w = (tile_h as f64 * f64::from(region.w) / f64::from(region.h)).round() as u32;
     contact::save_sheet(&sheet, &rows, tile_w, tile_h)?;
-    Ok(DemoOutput {
-        contact_sheet: sheet,
-        table,
-        relit,
-        report: eval,
-    })
+    Ok(DemoOutput { contact_sheet: sheet, table, relit, report: eval })
 }
 
 /// Where the demo writes by default.

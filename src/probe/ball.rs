@@ -15,9 +15,7 @@ use crate::solver::fixed::{PROBE_LEN, PROBE_RES};
 
 /// Indices of the directions with any radiance, so that sparse lights cost little.
 pub fn active(radiance: &[[f32; 3]]) -> Vec<usize> {
-    (0..radiance.len())
-        .filter(|&k| radiance[k].iter().any(|&x| x != 0.0))
-        .collect()
+    (0..radiance.len()).filter(|&k| radiance[k].iter().any(|&x| x != 0.0)).collect()
 }
 
 /// Outgoing radiance at a point with unit normal `n` towards unit `v`.
@@ -36,10 +34,7 @@ pub fn shade(
     }
     let r = reflect(v, n);
     let f = m.fresnel(cos_v);
-    let lobe = Material {
-        exponent: set.effective_exponent(m.exponent),
-        ..*m
-    };
+    let lobe = Material { exponent: set.effective_exponent(m.exponent), ..*m };
     let has_spec = f.iter().any(|&x| x > 0.0);
     let inv_pi = 1.0 / std::f64::consts::PI;
     let mut out = [0.0; 3];
@@ -52,8 +47,7 @@ pub fn shade(
         let spec = if has_spec { lobe.lobe(r, d) } else { 0.0 };
         let l = radiance[k];
         for c in 0..3 {
-            out[c] +=
-                f64::from(l[c]) * set.solid_angle * (m.diffuse[c] * inv_pi * cos_l + f[c] * spec);
+            out[c] += f64::from(l[c]) * set.solid_angle * (m.diffuse[c] * inv_pi * cos_l + f[c] * spec);
         }
     }
     out
@@ -92,34 +86,15 @@ mod tests {
         // Uniform radiance 1 on a ball: diffuse gives ρ_d, the lobe gives F(n·v) (a mirror's).
         let set = DirectionSet::fibonacci(4096);
         let rad = vec![[1.0f32; 3]; set.len()];
-        let m = Material {
-            diffuse: [0.5, 0.3, 0.1],
-            specular: Specular::None,
-            exponent: 1.0,
-        };
+        let m = Material { diffuse: [0.5, 0.3, 0.1], specular: Specular::None, exponent: 1.0 };
         let grid = render_ball(&m, &set, &rad);
         let centre = (32 * PROBE_RES + 32) * 3;
         for c in 0..3 {
-            assert!(
-                (f64::from(grid[centre + c]) - m.diffuse[c]).abs() < 5e-3,
-                "{}",
-                grid[centre + c]
-            );
+            assert!((f64::from(grid[centre + c]) - m.diffuse[c]).abs() < 5e-3, "{}", grid[centre + c]);
         }
-        let ball = render_ball(
-            &Material {
-                diffuse: [0.0; 3],
-                ..Material::SNOOKER_BALL
-            },
-            &set,
-            &rad,
-        );
+        let ball = render_ball(&Material { diffuse: [0.0; 3], ..Material::SNOOKER_BALL }, &set, &rad);
         // Near the centre n·v ≈ 1, so the reflectance is the Fresnel 0.04 of n = 1.5.
-        assert!(
-            (f64::from(ball[centre]) - 0.04).abs() < 4e-3,
-            "{}",
-            ball[centre]
-        );
+        assert!((f64::from(ball[centre]) - 0.04).abs() < 4e-3, "{}", ball[centre]);
     }
 
     #[test]
@@ -128,11 +103,6 @@ mod tests {
         let rad = set.lobe_light([0.0, 0.0, 1.0], 200.0, [1.0; 3], 1.0);
         let grid = render_ball(&Material::SNOOKER_BALL, &set, &rad);
         let at = |x: usize, y: usize| grid[(y * PROBE_RES + x) * 3];
-        assert!(
-            at(32, 32) > 10.0 * at(50, 32),
-            "centre {} vs side {}",
-            at(32, 32),
-            at(50, 32)
-        );
+        assert!(at(32, 32) > 10.0 * at(50, 32), "centre {} vs side {}", at(32, 32), at(50, 32));
     }
 }

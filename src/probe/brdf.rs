@@ -67,11 +67,8 @@ pub struct Material {
 
 impl Material {
     /// The probe: a black snooker ball (diffuse 0.02, varnish of index 1.5, glossy).
-    pub const SNOOKER_BALL: Material = Material {
-        diffuse: [0.02, 0.02, 0.02],
-        specular: Specular::Dielectric { ior: 1.5 },
-        exponent: 400.0,
-    };
+    pub const SNOOKER_BALL: Material =
+        Material { diffuse: [0.02, 0.02, 0.02], specular: Specular::Dielectric { ior: 1.5 }, exponent: 400.0 };
 
     /// Fresnel weight of the lobe per channel for `cos = n·v`.
     pub fn fresnel(&self, cos_v: f64) -> [f64; 3] {
@@ -80,11 +77,7 @@ impl Material {
             Specular::Dielectric { ior } => [fresnel_dielectric(cos_v, ior); 3],
             Specular::Metal { f0 } => {
                 let t = (1.0 - cos_v.clamp(0.0, 1.0)).powi(5);
-                [
-                    f0[0] + (1.0 - f0[0]) * t,
-                    f0[1] + (1.0 - f0[1]) * t,
-                    f0[2] + (1.0 - f0[2]) * t,
-                ]
+                [f0[0] + (1.0 - f0[0]) * t, f0[1] + (1.0 - f0[1]) * t, f0[2] + (1.0 - f0[2]) * t]
             }
         }
     }
@@ -115,17 +108,13 @@ mod tests {
     #[test]
     fn lobe_integrates_to_one() {
         // Midpoint rule over the hemisphere around r = +z.
-        let m = Material {
-            exponent: 20.0,
-            ..Material::SNOOKER_BALL
-        };
+        let m = Material { exponent: 20.0, ..Material::SNOOKER_BALL };
         let (nt, np) = (2000, 64);
         let mut sum = 0.0;
         for i in 0..nt {
             let theta = (i as f64 + 0.5) / nt as f64 * std::f64::consts::FRAC_PI_2;
-            let d_omega = theta.sin()
-                * (std::f64::consts::FRAC_PI_2 / nt as f64)
-                * (2.0 * std::f64::consts::PI / np as f64);
+            let d_omega =
+                theta.sin() * (std::f64::consts::FRAC_PI_2 / nt as f64) * (2.0 * std::f64::consts::PI / np as f64);
             sum += np as f64 * m.lobe([0.0, 0.0, 1.0], [theta.sin(), 0.0, theta.cos()]) * d_omega;
         }
         assert!((sum - 1.0).abs() < 1e-4, "∫ lobe = {sum}");

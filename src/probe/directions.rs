@@ -33,11 +33,7 @@ impl DirectionSet {
         let solid_angle = 4.0 * std::f64::consts::PI / n as f64;
         // Spacing θ ≈ √(4π/N); a lobe of exponent E has angular spread ≈ 1/√E.
         let basis_exponent = 1.0 / solid_angle;
-        DirectionSet {
-            dirs,
-            solid_angle,
-            basis_exponent,
-        }
+        DirectionSet { dirs, solid_angle, basis_exponent }
     }
 
     pub fn len(&self) -> usize {
@@ -67,20 +63,10 @@ impl DirectionSet {
 
     /// A light lobe around `towards` of exponent `exponent`, carrying irradiance `power · colour` at
     /// normal incidence, as radiance on the set (normalised so the sampled lobe keeps its power).
-    pub fn lobe_light(
-        &self,
-        towards: Vec3,
-        exponent: f64,
-        colour: [f64; 3],
-        power: f64,
-    ) -> Vec<[f32; 3]> {
+    pub fn lobe_light(&self, towards: Vec3, exponent: f64, colour: [f64; 3], power: f64) -> Vec<[f32; 3]> {
         let c = normalize(towards);
         let e = exponent.max(0.0);
-        let weights: Vec<f64> = self
-            .dirs
-            .iter()
-            .map(|&d| dot(d, c).max(0.0).powf(e))
-            .collect();
+        let weights: Vec<f64> = self.dirs.iter().map(|&d| dot(d, c).max(0.0).powf(e)).collect();
         let total: f64 = weights.iter().sum::<f64>() * self.solid_angle;
         let mut out = vec![[0.0f32; 3]; self.len()];
         if total <= 0.0 {

@@ -15,11 +15,7 @@ use crate::image_io::LinearImage;
 pub fn direction(u: f64, v: f64, yaw: f64) -> Vec3 {
     let phi = 2.0 * std::f64::consts::PI * (u - 0.5) + yaw;
     let theta = std::f64::consts::PI * v;
-    [
-        theta.sin() * phi.sin(),
-        theta.cos(),
-        -theta.sin() * phi.cos(),
-    ]
+    [theta.sin() * phi.sin(), theta.cos(), -theta.sin() * phi.cos()]
 }
 
 /// Area-downsamples a map by an integer factor (so the projection below stays cheap).
@@ -117,17 +113,10 @@ impl NearestGrid {
             let y0 = (((theta - radius) / pi * rows as f64).floor().max(0.0)) as usize;
             let y1 = (((theta + radius) / pi * rows as f64).floor() as usize).min(rows - 1);
             for y in y0..=y1 {
-                let (ta, tb) = (
-                    y as f64 * pi / rows as f64,
-                    (y + 1) as f64 * pi / rows as f64,
-                );
+                let (ta, tb) = (y as f64 * pi / rows as f64, (y + 1) as f64 * pi / rows as f64);
                 // sin is concave on [0, π]: its minimum over the row is at an edge.
                 let sin_min = ta.sin().min(tb.sin());
-                let half_u = if sin_min <= radius {
-                    0.5
-                } else {
-                    (radius / sin_min).asin() / (2.0 * pi)
-                };
+                let half_u = if sin_min <= radius { 0.5 } else { (radius / sin_min).asin() / (2.0 * pi) };
                 if half_u >= 0.5 {
                     for x in 0..cols {
                         buckets[y * cols + x].push(k);
@@ -141,11 +130,7 @@ impl NearestGrid {
                 }
             }
         }
-        NearestGrid {
-            cols,
-            rows,
-            buckets,
-        }
+        NearestGrid { cols, rows, buckets }
     }
 
     fn nearest(&self, set: &DirectionSet, d: Vec3) -> usize {
@@ -177,10 +162,7 @@ mod tests {
         assert!((c[2] + 1.0).abs() < 1e-12, "centre looks along −Z: {c:?}");
         let x = direction(0.75, 0.5, 0.0);
         assert!((x[0] - 1.0).abs() < 1e-12, "u = 0.75 is +X: {x:?}");
-        assert!(
-            (direction(0.3, 0.0, 0.0)[1] - 1.0).abs() < 1e-12,
-            "top row is +Y"
-        );
+        assert!((direction(0.3, 0.0, 0.0)[1] - 1.0).abs() < 1e-12, "top row is +Y");
         for (u, v) in [(0.1, 0.2), (0.6, 0.7), (0.95, 0.5)] {
             let (u2, v2) = coordinates(direction(u, v, 0.4), 0.4);
             assert!((u - u2).abs() < 1e-9 && (v - v2).abs() < 1e-9);
@@ -194,14 +176,8 @@ mod tests {
         for i in 0..3000 {
             let d = direction((i as f64 * 0.618).fract(), (i as f64 * 0.377).fract(), 0.0);
             let (a, b) = (grid.nearest(&set, d), set.nearest(d));
-            let (ca, cb) = (
-                super::super::brdf::dot(set.dirs[a], d),
-                super::super::brdf::dot(set.dirs[b], d),
-            );
-            assert!(
-                (ca - cb).abs() < 1e-12,
-                "direction {d:?}: grid {a} brute {b}"
-            );
+            let (ca, cb) = (super::super::brdf::dot(set.dirs[a], d), super::super::brdf::dot(set.dirs[b], d));
+            assert!((ca - cb).abs() < 1e-12, "direction {d:?}: grid {a} brute {b}");
         }
     }
 

@@ -26,11 +26,7 @@ pub const MIN_BOX_SIDE: u32 = 16;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ProbeError {
     #[error("probe box {bx} lies outside the {width}x{height} frame; give X,Y,W,H inside it")]
-    OutsideFrame {
-        bx: ProbeBox,
-        width: u32,
-        height: u32,
-    },
+    OutsideFrame { bx: ProbeBox, width: u32, height: u32 },
     #[error("probe box {bx} is smaller than {MIN_BOX_SIDE}x{MIN_BOX_SIDE} pixels; frame the ball larger")]
     TooSmall { bx: ProbeBox },
     #[error("cannot parse box `{text}`: expected X,Y,W,H in pixels")]
@@ -56,11 +52,8 @@ impl std::str::FromStr for ProbeBox {
     type Err = ProbeError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         let bad = || ProbeError::BadBox { text: s.to_owned() };
-        let parts: Vec<u32> = s
-            .split(',')
-            .map(|p| p.trim().parse::<u32>())
-            .collect::<Result<_, _>>()
-            .map_err(|_| bad())?;
+        let parts: Vec<u32> =
+            s.split(',').map(|p| p.trim().parse::<u32>()).collect::<Result<_, _>>().map_err(|_| bad())?;
         match parts[..] {
             [x, y, w, h] if w > 0 && h > 0 => Ok(ProbeBox { x, y, w, h }),
             _ => Err(bad()),
@@ -74,11 +67,7 @@ impl ProbeBox {
         let inside = u64::from(self.x) + u64::from(self.w) <= u64::from(width)
             && u64::from(self.y) + u64::from(self.h) <= u64::from(height);
         if !inside {
-            return Err(ProbeError::OutsideFrame {
-                bx: *self,
-                width,
-                height,
-            });
+            return Err(ProbeError::OutsideFrame { bx: *self, width, height });
         }
         if self.w < MIN_BOX_SIDE || self.h < MIN_BOX_SIDE {
             return Err(ProbeError::TooSmall { bx: *self });
@@ -96,9 +85,7 @@ pub fn in_mask(x: usize, y: usize) -> bool {
 
 /// Grid indices (y · 64 + x) inside the mask, in raster order.
 pub fn mask_indices() -> Vec<usize> {
-    (0..PROBE_RES * PROBE_RES)
-        .filter(|&i| in_mask(i % PROBE_RES, i / PROBE_RES))
-        .collect()
+    (0..PROBE_RES * PROBE_RES).filter(|&i| in_mask(i % PROBE_RES, i / PROBE_RES)).collect()
 }
 
 /// Area-resamples the box of `frame` to the 64 × 64 × 3 grid and zeroes what lies outside the mask.
@@ -132,15 +119,7 @@ pub fn extract(frame: &LinearImage, bx: ProbeBox) -> Result<Vec<f32>, ProbeError
 
 /// Extracts a probe from an image of the probe alone: its whole extent is the ball's bounding box.
 pub fn extract_whole(img: &LinearImage) -> Result<Vec<f32>, ProbeError> {
-    extract(
-        img,
-        ProbeBox {
-            x: 0,
-            y: 0,
-            w: img.width,
-            h: img.height,
-        },
-    )
+    extract(img, ProbeBox { x: 0, y: 0, w: img.width, h: img.height })
 }
 
 /// For each of the 64 output cells, the source pixels it covers and their weights (summing to 1).
@@ -170,11 +149,7 @@ pub fn channel_vector(grid: &[f32], mask: &[usize], c: usize) -> Vec<f64> {
 
 /// Writes a grid as an image (for looking at probes).
 pub fn grid_image(grid: &[f32]) -> LinearImage {
-    LinearImage {
-        width: PROBE_RES as u32,
-        height: PROBE_RES as u32,
-        data: grid.to_vec(),
-    }
+    LinearImage { width: PROBE_RES as u32, height: PROBE_RES as u32, data: grid.to_vec() }
 }
 
 #[cfg(test)]
@@ -190,12 +165,7 @@ mod tests {
                 frame.set(x, y, [0.25, x as f32 / 130.0, 0.5]);
             }
         }
-        let bx = ProbeBox {
-            x: 10,
-            y: 5,
-            w: 100,
-            h: 100,
-        };
+        let bx = ProbeBox { x: 10, y: 5, w: 100, h: 100 };
         let grid = extract(&frame, bx).unwrap();
         let mask = mask_indices();
         for &i in &mask {
@@ -203,12 +173,7 @@ mod tests {
         }
         // Full-grid mean of the ramp (mask off) equals the box mean: check on one row.
         let row: f64 = (0..PROBE_RES)
-            .map(|gx| {
-                area_weights(10, 100)[gx]
-                    .iter()
-                    .map(|&(s, w)| w * f64::from(s))
-                    .sum::<f64>()
-            })
+            .map(|gx| area_weights(10, 100)[gx].iter().map(|&(s, w)| w * f64::from(s)).sum::<f64>())
             .sum::<f64>()
             / 64.0;
         let want: f64 = (10..110).map(f64::from).sum::<f64>() / 100.0;
@@ -221,39 +186,11 @@ mod tests {
     #[test]
     fn boxes_are_validated_and_parsed() {
         let frame = LinearImage::new(100, 80);
-        let out = ProbeBox {
-            x: 90,
-            y: 0,
-            w: 20,
-            h: 20,
-        };
-        assert_eq!(
-            extract(&frame, out),
-            Err(ProbeError::OutsideFrame {
-                bx: out,
-                width: 100,
-                height: 80
-            })
-        );
-        let small = ProbeBox {
-            x: 0,
-            y: 0,
-            w: 8,
-            h: 8,
-        };
-        assert_eq!(
-            extract(&frame, small),
-            Err(ProbeError::TooSmall { bx: small })
-        );
-        assert_eq!(
-            "1,2,30,40".parse::<ProbeBox>(),
-            Ok(ProbeBox {
-                x: 1,
-                y: 2,
-                w: 30,
-                h: 40
-            })
-        );
+        let out = ProbeBox { x: 90, y: 0, w: 20, h: 20 };
+        assert_eq!(extract(&frame, out), Err(ProbeError::OutsideFrame { bx: out, width: 100, height: 80 }));
+        let small = ProbeBox { x: 0, y: 0, w: 8, h: 8 };
+        assert_eq!(extract(&frame, small), Err(ProbeError::TooSmall { bx: small }));
+        assert_eq!("1,2,30,40".parse::<ProbeBox>(), Ok(ProbeBox { x: 1, y: 2, w: 30, h: 40 }));
         assert!("1,2,30".parse::<ProbeBox>().is_err());
         assert!("1,2,0,4".parse::<ProbeBox>().is_err());
         assert!("a,b,c,d".parse::<ProbeBox>().is_err());

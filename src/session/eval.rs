@@ -87,18 +87,11 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
         Some(dir) => {
             let p = dir.join("lights.json");
             let bytes = std::fs::read(&p).map_err(|e| SessionError::io(&p, e))?;
-            serde_json::from_slice(&bytes).map_err(|e| EvalError::Truth {
-                path: p,
-                why: e.to_string(),
-            })?
+            serde_json::from_slice(&bytes).map_err(|e| EvalError::Truth { path: p, why: e.to_string() })?
         }
         None => Vec::new(),
     };
-    let base = root
-        .as_deref()
-        .and_then(Path::parent)
-        .map(Path::to_owned)
-        .unwrap_or_default();
+    let base = root.as_deref().and_then(Path::parent).map(Path::to_owned).unwrap_or_default();
     let truths = entries
         .iter()
         .map(|e| {
@@ -119,11 +112,8 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
     // One pass: R_c = TᵀT and b_{c,l} = Tᵀ I_l.
     let mut gram = vec![Mat::<f64>::zeros(n, n); CHANNELS];
     let mut rhs = vec![vec![vec![0.0f64; n]; truths.len()]; CHANNELS];
-    let mut readers = (0..n)
-        .map(|i| session.frame_reader(i))
-        .collect::<Result<Vec<_>, _>>()?;
-    let band_rows =
-        (((8usize << 20) / (region.w as usize * n * 8).max(1)) as u32).clamp(1, region.h);
+    let mut readers = (0..n).map(|i| session.frame_reader(i)).collect::<Result<Vec<_>, _>>()?;
+    let band_rows = (((8usize << 20) / (region.w as usize * n * 8).max(1)) as u32).clamp(1, region.h);
     let mut buf = vec![0.0f32; band_rows as usize * region.w as usize * CHANNELS];
     let mut y = 0;
     while y < region.h {
@@ -132,8 +122,7 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
         let mut x = vec![Mat::<f64>::zeros(p, n); CHANNELS];
         for (i, r) in readers.iter_mut().enumerate() {
             let band = &mut buf[..p * CHANNELS];
-            r.read_rows(region.y + y, region.y + y + rows, region.x, region.w, band)
-                .map_err(SessionError::from)?;
+            r.read_rows(region.y + y, region.y + y + rows, region.x, region.w, band).map_err(SessionError::from)?;
             for (px, rgb) in band.chunks_exact(CHANNELS).enumerate() {
                 for c in 0..CHANNELS {
                     x[c][(px, i)] = f64::from(rgb[c]);
@@ -141,52 +130,32 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
             }
         }
         for c in 0..CHANNELS {
-            matmul(
-                gram[c].as_mut(),
-                Accum::Add,
-                x[c].transpose(),
-                x[c].as_ref(),
-                1.0,
-                Par::Seq,
-            );
+            matmul(gram[c].as_mut(), Accum::Add, x[c].transpose(), x[c].as_ref(), 1.0, Par::Seq);
             for (l, t) in truths.iter().enumerate() {
                 let start = y as usize * region.w as usize;
                 for i in 0..n {
-                    rhs[c][l][i] += (0..p)
-                        .map(|px| x[c][(px, i)] * f64::from(t.data[(start + px) * CHANNELS + c]))
-                        .sum::<f64>();
+                    rhs[c][l][i] +=
+                        (0..p).map(|px| x[c][(px, i)] * f64::from(t.data[(start + px) * CHANNELS + c])).sum::<f64>();
                 }
             }
         }
         y += rows;
     }
-    let raw: Vec<Vec<f64>> = gram
-        .iter()
-        .map(|g| (0..n * n).map(|ij| g[(ij / n, ij % n)]).collect())
-        .collect();
+    let raw: Vec<Vec<f64>> = gram.iter().map(|g| (0..n * n).map(|ij| g[(ij / n, ij % n)]).collect()).collect();
     let centred: Vec<Vec<f64>> = raw.iter().map(|r| loo::centre_gram(r, n)).collect();
     let values = (pixels * CHANNELS) as f64;
 
     // Leave-one-out over the captures.
     let grid = loo::log_grid(1e-8, 1.0, 33);
-    let chans: Vec<(&crate::solver::ChannelPrior, &[f64])> = trained
-        .priors
-        .iter()
-        .zip(&centred)
-        .map(|(p, g)| (p, g.as_slice()))
-        .collect();
+    let chans: Vec<(&crate::solver::ChannelPrior, &[f64])> =
+        trained.priors.iter().zip(&centred).map(|(p, g)| (p, g.as_slice())).collect();
     let loo_eta = match eta {
         Eta::Relative(r) => r,
         Eta::Auto => loo::choose_eta(&chans, &grid).0,
     };
     let loo_scores = |rel: f64| -> Vec<f64> {
-        let per: Vec<Vec<f64>> = chans
-            .iter()
-            .map(|(p, g)| loo::loo_errors(p, g, rel * p.sigma[0].powi(2)))
-            .collect();
-        (0..n)
-            .map(|j| psnr(per.iter().map(|e| e[j]).sum::<f64>() / values))
-            .collect()
+        let per: Vec<Vec<f64>> = chans.iter().map(|(p, g)| loo::loo_errors(p, g, rel * p.sigma[0].powi(2))).collect();
+        (0..n).map(|j| psnr(per.iter().map(|e| e[j]).sum::<f64>() / values)).collect()
     };
     let summarise = |method: String, v: Vec<f64>| Score {
         method,
@@ -194,157 +163,82 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
         worst: v.iter().cloned().fold(f64::INFINITY, f64::min),
     };
     let mut loo_rows = vec![summarise(
-        format!(
-            "probelight η={loo_eta:.1e} ({})",
-            if eta == Eta::Auto {
-                "LOO-chosen"
-            } else {
-                "given"
-            }
-        ),
+        format!("probelight η={loo_eta:.1e} ({})", if eta == Eta::Auto { "LOO-chosen" } else { "given" }),
         loo_scores(loo_eta),
     )];
     for &rel in ETA_SWEEP {
-        loo_rows.push(summarise(
-            format!("probelight η={rel:.0e}"),
-            loo_scores(rel),
-        ));
+        loo_rows.push(summarise(format!("probelight η={rel:.0e}"), loo_scores(rel)));
     }
     let nf = n as f64;
     let mean_other: Vec<f64> = (0..n)
-        .map(|j| {
-            psnr(
-                centred.iter().map(|g| g[j * n + j]).sum::<f64>() * (nf / (nf - 1.0)).powi(2)
-                    / values,
-            )
-        })
+        .map(|j| psnr(centred.iter().map(|g| g[j * n + j]).sum::<f64>() * (nf / (nf - 1.0)).powi(2) / values))
         .collect();
     loo_rows.push(summarise("mean of the other captures".into(), mean_other));
-    let grids = (0..n)
-        .map(|i| session.probe(i))
-        .collect::<Result<Vec<_>, _>>()?;
+    let grids = (0..n).map(|i| session.probe(i)).collect::<Result<Vec<_>, _>>()?;
     let nearest: Vec<f64> = (0..n)
         .map(|j| {
             let q = nearest_probe(&grids, j, None);
-            psnr(
-                raw.iter()
-                    .map(|r| r[j * n + j] + r[q * n + q] - 2.0 * r[j * n + q])
-                    .sum::<f64>()
-                    / values,
-            )
+            psnr(raw.iter().map(|r| r[j * n + j] + r[q * n + q] - 2.0 * r[j * n + q]).sum::<f64>() / values)
         })
         .collect();
-    loo_rows.push(summarise(
-        "nearest capture (probe distance)".into(),
-        nearest,
-    ));
+    loo_rows.push(summarise("nearest capture (probe distance)".into(), nearest));
 
     // Fidelity against ground truth.
     let mut truth_rows = Vec::new();
     for (l, e) in entries.iter().enumerate() {
         let t = &truths[l];
         let norms: Vec<f64> = (0..CHANNELS)
-            .map(|c| {
-                t.data
-                    .iter()
-                    .skip(c)
-                    .step_by(CHANNELS)
-                    .map(|&v| f64::from(v).powi(2))
-                    .sum()
-            })
+            .map(|c| t.data.iter().skip(c).step_by(CHANNELS).map(|&v| f64::from(v).powi(2)).sum())
             .collect();
         let err = |lambdas: &[Vec<f64>]| -> f64 {
             let mut total = 0.0;
             for c in 0..CHANNELS {
                 let lam = &lambdas[c];
-                let quad: f64 = (0..n)
-                    .map(|i| lam[i] * (0..n).map(|j| raw[c][i * n + j] * lam[j]).sum::<f64>())
-                    .sum();
+                let quad: f64 = (0..n).map(|i| lam[i] * (0..n).map(|j| raw[c][i * n + j] * lam[j]).sum::<f64>()).sum();
                 let lin: f64 = lam.iter().zip(&rhs[c][l]).map(|(a, b)| a * b).sum();
                 total += quad - 2.0 * lin + norms[c];
             }
             psnr(total.max(0.0) / values)
         };
         let photo = image_io::load(&base.join(&e.frame), session.manifest.transfer)?;
-        let bx = session.manifest.probe_box.ok_or_else(|| EvalError::Truth {
-            path: base.join(&e.frame),
-            why: "session has no probe box".into(),
-        })?;
-        let grid_l = probe::extract(&photo, bx).map_err(|err| EvalError::Truth {
-            path: base.join(&e.frame),
-            why: err.to_string(),
-        })?;
+        let bx = session
+            .manifest
+            .probe_box
+            .ok_or_else(|| EvalError::Truth { path: base.join(&e.frame), why: "session has no probe box".into() })?;
+        let grid_l = probe::extract(&photo, bx)
+            .map_err(|err| EvalError::Truth { path: base.join(&e.frame), why: err.to_string() })?;
         let solve = |eta: Eta, second: Option<f64>| -> Result<Vec<Vec<f64>>, EvalError> {
-            let sols = trained.solve(
-                &grid_l,
-                &MapOptions {
-                    eta,
-                    second_pass: second,
-                },
-            )?;
-            Ok(sols
-                .iter()
-                .zip(&trained.priors)
-                .map(|(s, p)| s.lambda(p))
-                .collect())
+            let sols = trained.solve(&grid_l, &MapOptions { eta, second_pass: second })?;
+            Ok(sols.iter().zip(&trained.priors).map(|(s, p)| s.lambda(p)).collect())
         };
         let mut scores = Vec::new();
-        let single = |method: String, v: f64| Score {
-            method,
-            psnr: v,
-            worst: v,
-        };
-        scores.push(single(
-            "probelight η=auto (GCV)".into(),
-            err(&solve(Eta::Auto, None)?),
-        ));
-        scores.push(single(
-            "probelight η=auto + second pass".into(),
-            err(&solve(Eta::Auto, Some(0.1))?),
-        ));
+        let single = |method: String, v: f64| Score { method, psnr: v, worst: v };
+        scores.push(single("probelight η=auto (GCV)".into(), err(&solve(Eta::Auto, None)?)));
+        scores.push(single("probelight η=auto + second pass".into(), err(&solve(Eta::Auto, Some(0.1))?)));
         scores.push(single(
             format!("probelight η={loo_eta:.1e} (session LOO)"),
             err(&solve(Eta::Relative(loo_eta), None)?),
         ));
         for &rel in ETA_SWEEP {
-            scores.push(single(
-                format!("probelight η={rel:.0e}"),
-                err(&solve(Eta::Relative(rel), None)?),
-            ));
+            scores.push(single(format!("probelight η={rel:.0e}"), err(&solve(Eta::Relative(rel), None)?)));
         }
-        scores.push(single(
-            "η=0 (pseudo-inverse)".into(),
-            err(&solve(Eta::Relative(0.0), None)?),
-        ));
+        scores.push(single("η=0 (pseudo-inverse)".into(), err(&solve(Eta::Relative(0.0), None)?)));
         let q = nearest_probe(&grids, usize::MAX, Some(&grid_l));
         let one_hot: Vec<f64> = (0..n).map(|i| if i == q { 1.0 } else { 0.0 }).collect();
-        scores.push(single(
-            "nearest capture".into(),
-            err(&vec![one_hot; CHANNELS]),
-        ));
-        scores.push(single(
-            "mean image".into(),
-            err(&vec![vec![1.0 / nf; n]; CHANNELS]),
-        ));
-        let oracle: Vec<Vec<f64>> = (0..CHANNELS)
-            .map(|c| ridge_solve(&raw[c], &rhs[c][l], n))
-            .collect();
-        scores.push(single(
-            "oracle (least squares on the truth)".into(),
-            err(&oracle),
-        ));
-        truth_rows.push(LightScores {
-            light: e.name.clone(),
-            scores,
-        });
+        scores.push(single("nearest capture".into(), err(&vec![one_hot; CHANNELS])));
+        scores.push(single("mean image".into(), err(&vec![vec![1.0 / nf; n]; CHANNELS])));
+        let oracle: Vec<Vec<f64>> = (0..CHANNELS).map(|c| ridge_solve(&raw[c], &rhs[c][l], n)).collect();
+        scores.push(single("oracle (least squares on the truth)".into(), err(&oracle)));
+        truth_rows.push(LightScores { light: e.name.clone(), scores });
     }
-    Ok(EvalReport {
-        n,
-        pixels,
-        loo_eta,
-        loo: loo_rows,
-        truth: truth_rows,
-    })
+    Ok(EvalReport { n, pixels, loo_eta, loo: loo_rows, truth: truth_rows })
+}
+
+/// Records the leave-one-out η in the session's factors, for `relight --eta session`.
+pub fn record_session_eta(session: &Session, eta_relative: f64) -> Result<(), SessionError> {
+    let mut meta = super::factors::load_meta(&session.dir)?;
+    meta.session_eta = Some(eta_relative);
+    super::factors::save_meta(&session.dir.join(super::factors::DIR), &meta)
 }
 
 /// Index of the capture whose probe is nearest to capture `skip`'s (or to `probe`), skipping `skip`.
@@ -355,11 +249,7 @@ fn nearest_probe(grids: &[Vec<f32>], skip: usize, probe: Option<&Vec<f32>>) -> u
         if i == skip {
             continue;
         }
-        let d: f64 = g
-            .iter()
-            .zip(target)
-            .map(|(a, b)| f64::from(a - b).powi(2))
-            .sum();
+        let d: f64 = g.iter().zip(target).map(|(a, b)| f64::from(a - b).powi(2)).sum();
         if d < best.1 {
             best = (i, d);
         }

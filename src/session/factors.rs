@@ -49,15 +49,10 @@ pub fn meta_path(session: &Path) -> PathBuf {
 pub fn load_meta(session: &Path) -> Result<FactorMeta, SessionError> {
     let path = meta_path(session);
     if !path.exists() {
-        return Err(SessionError::NotTrained {
-            path: session.to_owned(),
-        });
+        return Err(SessionError::NotTrained { path: session.to_owned() });
     }
     let bytes = std::fs::read(&path).map_err(|e| SessionError::io(&path, e))?;
-    serde_json::from_slice(&bytes).map_err(|e| SessionError::BadManifest {
-        path,
-        why: e.to_string(),
-    })
+    serde_json::from_slice(&bytes).map_err(|e| SessionError::BadManifest { path, why: e.to_string() })
 }
 
 pub fn save_meta(dir: &Path, meta: &FactorMeta) -> Result<(), SessionError> {
@@ -87,10 +82,7 @@ pub fn encode_priors(priors: &[ChannelPrior]) -> Vec<u8> {
 
 /// Parses what [`encode_priors`] wrote.
 pub fn decode_priors(bytes: &[u8], path: &Path) -> Result<Vec<ChannelPrior>, SessionError> {
-    let bad = |why: &str| SessionError::BadManifest {
-        path: path.to_owned(),
-        why: why.to_owned(),
-    };
+    let bad = |why: &str| SessionError::BadManifest { path: path.to_owned(), why: why.to_owned() };
     let mut r = bytes;
     let mut magic = [0u8; 8];
     r.read_exact(&mut magic).map_err(|_| bad("too short"))?;
@@ -109,10 +101,7 @@ pub fn decode_priors(bytes: &[u8], path: &Path) -> Result<Vec<ChannelPrior>, Ses
         }
         let (head, tail) = r.split_at(count * 8);
         *r = tail;
-        Ok(head
-            .chunks_exact(8)
-            .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
-            .collect())
+        Ok(head.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes"))).collect())
     };
     let mut priors = Vec::with_capacity(channels);
     for _ in 0..channels {
@@ -123,16 +112,7 @@ pub fn decode_priors(bytes: &[u8], path: &Path) -> Result<Vec<ChannelPrior>, Ses
         let u = f64s(&mut r, m * k)?;
         let v = f64s(&mut r, n * k)?;
         let v_sum = (0..k).map(|j| v[j * n..(j + 1) * n].iter().sum()).collect();
-        priors.push(ChannelPrior {
-            n,
-            m,
-            mean,
-            u,
-            sigma,
-            v,
-            v_sum,
-            total_variance,
-        });
+        priors.push(ChannelPrior { n, m, mean, u, sigma, v, v_sum, total_variance });
     }
     Ok(priors)
 }
@@ -142,10 +122,7 @@ pub fn load_priors(session: &Path, meta: &FactorMeta) -> Result<Vec<ChannelPrior
     let path = session.join(DIR).join("prior.bin");
     let bytes = std::fs::read(&path).map_err(|e| SessionError::io(&path, e))?;
     if crc32fast::hash(&bytes) != meta.prior_crc {
-        return Err(SessionError::BadManifest {
-            path,
-            why: "checksum mismatch: retrain the session".into(),
-        });
+        return Err(SessionError::BadManifest { path, why: "checksum mismatch: retrain the session".into() });
     }
     decode_priors(&bytes, &path)
 }
@@ -169,11 +146,7 @@ impl<W: Write> Write for CrcWriter<W> {
 
 /// Swaps `factors.new/` in for `factors/`.
 pub fn commit(session: &Path) -> Result<(), SessionError> {
-    let (new, cur, old) = (
-        session.join("factors.new"),
-        session.join(DIR),
-        session.join("factors.old"),
-    );
+    let (new, cur, old) = (session.join("factors.new"), session.join(DIR), session.join("factors.old"));
     let io = |p: &Path, e| SessionError::io(p, e);
     if old.exists() {
         std::fs::remove_dir_all(&old).map_err(|e| io(&old, e))?;

@@ -18,13 +18,7 @@ pub enum FrameError {
     #[error("frame {path} is not a 16-bit binary PPM: {why}")]
     Format { path: PathBuf, why: String },
     #[error("frame {path} is {got_w}x{got_h}, the session is {want_w}x{want_h}")]
-    Size {
-        path: PathBuf,
-        got_w: u32,
-        got_h: u32,
-        want_w: u32,
-        want_h: u32,
-    },
+    Size { path: PathBuf, got_w: u32, got_h: u32, want_w: u32, want_h: u32 },
     #[error("frame {path}: rows {row0}..{row1} fail their checksum (the file changed on disk)")]
     Checksum { path: PathBuf, row0: u32, row1: u32 },
 }
@@ -66,14 +60,8 @@ pub struct FrameReader {
 impl FrameReader {
     /// Opens a frame; `crcs` are the band checksums from the log (empty: no checking).
     pub fn open(path: &Path, crcs: Vec<u32>) -> Result<Self, FrameError> {
-        let io_err = |source| FrameError::Io {
-            path: path.to_owned(),
-            source,
-        };
-        let fmt_err = |why: &str| FrameError::Format {
-            path: path.to_owned(),
-            why: why.to_owned(),
-        };
+        let io_err = |source| FrameError::Io { path: path.to_owned(), source };
+        let fmt_err = |why: &str| FrameError::Format { path: path.to_owned(), why: why.to_owned() };
         let file = File::open(path).map_err(io_err)?;
         let mut reader = BufReader::new(file);
         let mut header = Vec::new();
@@ -83,9 +71,7 @@ impl FrameReader {
             let mut tok = Vec::new();
             loop {
                 let mut byte = [0u8];
-                reader
-                    .read_exact(&mut byte)
-                    .map_err(|_| fmt_err("header ends early"))?;
+                reader.read_exact(&mut byte).map_err(|_| fmt_err("header ends early"))?;
                 header.push(byte[0]);
                 if byte[0].is_ascii_whitespace() {
                     if !tok.is_empty() {
@@ -109,9 +95,7 @@ impl FrameReader {
         let mut file = reader.into_inner();
         let len = file.seek(SeekFrom::End(0)).map_err(io_err)?;
         if len != data_offset + u64::from(width) * u64::from(height) * 6 {
-            return Err(fmt_err(
-                "file length does not match its header (truncated?)",
-            ));
+            return Err(fmt_err("file length does not match its header (truncated?)"));
         }
         Ok(FrameReader {
             path: path.to_owned(),
@@ -142,33 +126,18 @@ impl FrameReader {
 
     /// Reads rows `y0..y1`, columns `x0..x0+w`, as linear RGB into `out` (w × rows × 3).
     /// Bands are checksummed when rows are read from the top in order (as training does).
-    pub fn read_rows(
-        &mut self,
-        y0: u32,
-        y1: u32,
-        x0: u32,
-        w: u32,
-        out: &mut [f32],
-    ) -> Result<(), FrameError> {
+    pub fn read_rows(&mut self, y0: u32, y1: u32, x0: u32, w: u32, out: &mut [f32]) -> Result<(), FrameError> {
         assert!(y1 <= self.height && x0 + w <= self.width);
         assert_eq!(out.len(), (y1 - y0) as usize * w as usize * 3);
         let row_bytes = self.width as usize * 6;
         self.buf.resize((y1 - y0) as usize * row_bytes, 0);
-        let io_err = |source| FrameError::Io {
-            path: self.path.clone(),
-            source,
-        };
-        self.file
-            .seek(SeekFrom::Start(
-                self.data_offset + u64::from(y0) * row_bytes as u64,
-            ))
-            .map_err(io_err)?;
+        let io_err = |source| FrameError::Io { path: self.path.clone(), source };
+        self.file.seek(SeekFrom::Start(self.data_offset + u64::from(y0) * row_bytes as u64)).map_err(io_err)?;
         self.file.read_exact(&mut self.buf).map_err(io_err)?;
         if !self.crcs.is_empty() && y0 == self.next_row {
             for y in y0..y1 {
                 let r = (y - y0) as usize;
-                self.hasher
-                    .update(&self.buf[r * row_bytes..(r + 1) * row_bytes]);
+                self.hasher.update(&self.buf[r * row_bytes..(r + 1) * row_bytes]);
                 if (y + 1) % CRC_BAND_ROWS == 0 || y + 1 == self.height {
                     let band = (y / CRC_BAND_ROWS) as usize;
                     let got = std::mem::take(&mut self.hasher).finalize();
@@ -184,8 +153,7 @@ impl FrameReader {
             self.next_row = y1;
         }
         for r in 0..(y1 - y0) as usize {
-            let src =
-                &self.buf[r * row_bytes + x0 as usize * 6..r * row_bytes + (x0 + w) as usize * 6];
+            let src = &self.buf[r * row_bytes + x0 as usize * 6..r * row_bytes + (x0 + w) as usize * 6];
             let dst = &mut out[r * w as usize * 3..(r + 1) * w as usize * 3];
             for (d, s) in dst.iter_mut().zip(src.chunks_exact(2)) {
                 *d = f32::from(u16::from_be_bytes([s[0], s[1]])) / 65535.0;
@@ -260,9 +228,6 @@ mod tests {
             other => panic!("expected a checksum error in the last band, got {other:?}"),
         }
         std::fs::write(&path, &bytes[..bytes.len() - 10]).unwrap();
-        assert!(matches!(
-            FrameReader::open(&path, vec![]),
-            Err(FrameError::Format { .. })
-        ));
+        assert!(matches!(FrameReader::open(&path, vec![]), Err(FrameError::Format { .. })));
     }
 }

@@ -12,9 +12,7 @@ use crate::solver::MIN_CAPTURES;
 use std::path::{Path, PathBuf};
 
 /// Extensions taken as images.
-pub const IMAGE_EXTENSIONS: &[&str] = &[
-    "png", "tif", "tiff", "jpg", "jpeg", "exr", "hdr", "ppm", "pgm", "pnm",
-];
+pub const IMAGE_EXTENSIONS: &[&str] = &["png", "tif", "tiff", "jpg", "jpeg", "exr", "hdr", "ppm", "pgm", "pnm"];
 
 #[derive(Debug, thiserror::Error)]
 pub enum ImportError {
@@ -27,32 +25,15 @@ pub enum ImportError {
     #[error("{path} holds no images ({}); point at the folder of captures", IMAGE_EXTENSIONS.join(", "))]
     Empty { path: PathBuf },
     #[error("{path} is {got_w}x{got_h} but the first frame is {want_w}x{want_h}: all frames must come from the same fixed camera")]
-    MixedSizes {
-        path: PathBuf,
-        got_w: u32,
-        got_h: u32,
-        want_w: u32,
-        want_h: u32,
-    },
+    MixedSizes { path: PathBuf, got_w: u32, got_h: u32, want_w: u32, want_h: u32 },
     #[error("{frames} frames but {probes} probe pictures in {probe_dir}: they are matched by sorted name, one each")]
-    ProbeCount {
-        frames: usize,
-        probes: usize,
-        probe_dir: PathBuf,
-    },
+    ProbeCount { frames: usize, probes: usize, probe_dir: PathBuf },
     #[error("only {got} captures in {path}; at least {min} are needed")]
-    TooFew {
-        path: PathBuf,
-        got: usize,
-        min: usize,
-    },
+    TooFew { path: PathBuf, got: usize, min: usize },
     #[error("target box: {0}")]
     TargetBox(ProbeError),
     #[error("cannot list {path}: {source}")]
-    List {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    List { path: PathBuf, source: std::io::Error },
 }
 
 /// Where the probe of each capture comes from.
@@ -71,10 +52,7 @@ pub struct ImportOptions {
 
 /// Images in a folder, sorted by file name.
 pub fn list_images(dir: &Path) -> Result<Vec<PathBuf>, ImportError> {
-    let entries = std::fs::read_dir(dir).map_err(|source| ImportError::List {
-        path: dir.to_owned(),
-        source,
-    })?;
+    let entries = std::fs::read_dir(dir).map_err(|source| ImportError::List { path: dir.to_owned(), source })?;
     let mut files: Vec<PathBuf> = entries
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.is_file())
@@ -97,53 +75,33 @@ pub fn import(
 ) -> Result<Session, ImportError> {
     let frames = list_images(dir)?;
     if frames.is_empty() {
-        return Err(ImportError::Empty {
-            path: dir.to_owned(),
-        });
+        return Err(ImportError::Empty { path: dir.to_owned() });
     }
     if frames.len() < MIN_CAPTURES {
-        return Err(ImportError::TooFew {
-            path: dir.to_owned(),
-            got: frames.len(),
-            min: MIN_CAPTURES,
-        });
+        return Err(ImportError::TooFew { path: dir.to_owned(), got: frames.len(), min: MIN_CAPTURES });
     }
     let probes = match &opts.probe {
         ProbeLocation::Separate(pdir) => {
             let p = list_images(pdir)?;
             if p.len() != frames.len() {
-                return Err(ImportError::ProbeCount {
-                    frames: frames.len(),
-                    probes: p.len(),
-                    probe_dir: pdir.clone(),
-                });
+                return Err(ImportError::ProbeCount { frames: frames.len(), probes: p.len(), probe_dir: pdir.clone() });
             }
             Some(p)
         }
         ProbeLocation::InFrame(_) => None,
     };
     if session_dir.exists()
-        && std::fs::read_dir(session_dir)
-            .map_err(|e| SessionError::io(session_dir, e))?
-            .next()
-            .is_some()
+        && std::fs::read_dir(session_dir).map_err(|e| SessionError::io(session_dir, e))?.next().is_some()
     {
-        return Err(SessionError::Exists {
-            path: session_dir.to_owned(),
-        }
-        .into());
+        return Err(SessionError::Exists { path: session_dir.to_owned() }.into());
     }
     let first = image_io::load(&frames[0], opts.transfer)?;
     if let ProbeLocation::InFrame(bx) = opts.probe {
         bx.validate(first.width, first.height)
-            .map_err(|source| ImportError::Probe {
-                path: frames[0].clone(),
-                source,
-            })?;
+            .map_err(|source| ImportError::Probe { path: frames[0].clone(), source })?;
     }
     if let Some(t) = opts.target_box {
-        t.validate(first.width, first.height)
-            .map_err(ImportError::TargetBox)?;
+        t.validate(first.width, first.height).map_err(ImportError::TargetBox)?;
     }
     let truth = dir.join("truth");
     let manifest = Manifest {
@@ -157,10 +115,7 @@ pub fn import(
         target_box: opts.target_box,
         transfer: opts.transfer,
         source: dir.display().to_string(),
-        truth: truth
-            .join("lights.json")
-            .exists()
-            .then(|| std::fs::canonicalize(&truth).unwrap_or(truth)),
+        truth: truth.join("lights.json").exists().then(|| std::fs::canonicalize(&truth).unwrap_or(truth)),
     };
     let mut staging = session_dir.as_os_str().to_owned();
     staging.push(".importing");
@@ -172,11 +127,7 @@ pub fn import(
         let mut session = Session::create(&staging, manifest)?;
         for (i, path) in frames.iter().enumerate() {
             progress(i, frames.len());
-            let img = if i == 0 {
-                first.clone()
-            } else {
-                image_io::load(path, opts.transfer)?
-            };
+            let img = if i == 0 { first.clone() } else { image_io::load(path, opts.transfer)? };
             if (img.width, img.height) != (first.width, first.height) {
                 return Err(ImportError::MixedSizes {
                     path: path.clone(),
@@ -188,26 +139,17 @@ pub fn import(
             }
             let grid = match (&opts.probe, &probes) {
                 (ProbeLocation::InFrame(bx), _) => {
-                    probe::extract(&img, *bx).map_err(|source| ImportError::Probe {
-                        path: path.clone(),
-                        source,
-                    })?
+                    probe::extract(&img, *bx).map_err(|source| ImportError::Probe { path: path.clone(), source })?
                 }
                 (ProbeLocation::Separate(_), Some(p)) => {
                     let pimg = image_io::load(&p[i], opts.transfer)?;
-                    probe::extract_whole(&pimg).map_err(|source| ImportError::Probe {
-                        path: p[i].clone(),
-                        source,
-                    })?
+                    probe::extract_whole(&pimg).map_err(|source| ImportError::Probe { path: p[i].clone(), source })?
                 }
                 (ProbeLocation::Separate(_), None) => {
                     unreachable!("probe pictures were listed above")
                 }
             };
-            let meta = CaptureMeta {
-                origin: path.display().to_string(),
-                ..CaptureMeta::default()
-            };
+            let meta = CaptureMeta { origin: path.display().to_string(), ..CaptureMeta::default() };
             session.add_capture(&img, &grid, meta)?;
         }
         progress(frames.len(), frames.len());

@@ -16,11 +16,7 @@ pub enum LogError {
     #[error("cannot read capture log {path}: {source}")]
     Io { path: PathBuf, source: io::Error },
     #[error("capture log {path} is corrupt at line {line} (not the last line, so not a torn write): {why}")]
-    Corrupt {
-        path: PathBuf,
-        line: usize,
-        why: String,
-    },
+    Corrupt { path: PathBuf, line: usize, why: String },
 }
 
 /// What opening found.
@@ -63,16 +59,8 @@ fn decode_line<T: DeserializeOwned>(line: &[u8]) -> Result<T, String> {
 impl CaptureLog {
     /// Opens (creating if absent) and reads every record, dropping a torn tail.
     pub fn open<T: DeserializeOwned>(path: &Path) -> Result<(Self, Opened<T>), LogError> {
-        let io_err = |source| LogError::Io {
-            path: path.to_owned(),
-            source,
-        };
-        let mut file = OpenOptions::new()
-            .read(true)
-            .append(true)
-            .create(true)
-            .open(path)
-            .map_err(io_err)?;
+        let io_err = |source| LogError::Io { path: path.to_owned(), source };
+        let mut file = OpenOptions::new().read(true).append(true).create(true).open(path).map_err(io_err)?;
         let mut bytes = Vec::new();
         file.read_to_end(&mut bytes).map_err(io_err)?;
         let mut records = Vec::new();
@@ -82,10 +70,7 @@ impl CaptureLog {
         let mut line_no = 0usize;
         while start < bytes.len() {
             line_no += 1;
-            let end = bytes[start..]
-                .iter()
-                .position(|&b| b == b'\n')
-                .map(|p| start + p);
+            let end = bytes[start..].iter().position(|&b| b == b'\n').map(|p| start + p);
             let is_last = end.is_none_or(|e| e + 1 >= bytes.len());
             let line = &bytes[start..end.unwrap_or(bytes.len())];
             match (end, decode_line::<T>(line)) {
@@ -99,11 +84,7 @@ impl CaptureLog {
                     break;
                 }
                 (_, Err(why)) => {
-                    return Err(LogError::Corrupt {
-                        path: path.to_owned(),
-                        line: line_no,
-                        why,
-                    });
+                    return Err(LogError::Corrupt { path: path.to_owned(), line: line_no, why });
                 }
                 (None, Ok(_)) => unreachable!("a line without newline is the last"),
             }
@@ -113,24 +94,12 @@ impl CaptureLog {
             file.sync_all().map_err(io_err)?;
         }
         file.seek(SeekFrom::End(0)).map_err(io_err)?;
-        Ok((
-            CaptureLog {
-                path: path.to_owned(),
-                file,
-            },
-            Opened {
-                records,
-                dropped_tail,
-            },
-        ))
+        Ok((CaptureLog { path: path.to_owned(), file }, Opened { records, dropped_tail }))
     }
 
     /// Appends a record and makes it durable before returning.
     pub fn append<T: Serialize>(&mut self, record: &T) -> Result<(), LogError> {
-        let io_err = |source| LogError::Io {
-            path: self.path.clone(),
-            source,
-        };
+        let io_err = |source| LogError::Io { path: self.path.clone(), source };
         self.file.write_all(&encode_line(record)).map_err(io_err)?;
         self.file.sync_data().map_err(io_err)
     }
@@ -154,46 +123,21 @@ mod tests {
             let (mut log, opened) = CaptureLog::open::<R>(&path).unwrap();
             assert!(opened.records.is_empty());
             for seq in 0..3 {
-                log.append(&R {
-                    seq,
-                    name: format!("f{seq}"),
-                })
-                .unwrap();
+                log.append(&R { seq, name: format!("f{seq}") }).unwrap();
             }
         }
         let full = std::fs::read(&path).unwrap();
-        let second_end = full
-            .iter()
-            .enumerate()
-            .filter(|(_, &b)| b == b'\n')
-            .nth(1)
-            .unwrap()
-            .0
-            + 1;
+        let second_end = full.iter().enumerate().filter(|(_, &b)| b == b'\n').nth(1).unwrap().0 + 1;
         // Cut the file at every byte inside the third record: two records stay, the tail goes.
         for cut in second_end..full.len() {
             std::fs::write(&path, &full[..cut]).unwrap();
             let (mut log, opened) = CaptureLog::open::<R>(&path).unwrap();
             assert_eq!(opened.records.len(), 2, "cut at {cut}");
-            assert_eq!(
-                opened.dropped_tail.is_some(),
-                cut > second_end,
-                "cut at {cut}"
-            );
-            log.append(&R {
-                seq: 9,
-                name: "after".into(),
-            })
-            .unwrap();
+            assert_eq!(opened.dropped_tail.is_some(), cut > second_end, "cut at {cut}");
+            log.append(&R { seq: 9, name: "after".into() }).unwrap();
             let (_, again) = CaptureLog::open::<R>(&path).unwrap();
             assert_eq!(again.records.len(), 3);
-            assert_eq!(
-                again.records[2],
-                R {
-                    seq: 9,
-                    name: "after".into()
-                }
-            );
+            assert_eq!(again.records[2], R { seq: 9, name: "after".into() });
         }
     }
 
@@ -204,11 +148,7 @@ mod tests {
         {
             let (mut log, _) = CaptureLog::open::<R>(&path).unwrap();
             for seq in 0..3 {
-                log.append(&R {
-                    seq,
-                    name: "x".into(),
-                })
-                .unwrap();
+                log.append(&R { seq, name: "x".into() }).unwrap();
             }
         }
         let mut bytes = std::fs::read(&path).unwrap();
@@ -216,10 +156,7 @@ mod tests {
         std::fs::write(&path, &bytes).unwrap();
         match CaptureLog::open::<R>(&path) {
             Err(LogError::Corrupt { line: 1, .. }) => {}
-            other => panic!(
-                "expected corruption at line 1, got {:?}",
-                other.map(|o| o.1.records)
-            ),
+            other => panic!("expected corruption at line 1, got {:?}", other.map(|o| o.1.records)),
         }
     }
 }

@@ -41,7 +41,9 @@ pub const FORMAT_VERSION: u32 = 1;
 pub enum SessionError {
     #[error("{path}: {source}")]
     Io { path: PathBuf, source: io::Error },
-    #[error("{path}: the disk is full; free space or choose another --session location (nothing acknowledged was lost)")]
+    #[error(
+        "{path}: the disk is full; free space or choose another --session location (nothing acknowledged was lost)"
+    )]
     DiskFull { path: PathBuf },
     #[error("{path} is not a probelight session (no manifest.json)")]
     NotASession { path: PathBuf },
@@ -49,33 +51,20 @@ pub enum SessionError {
     Exists { path: PathBuf },
     #[error("manifest {path} is unreadable: {why}")]
     BadManifest { path: PathBuf, why: String },
-    #[error("session {path} has format version {found}; this probelight reads up to {FORMAT_VERSION}: upgrade probelight")]
+    #[error(
+        "session {path} has format version {found}; this probelight reads up to {FORMAT_VERSION}: upgrade probelight"
+    )]
     NewerFormat { path: PathBuf, found: u32 },
     #[error(transparent)]
     Log(#[from] log::LogError),
     #[error(transparent)]
     Frame(#[from] FrameError),
     #[error("capture {seq}: frame is {got_w}x{got_h}, the session's frames are {want_w}x{want_h}")]
-    FrameSize {
-        seq: u32,
-        got_w: u32,
-        got_h: u32,
-        want_w: u32,
-        want_h: u32,
-    },
+    FrameSize { seq: u32, got_w: u32, got_h: u32, want_w: u32, want_h: u32 },
     #[error("capture {seq}: {source}")]
-    Probe {
-        seq: u32,
-        source: crate::solver::fixed::NotANumber,
-    },
-    #[error(
-        "session {path} has {got} captures; at least {min} are needed: capture or import more"
-    )]
-    TooFewCaptures {
-        path: PathBuf,
-        got: usize,
-        min: usize,
-    },
+    Probe { seq: u32, source: crate::solver::fixed::NotANumber },
+    #[error("session {path} has {got} captures; at least {min} are needed: capture or import more")]
+    TooFewCaptures { path: PathBuf, got: usize, min: usize },
     #[error("session {path} is not trained yet: run `probelight train {path}`")]
     NotTrained { path: PathBuf },
 }
@@ -84,14 +73,9 @@ impl SessionError {
     /// Maps an I/O error on `path`, telling a full disk apart.
     pub fn io(path: &Path, source: io::Error) -> Self {
         if source.raw_os_error() == Some(libc_enospc()) {
-            SessionError::DiskFull {
-                path: path.to_owned(),
-            }
+            SessionError::DiskFull { path: path.to_owned() }
         } else {
-            SessionError::Io {
-                path: path.to_owned(),
-                source,
-            }
+            SessionError::Io { path: path.to_owned(), source }
         }
     }
 }
@@ -122,12 +106,7 @@ pub struct Manifest {
 impl Manifest {
     /// The relit region (target box or whole frame).
     pub fn region(&self) -> ProbeBox {
-        self.target_box.unwrap_or(ProbeBox {
-            x: 0,
-            y: 0,
-            w: self.width,
-            h: self.height,
-        })
+        self.target_box.unwrap_or(ProbeBox { x: 0, y: 0, w: self.width, h: self.height })
     }
 }
 
@@ -171,15 +150,8 @@ const LOG: &str = "captures.log";
 impl Session {
     /// Creates a new session directory (which must not exist, or be empty).
     pub fn create(dir: &Path, manifest: Manifest) -> Result<Self, SessionError> {
-        if dir.exists()
-            && std::fs::read_dir(dir)
-                .map_err(|e| SessionError::io(dir, e))?
-                .next()
-                .is_some()
-        {
-            return Err(SessionError::Exists {
-                path: dir.to_owned(),
-            });
+        if dir.exists() && std::fs::read_dir(dir).map_err(|e| SessionError::io(dir, e))?.next().is_some() {
+            return Err(SessionError::Exists { path: dir.to_owned() });
         }
         for sub in ["frames", "probes"] {
             let p = dir.join(sub);
@@ -196,42 +168,22 @@ impl Session {
     pub fn open(dir: &Path) -> Result<Self, SessionError> {
         let mpath = dir.join(MANIFEST);
         if !mpath.exists() {
-            return Err(SessionError::NotASession {
-                path: dir.to_owned(),
-            });
+            return Err(SessionError::NotASession { path: dir.to_owned() });
         }
         let bytes = std::fs::read(&mpath).map_err(|e| SessionError::io(&mpath, e))?;
-        let value: serde_json::Value =
-            serde_json::from_slice(&bytes).map_err(|e| SessionError::BadManifest {
-                path: mpath.clone(),
-                why: e.to_string(),
-            })?;
-        let found = value
-            .get("format_version")
-            .and_then(|v| v.as_u64())
-            .unwrap_or(0) as u32;
+        let value: serde_json::Value = serde_json::from_slice(&bytes)
+            .map_err(|e| SessionError::BadManifest { path: mpath.clone(), why: e.to_string() })?;
+        let found = value.get("format_version").and_then(|v| v.as_u64()).unwrap_or(0) as u32;
         if found > FORMAT_VERSION {
-            return Err(SessionError::NewerFormat {
-                path: dir.to_owned(),
-                found,
-            });
+            return Err(SessionError::NewerFormat { path: dir.to_owned(), found });
         }
-        let manifest: Manifest =
-            serde_json::from_value(value).map_err(|e| SessionError::BadManifest {
-                path: mpath.clone(),
-                why: e.to_string(),
-            })?;
+        let manifest: Manifest = serde_json::from_value(value)
+            .map_err(|e| SessionError::BadManifest { path: mpath.clone(), why: e.to_string() })?;
         let (log, opened) = log::CaptureLog::open::<CaptureRecord>(&dir.join(LOG))?;
         if let Some(bytes) = opened.dropped_tail {
             tracing::warn!(session = %dir.display(), bytes, "dropped a torn capture record (an interrupted write)");
         }
-        Ok(Session {
-            dir: dir.to_owned(),
-            manifest,
-            captures: opened.records,
-            dropped_tail: opened.dropped_tail,
-            log,
-        })
+        Ok(Session { dir: dir.to_owned(), manifest, captures: opened.records, dropped_tail: opened.dropped_tail, log })
     }
 
     /// Stores a capture: frame, probe, then the log record. Returns once it is durable.
@@ -252,16 +204,12 @@ impl Session {
             });
         }
         assert_eq!(probe.len(), PROBE_LEN);
-        let encoded =
-            ProbeVector::encode(probe).map_err(|source| SessionError::Probe { seq, source })?;
+        let encoded = ProbeVector::encode(probe).map_err(|source| SessionError::Probe { seq, source })?;
         let frame_name = format!("frames/{seq:06}.ppm");
         let probe_name = format!("probes/{seq:06}.ppm");
         let frame_crcs = write_image(&self.dir.join(&frame_name), frame)?;
-        let probe_img = LinearImage {
-            width: PROBE_RES as u32,
-            height: PROBE_RES as u32,
-            data: encoded.vector.decode(),
-        };
+        let probe_img =
+            LinearImage { width: PROBE_RES as u32, height: PROBE_RES as u32, data: encoded.vector.decode() };
         let probe_crcs = write_image(&self.dir.join(&probe_name), &probe_img)?;
         let record = CaptureRecord {
             seq,
@@ -305,11 +253,7 @@ impl Session {
     /// Fails unless the session has enough captures to train.
     pub fn require_captures(&self, min: usize) -> Result<(), SessionError> {
         if self.captures.len() < min {
-            return Err(SessionError::TooFewCaptures {
-                path: self.dir.clone(),
-                got: self.captures.len(),
-                min,
-            });
+            return Err(SessionError::TooFewCaptures { path: self.dir.clone(), got: self.captures.len(), min });
         }
         Ok(())
     }
@@ -340,12 +284,7 @@ pub(crate) mod tests {
             format_version: FORMAT_VERSION,
             width: w,
             height: h,
-            probe_box: Some(ProbeBox {
-                x: 0,
-                y: 0,
-                w: 16,
-                h: 16,
-            }),
+            probe_box: Some(ProbeBox { x: 0, y: 0, w: 16, h: 16 }),
             target_box: None,
             transfer: Transfer::Linear,
             source: "test".into(),
@@ -359,15 +298,10 @@ pub(crate) mod tests {
         let sdir = dir.path().join("s");
         let mut s = Session::create(&sdir, manifest(20, 18)).unwrap();
         let mut frame = LinearImage::new(20, 18);
-        frame
-            .data
-            .iter_mut()
-            .enumerate()
-            .for_each(|(i, x)| *x = (i % 7) as f32 / 7.0);
+        frame.data.iter_mut().enumerate().for_each(|(i, x)| *x = (i % 7) as f32 / 7.0);
         let probe: Vec<f32> = (0..PROBE_LEN).map(|i| (i % 11) as f32 / 10.0).collect();
         for _ in 0..3 {
-            s.add_capture(&frame, &probe, CaptureMeta::default())
-                .unwrap();
+            s.add_capture(&frame, &probe, CaptureMeta::default()).unwrap();
         }
         drop(s);
         let s = Session::open(&sdir).unwrap();
@@ -385,30 +319,14 @@ pub(crate) mod tests {
         let dir = tempfile::tempdir().unwrap();
         let sdir = dir.path().join("s");
         let mut s = Session::create(&sdir, manifest(20, 18)).unwrap();
-        let err = s.add_capture(
-            &LinearImage::new(21, 18),
-            &vec![0.0; PROBE_LEN],
-            CaptureMeta::default(),
-        );
-        assert!(matches!(
-            err,
-            Err(SessionError::FrameSize { got_w: 21, .. })
-        ));
+        let err = s.add_capture(&LinearImage::new(21, 18), &vec![0.0; PROBE_LEN], CaptureMeta::default());
+        assert!(matches!(err, Err(SessionError::FrameSize { got_w: 21, .. })));
         assert!(s.captures.is_empty());
-        assert!(matches!(
-            Session::create(&sdir, manifest(20, 18)),
-            Err(SessionError::Exists { .. })
-        ));
+        assert!(matches!(Session::create(&sdir, manifest(20, 18)), Err(SessionError::Exists { .. })));
         let mut m = manifest(20, 18);
         m.format_version = 7;
         std::fs::write(sdir.join(MANIFEST), serde_json::to_vec(&m).unwrap()).unwrap();
-        assert!(matches!(
-            Session::open(&sdir),
-            Err(SessionError::NewerFormat { found: 7, .. })
-        ));
-        assert!(matches!(
-            Session::open(dir.path()),
-            Err(SessionError::NotASession { .. })
-        ));
+        assert!(matches!(Session::open(&sdir), Err(SessionError::NewerFormat { found: 7, .. })));
+        assert!(matches!(Session::open(dir.path()), Err(SessionError::NotASession { .. })));
     }
 }

@@ -36,26 +36,15 @@ pub enum RelightError {
     #[error("probe photo {path}: {source}")]
     Probe { path: PathBuf, source: ProbeError },
     #[error("probe photo {path} is {got_w}x{got_h}; the session's frames are {want_w}x{want_h} (use --probe-image for a picture of the ball alone)")]
-    PhotoSize {
-        path: PathBuf,
-        got_w: u32,
-        got_h: u32,
-        want_w: u32,
-        want_h: u32,
-    },
-    #[error(
-        "session {path} has no probe box (its probes were shot separately): use --probe-image"
-    )]
+    PhotoSize { path: PathBuf, got_w: u32, got_h: u32, want_w: u32, want_h: u32 },
+    #[error("session {path} has no probe box (its probes were shot separately): use --probe-image")]
     NoProbeBox { path: PathBuf },
     #[error("solving channel {channel}: {source}")]
     Solver { channel: usize, source: SolverError },
     #[error("factor file {path} is damaged ({why}); run `probelight train` again")]
     Factors { path: PathBuf, why: String },
     #[error("{path}: {source}")]
-    Write {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Write { path: PathBuf, source: std::io::Error },
     #[error("the light direction must be a non-zero finite vector X,Y,Z")]
     BadLight,
 }
@@ -71,11 +60,7 @@ impl Trained {
     pub fn load(session: &Session) -> Result<Self, SessionError> {
         let meta = factors::load_meta(&session.dir)?;
         let priors = factors::load_priors(&session.dir, &meta)?;
-        Ok(Trained {
-            meta,
-            priors,
-            mask: probe::mask_indices(),
-        })
+        Ok(Trained { meta, priors, mask: probe::mask_indices() })
     }
 
     /// Sum of the mean probe over channels and mask: the energy synthetic probes are scaled to.
@@ -110,11 +95,7 @@ pub fn synthetic_grid(radiance: &[[f32; 3]], set: &DirectionSet, energy: Option<
 }
 
 /// The probe grid (64 × 64 × 3) for a source.
-pub fn probe_grid(
-    session: &Session,
-    trained: &Trained,
-    source: &ProbeSource,
-) -> Result<Vec<f32>, RelightError> {
+pub fn probe_grid(session: &Session, trained: &Trained, source: &ProbeSource) -> Result<Vec<f32>, RelightError> {
     let m = &session.manifest;
     match source {
         ProbeSource::Photo(path) => {
@@ -128,46 +109,27 @@ pub fn probe_grid(
                     want_h: m.height,
                 });
             }
-            let bx = m.probe_box.ok_or_else(|| RelightError::NoProbeBox {
-                path: session.dir.clone(),
-            })?;
-            probe::extract(&img, bx).map_err(|source| RelightError::Probe {
-                path: path.clone(),
-                source,
-            })
+            let bx = m.probe_box.ok_or_else(|| RelightError::NoProbeBox { path: session.dir.clone() })?;
+            probe::extract(&img, bx).map_err(|source| RelightError::Probe { path: path.clone(), source })
         }
         ProbeSource::Image(path) => {
             let img = image_io::load(path, m.transfer)?;
-            probe::extract_whole(&img).map_err(|source| RelightError::Probe {
-                path: path.clone(),
-                source,
-            })
+            probe::extract_whole(&img).map_err(|source| RelightError::Probe { path: path.clone(), source })
         }
-        ProbeSource::Light {
-            direction,
-            exponent,
-        } => {
+        ProbeSource::Light { direction, exponent } => {
             let len = direction.iter().map(|x| x * x).sum::<f64>().sqrt();
             if !(len.is_finite() && len > 0.0 && exponent.is_finite()) {
                 return Err(RelightError::BadLight);
             }
             let set = DirectionSet::fibonacci(SYNTH_DIRECTIONS);
             let radiance = set.lobe_light(*direction, *exponent, [1.0; 3], 1.0);
-            Ok(synthetic_grid(
-                &radiance,
-                &set,
-                Some(trained.mean_probe_energy()),
-            ))
+            Ok(synthetic_grid(&radiance, &set, Some(trained.mean_probe_energy())))
         }
         ProbeSource::Envmap { path, yaw } => {
             let map = image_io::load(path, crate::probe::transfer::Transfer::Linear)?;
             let set = DirectionSet::fibonacci(SYNTH_DIRECTIONS);
             let radiance = envmap::to_directions(&map, &set, *yaw, 1.0);
-            Ok(synthetic_grid(
-                &radiance,
-                &set,
-                Some(trained.mean_probe_energy()),
-            ))
+            Ok(synthetic_grid(&radiance, &set, Some(trained.mean_probe_energy())))
         }
     }
 }
@@ -198,36 +160,21 @@ pub fn relight_stream(
     let mut b = Vec::new();
     let mut mean = Vec::new();
     let mut out = Vec::new();
-    let damaged = |path: &Path, why: &str| RelightError::Factors {
-        path: path.to_owned(),
-        why: why.to_owned(),
-    };
+    let damaged = |path: &Path, why: &str| RelightError::Factors { path: path.to_owned(), why: why.to_owned() };
     let mut y = 0;
     while y < h {
         let rows = band_rows.max(1).min(h - y) as usize;
         let vals = rows * w * CHANNELS;
         b_bytes.resize(vals * k * 2, 0);
         mean_bytes.resize(vals * 4, 0);
-        b_file
-            .read_exact(&mut b_bytes)
-            .map_err(|_| damaged(&b_path, "shorter than its header says"))?;
-        mean_file
-            .read_exact(&mut mean_bytes)
-            .map_err(|_| damaged(&mean_path, "shorter than its header says"))?;
+        b_file.read_exact(&mut b_bytes).map_err(|_| damaged(&b_path, "shorter than its header says"))?;
+        mean_file.read_exact(&mut mean_bytes).map_err(|_| damaged(&mean_path, "shorter than its header says"))?;
         b_hash.update(&b_bytes);
         mean_hash.update(&mean_bytes);
         b.clear();
-        b.extend(
-            b_bytes
-                .chunks_exact(2)
-                .map(|c| i16::from_le_bytes([c[0], c[1]])),
-        );
+        b.extend(b_bytes.chunks_exact(2).map(|c| i16::from_le_bytes([c[0], c[1]])));
         mean.clear();
-        mean.extend(
-            mean_bytes
-                .chunks_exact(4)
-                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])),
-        );
+        mean.extend(mean_bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])));
         out.resize(vals, 0.0);
         let split = (rows / 2) * w * CHANNELS;
         let (o0, o1) = out.split_at_mut(split);
@@ -260,10 +207,7 @@ pub struct Written {
 
 /// The preview's path beside an output: `out.png` → `out.preview.png`.
 pub fn preview_path(out: &Path) -> PathBuf {
-    let stem = out
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
+    let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
     out.with_file_name(format!("{stem}.preview.png"))
 }
 
@@ -277,46 +221,27 @@ pub fn relight_to_file(
 ) -> Result<Written, RelightError> {
     let region = trained.meta.region;
     let preview = preview_path(out);
-    let is_png = out
-        .extension()
-        .and_then(|e| e.to_str())
-        .is_some_and(|e| e.eq_ignore_ascii_case("png"));
-    let wr = |p: &Path, e: std::io::Error| RelightError::Write {
-        path: p.to_owned(),
-        source: e,
-    };
+    let is_png = out.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("png"));
+    let wr = |p: &Path, e: std::io::Error| RelightError::Write { path: p.to_owned(), source: e };
     let mut full = (!is_png).then(|| LinearImage::new(region.w, region.h));
     let mut bound = [0.0; CHANNELS];
     let out_tmp = super::atomic::temp_path(out);
     let prev_tmp = super::atomic::temp_path(&preview);
     let result = (|| -> Result<(), RelightError> {
-        let mut main = if is_png {
-            Some(png_stream(
-                &out_tmp,
-                region.w,
-                region.h,
-                png::BitDepth::Sixteen,
-            )?)
-        } else {
-            None
-        };
+        let mut main =
+            if is_png { Some(png_stream(&out_tmp, region.w, region.h, png::BitDepth::Sixteen)?) } else { None };
         let mut prev = png_stream(&prev_tmp, region.w, region.h, png::BitDepth::Eight)?;
         bound = relight_stream(session, trained, solutions, 16, |y, rows| {
             if let Some(stream) = main.as_mut() {
-                let bytes: Vec<u8> = rows
-                    .iter()
-                    .flat_map(|&x| image_io::to_u16(x).to_be_bytes())
-                    .collect();
+                let bytes: Vec<u8> = rows.iter().flat_map(|&x| image_io::to_u16(x).to_be_bytes()).collect();
                 stream.write_all(&bytes).map_err(|e| wr(out, e))?;
             }
             if let Some(img) = full.as_mut() {
                 let start = y as usize * region.w as usize * CHANNELS;
                 img.data[start..start + rows.len()].copy_from_slice(rows);
             }
-            let bytes: Vec<u8> = rows
-                .iter()
-                .map(|&x| (crate::probe::transfer::srgb_encode(x) * 255.0).round() as u8)
-                .collect();
+            let bytes: Vec<u8> =
+                rows.iter().map(|&x| (crate::probe::transfer::srgb_encode(x) * 255.0).round() as u8).collect();
             prev.write_all(&bytes).map_err(|e| wr(&preview, e))
         })?;
         if let Some(stream) = main {
@@ -338,44 +263,27 @@ pub fn relight_to_file(
         let _ = std::fs::remove_file(out_tmp_with_ext(out));
     }
     result?;
-    Ok(Written {
-        image: out.to_owned(),
-        preview,
-        error_bound: bound,
-    })
+    Ok(Written { image: out.to_owned(), preview, error_bound: bound })
 }
 
 /// A temporary name that keeps the extension (the image encoders choose by it).
 fn out_tmp_with_ext(out: &Path) -> PathBuf {
-    let name = out
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
+    let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     out.with_file_name(format!(".tmp.{name}"))
 }
 
 type PngStream = png::StreamWriter<'static, std::io::BufWriter<File>>;
 
-fn png_stream(
-    path: &Path,
-    w: u32,
-    h: u32,
-    depth: png::BitDepth,
-) -> Result<PngStream, RelightError> {
-    let wr = |e: std::io::Error| RelightError::Write {
-        path: path.to_owned(),
-        source: e,
-    };
+fn png_stream(path: &Path, w: u32, h: u32, depth: png::BitDepth) -> Result<PngStream, RelightError> {
+    let wr = |e: std::io::Error| RelightError::Write { path: path.to_owned(), source: e };
     let file = File::create(path).map_err(wr)?;
     let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w, h);
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(depth);
-    let writer = enc
-        .write_header()
-        .map_err(|e| wr(std::io::Error::other(e)))?;
-    writer
-        .into_stream_writer()
-        .map_err(|e| wr(std::io::Error::other(e)))
+    // Deflate dominates a streamed relight (7 s of 7.2 s at 2592x1944 with the default level).
+    enc.set_compression(png::Compression::Fast);
+    let writer = enc.write_header().map_err(|e| wr(std::io::Error::other(e)))?;
+    writer.into_stream_writer().map_err(|e| wr(std::io::Error::other(e)))
 }
 
 fn finish_png(stream: PngStream, path: &Path) -> std::io::Result<()> {
@@ -390,20 +298,11 @@ pub fn write_coefficients(
     trained: &Trained,
     solutions: &[MapSolution],
 ) -> Result<(), RelightError> {
-    let lambdas: Vec<Vec<f64>> = solutions
-        .iter()
-        .zip(&trained.priors)
-        .map(|(s, p)| s.lambda(p))
-        .collect();
+    let lambdas: Vec<Vec<f64>> = solutions.iter().zip(&trained.priors).map(|(s, p)| s.lambda(p)).collect();
     let mut text = String::from("capture,seq,lambda_r,lambda_g,lambda_b\n");
     for (i, rec) in session.captures.iter().enumerate().take(trained.meta.n) {
-        text.push_str(&format!(
-            "{i},{},{:.9e},{:.9e},{:.9e}\n",
-            rec.seq, lambdas[0][i], lambdas[1][i], lambdas[2][i]
-        ));
+        text.push_str(&format!("{i},{},{:.9e},{:.9e},{:.9e}\n", rec.seq, lambdas[0][i], lambdas[1][i], lambdas[2][i]));
     }
-    super::atomic::write_bytes(path, text.as_bytes()).map_err(|e| RelightError::Write {
-        path: path.to_owned(),
-        source: e,
-    })
+    super::atomic::write_bytes(path, text.as_bytes())
+        .map_err(|e| RelightError::Write { path: path.to_owned(), source: e })
 }

@@ -4,11 +4,9 @@
 
 use super::factors::{self, CrcWriter, FactorMeta};
 use super::{Session, SessionError};
-use crate::probe::{channel_vector, mask_indices};
+use crate::probe::mask_indices;
 use crate::solver::factors::{FactorBasis, CHANNELS};
-use crate::solver::{
-    ChannelPrior, PcaMethod, PriorParams, PriorWorkspace, SolverError, MIN_CAPTURES,
-};
+use crate::solver::{ChannelPrior, PcaMethod, PriorParams, PriorWorkspace, SolverError, MIN_CAPTURES};
 use std::io::{BufWriter, Write};
 use std::time::Instant;
 
@@ -22,11 +20,7 @@ pub struct TrainOptions {
 
 impl Default for TrainOptions {
     fn default() -> Self {
-        TrainOptions {
-            rank: 64,
-            method: PcaMethod::Gram,
-            band_budget: 24 << 20,
-        }
+        TrainOptions { rank: 64, method: PcaMethod::Gram, band_budget: 16 << 20 }
     }
 }
 
@@ -48,10 +42,7 @@ pub struct TrainReport {
 }
 
 /// Learns the prior for the three channels from the probe grids (in parallel, one thread each).
-pub fn train_priors(
-    grids: &[Vec<f32>],
-    params: &PriorParams,
-) -> Result<Vec<ChannelPrior>, TrainError> {
+pub fn train_priors(grids: &[Vec<f32>], params: &PriorParams) -> Result<Vec<ChannelPrior>, TrainError> {
     let mask = mask_indices();
     let (m, n) = (mask.len(), grids.len());
     std::thread::scope(|scope| {
@@ -59,19 +50,17 @@ pub fn train_priors(
             .map(|c| {
                 let mask = &mask;
                 scope.spawn(move || {
-                    let samples: Vec<f64> = grids
-                        .iter()
-                        .flat_map(|g| channel_vector(g, mask, c))
-                        .collect();
-                    ChannelPrior::train(&samples, m, n, params, &mut PriorWorkspace::new(m, n))
+                    let fill = |i: usize, col: &mut [f64]| {
+                        for (d, &g) in col.iter_mut().zip(mask.iter()) {
+                            *d = f64::from(grids[i][g * CHANNELS + c]);
+                        }
+                    };
+                    ChannelPrior::train_with(fill, m, n, params, &mut PriorWorkspace::new(m, n))
                         .map_err(|source| TrainError::Solver { channel: c, source })
                 })
             })
             .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().expect("prior thread panicked"))
-            .collect()
+        handles.into_iter().map(|h| h.join().expect("prior thread panicked")).collect()
     })
 }
 
@@ -80,14 +69,8 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
     session.require_captures(MIN_CAPTURES)?;
     let n = session.captures.len();
     let t0 = Instant::now();
-    let grids = (0..n)
-        .map(|i| session.probe(i))
-        .collect::<Result<Vec<_>, _>>()?;
-    let params = PriorParams {
-        method: opts.method,
-        max_rank: opts.rank.max(1),
-        ..PriorParams::default()
-    };
+    let grids = (0..n).map(|i| session.probe(i)).collect::<Result<Vec<_>, _>>()?;
+    let params = PriorParams { method: opts.method, max_rank: opts.rank.max(1), ..PriorParams::default() };
     let priors = train_priors(&grids, &params)?;
     drop(grids);
     let prior_seconds = t0.elapsed().as_secs_f64();
@@ -96,25 +79,19 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
     let basis = FactorBasis::new(&priors);
     let region = session.manifest.region();
     let k = basis.k;
-    let per_row =
-        region.w as usize * CHANNELS * 4 * (n + k + 2) + region.w as usize * CHANNELS * (2 * k + 8);
+    let per_row = region.w as usize * CHANNELS * 4 * (n + k + 2) + region.w as usize * CHANNELS * (2 * k + 8);
     let band_rows = ((opts.band_budget / per_row.max(1)) as u32).clamp(2, region.h.max(2)) & !1;
     let new_dir = session.dir.join("factors.new");
     if new_dir.exists() {
         std::fs::remove_dir_all(&new_dir).map_err(|e| SessionError::io(&new_dir, e))?;
     }
     std::fs::create_dir_all(&new_dir).map_err(|e| SessionError::io(&new_dir, e))?;
-    let mut readers = (0..n)
-        .map(|i| session.frame_reader(i))
-        .collect::<Result<Vec<_>, _>>()?;
+    let mut readers = (0..n).map(|i| session.frame_reader(i)).collect::<Result<Vec<_>, _>>()?;
     let b_path = new_dir.join("b.i16");
     let mean_path = new_dir.join("mean.f32");
     let open = |p: &std::path::Path| -> Result<CrcWriter<BufWriter<std::fs::File>>, SessionError> {
         let f = std::fs::File::create(p).map_err(|e| SessionError::io(p, e))?;
-        Ok(CrcWriter {
-            inner: BufWriter::with_capacity(1 << 20, f),
-            hasher: crc32fast::Hasher::new(),
-        })
+        Ok(CrcWriter { inner: BufWriter::with_capacity(1 << 20, f), hasher: crc32fast::Hasher::new() })
     };
     let (mut b_out, mut mean_out) = (open(&b_path)?, open(&mean_path)?);
     let half_rows = band_rows / 2;
@@ -127,10 +104,7 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
     while y < region.h {
         let rows = band_rows.min(region.h - y);
         let split = rows.div_ceil(2);
-        let pixels = [
-            split as usize * region.w as usize,
-            (rows - split) as usize * region.w as usize,
-        ];
+        let pixels = [split as usize * region.w as usize, (rows - split) as usize * region.w as usize];
         for (h, p) in halves.iter_mut().zip(pixels) {
             if h.pixels() != p {
                 *h = basis.band_workspace(p);
@@ -138,8 +112,7 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
         }
         let band = &mut rgb[..rows as usize * region.w as usize * CHANNELS];
         for (i, r) in readers.iter_mut().enumerate() {
-            r.read_rows(region.y + y, region.y + y + rows, region.x, region.w, band)
-                .map_err(SessionError::from)?;
+            r.read_rows(region.y + y, region.y + y + rows, region.x, region.w, band).map_err(SessionError::from)?;
             let (a, b) = band.split_at(pixels[0] * CHANNELS);
             halves[0].set_capture(i, a);
             halves[1].set_capture(i, b);
@@ -163,14 +136,9 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
         mean_out.write_all(&bytes).map_err(|e| io(&mean_path, e))?;
         y += rows;
     }
-    let finish = |w: CrcWriter<BufWriter<std::fs::File>>,
-                  p: &std::path::Path|
-     -> Result<u32, SessionError> {
+    let finish = |w: CrcWriter<BufWriter<std::fs::File>>, p: &std::path::Path| -> Result<u32, SessionError> {
         let crc = w.hasher.finalize();
-        let f = w
-            .inner
-            .into_inner()
-            .map_err(|e| SessionError::io(p, e.into_error()))?;
+        let f = w.inner.into_inner().map_err(|e| SessionError::io(p, e.into_error()))?;
         f.sync_all().map_err(|e| SessionError::io(p, e))?;
         Ok(crc)
     };
@@ -178,8 +146,7 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
     let mean_crc = finish(mean_out, &mean_path)?;
     let prior_bytes = factors::encode_priors(&priors);
     let prior_path = new_dir.join("prior.bin");
-    super::atomic::write_bytes(&prior_path, &prior_bytes)
-        .map_err(|e| SessionError::io(&prior_path, e))?;
+    super::atomic::write_bytes(&prior_path, &prior_bytes).map_err(|e| SessionError::io(&prior_path, e))?;
     let meta = FactorMeta {
         n,
         k,
@@ -190,18 +157,10 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
         b_crc,
         mean_crc,
         sigma1: priors.iter().map(|p| p.sigma[0]).collect(),
-        energy: priors
-            .iter()
-            .map(|p| p.sigma.iter().map(|s| s * s).sum::<f64>() / p.total_variance)
-            .collect(),
+        energy: priors.iter().map(|p| p.sigma.iter().map(|s| s * s).sum::<f64>() / p.total_variance).collect(),
         session_eta: None,
     };
     factors::save_meta(&new_dir, &meta)?;
     factors::commit(&session.dir)?;
-    Ok(TrainReport {
-        meta,
-        prior_seconds,
-        factor_seconds: t1.elapsed().as_secs_f64(),
-        band_rows,
-    })
+    Ok(TrainReport { meta, prior_seconds, factor_seconds: t1.elapsed().as_secs_f64(), band_rows })
 }

@@ -48,18 +48,12 @@ pub struct Encoded {
 
 impl ProbeVector {
     pub fn zeros() -> Self {
-        ProbeVector {
-            values: Box::new([0u16; PROBE_LEN]),
-        }
+        ProbeVector { values: Box::new([0u16; PROBE_LEN]) }
     }
 
     /// Encodes linear values (length [`PROBE_LEN`]).
     pub fn encode(linear: &[f32]) -> Result<Encoded, NotANumber> {
-        assert_eq!(
-            linear.len(),
-            PROBE_LEN,
-            "a probe vector has {PROBE_LEN} values"
-        );
+        assert_eq!(linear.len(), PROBE_LEN, "a probe vector has {PROBE_LEN} values");
         let mut vector = ProbeVector::zeros();
         let mut clamped = 0;
         for (element, (dst, &x)) in vector.values.iter_mut().zip(linear).enumerate() {
@@ -92,10 +86,7 @@ impl ProbeVector {
 
     /// Decodes to linear values.
     pub fn decode(&self) -> Vec<f32> {
-        self.values
-            .iter()
-            .map(|&v| (f64::from(v) / Q_ONE) as f32)
-            .collect()
+        self.values.iter().map(|&v| (f64::from(v) / Q_ONE) as f32).collect()
     }
 }
 
@@ -105,9 +96,7 @@ mod tests {
 
     #[test]
     fn round_trip_is_within_the_bound() {
-        let linear: Vec<f32> = (0..PROBE_LEN)
-            .map(|i| ((i * 7919) % 100_003) as f32 / 100_003.0)
-            .collect();
+        let linear: Vec<f32> = (0..PROBE_LEN).map(|i| ((i * 7919) % 100_003) as f32 / 100_003.0).collect();
         let enc = ProbeVector::encode(&linear).unwrap();
         assert_eq!(enc.clamped, 0);
         let mut worst = 0.0f64;

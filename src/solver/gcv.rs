@@ -47,10 +47,7 @@ pub fn choose_eta(prior: &ChannelPrior, p: &[f64], resid0: f64) -> GcvChoice {
             best = i;
         }
     }
-    let (mut a, mut b) = (
-        at(best.saturating_sub(1)),
-        at((best + 1).min(GRID_POINTS - 1)),
-    );
+    let (mut a, mut b) = (at(best.saturating_sub(1)), at((best + 1).min(GRID_POINTS - 1)));
     let phi = 0.5 * (5f64.sqrt() - 1.0);
     for _ in 0..40 {
         let c = b - phi * (b - a);
@@ -64,15 +61,9 @@ pub fn choose_eta(prior: &ChannelPrior, p: &[f64], resid0: f64) -> GcvChoice {
     let mid = 0.5 * (a + b);
     let mid_score = eval(mid);
     if mid_score < best_score {
-        GcvChoice {
-            eta_relative: mid.exp(),
-            score: mid_score,
-        }
+        GcvChoice { eta_relative: mid.exp(), score: mid_score }
     } else {
-        GcvChoice {
-            eta_relative: at(best).exp(),
-            score: best_score,
-        }
+        GcvChoice { eta_relative: at(best).exp(), score: best_score }
     }
 }
 
@@ -86,15 +77,10 @@ mod tests {
         let (m, n) = (400, 40);
         let mut rng = Lcg::new(13);
         let s = random_probes(m, n, 12, &mut rng);
-        let params = PriorParams {
-            max_rank: n,
-            ..PriorParams::default()
-        };
+        let params = PriorParams { max_rank: n, ..PriorParams::default() };
         let prior = ChannelPrior::train(&s, m, n, &params, &mut PriorWorkspace::new(m, n)).unwrap();
         // A novel probe in the span (an affine mix of two captures) plus white noise.
-        let probe: Vec<f64> = (0..m)
-            .map(|r| 0.7 * s[3 * m + r] + 0.3 * s[17 * m + r] + noise * rng.normal())
-            .collect();
+        let probe: Vec<f64> = (0..m).map(|r| 0.7 * s[3 * m + r] + 0.3 * s[17 * m + r] + noise * rng.normal()).collect();
         let mut p = vec![0.0; prior.rank()];
         let resid0 = prior.project(&probe, &mut vec![0.0; m], &mut p).unwrap();
         (prior, p, resid0)
@@ -104,11 +90,7 @@ mod tests {
     fn noisy_probe_gets_a_finite_eta() {
         let (prior, p, r0) = setup(0.05);
         let c = choose_eta(&prior, &p, r0);
-        assert!(
-            c.eta_relative > 1e-6 && c.eta_relative < GRID_MAX,
-            "η = {}",
-            c.eta_relative
-        );
+        assert!(c.eta_relative > 1e-6 && c.eta_relative < GRID_MAX, "η = {}", c.eta_relative);
         // It is a minimum: both neighbours a factor 3 away score higher.
         let s1 = prior.sigma[0].powi(2);
         let at = |rel: f64| score(&prior, &p, r0, rel * s1);

@@ -18,9 +18,7 @@ use super::ChannelPrior;
 /// `G = C TᵀT C` with `C = I − 11ᵀ/n`, from the uncentred Gram `TᵀT` (n × n, row-major).
 pub fn centre_gram(raw: &[f64], n: usize) -> Vec<f64> {
     assert_eq!(raw.len(), n * n);
-    let row_mean: Vec<f64> = (0..n)
-        .map(|i| raw[i * n..(i + 1) * n].iter().sum::<f64>() / n as f64)
-        .collect();
+    let row_mean: Vec<f64> = (0..n).map(|i| raw[i * n..(i + 1) * n].iter().sum::<f64>() / n as f64).collect();
     let total_mean = row_mean.iter().sum::<f64>() / n as f64;
     let mut g = vec![0.0; n * n];
     for i in 0..n {
@@ -40,9 +38,7 @@ pub fn loo_errors(prior: &ChannelPrior, gram: &[f64], eta: f64) -> Vec<f64> {
     let mut r = vec![0.0; n * n];
     for a in 0..n {
         for b in 0..n {
-            let h: f64 = (0..prior.rank())
-                .map(|j| prior.v_col(j)[a] * f[j] * prior.v_col(j)[b])
-                .sum();
+            let h: f64 = (0..prior.rank()).map(|j| prior.v_col(j)[a] * f[j] * prior.v_col(j)[b]).sum();
             r[a * n + b] = if a == b { 1.0 - h } else { -h };
         }
     }
@@ -75,11 +71,7 @@ pub fn choose_eta(channels: &[(&ChannelPrior, &[f64])], grid: &[f64]) -> (f64, f
     for &rel in grid {
         let total: f64 = channels
             .iter()
-            .map(|(prior, g)| {
-                loo_errors(prior, g, rel * prior.sigma[0].powi(2))
-                    .iter()
-                    .sum::<f64>()
-            })
+            .map(|(prior, g)| loo_errors(prior, g, rel * prior.sigma[0].powi(2)).iter().sum::<f64>())
             .sum();
         if total < best.1 {
             best = (rel, total);
@@ -91,9 +83,7 @@ pub fn choose_eta(channels: &[(&ChannelPrior, &[f64])], grid: &[f64]) -> (f64, f
 /// `count` points from `lo` to `hi`, evenly spaced in log.
 pub fn log_grid(lo: f64, hi: f64, count: usize) -> Vec<f64> {
     let (a, b) = (lo.ln(), hi.ln());
-    (0..count)
-        .map(|i| (a + (b - a) * i as f64 / (count.max(2) - 1) as f64).exp())
-        .collect()
+    (0..count).map(|i| (a + (b - a) * i as f64 / (count.max(2) - 1) as f64).exp()).collect()
 }
 
 #[cfg(test)]
@@ -104,11 +94,7 @@ mod tests {
     use crate::solver::{Eta, PriorParams, PriorWorkspace};
 
     fn prior_of(s: &[f64], m: usize, n: usize) -> ChannelPrior {
-        let params = PriorParams {
-            max_rank: n,
-            min_rel_sigma: 1e-12,
-            ..PriorParams::default()
-        };
+        let params = PriorParams { max_rank: n, min_rel_sigma: 1e-12, ..PriorParams::default() };
         ChannelPrior::train(s, m, n, &params, &mut PriorWorkspace::new(m, n)).unwrap()
     }
 
@@ -131,40 +117,20 @@ mod tests {
         let prior = prior_of(&s, m, n);
         let eta = 0.05 * prior.sigma[0].powi(2);
         let raw: Vec<f64> = (0..n * n)
-            .map(|ij| {
-                (0..pixels)
-                    .map(|p| t[(ij / n) * pixels + p] * t[(ij % n) * pixels + p])
-                    .sum()
-            })
+            .map(|ij| (0..pixels).map(|p| t[(ij / n) * pixels + p] * t[(ij % n) * pixels + p]).sum())
             .collect();
         let closed = loo_errors(&prior, &centre_gram(&raw, n), eta);
         for j in 0..n {
             let keep: Vec<usize> = (0..n).filter(|&i| i != j).collect();
-            let s_minus: Vec<f64> = keep
-                .iter()
-                .flat_map(|&i| s[i * m..(i + 1) * m].to_vec())
-                .collect();
+            let s_minus: Vec<f64> = keep.iter().flat_map(|&i| s[i * m..(i + 1) * m].to_vec()).collect();
             let p_minus = prior_of(&s_minus, m, n - 1);
             let eta_minus = eta * n as f64 / (n - 1) as f64;
-            let opts = MapOptions {
-                eta: Eta::Relative(eta_minus / p_minus.sigma[0].powi(2)),
-                second_pass: None,
-            };
-            let sol = solve(
-                &p_minus,
-                &s[j * m..(j + 1) * m],
-                &opts,
-                &mut MapWorkspace::new(&p_minus),
-            )
-            .unwrap();
+            let opts = MapOptions { eta: Eta::Relative(eta_minus / p_minus.sigma[0].powi(2)), second_pass: None };
+            let sol = solve(&p_minus, &s[j * m..(j + 1) * m], &opts, &mut MapWorkspace::new(&p_minus)).unwrap();
             let lambda = sol.lambda(&p_minus);
             let err: f64 = (0..pixels)
                 .map(|p| {
-                    let pred: f64 = keep
-                        .iter()
-                        .zip(&lambda)
-                        .map(|(&i, l)| l * t[i * pixels + p])
-                        .sum();
+                    let pred: f64 = keep.iter().zip(&lambda).map(|(&i, l)| l * t[i * pixels + p]).sum();
                     (pred - t[j * pixels + p]).powi(2)
                 })
                 .sum();
@@ -179,9 +145,7 @@ mod tests {
     #[test]
     fn centred_gram_has_zero_row_sums() {
         let n = 5;
-        let raw: Vec<f64> = (0..n * n)
-            .map(|ij| ((ij / n) * (ij % n)) as f64 + 1.0)
-            .collect();
+        let raw: Vec<f64> = (0..n * n).map(|ij| ((ij / n) * (ij % n)) as f64 + 1.0).collect();
         let g = centre_gram(&raw, n);
         for i in 0..n {
             assert!(g[i * n..(i + 1) * n].iter().sum::<f64>().abs() < 1e-12);

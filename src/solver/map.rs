@@ -31,9 +31,7 @@ impl std::str::FromStr for Eta {
         }
         match s.parse::<f64>() {
             Ok(v) if v.is_finite() && v >= 0.0 => Ok(Eta::Relative(v)),
-            _ => Err(format!(
-                "η must be `auto` or a finite number ≥ 0 (relative to σ₁²), got `{s}`"
-            )),
+            _ => Err(format!("η must be `auto` or a finite number ≥ 0 (relative to σ₁²), got `{s}`")),
         }
     }
 }
@@ -57,10 +55,7 @@ pub struct MapOptions {
 
 impl Default for MapOptions {
     fn default() -> Self {
-        MapOptions {
-            eta: Eta::Auto,
-            second_pass: None,
-        }
+        MapOptions { eta: Eta::Auto, second_pass: None }
     }
 }
 
@@ -110,11 +105,7 @@ pub struct MapWorkspace {
 
 impl MapWorkspace {
     pub fn new(prior: &ChannelPrior) -> Self {
-        MapWorkspace {
-            centred: vec![0.0; prior.m],
-            p: vec![0.0; prior.rank()],
-            recon: vec![0.0; prior.m],
-        }
+        MapWorkspace { centred: vec![0.0; prior.m], p: vec![0.0; prior.rank()], recon: vec![0.0; prior.m] }
     }
 }
 
@@ -138,13 +129,7 @@ pub fn solve(
         second_pass(prior, eta, factor, &mut d, ws);
     }
     let c_sum: f64 = d.iter().zip(&prior.v_sum).map(|(d, v)| d * v).sum();
-    Ok(MapSolution {
-        d,
-        c_sum,
-        mean_weight: 1.0 - c_sum,
-        eta,
-        eta_relative,
-    })
+    Ok(MapSolution { d, c_sum, mean_weight: 1.0 - c_sum, eta, eta_relative })
 }
 
 /// Adds the coefficients that fit `N = max(−S̃, 0)` at `η₂ = factor · η` to `d`.
@@ -174,19 +159,12 @@ mod tests {
     use crate::solver::{PriorParams, PriorWorkspace};
 
     fn full_prior(s: &[f64], m: usize, n: usize) -> ChannelPrior {
-        let params = PriorParams {
-            max_rank: n,
-            min_rel_sigma: 1e-9,
-            ..PriorParams::default()
-        };
+        let params = PriorParams { max_rank: n, min_rel_sigma: 1e-9, ..PriorParams::default() };
         ChannelPrior::train(s, m, n, &params, &mut PriorWorkspace::new(m, n)).unwrap()
     }
 
     fn lambda_for(prior: &ChannelPrior, probe: &[f64], eta: Eta) -> (Vec<f64>, MapSolution) {
-        let opts = MapOptions {
-            eta,
-            second_pass: None,
-        };
+        let opts = MapOptions { eta, second_pass: None };
         let sol = solve(prior, probe, &opts, &mut MapWorkspace::new(prior)).unwrap();
         (sol.lambda(prior), sol)
     }
@@ -218,10 +196,7 @@ mod tests {
         for eta in [Eta::Relative(0.0), Eta::Relative(0.1), Eta::Auto] {
             let (lambda, _) = lambda_for(&prior, &probe, eta);
             let scale: f64 = lambda.iter().map(|l| l.abs()).sum();
-            assert!(
-                (lambda.iter().sum::<f64>() - 1.0).abs() < 1e-13 * (1.0 + scale),
-                "{eta:?}"
-            );
+            assert!((lambda.iter().sum::<f64>() - 1.0).abs() < 1e-13 * (1.0 + scale), "{eta:?}");
         }
     }
 
@@ -273,25 +248,12 @@ mod tests {
         let s: Vec<f64> = (0..m * n).map(|_| rng.uniform()).collect();
         let prior = full_prior(&s, m, n);
         // Capture 0 with every other pixel dark: out of the span, so the fit dips below zero there.
-        let probe: Vec<f64> = (0..m)
-            .map(|r| if r % 2 == 0 { 0.0 } else { s[r] })
-            .collect();
+        let probe: Vec<f64> = (0..m).map(|r| if r % 2 == 0 { 0.0 } else { s[r] }).collect();
         let negative_energy = |second_pass| {
-            let opts = MapOptions {
-                eta: Eta::Relative(1e-8),
-                second_pass,
-            };
+            let opts = MapOptions { eta: Eta::Relative(1e-8), second_pass };
             let sol = solve(&prior, &probe, &opts, &mut MapWorkspace::new(&prior)).unwrap();
             let lambda = sol.lambda(&prior);
-            (0..m)
-                .map(|r| {
-                    (0..n)
-                        .map(|i| lambda[i] * s[i * m + r])
-                        .sum::<f64>()
-                        .min(0.0)
-                        .powi(2)
-                })
-                .sum::<f64>()
+            (0..m).map(|r| (0..n).map(|i| lambda[i] * s[i * m + r]).sum::<f64>().min(0.0).powi(2)).sum::<f64>()
         };
         let once = negative_energy(None);
         let twice = negative_energy(Some(0.1));

@@ -37,12 +37,7 @@ pub struct PriorParams {
 
 impl Default for PriorParams {
     fn default() -> Self {
-        PriorParams {
-            method: PcaMethod::Gram,
-            max_rank: 64,
-            min_rel_sigma: 1e-6,
-            energy: 1.0,
-        }
+        PriorParams { method: PcaMethod::Gram, max_rank: 64, min_rel_sigma: 1e-6, energy: 1.0 }
     }
 }
 
@@ -54,10 +49,7 @@ pub struct PriorWorkspace {
 
 impl PriorWorkspace {
     pub fn new(m: usize, n: usize) -> Self {
-        PriorWorkspace {
-            a: Mat::zeros(m, n),
-            gram: Mat::zeros(n, n),
-        }
+        PriorWorkspace { a: Mat::zeros(m, n), gram: Mat::zeros(n, n) }
     }
 }
 
@@ -92,35 +84,39 @@ impl ChannelPrior {
         ws: &mut PriorWorkspace,
     ) -> Result<Self, SolverError> {
         assert_eq!(samples.len(), m * n, "samples must be m × n");
-        assert!(
-            ws.a.nrows() == m && ws.a.ncols() == n,
-            "workspace sized for another (m, n)"
-        );
+        Self::train_with(|i, col| col.copy_from_slice(&samples[i * m..(i + 1) * m]), m, n, params, ws)
+    }
+
+    /// Learns the prior from probe vectors that `fill(i, column)` writes straight into the
+    /// workspace, so the caller needs no m × n copy of its own.
+    pub fn train_with(
+        mut fill: impl FnMut(usize, &mut [f64]),
+        m: usize,
+        n: usize,
+        params: &PriorParams,
+        ws: &mut PriorWorkspace,
+    ) -> Result<Self, SolverError> {
+        assert!(ws.a.nrows() == m && ws.a.ncols() == n, "workspace sized for another (m, n)");
         if n < MIN_CAPTURES {
-            return Err(SolverError::TooFewCaptures {
-                got: n,
-                min: MIN_CAPTURES,
-            });
+            return Err(SolverError::TooFewCaptures { got: n, min: MIN_CAPTURES });
         }
-        if let Some(pos) = samples.iter().position(|x| !x.is_finite()) {
-            return Err(SolverError::NonFinite {
-                capture: pos / m,
-                element: pos % m,
-            });
-        }
+        let mut column = vec![0.0; m];
         let mut mean = vec![0.0; m];
-        for col in samples.chunks_exact(m) {
-            for (s, x) in mean.iter_mut().zip(col) {
+        for j in 0..n {
+            fill(j, &mut column);
+            if let Some(element) = column.iter().position(|x| !x.is_finite()) {
+                return Err(SolverError::NonFinite { capture: j, element });
+            }
+            for ((d, s), x) in ws.a.col_mut(j).iter_mut().zip(mean.iter_mut()).zip(&column) {
+                *d = *x;
                 *s += x;
             }
         }
         let inv_n = 1.0 / n as f64;
         mean.iter_mut().for_each(|s| *s *= inv_n);
         for j in 0..n {
-            let col = &samples[j * m..(j + 1) * m];
-            let dst = ws.a.col_mut(j);
-            for (i, d) in dst.iter_mut().enumerate() {
-                *d = col[i] - mean[i];
+            for (d, mu) in ws.a.col_mut(j).iter_mut().zip(&mean) {
+                *d -= mu;
             }
         }
         let (w, v_full) = match params.method {
@@ -129,8 +125,7 @@ impl ChannelPrior {
         };
         let total_variance: f64 = w.iter().map(|w| w * w).sum::<f64>() * inv_n;
         let w1 = w.first().copied().unwrap_or(0.0);
-        if w1.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) || !total_variance.is_finite()
-        {
+        if w1.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) || !total_variance.is_finite() {
             return Err(SolverError::NoVariance);
         }
         let k = choose_rank(&w, params, total_variance * n as f64);
@@ -142,30 +137,19 @@ impl ChannelPrior {
                 v[j * n + i] = v_full[(i, j)];
             }
         }
-        // U_j = A v_j / w_j: one pass of A per column, column-major.
+        // U_k = A V_k W_k⁻¹.
         let mut u = vec![0.0; m * k];
+        {
+            let vk = faer::MatRef::from_column_major_slice(&v, n, k);
+            let dst = faer::MatMut::from_column_major_slice_mut(&mut u, m, k);
+            matmul(dst, Accum::Replace, ws.a.as_ref(), vk, 1.0, Par::Seq);
+        }
         for j in 0..k {
-            let uj = &mut u[j * m..(j + 1) * m];
-            for (i, &vij) in v[j * n..(j + 1) * n].iter().enumerate() {
-                let a = ws.a.col(i);
-                for (dst, &x) in uj.iter_mut().zip(a.iter()) {
-                    *dst += vij * x;
-                }
-            }
             let inv = 1.0 / w[j];
-            uj.iter_mut().for_each(|x| *x *= inv);
+            u[j * m..(j + 1) * m].iter_mut().for_each(|x| *x *= inv);
         }
         let v_sum = (0..k).map(|j| v[j * n..(j + 1) * n].iter().sum()).collect();
-        Ok(ChannelPrior {
-            n,
-            m,
-            mean,
-            u,
-            sigma,
-            v,
-            v_sum,
-            total_variance,
-        })
+        Ok(ChannelPrior { n, m, mean, u, sigma, v, v_sum, total_variance })
     }
 
     /// Rank k of the prior.
@@ -184,12 +168,7 @@ impl ChannelPrior {
     }
 
     /// `p = U_kᵀ (S − S̄)` into `p` (k values); returns `‖S − S̄‖²`. `centred` is scratch of length m.
-    pub fn project(
-        &self,
-        s: &[f64],
-        centred: &mut [f64],
-        p: &mut [f64],
-    ) -> Result<f64, SolverError> {
+    pub fn project(&self, s: &[f64], centred: &mut [f64], p: &mut [f64]) -> Result<f64, SolverError> {
         assert_eq!(s.len(), self.m);
         assert_eq!(p.len(), self.rank());
         if let Some(element) = s.iter().position(|x| !x.is_finite()) {
@@ -225,18 +204,8 @@ fn choose_rank(w: &[f64], params: &PriorParams, total_w2: f64) -> usize {
 /// Returns `w` (descending) and `V` (n × n, columns matching `w`).
 fn gram_route(ws: &mut PriorWorkspace) -> Result<(Vec<f64>, Mat<f64>), SolverError> {
     let n = ws.gram.nrows();
-    matmul(
-        ws.gram.as_mut(),
-        Accum::Replace,
-        ws.a.transpose(),
-        ws.a.as_ref(),
-        1.0,
-        Par::Seq,
-    );
-    let evd = ws
-        .gram
-        .self_adjoint_eigen(Side::Lower)
-        .map_err(|_| SolverError::EigenFailed)?;
+    matmul(ws.gram.as_mut(), Accum::Replace, ws.a.transpose(), ws.a.as_ref(), 1.0, Par::Seq);
+    let evd = ws.gram.self_adjoint_eigen(Side::Lower).map_err(|_| SolverError::EigenFailed)?;
     let s = evd.S().column_vector();
     let vecs = evd.U();
     // faer sorts eigenvalues ascending; reverse to descending singular values.
@@ -265,11 +234,7 @@ mod tests {
     use crate::solver::testutil::{random_probes, random_probes_with_noise, Lcg};
 
     fn train(samples: &[f64], m: usize, n: usize, method: PcaMethod) -> ChannelPrior {
-        let params = PriorParams {
-            method,
-            max_rank: n,
-            ..PriorParams::default()
-        };
+        let params = PriorParams { method, max_rank: n, ..PriorParams::default() };
         ChannelPrior::train(samples, m, n, &params, &mut PriorWorkspace::new(m, n)).unwrap()
     }
 
@@ -288,9 +253,8 @@ mod tests {
         // U W Vᵀ = A, checked column by column.
         for i in 0..n {
             for r in 0..m {
-                let rec: f64 = (0..g.rank())
-                    .map(|j| g.u_col(j)[r] * g.sigma[j] * (n as f64).sqrt() * g.v_col(j)[i])
-                    .sum();
+                let rec: f64 =
+                    (0..g.rank()).map(|j| g.u_col(j)[r] * g.sigma[j] * (n as f64).sqrt() * g.v_col(j)[i]).sum();
                 let a = s[i * m + r] - g.mean[r];
                 assert!((rec - a).abs() < 1e-10, "A[{r},{i}] = {a}, U W Vᵀ = {rec}");
             }
@@ -322,10 +286,7 @@ mod tests {
         let s = random_probes_with_noise(m, n, 10, 1e-4, &mut Lcg::new(17));
         let g = train(&s, m, n, PcaMethod::Gram);
         let d = train(&s, m, n, PcaMethod::Svd);
-        assert!(
-            d.sigma[d.rank() - 1] < 1e-3 * d.sigma[0],
-            "the data must span decades"
-        );
+        assert!(d.sigma[d.rank() - 1] < 1e-3 * d.sigma[0], "the data must span decades");
         for (a, b) in g.sigma.iter().zip(&d.sigma) {
             assert!((a - b).abs() <= 1e-9 * d.sigma[0], "{a} vs {b}");
         }
@@ -336,25 +297,11 @@ mod tests {
         let (m, n) = (100, 25);
         let s = random_probes(m, n, 5, &mut Lcg::new(11));
         let mut ws = PriorWorkspace::new(m, n);
-        let capped = PriorParams {
-            max_rank: 3,
-            ..PriorParams::default()
-        };
-        assert_eq!(
-            ChannelPrior::train(&s, m, n, &capped, &mut ws)
-                .unwrap()
-                .rank(),
-            3
-        );
+        let capped = PriorParams { max_rank: 3, ..PriorParams::default() };
+        assert_eq!(ChannelPrior::train(&s, m, n, &capped, &mut ws).unwrap().rank(), 3);
         // The data has 5 strong directions plus tiny noise: 99.9 % energy needs at most 5.
-        let energy = PriorParams {
-            energy: 0.999,
-            max_rank: n,
-            ..PriorParams::default()
-        };
-        let k = ChannelPrior::train(&s, m, n, &energy, &mut ws)
-            .unwrap()
-            .rank();
+        let energy = PriorParams { energy: 0.999, max_rank: n, ..PriorParams::default() };
+        let k = ChannelPrior::train(&s, m, n, &energy, &mut ws).unwrap().rank();
         assert!((1..=5).contains(&k), "k = {k}");
     }
 
@@ -364,18 +311,9 @@ mod tests {
         let mut ws = PriorWorkspace::new(m, n);
         let mut s = vec![0.5; m * n];
         let p = PriorParams::default();
-        assert_eq!(
-            ChannelPrior::train(&s, m, n, &p, &mut ws),
-            Err(SolverError::NoVariance)
-        );
+        assert_eq!(ChannelPrior::train(&s, m, n, &p, &mut ws), Err(SolverError::NoVariance));
         s[2 * m + 3] = f64::NAN;
-        assert_eq!(
-            ChannelPrior::train(&s, m, n, &p, &mut ws),
-            Err(SolverError::NonFinite {
-                capture: 2,
-                element: 3
-            })
-        );
+        assert_eq!(ChannelPrior::train(&s, m, n, &p, &mut ws), Err(SolverError::NonFinite { capture: 2, element: 3 }));
         let mut ws2 = PriorWorkspace::new(m, 2);
         assert_eq!(
             ChannelPrior::train(&s[..2 * m], m, 2, &p, &mut ws2),

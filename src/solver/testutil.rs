@@ -6,15 +6,10 @@ pub struct Lcg(u64);
 
 impl Lcg {
     pub fn new(seed: u64) -> Self {
-        Lcg(seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407))
+        Lcg(seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407))
     }
     pub fn uniform(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
+        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
         (self.0 >> 11) as f64 / (1u64 << 53) as f64
     }
     pub fn normal(&mut self) -> f64 {
@@ -30,16 +25,8 @@ pub fn random_probes(m: usize, n: usize, rank: usize, rng: &mut Lcg) -> Vec<f64>
 }
 
 /// As [`random_probes`] with a given noise level (0 gives exact rank).
-pub fn random_probes_with_noise(
-    m: usize,
-    n: usize,
-    rank: usize,
-    noise: f64,
-    rng: &mut Lcg,
-) -> Vec<f64> {
-    let patterns: Vec<Vec<f64>> = (0..rank)
-        .map(|_| (0..m).map(|_| rng.uniform()).collect())
-        .collect();
+pub fn random_probes_with_noise(m: usize, n: usize, rank: usize, noise: f64, rng: &mut Lcg) -> Vec<f64> {
+    let patterns: Vec<Vec<f64>> = (0..rank).map(|_| (0..m).map(|_| rng.uniform()).collect()).collect();
     let mut s = vec![0.0; m * n];
     for i in 0..n {
         for (q, pat) in patterns.iter().enumerate() {
@@ -58,15 +45,12 @@ pub fn random_probes_with_noise(
 /// λ from the dense normal equations `(AᵀA + nη I) x = Aᵀ(S − S̄)`, `λ = x + (1 − Σx)/n`,
 /// solved by Gaussian elimination with partial pivoting on the n × n system.
 pub fn dense_map_reference(s: &[f64], m: usize, n: usize, probe: &[f64], eta: f64) -> Vec<f64> {
-    let mean: Vec<f64> = (0..m)
-        .map(|r| (0..n).map(|i| s[i * m + r]).sum::<f64>() / n as f64)
-        .collect();
+    let mean: Vec<f64> = (0..m).map(|r| (0..n).map(|i| s[i * m + r]).sum::<f64>() / n as f64).collect();
     let a = |r: usize, i: usize| s[i * m + r] - mean[r];
     let mut sys = vec![vec![0.0; n + 1]; n];
     for i in 0..n {
         for j in 0..n {
-            sys[i][j] = (0..m).map(|r| a(r, i) * a(r, j)).sum::<f64>()
-                + if i == j { n as f64 * eta } else { 0.0 };
+            sys[i][j] = (0..m).map(|r| a(r, i) * a(r, j)).sum::<f64>() + if i == j { n as f64 * eta } else { 0.0 };
         }
         sys[i][n] = (0..m).map(|r| a(r, i) * (probe[r] - mean[r])).sum();
     }
@@ -79,9 +63,7 @@ pub fn dense_map_reference(s: &[f64], m: usize, n: usize, probe: &[f64], eta: f6
 pub fn gauss_solve(mut sys: Vec<Vec<f64>>) -> Vec<f64> {
     let n = sys.len();
     for col in 0..n {
-        let piv = (col..n)
-            .max_by(|&a, &b| sys[a][col].abs().total_cmp(&sys[b][col].abs()))
-            .unwrap();
+        let piv = (col..n).max_by(|&a, &b| sys[a][col].abs().total_cmp(&sys[b][col].abs())).unwrap();
         sys.swap(col, piv);
         for row in col + 1..n {
             let f = sys[row][col] / sys[col][col];

@@ -33,14 +33,8 @@ pub const AMBIENT: f32 = 0.01;
 
 /// The two CC0 environment maps (Poly Haven, see data/envmaps/SOURCE.md), embedded.
 pub const ENVMAPS: &[(&str, &[u8])] = &[
-    (
-        "venice-sunset",
-        include_bytes!("../../data/envmaps/venice_sunset_1k.hdr"),
-    ),
-    (
-        "royal-esplanade",
-        include_bytes!("../../data/envmaps/royal_esplanade_1k.hdr"),
-    ),
+    ("venice-sunset", include_bytes!("../../data/envmaps/venice_sunset_1k.hdr")),
+    ("royal-esplanade", include_bytes!("../../data/envmaps/royal_esplanade_1k.hdr")),
 ];
 
 #[derive(Debug, thiserror::Error)]
@@ -52,15 +46,9 @@ pub enum SynthError {
     #[error(transparent)]
     Image(#[from] ImageIoError),
     #[error("{path}: {source}")]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Io { path: PathBuf, source: std::io::Error },
     #[error("decoding the embedded environment map {name}: {source}")]
-    Envmap {
-        name: String,
-        source: image::ImageError,
-    },
+    Envmap { name: String, source: image::ImageError },
 }
 
 #[derive(Debug, Clone)]
@@ -112,13 +100,7 @@ pub struct TruthLight {
 }
 
 /// A smooth patch of light around `centre` of angular radius `radius`, carrying irradiance `power`.
-pub fn patch(
-    set: &DirectionSet,
-    centre: Vec3,
-    radius: f64,
-    colour: [f64; 3],
-    power: f64,
-) -> Vec<[f32; 3]> {
+pub fn patch(set: &DirectionSet, centre: Vec3, radius: f64, colour: [f64; 3], power: f64) -> Vec<[f32; 3]> {
     let c = normalize(centre);
     let w: Vec<f64> = set
         .dirs
@@ -133,9 +115,7 @@ pub fn patch(
         })
         .collect();
     let total: f64 = w.iter().sum::<f64>() * set.solid_angle;
-    w.iter()
-        .map(|&x| colour.map(|c| (x / total.max(1e-30) * power * c) as f32))
-        .collect()
+    w.iter().map(|&x| colour.map(|c| (x / total.max(1e-30) * power * c) as f32)).collect()
 }
 
 /// A random patch centre on the walls and ceiling in front of the scene (where the operator can
@@ -158,25 +138,15 @@ pub fn sweep_lights(set: &DirectionSet, n: usize, rng: &mut Rng) -> Vec<Vec<[f32
 }
 
 fn add(a: &[[f32; 3]], b: &[[f32; 3]]) -> Vec<[f32; 3]> {
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| [x[0] + y[0], x[1] + y[1], x[2] + y[2]])
-        .collect()
+    a.iter().zip(b).map(|(x, y)| [x[0] + y[0], x[1] + y[1], x[2] + y[2]]).collect()
 }
 
 /// Loads an embedded environment map.
 pub fn embedded_envmap(name: &str, bytes: &[u8]) -> Result<LinearImage, SynthError> {
     let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Hdr)
-        .map_err(|source| SynthError::Envmap {
-            name: name.to_owned(),
-            source,
-        })?
+        .map_err(|source| SynthError::Envmap { name: name.to_owned(), source })?
         .to_rgb32f();
-    Ok(LinearImage {
-        width: img.width(),
-        height: img.height(),
-        data: img.into_raw(),
-    })
+    Ok(LinearImage { width: img.width(), height: img.height(), data: img.into_raw() })
 }
 
 /// A novel light: name, radiance, and the environment map it came from (name, gain).
@@ -189,15 +159,11 @@ pub struct SynthOutput {
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> SynthError + '_ {
-    move |source| SynthError::Io {
-        path: path.to_owned(),
-        source,
-    }
+    move |source| SynthError::Io { path: path.to_owned(), source }
 }
 
 fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), SynthError> {
-    std::fs::write(path, serde_json::to_vec_pretty(value).expect("serialises"))
-        .map_err(io_err(path))
+    std::fs::write(path, serde_json::to_vec_pretty(value).expect("serialises")).map_err(io_err(path))
 }
 
 /// Renders a sweep and its ground truth into `out`; `progress(done, total)` after each image.
@@ -209,33 +175,18 @@ pub fn synthesize(
     if opts.captures < 3 {
         return Err(SynthError::TooFew(opts.captures));
     }
-    let scene = Scene::named(&opts.scene, opts.width, opts.height).ok_or_else(|| {
-        SynthError::UnknownScene {
-            name: opts.scene.clone(),
-        }
-    })?;
+    let scene = Scene::named(&opts.scene, opts.width, opts.height)
+        .ok_or_else(|| SynthError::UnknownScene { name: opts.scene.clone() })?;
     std::fs::create_dir_all(out.join("truth")).map_err(io_err(out))?;
     let set = DirectionSet::fibonacci(DIRECTIONS);
     let prepared = Prepared::new(&scene, set.clone());
     let (px, py, pw, ph) = prepared.probe_bounds().expect("every scene has a probe");
-    let probe_box = ProbeBox {
-        x: px,
-        y: py,
-        w: pw,
-        h: ph,
-    };
-    let target_box = ProbeBox {
-        x: 0,
-        y: 0,
-        w: px.saturating_sub(4).max(16),
-        h: opts.height,
-    };
+    let probe_box = ProbeBox { x: px, y: py, w: pw, h: ph };
+    let target_box = ProbeBox { x: 0, y: 0, w: px.saturating_sub(4).max(16), h: opts.height };
     let mut rng = Rng::new(opts.seed);
     let ambient = vec![[AMBIENT; 3]; set.len()];
-    let lights: Vec<Vec<[f32; 3]>> = sweep_lights(&set, opts.captures, &mut rng)
-        .iter()
-        .map(|l| add(l, &ambient))
-        .collect();
+    let lights: Vec<Vec<[f32; 3]>> =
+        sweep_lights(&set, opts.captures, &mut rng).iter().map(|l| add(l, &ambient)).collect();
     let total = opts.captures + 6;
 
     // Lock the exposure on the first (largest) capture: its brightest target pixels at 0.8 white.
@@ -244,24 +195,12 @@ pub fn synthesize(
     let mut values: Vec<f32> = target.data.clone();
     values.sort_by(f32::total_cmp);
     let p99 = f64::from(values[values.len() * 99 / 100]).max(1e-6);
-    let sensor = Sensor {
-        full_well: 9000.0,
-        read_noise: 3.0,
-        bits: 12,
-        exposure: 0.8 / p99,
-    };
+    let sensor = Sensor { full_well: 9000.0, read_noise: 3.0, bits: 12, exposure: 0.8 / p99 };
 
     let mut probe_energy = 0.0;
     for (i, light) in lights.iter().enumerate() {
-        let clean = if i == 0 {
-            first.clone()
-        } else {
-            prepared.render(light)
-        };
-        let frame = LinearImage {
-            data: sensor.expose(&clean.data, &mut rng),
-            ..clean
-        };
+        let clean = if i == 0 { first.clone() } else { prepared.render(light) };
+        let frame = LinearImage { data: sensor.expose(&clean.data, &mut rng), ..clean };
         let name = format!("frame_{:04}", i + 1);
         image_io::save_linear(&out.join(format!("{name}.ppm")), &frame)?;
         let info = FrameInfo {
@@ -284,93 +223,39 @@ pub fn synthesize(
     let mut trng = Rng::new(opts.seed.wrapping_add(1000));
     novel.push((
         "held-out-wide".into(),
-        add(
-            &patch(
-                &set,
-                wall_direction(&mut trng),
-                35f64.to_radians(),
-                [1.0; 3],
-                1.0,
-            ),
-            &ambient,
-        ),
+        add(&patch(&set, wall_direction(&mut trng), 35f64.to_radians(), [1.0; 3], 1.0), &ambient),
         None,
     ));
     novel.push((
         "held-out-small".into(),
-        add(
-            &patch(
-                &set,
-                wall_direction(&mut trng),
-                18f64.to_radians(),
-                [1.0; 3],
-                1.0,
-            ),
-            &ambient,
-        ),
+        add(&patch(&set, wall_direction(&mut trng), 18f64.to_radians(), [1.0; 3], 1.0), &ambient),
         None,
     ));
-    let red = patch(
-        &set,
-        [-0.7, 0.5, 0.5],
-        25f64.to_radians(),
-        [1.0, 0.25, 0.1],
-        0.7,
-    );
-    let blue = patch(
-        &set,
-        [0.7, 0.4, 0.6],
-        25f64.to_radians(),
-        [0.1, 0.3, 1.0],
-        0.7,
-    );
+    let red = patch(&set, [-0.7, 0.5, 0.5], 25f64.to_radians(), [1.0, 0.25, 0.1], 0.7);
+    let blue = patch(&set, [0.7, 0.4, 0.6], 25f64.to_radians(), [0.1, 0.3, 1.0], 0.7);
     novel.push(("two-colours".into(), add(&add(&red, &blue), &ambient), None));
-    novel.push((
-        "narrow".into(),
-        add(
-            &patch(&set, [0.3, 0.8, 0.5], 8f64.to_radians(), [1.0; 3], 1.0),
-            &ambient,
-        ),
-        None,
-    ));
+    novel.push(("narrow".into(), add(&patch(&set, [0.3, 0.8, 0.5], 8f64.to_radians(), [1.0; 3], 1.0), &ambient), None));
     for (name, bytes) in ENVMAPS {
         let map = embedded_envmap(name, bytes)?;
         let raw = envmap::to_directions(&map, &set, 0.0, 1.0);
         // Scale the map so its probe carries the mean energy of the captured probes.
         let img = prepared.render(&raw);
-        let frame = LinearImage {
-            data: img
-                .data
-                .iter()
-                .map(|&x| (f64::from(x) * sensor.exposure) as f32)
-                .collect(),
-            ..img
-        };
-        let energy = probe::extract(&frame, probe_box)
-            .map(|g| g.iter().map(|&x| f64::from(x)).sum::<f64>())
-            .unwrap_or(1.0);
+        let frame =
+            LinearImage { data: img.data.iter().map(|&x| (f64::from(x) * sensor.exposure) as f32).collect(), ..img };
+        let energy =
+            probe::extract(&frame, probe_box).map(|g| g.iter().map(|&x| f64::from(x)).sum::<f64>()).unwrap_or(1.0);
         let gain = probe_energy / energy.max(1e-30);
-        let scaled = raw
-            .iter()
-            .map(|r| r.map(|x| (f64::from(x) * gain) as f32))
-            .collect();
+        let scaled = raw.iter().map(|r| r.map(|x| (f64::from(x) * gain) as f32)).collect();
         novel.push((name.to_string(), scaled, Some((name.to_string(), gain))));
     }
     let mut truth = Vec::new();
     for (j, (name, light, env)) in novel.into_iter().enumerate() {
         let clean = prepared.render(&light);
         let scaled = LinearImage {
-            data: clean
-                .data
-                .iter()
-                .map(|&x| (f64::from(x) * sensor.exposure) as f32)
-                .collect(),
+            data: clean.data.iter().map(|&x| (f64::from(x) * sensor.exposure) as f32).collect(),
             ..clean.clone()
         };
-        let frame = LinearImage {
-            data: sensor.expose(&clean.data, &mut rng),
-            ..clean
-        };
+        let frame = LinearImage { data: sensor.expose(&clean.data, &mut rng), ..clean };
         let entry = TruthLight {
             name: name.clone(),
             frame: format!("truth/{name}_frame.ppm"),
@@ -421,10 +306,7 @@ mod tests {
         let (ra, rb, rab) = (p.render(&a), p.render(&b), p.render(&add(&a, &b)));
         for i in 0..rab.data.len() {
             let want = ra.data[i] + rb.data[i];
-            assert!(
-                (rab.data[i] - want).abs() <= 1e-5 * (1.0 + want.abs()),
-                "pixel {i}"
-            );
+            assert!((rab.data[i] - want).abs() <= 1e-5 * (1.0 + want.abs()), "pixel {i}");
         }
         assert!(rab.data.iter().any(|&x| x > 0.01));
     }
@@ -434,10 +316,7 @@ mod tests {
         // A lone white diffuse sphere under uniform radiance 1: outgoing radiance = albedo.
         let mut scene = Scene::named("still-life", 40, 30).unwrap();
         scene.objects = vec![scene::Object {
-            shape: scene::Shape::Sphere {
-                centre: [0.0, 0.42, 0.0],
-                radius: 0.6,
-            },
+            shape: scene::Shape::Sphere { centre: [0.0, 0.42, 0.0], radius: 0.6 },
             material: crate::probe::brdf::Material {
                 diffuse: [0.8, 0.8, 0.8],
                 specular: crate::probe::brdf::Specular::None,
@@ -463,17 +342,9 @@ mod tests {
             for x in 0..p.width {
                 let d = scene.ray(x, y);
                 if let Some((i, t)) = scene.intersect(scene.eye, d) {
-                    let pt = [
-                        scene.eye[0] + t * d[0],
-                        scene.eye[1] + t * d[1],
-                        scene.eye[2] + t * d[2],
-                    ];
+                    let pt = [scene.eye[0] + t * d[0], scene.eye[1] + t * d[1], scene.eye[2] + t * d[2]];
                     if i == 0 && (pt[0] + 0.6).abs() < 0.1 && (pt[2] + 0.25).abs() < 0.1 {
-                        assert_eq!(
-                            p.sees(x, y, up),
-                            Some(false),
-                            "floor under the sphere at {pt:?}"
-                        );
+                        assert_eq!(p.sees(x, y, up), Some(false), "floor under the sphere at {pt:?}");
                         shadowed += 1;
                     }
                     if i == 0 && pt[0] > -0.1 && pt[0] < 0.3 && pt[2] > 0.75 {

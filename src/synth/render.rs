@@ -39,11 +39,7 @@ impl Prepared {
                     let d = scene.ray(x, y);
                     let (i, t) = scene.intersect(scene.eye, d)?;
                     let o = &scene.objects[i];
-                    let p = [
-                        scene.eye[0] + t * d[0],
-                        scene.eye[1] + t * d[1],
-                        scene.eye[2] + t * d[2],
-                    ];
+                    let p = [scene.eye[0] + t * d[0], scene.eye[1] + t * d[1], scene.eye[2] + t * d[2]];
                     let n = normal(&o.shape, p);
                     let mut visible = vec![0u64; words];
                     for (k, &dir) in set.dirs.iter().enumerate() {
@@ -51,30 +47,13 @@ impl Prepared {
                             visible[k / 64] |= 1 << (k % 64);
                         }
                     }
-                    let material = Material {
-                        diffuse: albedo(o, p, n),
-                        ..o.material
-                    };
-                    Some(PixelHit {
-                        material,
-                        n,
-                        v: [-d[0], -d[1], -d[2]],
-                        visible,
-                        is_probe: o.is_probe,
-                    })
+                    let material = Material { diffuse: albedo(o, p, n), ..o.material };
+                    Some(PixelHit { material, n, v: [-d[0], -d[1], -d[2]], visible, is_probe: o.is_probe })
                 })
                 .collect()
         };
-        let pixels = parallel_rows(&rows, per_row)
-            .into_iter()
-            .flatten()
-            .collect();
-        Prepared {
-            width: w,
-            height: h,
-            set,
-            pixels,
-        }
+        let pixels = parallel_rows(&rows, per_row).into_iter().flatten().collect();
+        Prepared { width: w, height: h, set, pixels }
     }
 
     /// Noise-free linear radiance under `radiance` (one RGB value per direction).
@@ -96,15 +75,8 @@ impl Prepared {
             }
             out
         };
-        let data = parallel_rows(&rows, per_row)
-            .into_iter()
-            .flatten()
-            .collect();
-        LinearImage {
-            width: self.width,
-            height: self.height,
-            data,
-        }
+        let data = parallel_rows(&rows, per_row).into_iter().flatten().collect();
+        LinearImage { width: self.width, height: self.height, data }
     }
 
     /// Bounding box (x, y, w, h) of the probe's pixels, made square.
@@ -118,37 +90,23 @@ impl Prepared {
         }
         (x0 <= x1).then(|| {
             let side = (x1 - x0 + 1).max(y1 - y0 + 1);
-            (
-                x0,
-                y0,
-                side.min(self.width - x0),
-                side.min(self.height - y0),
-            )
+            (x0, y0, side.min(self.width - x0), side.min(self.height - y0))
         })
     }
 
     /// Whether pixel (x, y) sees direction k (for tests).
     pub fn sees(&self, x: u32, y: u32, k: usize) -> Option<bool> {
-        self.pixels[(y * self.width + x) as usize]
-            .as_ref()
-            .map(|p| p.visible[k / 64] >> (k % 64) & 1 == 1)
+        self.pixels[(y * self.width + x) as usize].as_ref().map(|p| p.visible[k / 64] >> (k % 64) & 1 == 1)
     }
 }
 
 /// Maps rows on two threads (the boards and this machine have two or four cores).
 fn parallel_rows<T: Send>(rows: &[u32], f: impl Fn(u32) -> T + Sync) -> Vec<T> {
-    let threads = std::thread::available_parallelism()
-        .map_or(2, |n| n.get())
-        .clamp(1, 4);
+    let threads = std::thread::available_parallelism().map_or(2, |n| n.get()).clamp(1, 4);
     let chunk = rows.len().div_ceil(threads).max(1);
     std::thread::scope(|s| {
-        let handles: Vec<_> = rows
-            .chunks(chunk)
-            .map(|c| s.spawn(|| c.iter().map(|&y| f(y)).collect::<Vec<_>>()))
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().expect("render thread panicked"))
-            .collect()
+        let handles: Vec<_> =
+            rows.chunks(chunk).map(|c| s.spawn(|| c.iter().map(|&y| f(y)).collect::<Vec<_>>())).collect();
+        handles.into_iter().flat_map(|h| h.join().expect("render thread panicked")).collect()
     })
 }

@@ -57,56 +57,24 @@ pub const SCENES: &[&str] = &["still-life", "cutlery", "texture"];
 const EPS: f64 = 1e-6;
 
 fn diffuse(rgb: [f64; 3]) -> Material {
-    Material {
-        diffuse: rgb,
-        specular: Specular::None,
-        exponent: 1.0,
-    }
+    Material { diffuse: rgb, specular: Specular::None, exponent: 1.0 }
 }
 
 fn object(shape: Shape, material: Material) -> Object {
-    Object {
-        shape,
-        material,
-        texture: Texture::Plain,
-        is_probe: false,
-    }
+    Object { shape, material, texture: Texture::Plain, is_probe: false }
 }
 
 fn sphere(c: Vec3, r: f64, m: Material) -> Object {
-    object(
-        Shape::Sphere {
-            centre: c,
-            radius: r,
-        },
-        m,
-    )
+    object(Shape::Sphere { centre: c, radius: r }, m)
 }
 
 impl Scene {
     /// A built-in scene by name.
     pub fn named(name: &str, width: u32, height: u32) -> Option<Scene> {
-        let floor = |m: Material| {
-            object(
-                Shape::Plane {
-                    normal: [0.0, 1.0, 0.0],
-                    offset: 0.0,
-                },
-                m,
-            )
-        };
-        let backdrop = object(
-            Shape::Plane {
-                normal: [0.0, 0.0, 1.0],
-                offset: -1.3,
-            },
-            diffuse([0.75, 0.75, 0.72]),
-        );
+        let floor = |m: Material| object(Shape::Plane { normal: [0.0, 1.0, 0.0], offset: 0.0 }, m);
+        let backdrop = object(Shape::Plane { normal: [0.0, 0.0, 1.0], offset: -1.3 }, diffuse([0.75, 0.75, 0.72]));
         let probe = Object {
-            shape: Shape::Sphere {
-                centre: [0.62, 0.2, 0.45],
-                radius: 0.2,
-            },
+            shape: Shape::Sphere { centre: [0.62, 0.2, 0.45], radius: 0.2 },
             material: Material::SNOOKER_BALL,
             texture: Texture::Plain,
             is_probe: true,
@@ -131,9 +99,7 @@ impl Scene {
                         0.17,
                         Material {
                             diffuse: [0.0; 3],
-                            specular: Specular::Metal {
-                                f0: [1.0, 0.78, 0.34],
-                            },
+                            specular: Specular::Metal { f0: [1.0, 0.78, 0.34] },
                             exponent: 200.0,
                         },
                     ),
@@ -143,55 +109,29 @@ impl Scene {
             "cutlery" => {
                 let chrome = Material {
                     diffuse: [0.0; 3],
-                    specular: Specular::Metal {
-                        f0: [0.92, 0.92, 0.9],
-                    },
+                    specular: Specular::Metal { f0: [0.92, 0.92, 0.9] },
                     exponent: 3000.0,
                 };
                 let mut v = vec![floor(diffuse([0.25, 0.16, 0.1]))];
                 for i in 0..7 {
                     let x = -0.85 + 0.18 * i as f64;
-                    v.push(sphere(
-                        [x, 0.07, -0.1 + 0.05 * (i % 2) as f64],
-                        0.07,
-                        chrome,
-                    ));
+                    v.push(sphere([x, 0.07, -0.1 + 0.05 * (i % 2) as f64], 0.07, chrome));
                 }
                 v.push(sphere([-0.3, 0.2, -0.5], 0.2, chrome));
                 (("cutlery"), v)
             }
             "texture" => {
                 let mut f = floor(diffuse([0.8, 0.8, 0.75]));
-                f.texture = Texture::Checker {
-                    period: 0.04,
-                    other: [0.1, 0.1, 0.12],
-                };
+                f.texture = Texture::Checker { period: 0.04, other: [0.1, 0.1, 0.12] };
                 let mut s = sphere([-0.35, 0.3, -0.2], 0.3, diffuse([0.85, 0.7, 0.2]));
-                s.texture = Texture::Stripes {
-                    count: 24.0,
-                    other: [0.1, 0.25, 0.6],
-                };
-                (
-                    "texture",
-                    vec![
-                        f,
-                        s,
-                        sphere([0.2, 0.12, 0.1], 0.12, diffuse([0.2, 0.6, 0.25])),
-                    ],
-                )
+                s.texture = Texture::Stripes { count: 24.0, other: [0.1, 0.25, 0.6] };
+                ("texture", vec![f, s, sphere([0.2, 0.12, 0.1], 0.12, diffuse([0.2, 0.6, 0.25]))])
             }
             _ => return None,
         };
         objects.push(backdrop);
         objects.push(probe);
-        Some(Scene {
-            name,
-            width,
-            height,
-            eye: [0.0, 0.42, 2.6],
-            fov: 34f64.to_radians(),
-            objects,
-        })
+        Some(Scene { name, width, height, eye: [0.0, 0.42, 2.6], fov: 34f64.to_radians(), objects })
     }
 
     /// The camera ray through the centre of pixel (x, y).
@@ -217,10 +157,7 @@ impl Scene {
 
     /// Whether anything blocks the direction `d` from `p`.
     pub fn occluded(&self, p: Vec3, d: Vec3, skip: usize) -> bool {
-        self.objects
-            .iter()
-            .enumerate()
-            .any(|(i, o)| i != skip && hit(&o.shape, p, d).is_some())
+        self.objects.iter().enumerate().any(|(i, o)| i != skip && hit(&o.shape, p, d).is_some())
     }
 }
 
@@ -251,9 +188,7 @@ fn hit(shape: &Shape, o: Vec3, d: Vec3) -> Option<f64> {
 /// Unit normal of `shape` at `p`.
 pub fn normal(shape: &Shape, p: Vec3) -> Vec3 {
     match *shape {
-        Shape::Sphere { centre, .. } => {
-            normalize([p[0] - centre[0], p[1] - centre[1], p[2] - centre[2]])
-        }
+        Shape::Sphere { centre, .. } => normalize([p[0] - centre[0], p[1] - centre[1], p[2] - centre[2]]),
         Shape::Plane { normal, .. } => normal,
     }
 }

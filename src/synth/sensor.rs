@@ -66,32 +66,16 @@ mod tests {
 
     #[test]
     fn noise_statistics_match_the_model() {
-        let s = Sensor {
-            full_well: 8000.0,
-            read_noise: 4.0,
-            bits: 12,
-            exposure: 1.0,
-        };
+        let s = Sensor { full_well: 8000.0, read_noise: 4.0, bits: 12, exposure: 1.0 };
         let mut rng = Rng::new(3);
         for level in [0.05f32, 0.3, 0.7] {
             let out = s.expose(&vec![level; 40_000], &mut rng);
             let mean = out.iter().map(|&x| f64::from(x)).sum::<f64>() / out.len() as f64;
-            let var = out
-                .iter()
-                .map(|&x| (f64::from(x) - mean).powi(2))
-                .sum::<f64>()
-                / out.len() as f64;
+            let var = out.iter().map(|&x| (f64::from(x) - mean).powi(2)).sum::<f64>() / out.len() as f64;
             let e = f64::from(level) * s.full_well;
-            let want_var =
-                (e + 16.0) / (s.full_well * s.full_well) + 1.0 / (12.0 * s.white_code().powi(2));
-            assert!(
-                (mean - f64::from(level)).abs() < 3e-4,
-                "mean {mean} at {level}"
-            );
-            assert!(
-                (var / want_var - 1.0).abs() < 0.05,
-                "variance {var} vs {want_var} at {level}"
-            );
+            let want_var = (e + 16.0) / (s.full_well * s.full_well) + 1.0 / (12.0 * s.white_code().powi(2));
+            assert!((mean - f64::from(level)).abs() < 3e-4, "mean {mean} at {level}");
+            assert!((var / want_var - 1.0).abs() < 0.05, "variance {var} vs {want_var} at {level}");
         }
         // Clipping at white and quantisation to 12 bits.
         let out = s.expose(&[3.0, 0.5], &mut rng);

@@ -1,0 +1,131 @@
+//! `probelight bench`: the compute figures in this process, and the store figures (peak resident
+//! memory of training and relighting a large session) each in a child process of its own, so that
+//! one phase's allocations do not count against another's.
+
+use super::CliResult;
+use probelight::bench;
+use probelight::image_io::LinearImage;
+use probelight::probe::transfer::Transfer;
+use probelight::probe::ProbeBox;
+use probelight::session::relight::{self, ProbeSource, Trained};
+use probelight::session::train::{self, TrainOptions};
+use probelight::session::{CaptureMeta, Manifest, Session, FORMAT_VERSION};
+use probelight::solver::fixed::PROBE_LEN;
+use probelight::solver::MapOptions;
+use std::path::Path;
+use std::time::Instant;
+
+pub fn compute() -> CliResult {
+    println!(
+        "probelight bench (release build, {} threads available)",
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    );
+    bench::run_compute(|f| println!("  {:<78} {}", f.what, f.value));
+    Ok(())
+}
+
+/// Runs the store phases in child processes.
+pub fn store(dir: &Path, captures: usize, width: u32, height: u32) -> CliResult {
+    let exe = std::env::current_exe()?;
+    for phase in ["setup", "train", "relight"] {
+        let status = std::process::Command::new(&exe)
+            .args(["bench-phase", phase, "--dir"])
+            .arg(dir)
+            .args(["--captures", &captures.to_string(), "--width", &width.to_string(), "--height", &height.to_string()])
+            .status()?;
+        if !status.success() {
+            return Err(format!("bench phase {phase} failed ({status})").into());
+        }
+    }
+    Ok(())
+}
+
+fn report(phase: &str, secs: f64) {
+    let rss = bench::peak_rss().map_or("unknown".into(), |b| format!("{:.1} MB", b as f64 / 1e6));
+    println!("  {phase:<78} {secs:.2} s, peak resident {rss}");
+}
+
+/// One phase, in its own process.
+pub fn phase(name: &str, dir: &Path, captures: usize, width: u32, height: u32) -> CliResult {
+    let session_dir = dir.join("session");
+    let t0 = Instant::now();
+    match name {
+        "setup" => {
+            if session_dir.exists() {
+                std::fs::remove_dir_all(&session_dir)?;
+            }
+            let manifest = Manifest {
+                format_version: FORMAT_VERSION,
+                width,
+                height,
+                probe_box: Some(ProbeBox { x: 0, y: 0, w: 64, h: 64 }),
+                target_box: None,
+                transfer: Transfer::Linear,
+                source: "bench".into(),
+                truth: None,
+            };
+            let mut s = Session::create(&session_dir, manifest)?;
+            let mask = probelight::probe::mask_indices();
+            let data = bench::probe_data(mask.len(), captures, 3);
+            // Smooth frames: a few low-frequency patterns mixed per capture.
+            let (w, h) = (width as usize, height as usize);
+            let patterns: Vec<Vec<f32>> = (0..4)
+                .map(|q| {
+                    (0..w * h)
+                        .map(|i| {
+                            let (x, y) = ((i % w) as f32 / w as f32, (i / w) as f32 / h as f32);
+                            0.5 + 0.5 * ((q as f32 + 1.0) * 3.1 * x + (q as f32 * 1.7 + 0.5) * y).sin()
+                        })
+                        .collect()
+                })
+                .collect();
+            for i in 0..captures {
+                let wts: Vec<f32> = (0..4).map(|q| ((i * 7 + q * 13) % 17) as f32 / 17.0 / 4.0).collect();
+                let mut frame = LinearImage::new(width, height);
+                for (p, px) in frame.data.chunks_exact_mut(3).enumerate() {
+                    let v: f32 = (0..4).map(|q| wts[q] * patterns[q][p]).sum();
+                    px.copy_from_slice(&[v, 0.9 * v, 0.8 * v]);
+                }
+                let mut grid = vec![0.0f32; PROBE_LEN];
+                for (j, &g) in mask.iter().enumerate() {
+                    for c in 0..3 {
+                        grid[g * 3 + c] = data[i * mask.len() + j] as f32;
+                    }
+                }
+                s.add_capture(&frame, &grid, CaptureMeta::default())?;
+            }
+            report(&format!("setup: {captures} captures of {width}x{height} written"), t0.elapsed().as_secs_f64());
+        }
+        "train" => {
+            let s = Session::open(&session_dir)?;
+            let r = train::train(&s, &TrainOptions::default())?;
+            report(
+                &format!(
+                    "train {captures} x {width}x{height}, k = {} (prior {:.0} ms, factors {:.1} s)",
+                    r.meta.k,
+                    r.prior_seconds * 1e3,
+                    r.factor_seconds
+                ),
+                t0.elapsed().as_secs_f64(),
+            );
+        }
+        "relight" => {
+            let s = Session::open(&session_dir)?;
+            let trained = Trained::load(&s)?;
+            let grid =
+                relight::probe_grid(&s, &trained, &ProbeSource::Light { direction: [0.3, 0.6, 0.7], exponent: 50.0 })?;
+            let sols = trained.solve(&grid, &MapOptions::default())?;
+            let t1 = Instant::now();
+            relight::relight_to_file(&s, &trained, &sols, &dir.join("relit.png"))?;
+            report(
+                &format!(
+                    "relight {width}x{height} to 16-bit PNG + preview, streamed from disk ({:.2} s in the stream)",
+                    t1.elapsed().as_secs_f64()
+                ),
+                t0.elapsed().as_secs_f64(),
+            );
+        }
+        other => return Err(format!("unknown bench phase {other}").into()),
+    }
+    Ok(())
+}
