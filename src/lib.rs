@@ -8,7 +8,9 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod bench;
+pub mod camera;
 pub mod demo;
+pub mod hw;
 pub mod image_io;
 pub mod probe;
 pub mod session;

@@ -1,0 +1,227 @@
+//! Turning camera buffers into linear RGB relative to white.
+//!
+//! * Raw Bayer (8- or 16-bit little-endian containers): black/white level from the sensor
+//!   profile, bilinear demosaicing (each missing colour is the mean of its nearest same-colour
+//!   neighbours), white balance gains, then the profile's colour matrix.
+//! * YUYV 4:2:2 (BT.601, limited range) and MJPEG: decoded to sRGB-encoded RGB, then linearised.
+
+use super::sensor_profile::SensorProfile;
+use crate::image_io::LinearImage;
+use crate::probe::transfer::srgb8_table;
+
+/// Demosaics a raw frame given as codes, row-major.
+pub fn demosaic(raw: &[u16], width: u32, height: u32, profile: &SensorProfile, gains: [f64; 2]) -> LinearImage {
+    assert_eq!(raw.len(), width as usize * height as usize);
+    let mut out = LinearImage::new(width, height);
+    let at = |x: i64, y: i64| -> Option<(usize, f32)> {
+        if x < 0 || y < 0 || x >= i64::from(width) || y >= i64::from(height) {
+            return None;
+        }
+        let (x, y) = (x as u32, y as u32);
+        Some((profile.cfa.colour_at(x, y), profile.normalise(f64::from(raw[(y * width + x) as usize]))))
+    };
+    let wb = [gains[0] as f32, 1.0, gains[1] as f32];
+    for y in 0..height {
+        for x in 0..width {
+            let mut sum = [0.0f32; 3];
+            let mut count = [0u32; 3];
+            let own = profile.cfa.colour_at(x, y);
+            for dy in -1i64..=1 {
+                for dx in -1i64..=1 {
+                    if let Some((c, v)) = at(i64::from(x) + dx, i64::from(y) + dy) {
+                        // The pixel's own colour comes from itself only.
+                        if c == own && (dx != 0 || dy != 0) {
+                            continue;
+                        }
+                        sum[c] += v;
+                        count[c] += 1;
+                    }
+                }
+            }
+            let mut rgb = [0.0f32; 3];
+            for c in 0..3 {
+                rgb[c] = if count[c] > 0 { sum[c] / count[c] as f32 * wb[c] } else { 0.0 };
+            }
+            out.set(x, y, apply_matrix(profile, rgb));
+        }
+    }
+    out
+}
+
+fn apply_matrix(profile: &SensorProfile, rgb: [f32; 3]) -> [f32; 3] {
+    match profile.colour_matrix {
+        None => rgb,
+        Some(m) => {
+            let mut o = [0.0f32; 3];
+            for r in 0..3 {
+                o[r] = (0..3).map(|c| m[r][c] as f32 * rgb[c]).sum::<f32>().max(0.0);
+            }
+            o
+        }
+    }
+}
+
+/// YUYV 4:2:2, BT.601 limited range, to linear RGB.
+pub fn yuyv(buf: &[u8], width: u32, height: u32) -> Option<LinearImage> {
+    if buf.len() < width as usize * height as usize * 2 || !width.is_multiple_of(2) {
+        return None;
+    }
+    let table = srgb8_table();
+    let mut out = LinearImage::new(width, height);
+    let to8 = |v: f32| table[v.round().clamp(0.0, 255.0) as usize];
+    for y in 0..height {
+        for x in (0..width).step_by(2) {
+            let i = ((y * width + x) * 2) as usize;
+            let (y0, u, y1, v) = (buf[i], buf[i + 1], buf[i + 2], buf[i + 3]);
+            for (dx, luma) in [(0, y0), (1, y1)] {
+                let c = 1.164 * (f32::from(luma) - 16.0);
+                let (d, e) = (f32::from(u) - 128.0, f32::from(v) - 128.0);
+                let rgb = [to8(c + 1.596 * e), to8(c - 0.392 * d - 0.813 * e), to8(c + 2.017 * d)];
+                out.set(x + dx, y, rgb);
+            }
+        }
+    }
+    Some(out)
+}
+
+/// MJPEG (a JPEG per frame) to linear RGB.
+pub fn mjpeg(buf: &[u8]) -> Result<LinearImage, image::ImageError> {
+    let img = image::load_from_memory_with_format(buf, image::ImageFormat::Jpeg)?.to_rgb8();
+    let table = srgb8_table();
+    Ok(LinearImage {
+        width: img.width(),
+        height: img.height(),
+        data: img.as_raw().iter().map(|&v| table[v as usize]).collect(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::sensor_profile::Cfa;
+
+    #[test]
+    fn demosaicing_a_smooth_image_recovers_it() {
+        let p = SensorProfile {
+            name: "t".into(),
+            bits: 12,
+            black_level: 256.0,
+            white_level: 4095.0,
+            cfa: Cfa::Rggb,
+            colour_matrix: None,
+        };
+        let (w, h) = (32u32, 24u32);
+        let truth = |x: u32, y: u32| [0.2 + 0.01 * x as f32, 0.5 - 0.01 * y as f32, 0.3 + 0.004 * (x + y) as f32];
+        let raw: Vec<u16> = (0..w * h)
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                let v = truth(x, y)[p.cfa.colour_at(x, y)];
+                (f64::from(v) * (p.white_level - p.black_level) + p.black_level).round() as u16
+            })
+            .collect();
+        let img = demosaic(&raw, w, h, &p, [1.0, 1.0]);
+        for y in 1..h - 1 {
+            for x in 1..w - 1 {
+                let (got, want) = (img.pixel(x, y), truth(x, y));
+                for c in 0..3 {
+                    assert!((got[c] - want[c]).abs() < 2e-3, "({x},{y}) c{c}: {} vs {}", got[c], want[c]);
+                }
+            }
+        }
+        // White balance scales red and blue.
+        let wb = demosaic(&raw, w, h, &p, [2.0, 0.5]);
+        assert!((wb.pixel(5, 5)[0] - 2.0 * img.pixel(5, 5)[0]).abs() < 1e-5);
+    }
+
+    #[test]
+    fn yuyv_grey_and_mjpeg_decode() {
+        // Y = 126 (mid grey in limited range), no chroma.
+        let buf = [126u8, 128, 126, 128].repeat(8);
+        let img = yuyv(&buf, 4, 4).unwrap();
+        let p = img.pixel(1, 2);
+        assert!((p[0] - p[1]).abs() < 1e-6 && (p[1] - p[2]).abs() < 1e-6);
+        assert!((p[0] - crate::probe::transfer::srgb_decode(128.0 / 255.0)).abs() < 0.01);
+        assert!(yuyv(&buf[..10], 4, 4).is_none());
+        let mut jpeg = Vec::new();
+        image::RgbImage::from_pixel(8, 8, image::Rgb([200, 200, 200]))
+            .write_to(&mut std::io::Cursor::new(&mut jpeg), image::ImageFormat::Jpeg)
+            .unwrap();
+        let j = mjpeg(&jpeg).unwrap();
+        assert!((j.pixel(3, 3)[0] - crate::probe::transfer::srgb_decode(200.0 / 255.0)).abs() < 0.02);
+        assert!(mjpeg(&jpeg[..20]).is_err());
+    }
+}
+
+/// How raw samples are packed in a buffer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RawPacking {
+    /// One byte per sample.
+    Eight,
+    /// Little-endian 16-bit containers (10/12/16-bit data).
+    Sixteen,
+    /// MIPI CSI-2 packed 10-bit: four samples in five bytes.
+    Csi2P10,
+    /// MIPI CSI-2 packed 12-bit: two samples in three bytes.
+    Csi2P12,
+}
+
+/// Unpacks `height` rows of `width` raw samples with row stride `stride` bytes.
+pub fn unpack_raw(buf: &[u8], width: u32, height: u32, stride: usize, packing: RawPacking) -> Option<Vec<u16>> {
+    let w = width as usize;
+    let row_bytes = match packing {
+        RawPacking::Eight => w,
+        RawPacking::Sixteen => 2 * w,
+        RawPacking::Csi2P10 => w.div_ceil(4) * 5,
+        RawPacking::Csi2P12 => w.div_ceil(2) * 3,
+    };
+    if stride < row_bytes || buf.len() < stride * (height as usize - 1) + row_bytes {
+        return None;
+    }
+    let mut out = Vec::with_capacity(w * height as usize);
+    for y in 0..height as usize {
+        let row = &buf[y * stride..y * stride + row_bytes];
+        match packing {
+            RawPacking::Eight => out.extend(row.iter().map(|&b| u16::from(b))),
+            RawPacking::Sixteen => out.extend(row.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]]))),
+            RawPacking::Csi2P10 => {
+                for g in row.chunks_exact(5) {
+                    for i in 0..4 {
+                        out.push((u16::from(g[i]) << 2) | ((u16::from(g[4]) >> (2 * i)) & 3));
+                    }
+                }
+                out.truncate(y * w + w);
+            }
+            RawPacking::Csi2P12 => {
+                for g in row.chunks_exact(3) {
+                    out.push((u16::from(g[0]) << 4) | (u16::from(g[2]) & 0xf));
+                    out.push((u16::from(g[1]) << 4) | (u16::from(g[2]) >> 4));
+                }
+                out.truncate(y * w + w);
+            }
+        }
+    }
+    Some(out)
+}
+
+#[cfg(test)]
+mod unpack_tests {
+    use super::*;
+
+    #[test]
+    fn csi2_packing_round_trips() {
+        let samples: Vec<u16> = (0..8).map(|i| (i * 131 + 7) % 1024).collect();
+        let mut packed = Vec::new();
+        for g in samples.chunks(4) {
+            packed.extend(g.iter().map(|&s| (s >> 2) as u8));
+            packed.push(g.iter().enumerate().fold(0u8, |acc, (i, &s)| acc | (((s & 3) as u8) << (2 * i))));
+        }
+        assert_eq!(unpack_raw(&packed, 8, 1, 10, RawPacking::Csi2P10).unwrap(), samples);
+        let s12: Vec<u16> = vec![0xabc, 0x123, 0xfff, 0x001];
+        let mut p12 = Vec::new();
+        for g in s12.chunks(2) {
+            p12.extend([(g[0] >> 4) as u8, (g[1] >> 4) as u8, ((g[0] & 0xf) | ((g[1] & 0xf) << 4)) as u8]);
+        }
+        assert_eq!(unpack_raw(&p12, 4, 1, 6, RawPacking::Csi2P12).unwrap(), s12);
+        assert!(unpack_raw(&p12[..4], 4, 1, 6, RawPacking::Csi2P12).is_none());
+    }
+}

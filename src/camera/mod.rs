@@ -1,0 +1,195 @@
+//! Cameras: one trait, backends chosen in one place ([`open`]).
+//!
+//! * `replay:DIR` (always built): plays recorded frames (`frame_NNNN.ppm` + `frame_NNNN.json`, as
+//!   `probelight synth` and a real box write them) with their metadata, so tests on x86 run the
+//!   same path as the device.
+//! * `v4l:/dev/videoN` (feature `v4l`): V4L2/UVC cameras, raw Bayer, YUYV or MJPEG.
+//! * `libcamera[:ID]` (feature `libcamera`): libcamera sensors, raw stream where offered.
+//!
+//! Every backend delivers linear RGB relative to white plus the metadata the sensor reported;
+//! [`lock::ExposureLock`] verifies each frame against the locked settings.
+
+pub mod decode;
+#[cfg(feature = "libcamera")]
+mod libcamera_backend;
+pub mod lock;
+pub mod replay;
+pub mod sensor_profile;
+#[cfg(feature = "v4l")]
+mod v4l_backend;
+
+use crate::image_io::LinearImage;
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// Settings a sweep locks for its whole duration.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct CameraSettings {
+    pub width: u32,
+    pub height: u32,
+    pub exposure_us: f64,
+    pub analogue_gain: f64,
+    /// Red and blue white-balance gains (green is 1).
+    pub colour_gains: [f64; 2],
+}
+
+/// What the sensor reported for a frame (`None`: the backend cannot tell).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FrameMeta {
+    pub sequence: u64,
+    pub timestamp_ns: u64,
+    pub exposure_us: Option<f64>,
+    pub analogue_gain: Option<f64>,
+    pub colour_gains: Option<[f64; 2]>,
+}
+
+/// A frame: linear RGB relative to white, and its metadata.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    pub image: LinearImage,
+    pub meta: FrameMeta,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum CameraError {
+    #[error("no camera found by {backend}: {hint}")]
+    NoCamera { backend: &'static str, hint: String },
+    #[error("the {backend} backend is not built in; rebuild with `--features {feature}`")]
+    NotBuilt { backend: &'static str, feature: &'static str },
+    #[error("cannot parse camera `{spec}`: use replay:DIR, v4l:/dev/videoN or libcamera[:ID]")]
+    BadSpec { spec: String },
+    #[error("the camera stopped delivering frames after frame {after} (unplugged or out of recorded frames)")]
+    Vanished { after: u64 },
+    #[error("no frame within {0:?}")]
+    Timeout(Duration),
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("frame {path}: {why}")]
+    Frame { path: PathBuf, why: String },
+    #[error("the camera refused the settings: {0}")]
+    Settings(String),
+    #[error("camera device error: {0}")]
+    Device(String),
+    #[error("camera not started")]
+    NotStarted,
+}
+
+/// A camera backend.
+pub trait Camera: Send {
+    /// Configures the sensor with locked settings and starts streaming.
+    fn start(&mut self, settings: &CameraSettings) -> Result<(), CameraError>;
+    /// The next frame, waiting at most `timeout`.
+    fn next_frame(&mut self, timeout: Duration) -> Result<Frame, CameraError>;
+    /// Stops streaming.
+    fn stop(&mut self) -> Result<(), CameraError>;
+    /// A line for status output.
+    fn describe(&self) -> String;
+}
+
+/// Which backend, as given by `--camera` or the board profile.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CameraSpec {
+    Replay { dir: PathBuf, looping: bool },
+    V4l { device: PathBuf },
+    Libcamera { id: Option<String> },
+}
+
+impl std::str::FromStr for CameraSpec {
+    type Err = CameraError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let bad = || CameraError::BadSpec { spec: s.to_owned() };
+        let (kind, rest) = s.split_once(':').map_or((s, None), |(k, r)| (k, Some(r)));
+        match (kind, rest) {
+            ("replay", Some(dir)) if !dir.is_empty() => Ok(CameraSpec::Replay { dir: dir.into(), looping: false }),
+            ("replay-loop", Some(dir)) if !dir.is_empty() => Ok(CameraSpec::Replay { dir: dir.into(), looping: true }),
+            ("v4l", Some(dev)) if !dev.is_empty() => Ok(CameraSpec::V4l { device: dev.into() }),
+            ("v4l", None) => Ok(CameraSpec::V4l { device: "/dev/video0".into() }),
+            ("libcamera", id) => Ok(CameraSpec::Libcamera { id: id.filter(|i| !i.is_empty()).map(str::to_owned) }),
+            _ => Err(bad()),
+        }
+    }
+}
+
+/// Opens the backend a spec names: the one place that chooses backends.
+pub fn open(spec: &CameraSpec, profile: &sensor_profile::SensorProfile) -> Result<Box<dyn Camera>, CameraError> {
+    match spec {
+        CameraSpec::Replay { dir, looping } => Ok(Box::new(replay::ReplayCamera::open(dir, *looping)?)),
+        #[cfg(feature = "v4l")]
+        CameraSpec::V4l { device } => Ok(Box::new(v4l_backend::V4lCamera::open(device, profile.clone())?)),
+        #[cfg(not(feature = "v4l"))]
+        CameraSpec::V4l { .. } => {
+            let _ = profile;
+            Err(CameraError::NotBuilt { backend: "v4l", feature: "v4l" })
+        }
+        #[cfg(feature = "libcamera")]
+        CameraSpec::Libcamera { id } => {
+            Ok(Box::new(libcamera_backend::LibcameraCamera::open(id.clone(), profile.clone())?))
+        }
+        #[cfg(not(feature = "libcamera"))]
+        CameraSpec::Libcamera { .. } => Err(CameraError::NotBuilt { backend: "libcamera", feature: "libcamera" }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn specs_parse() {
+        assert_eq!("replay:/x".parse::<CameraSpec>().unwrap(), CameraSpec::Replay { dir: "/x".into(), looping: false });
+        assert_eq!("v4l".parse::<CameraSpec>().unwrap(), CameraSpec::V4l { device: "/dev/video0".into() });
+        assert_eq!("libcamera".parse::<CameraSpec>().unwrap(), CameraSpec::Libcamera { id: None });
+        assert!("replay:".parse::<CameraSpec>().is_err());
+        assert!("webcam".parse::<CameraSpec>().is_err());
+    }
+
+    #[test]
+    fn an_empty_recording_is_no_camera() {
+        let dir = tempfile::tempdir().unwrap();
+        let spec = CameraSpec::Replay { dir: dir.path().into(), looping: false };
+        match open(&spec, &sensor_profile::SensorProfile::generic()) {
+            Err(CameraError::NoCamera { backend: "replay", .. }) => {}
+            other => panic!("expected no camera, got {:?}", other.map(|c| c.describe())),
+        }
+    }
+
+    // These expect a machine without cameras (CI, the development machines); set
+    // PROBELIGHT_HAVE_CAMERA=1 on a box that has one.
+    fn camera_present() -> bool {
+        std::env::var_os("PROBELIGHT_HAVE_CAMERA").is_some()
+    }
+
+    #[test]
+    fn libcamera_without_a_camera_says_no_camera_found() {
+        if camera_present() {
+            return;
+        }
+        let r = open(&CameraSpec::Libcamera { id: None }, &sensor_profile::SensorProfile::generic());
+        match r {
+            #[cfg(feature = "libcamera")]
+            Err(CameraError::NoCamera { backend: "libcamera", ref hint }) => {
+                assert!(hint.contains("config.txt"), "{hint}")
+            }
+            #[cfg(not(feature = "libcamera"))]
+            Err(CameraError::NotBuilt { feature: "libcamera", .. }) => {}
+            other => panic!("unexpected: {:?}", other.map(|c| c.describe())),
+        }
+        let msg = r.err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(msg.contains("no camera found") || msg.contains("--features libcamera"), "{msg}");
+    }
+
+    #[test]
+    fn v4l_without_a_device_says_no_camera_found() {
+        let r = open(
+            &CameraSpec::V4l { device: "/dev/video-probelight-none".into() },
+            &sensor_profile::SensorProfile::generic(),
+        );
+        match r {
+            #[cfg(feature = "v4l")]
+            Err(CameraError::NoCamera { backend: "v4l", .. }) => {}
+            #[cfg(not(feature = "v4l"))]
+            Err(CameraError::NotBuilt { feature: "v4l", .. }) => {}
+            other => panic!("unexpected: {:?}", other.map(|c| c.describe())),
+        }
+    }
+}

@@ -1,0 +1,106 @@
+//! The replay camera: recorded frames with their metadata, in sequence order.
+//!
+//! A recording is a folder of `frame_NNNN.ppm` (or `.png`/`.tif`, 16-bit linear) with optional
+//! `frame_NNNN.json` ([`crate::synth::FrameInfo`] fields: sequence, timestamp_ns, exposure_us,
+//! analogue_gain, colour_gains). Running out of frames is [`CameraError::Vanished`], as a camera
+//! unplugged mid-sweep would be; `looping` starts over instead (sequence numbers keep growing).
+
+use super::{Camera, CameraError, CameraSettings, Frame, FrameMeta};
+use crate::image_io;
+use crate::probe::transfer::Transfer;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+#[derive(serde::Deserialize, Default)]
+struct Sidecar {
+    sequence: Option<u64>,
+    timestamp_ns: Option<u64>,
+    exposure_us: Option<f64>,
+    analogue_gain: Option<f64>,
+    colour_gains: Option<[f64; 2]>,
+}
+
+pub struct ReplayCamera {
+    dir: PathBuf,
+    frames: Vec<PathBuf>,
+    next: usize,
+    delivered: u64,
+    looping: bool,
+    started: bool,
+}
+
+impl ReplayCamera {
+    pub fn open(dir: &Path, looping: bool) -> Result<Self, CameraError> {
+        let entries = std::fs::read_dir(dir).map_err(|source| CameraError::Io { path: dir.to_owned(), source })?;
+        let mut frames: Vec<PathBuf> = entries
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| {
+                let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+                name.starts_with("frame_") && [".ppm", ".png", ".tif", ".tiff"].iter().any(|e| name.ends_with(e))
+            })
+            .collect();
+        frames.sort();
+        if frames.is_empty() {
+            return Err(CameraError::NoCamera {
+                backend: "replay",
+                hint: format!("{} holds no frame_NNNN.ppm recordings", dir.display()),
+            });
+        }
+        Ok(ReplayCamera { dir: dir.to_owned(), frames, next: 0, delivered: 0, looping, started: false })
+    }
+
+    /// Number of recorded frames.
+    pub fn len(&self) -> usize {
+        self.frames.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.frames.is_empty()
+    }
+}
+
+impl Camera for ReplayCamera {
+    fn start(&mut self, _settings: &CameraSettings) -> Result<(), CameraError> {
+        self.started = true;
+        Ok(())
+    }
+
+    fn next_frame(&mut self, _timeout: Duration) -> Result<Frame, CameraError> {
+        if !self.started {
+            return Err(CameraError::NotStarted);
+        }
+        if self.next >= self.frames.len() {
+            if !self.looping {
+                return Err(CameraError::Vanished { after: self.delivered });
+            }
+            self.next = 0;
+        }
+        let path = &self.frames[self.next];
+        self.next += 1;
+        let image = image_io::load(path, Transfer::Linear)
+            .map_err(|e| CameraError::Frame { path: path.clone(), why: e.to_string() })?;
+        let sidecar: Sidecar = match std::fs::read(path.with_extension("json")) {
+            Ok(bytes) => serde_json::from_slice(&bytes)
+                .map_err(|e| CameraError::Frame { path: path.with_extension("json"), why: e.to_string() })?,
+            Err(_) => Sidecar::default(),
+        };
+        self.delivered += 1;
+        let meta = FrameMeta {
+            sequence: if self.looping { self.delivered } else { sidecar.sequence.unwrap_or(self.delivered) },
+            timestamp_ns: sidecar.timestamp_ns.unwrap_or(0),
+            exposure_us: sidecar.exposure_us,
+            analogue_gain: sidecar.analogue_gain,
+            colour_gains: sidecar.colour_gains,
+        };
+        Ok(Frame { image, meta })
+    }
+
+    fn stop(&mut self) -> Result<(), CameraError> {
+        self.started = false;
+        Ok(())
+    }
+
+    fn describe(&self) -> String {
+        format!("replay of {} frames from {}", self.frames.len(), self.dir.display())
+    }
+}

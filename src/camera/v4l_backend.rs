@@ -1,0 +1,194 @@
+//! V4L2 / UVC cameras through the `v4l` crate.
+//!
+//! Format negotiation prefers raw Bayer (demosaiced with the sensor profile), then YUYV, then
+//! MJPEG, at the requested size. Exposure and white balance are set manually through V4L2
+//! controls; UVC reports no per-frame exposure, so after every frame the controls are read back
+//! and reported as the frame's metadata, which the exposure lock then checks.
+
+use super::decode::{self, RawPacking};
+use super::sensor_profile::{Cfa, SensorProfile};
+use super::{Camera, CameraError, CameraSettings, Frame, FrameMeta};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+use v4l::buffer::Type;
+use v4l::control::{Control, Value};
+use v4l::io::traits::CaptureStream;
+use v4l::video::Capture;
+use v4l::{Device, FourCC};
+
+// V4L2 control ids (linux/v4l2-controls.h).
+const CID_EXPOSURE_AUTO: u32 = 0x009a_0901;
+const CID_EXPOSURE_ABSOLUTE: u32 = 0x009a_0902; // units of 100 µs
+const CID_AUTO_WHITE_BALANCE: u32 = 0x0098_090c;
+const CID_RED_BALANCE: u32 = 0x0098_090e;
+const CID_BLUE_BALANCE: u32 = 0x0098_090f;
+const CID_GAIN: u32 = 0x0098_0913;
+const EXPOSURE_MANUAL: i64 = 1;
+
+#[derive(Clone, Copy)]
+enum Encoding {
+    Bayer(RawPacking, u32, Cfa),
+    Yuyv,
+    Mjpeg,
+}
+
+pub struct V4lCamera {
+    path: PathBuf,
+    device: Device,
+    profile: SensorProfile,
+    stream: Option<v4l::io::mmap::Stream<'static>>,
+    format: Option<(v4l::Format, Encoding)>,
+    settings: Option<CameraSettings>,
+    delivered: u64,
+}
+
+fn bayer(fourcc: &[u8; 4]) -> Option<(RawPacking, u32, Cfa)> {
+    // 8-bit: RGGB BGGR GRBG GBRG; 10/12/16-bit in 16-bit containers: RG10 BG12 …; packed: pRAA …
+    let cfa_of = |s: &[u8]| match s {
+        b"RG" => Some(Cfa::Rggb),
+        b"BG" => Some(Cfa::Bggr),
+        b"GR" => Some(Cfa::Grbg),
+        b"GB" => Some(Cfa::Gbrg),
+        _ => None,
+    };
+    match fourcc {
+        b"RGGB" => Some((RawPacking::Eight, 8, Cfa::Rggb)),
+        b"BGGR" => Some((RawPacking::Eight, 8, Cfa::Bggr)),
+        b"GRBG" => Some((RawPacking::Eight, 8, Cfa::Grbg)),
+        b"GBRG" => Some((RawPacking::Eight, 8, Cfa::Gbrg)),
+        [a, b, b'1', b'0'] => cfa_of(&[*a, *b]).map(|c| (RawPacking::Sixteen, 10, c)),
+        [a, b, b'1', b'2'] => cfa_of(&[*a, *b]).map(|c| (RawPacking::Sixteen, 12, c)),
+        [a, b, b'1', b'6'] => cfa_of(&[*a, *b]).map(|c| (RawPacking::Sixteen, 16, c)),
+        b"pRAA" => Some((RawPacking::Csi2P10, 10, Cfa::Rggb)),
+        b"pBAA" => Some((RawPacking::Csi2P10, 10, Cfa::Bggr)),
+        b"pRCC" => Some((RawPacking::Csi2P12, 12, Cfa::Rggb)),
+        _ => None,
+    }
+}
+
+impl V4lCamera {
+    pub fn open(path: &Path, profile: SensorProfile) -> Result<Self, CameraError> {
+        if !path.exists() {
+            return Err(CameraError::NoCamera {
+                backend: "v4l",
+                hint: format!(
+                    "{} does not exist: plug in the camera, or check `ls /dev/video*` and the udev rules in board/",
+                    path.display()
+                ),
+            });
+        }
+        let device = Device::with_path(path).map_err(|e| CameraError::NoCamera {
+            backend: "v4l",
+            hint: format!("cannot open {} ({e}); is the service user in the `video` group?", path.display()),
+        })?;
+        Ok(V4lCamera {
+            path: path.to_owned(),
+            device,
+            profile,
+            stream: None,
+            format: None,
+            settings: None,
+            delivered: 0,
+        })
+    }
+
+    fn set(&self, id: u32, value: i64) -> Result<(), CameraError> {
+        self.device
+            .set_control(Control { id, value: Value::Integer(value) })
+            .map_err(|e| CameraError::Settings(format!("control {id:#x} = {value}: {e}")))
+    }
+
+    fn read(&self, id: u32) -> Option<i64> {
+        match self.device.control(id).ok()?.value {
+            Value::Integer(v) => Some(v),
+            Value::Boolean(b) => Some(i64::from(b)),
+            _ => None,
+        }
+    }
+}
+
+impl Camera for V4lCamera {
+    fn start(&mut self, settings: &CameraSettings) -> Result<(), CameraError> {
+        let available = self.device.enum_formats().map_err(|e| CameraError::Device(e.to_string()))?;
+        let pick = available
+            .iter()
+            .find_map(|d| bayer(&d.fourcc.repr).map(|b| (d.fourcc, Encoding::Bayer(b.0, b.1, b.2))))
+            .or_else(|| available.iter().find(|d| &d.fourcc.repr == b"YUYV").map(|d| (d.fourcc, Encoding::Yuyv)))
+            .or_else(|| available.iter().find(|d| &d.fourcc.repr == b"MJPG").map(|d| (d.fourcc, Encoding::Mjpeg)))
+            .ok_or_else(|| CameraError::Settings("the camera offers no raw Bayer, YUYV or MJPEG format".into()))?;
+        let mut fmt = self.device.format().map_err(|e| CameraError::Device(e.to_string()))?;
+        fmt.width = settings.width;
+        fmt.height = settings.height;
+        fmt.fourcc = FourCC::new(&pick.0.repr);
+        let got = self.device.set_format(&fmt).map_err(|e| CameraError::Settings(e.to_string()))?;
+        if (got.width, got.height) != (settings.width, settings.height) {
+            return Err(CameraError::Settings(format!(
+                "asked for {}x{}, the camera gives {}x{}",
+                settings.width, settings.height, got.width, got.height
+            )));
+        }
+        self.set(CID_EXPOSURE_AUTO, EXPOSURE_MANUAL)?;
+        self.set(CID_EXPOSURE_ABSOLUTE, (settings.exposure_us / 100.0).round() as i64)?;
+        // Gain and white balance are optional on UVC; a camera without them keeps its fixed values.
+        let _ = self.set(CID_GAIN, (settings.analogue_gain * 16.0).round() as i64);
+        let _ = self.set(CID_AUTO_WHITE_BALANCE, 0);
+        let _ = self.set(CID_RED_BALANCE, (settings.colour_gains[0] * 256.0).round() as i64);
+        let _ = self.set(CID_BLUE_BALANCE, (settings.colour_gains[1] * 256.0).round() as i64);
+        let mut stream = v4l::io::mmap::Stream::with_buffers(&self.device, Type::VideoCapture, 4)
+            .map_err(|e| CameraError::Device(format!("cannot map buffers: {e}")))?;
+        stream.set_timeout(Duration::from_secs(2));
+        self.stream = Some(stream);
+        self.format = Some((got, pick.1));
+        self.settings = Some(*settings);
+        Ok(())
+    }
+
+    fn next_frame(&mut self, _timeout: Duration) -> Result<Frame, CameraError> {
+        let (fmt, enc) = self.format.ok_or(CameraError::NotStarted)?;
+        let settings = self.settings.ok_or(CameraError::NotStarted)?;
+        let stream = self.stream.as_mut().ok_or(CameraError::NotStarted)?;
+        let (buf, md) = stream.next().map_err(|_| CameraError::Vanished { after: self.delivered })?;
+        let data = &buf[..(md.bytesused as usize).min(buf.len())];
+        let image = match enc {
+            Encoding::Bayer(packing, bits, cfa) => {
+                let raw = decode::unpack_raw(data, fmt.width, fmt.height, fmt.stride as usize, packing)
+                    .ok_or_else(|| CameraError::Device("short raw frame".into()))?;
+                let scale = f64::from(1u32 << bits) / f64::from(1u32 << self.profile.bits);
+                let p = SensorProfile {
+                    cfa,
+                    bits,
+                    black_level: self.profile.black_level * scale,
+                    white_level: self.profile.white_level * scale,
+                    ..self.profile.clone()
+                };
+                decode::demosaic(&raw, fmt.width, fmt.height, &p, settings.colour_gains)
+            }
+            Encoding::Yuyv => decode::yuyv(data, fmt.width, fmt.height)
+                .ok_or_else(|| CameraError::Device("short YUYV frame".into()))?,
+            Encoding::Mjpeg => decode::mjpeg(data).map_err(|e| CameraError::Device(format!("bad MJPEG frame: {e}")))?,
+        };
+        let sequence = u64::from(md.sequence);
+        let timestamp_ns = (md.timestamp.sec as u64) * 1_000_000_000 + (md.timestamp.usec as u64) * 1000;
+        self.delivered += 1;
+        let auto = self.read(CID_EXPOSURE_AUTO);
+        let exposure = self.read(CID_EXPOSURE_ABSOLUTE).map(|v| v as f64 * 100.0);
+        let meta = FrameMeta {
+            sequence,
+            timestamp_ns,
+            // A camera back in auto exposure reports an exposure the lock will refuse.
+            exposure_us: if auto.is_some_and(|a| a != EXPOSURE_MANUAL) { Some(f64::NAN) } else { exposure },
+            analogue_gain: None,
+            colour_gains: None,
+        };
+        Ok(Frame { image, meta })
+    }
+
+    fn stop(&mut self) -> Result<(), CameraError> {
+        self.stream = None;
+        Ok(())
+    }
+
+    fn describe(&self) -> String {
+        format!("V4L2 camera {}", self.path.display())
+    }
+}
