@@ -7,7 +7,9 @@
 // Index loops mirror the maths (A_ij, V_jk) and are clearer than iterator chains there.
 #![allow(clippy::needless_range_loop)]
 
+pub mod appliance;
 pub mod bench;
+pub mod board;
 pub mod camera;
 pub mod demo;
 pub mod hw;

@@ -206,7 +206,8 @@ pub fn synthesize(
         let info = FrameInfo {
             sequence: i as u32 + 1,
             timestamp_ns: i as u64 * 250_000_000,
-            exposure_us: 10_000.0 * sensor.exposure,
+            // The shutter is locked at 10 ms; `sensor.exposure` scales the light, not the shutter.
+            exposure_us: 10_000.0,
             analogue_gain: 1.0,
             colour_gains: [1.0, 1.0],
             bit_depth: sensor.bits,

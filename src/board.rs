@@ -1,0 +1,193 @@
+//! Board profiles, `board/NAME.toml`: camera backend and settings, the sweep, the indicator,
+//! storage and memory budget. Validated when loaded; every error names the key and the fix.
+
+use crate::camera::sensor_profile::{ProfileError, SensorProfile};
+use crate::camera::{CameraSettings, CameraSpec};
+use crate::hw::IndicatorSpec;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSection {
+    /// `libcamera[:ID]`, `v4l:/dev/videoN` or `replay:DIR`.
+    pub backend: String,
+    /// Sensor profile, relative to the board file's folder.
+    #[serde(default)]
+    pub sensor: Option<PathBuf>,
+    pub width: u32,
+    pub height: u32,
+    pub exposure_us: f64,
+    pub analogue_gain: f64,
+    pub colour_gains: [f64; 2],
+    /// Frames a capture may reject for a broken exposure lock before the sweep fails.
+    #[serde(default = "default_max_rejected")]
+    pub max_rejected: u32,
+    #[serde(default = "default_frame_timeout_ms")]
+    pub frame_timeout_ms: u64,
+}
+
+fn default_max_rejected() -> u32 {
+    8
+}
+fn default_frame_timeout_ms() -> u64 {
+    2000
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SweepMode {
+    Continuous,
+    Step,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepSection {
+    pub mode: SweepMode,
+    /// Milliseconds between captures in continuous mode.
+    #[serde(default = "default_interval")]
+    pub interval_ms: u64,
+    /// Captures in a full sweep.
+    pub captures: usize,
+}
+
+fn default_interval() -> u64 {
+    500
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StorageSection {
+    /// Where sessions live.
+    pub sessions: PathBuf,
+    /// Bytes the training bands may use, in MiB.
+    #[serde(default = "default_budget")]
+    pub band_budget_mib: usize,
+}
+
+fn default_budget() -> usize {
+    16
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Board {
+    pub name: String,
+    pub camera: CameraSection,
+    pub sweep: SweepSection,
+    pub indicator: IndicatorSpec,
+    pub storage: StorageSection,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum BoardError {
+    #[error("board profile {path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("board profile {path}: {source}")]
+    Parse { path: PathBuf, source: toml::de::Error },
+    #[error("board profile {path}: `{key}` {why}")]
+    Invalid { path: PathBuf, key: &'static str, why: String },
+    #[error(transparent)]
+    Sensor(#[from] ProfileError),
+}
+
+impl Board {
+    pub fn load(path: &Path) -> Result<Self, BoardError> {
+        let text = std::fs::read_to_string(path).map_err(|source| BoardError::Io { path: path.to_owned(), source })?;
+        let board: Board =
+            toml::from_str(&text).map_err(|source| BoardError::Parse { path: path.to_owned(), source })?;
+        board.validate(path)?;
+        Ok(board)
+    }
+
+    fn validate(&self, path: &Path) -> Result<(), BoardError> {
+        let invalid = |key, why: &str| Err(BoardError::Invalid { path: path.to_owned(), key, why: why.to_owned() });
+        let c = &self.camera;
+        if c.backend.parse::<CameraSpec>().is_err() {
+            return invalid("camera.backend", "must be libcamera[:ID], v4l:/dev/videoN or replay:DIR");
+        }
+        if c.width == 0 || c.height == 0 || c.width > 16384 || c.height > 16384 {
+            return invalid("camera.width/height", "must be between 1 and 16384");
+        }
+        if !(c.exposure_us.is_finite() && c.exposure_us > 0.0) {
+            return invalid("camera.exposure_us", "must be a positive number of microseconds");
+        }
+        if !(c.analogue_gain.is_finite() && c.analogue_gain >= 1.0) {
+            return invalid("camera.analogue_gain", "must be ≥ 1");
+        }
+        if c.colour_gains.iter().any(|g| !(g.is_finite() && *g > 0.0)) {
+            return invalid("camera.colour_gains", "must be two positive numbers [red, blue]");
+        }
+        if self.sweep.captures < crate::solver::MIN_CAPTURES {
+            return invalid("sweep.captures", "must be at least 3");
+        }
+        if self.sweep.mode == SweepMode::Continuous && self.sweep.interval_ms == 0 {
+            return invalid("sweep.interval_ms", "must be positive in continuous mode");
+        }
+        if self.storage.band_budget_mib == 0 {
+            return invalid("storage.band_budget_mib", "must be positive");
+        }
+        Ok(())
+    }
+
+    /// The locked camera settings.
+    pub fn camera_settings(&self) -> CameraSettings {
+        let c = &self.camera;
+        CameraSettings {
+            width: c.width,
+            height: c.height,
+            exposure_us: c.exposure_us,
+            analogue_gain: c.analogue_gain,
+            colour_gains: c.colour_gains,
+        }
+    }
+
+    /// The sensor profile (generic if the board names none), relative to the board file.
+    pub fn sensor_profile(&self, board_path: &Path) -> Result<SensorProfile, BoardError> {
+        match &self.camera.sensor {
+            None => Ok(SensorProfile::generic()),
+            Some(p) => Ok(SensorProfile::load(&board_path.parent().unwrap_or(Path::new(".")).join(p))?),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shipped(name: &str) -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("board").join(name)
+    }
+
+    #[test]
+    fn shipped_profiles_load_with_their_sensors() {
+        for name in ["rpi4.toml", "rpi5.toml", "zero2w.toml", "sim.toml"] {
+            let path = shipped(name);
+            let b = Board::load(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
+            b.sensor_profile(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
+        }
+    }
+
+    #[test]
+    fn errors_name_the_key() {
+        let dir = tempfile::tempdir().unwrap();
+        let text = std::fs::read_to_string(shipped("sim.toml")).unwrap();
+        let cases = [
+            ("exposure_us = 10000.0", "exposure_us = -1.0", "camera.exposure_us"),
+            ("captures = 120", "captures = 2", "sweep.captures"),
+            ("backend = \"replay:", "backend = \"webcam:", "camera.backend"),
+        ];
+        for (from, to, key) in cases {
+            assert!(text.contains(from), "sim.toml lacks `{from}`");
+            let p = dir.path().join("b.toml");
+            std::fs::write(&p, text.replacen(from, to, 1)).unwrap();
+            let err = Board::load(&p).unwrap_err().to_string();
+            assert!(err.contains(key), "{err}");
+        }
+        let p = dir.path().join("c.toml");
+        std::fs::write(&p, text.replacen("[sweep]", "[sweep]\nspeed = 3", 1)).unwrap();
+        let err = Board::load(&p).unwrap_err().to_string();
+        assert!(err.contains("speed"), "{err}");
+    }
+}

@@ -1,0 +1,157 @@
+//! Sweeps through the replay camera into a real session store, with the sim indicator.
+
+use probelight::appliance::sweep::{Event, Mode, State, Sweep};
+use probelight::appliance::ApplianceError;
+use probelight::appliance::{run_sweep, Rig, SimClock};
+use probelight::camera::lock::ExposureLock;
+use probelight::camera::replay::ReplayCamera;
+use probelight::camera::Camera;
+use probelight::camera::{CameraError, CameraSettings};
+use probelight::hw::sim::SimIndicator;
+use probelight::hw::Signal;
+use probelight::probe::transfer::Transfer;
+use probelight::session::{Manifest, Session, FORMAT_VERSION};
+use probelight::synth::SceneInfo;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+fn fixture() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/still-life-16")
+}
+
+fn info() -> SceneInfo {
+    serde_json::from_slice(&std::fs::read(fixture().join("scene.json")).unwrap()).unwrap()
+}
+
+fn settings(info: &SceneInfo) -> CameraSettings {
+    CameraSettings {
+        width: info.width,
+        height: info.height,
+        exposure_us: 10_000.0,
+        analogue_gain: 1.0,
+        colour_gains: [1.0, 1.0],
+    }
+}
+
+fn new_session(dir: &Path, info: &SceneInfo) -> Session {
+    let m = Manifest {
+        format_version: FORMAT_VERSION,
+        width: info.width,
+        height: info.height,
+        probe_box: Some(info.probe_box),
+        target_box: Some(info.target_box),
+        transfer: Transfer::Linear,
+        source: "sweep test".into(),
+        truth: None,
+    };
+    Session::create(dir, m).unwrap()
+}
+
+fn sweep_from(
+    recording: &Path,
+    target: usize,
+    session: &mut Session,
+) -> (probelight::appliance::SweepReport, Vec<Signal>, Vec<u32>) {
+    let info = info();
+    let mut camera = ReplayCamera::open(recording, false).unwrap();
+    camera.start(&settings(&info)).unwrap();
+    let indicator = SimIndicator::default();
+    let mut ind = indicator.clone();
+    let mut rig = Rig {
+        camera: &mut camera,
+        indicator: &mut ind,
+        session,
+        lock: ExposureLock::new(settings(&info)),
+        probe_box: info.probe_box,
+        max_rejected: 3,
+        frame_timeout: Duration::from_secs(1),
+    };
+    let mut sweep = Sweep::new(Mode::Continuous { interval_ms: 250 }, target, 0);
+    let mut acks = Vec::new();
+    let report = run_sweep(&mut rig, &mut sweep, &mut SimClock::default(), || None, |r| acks.push(r.seq)).unwrap();
+    (report, indicator.signals(), acks)
+}
+
+#[test]
+fn a_continuous_sweep_stores_every_capture_and_guides_the_light() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut session = new_session(&tmp.path().join("s"), &info());
+    let (report, signals, acks) = sweep_from(&fixture(), 10, &mut session);
+    assert_eq!(report.state, State::Done);
+    assert_eq!(report.stored, 10);
+    assert_eq!(acks, (1..=10).collect::<Vec<_>>());
+    assert_eq!(report.rejected, 0);
+    // MoveOn at the start, then HoldStill/MoveOn per capture, Done at the end.
+    assert_eq!(signals.first(), Some(&Signal::MoveOn));
+    assert_eq!(signals.iter().filter(|s| **s == Signal::HoldStill).count(), 10);
+    assert_eq!(signals.last(), Some(&Signal::Done));
+    assert!(report.coverage.lit_fraction(0.5) > 0.0);
+    assert!(session.dir.join("coverage.png").exists());
+    let reopened = Session::open(&session.dir).unwrap();
+    assert_eq!(reopened.captures.len(), 10);
+}
+
+#[test]
+fn a_camera_that_vanishes_mid_sweep_fails_cleanly_and_keeps_what_was_stored() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut session = new_session(&tmp.path().join("s"), &info());
+    let (report, signals, acks) = sweep_from(&fixture(), 40, &mut session);
+    assert_eq!(report.state, State::Failed);
+    assert_eq!(report.stored, 16);
+    assert_eq!(acks.len(), 16);
+    assert!(
+        matches!(report.error, Some(ApplianceError::Camera(CameraError::Vanished { after: 16 }))),
+        "{:?}",
+        report.error
+    );
+    assert_eq!(signals.last(), Some(&Signal::Error));
+    assert_eq!(Session::open(&session.dir).unwrap().captures.len(), 16);
+}
+
+#[test]
+fn frames_that_break_the_exposure_lock_are_rejected_and_retaken() {
+    let tmp = tempfile::tempdir().unwrap();
+    let rec = tmp.path().join("rec");
+    std::fs::create_dir(&rec).unwrap();
+    for e in std::fs::read_dir(fixture()).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_file() {
+            std::fs::copy(&p, rec.join(p.file_name().unwrap())).unwrap();
+        }
+    }
+    // Frame 3 was taken with auto exposure still on.
+    let j = rec.join("frame_0003.json");
+    let text = std::fs::read_to_string(&j).unwrap().replace("\"exposure_us\": 10000.0", "\"exposure_us\": 14000.0");
+    assert!(text.contains("14000"));
+    std::fs::write(&j, text).unwrap();
+    let mut session = new_session(&tmp.path().join("s"), &info());
+    let (report, _, _) = sweep_from(&rec, 6, &mut session);
+    assert_eq!(report.state, State::Done);
+    assert_eq!((report.stored, report.rejected), (6, 1));
+    let origins: Vec<String> =
+        Session::open(&session.dir).unwrap().captures.iter().map(|c| c.meta.origin.clone()).collect();
+    assert!(origins.iter().all(|o| !o.ends_with("#3")), "{origins:?}");
+}
+
+#[test]
+fn step_mode_takes_a_capture_per_trigger_and_stops_when_input_ends() {
+    let tmp = tempfile::tempdir().unwrap();
+    let info = info();
+    let mut session = new_session(&tmp.path().join("s"), &info);
+    let mut camera = ReplayCamera::open(&fixture(), false).unwrap();
+    camera.start(&settings(&info)).unwrap();
+    let mut ind = SimIndicator::default();
+    let mut rig = Rig {
+        camera: &mut camera,
+        indicator: &mut ind,
+        session: &mut session,
+        lock: ExposureLock::new(settings(&info)),
+        probe_box: info.probe_box,
+        max_rejected: 3,
+        frame_timeout: Duration::from_secs(1),
+    };
+    let mut sweep = Sweep::new(Mode::Step, 100, 0);
+    let mut script = vec![Event::Trigger, Event::Trigger, Event::Trigger].into_iter();
+    let report = run_sweep(&mut rig, &mut sweep, &mut SimClock::default(), || script.next(), |_| {}).unwrap();
+    assert_eq!((report.state, report.stored), (State::Done, 3));
+}
