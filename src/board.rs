@@ -131,6 +131,17 @@ impl Board {
         Ok(())
     }
 
+    /// The camera backend; a relative replay folder is relative to the board file's folder.
+    pub fn camera_spec(&self, board_path: &Path) -> Result<CameraSpec, crate::camera::CameraError> {
+        let spec: CameraSpec = self.camera.backend.parse()?;
+        Ok(match spec {
+            CameraSpec::Replay { dir, looping } if dir.is_relative() => {
+                CameraSpec::Replay { dir: board_path.parent().unwrap_or(Path::new(".")).join(dir), looping }
+            }
+            other => other,
+        })
+    }
+
     /// The locked camera settings.
     pub fn camera_settings(&self) -> CameraSettings {
         let c = &self.camera;

@@ -109,6 +109,27 @@ pub enum Command {
         #[arg(long)]
         height: u32,
     },
+    /// Capture a sweep with the board's camera (or --camera) into a session.
+    Sweep {
+        #[arg(long)]
+        board: PathBuf,
+        #[arg(long)]
+        session: PathBuf,
+        /// Overrides the board's camera: replay:DIR, v4l:/dev/videoN, libcamera[:ID].
+        #[arg(long)]
+        camera: Option<String>,
+        /// Where the ball is in the frame (default: the recording's scene.json, or the session's).
+        #[arg(long, value_parser = parse_box)]
+        probe_box: Option<ProbeBox>,
+        #[arg(long, value_parser = parse_box)]
+        target_box: Option<ProbeBox>,
+        /// Captures in the sweep (default: the board's).
+        #[arg(long)]
+        captures: Option<usize>,
+        /// Pace continuous captures by the wall clock even when replaying.
+        #[arg(long)]
+        realtime: bool,
+    },
     /// Leave-one-out table over the captures (and fidelity against ground truth, if known).
     Eval {
         session: PathBuf,

@@ -101,6 +101,17 @@ pub fn dispatch(cmd: Command) -> CliResult {
             );
             Ok(())
         }
+        Command::Sweep { board, session, camera, probe_box, target_box, captures, realtime } => {
+            super::sweep::run(super::sweep::SweepArgs {
+                board,
+                session,
+                camera,
+                probe_box,
+                target_box,
+                captures,
+                realtime,
+            })
+        }
         Command::Bench { store, captures, width, height } => {
             super::bench::compute()?;
             match store {
@@ -144,7 +155,15 @@ pub fn dispatch(cmd: Command) -> CliResult {
             let opts = DemoOptions { out: out.clone(), captures, scene: "still-life".into(), width: 400, height: 300 };
             let result = demo::run(
                 &opts,
-                |step| bar.println(format!("[{:6.1} s] {step}", t0.elapsed().as_secs_f64())),
+                |step| {
+                    let line = format!("[{:6.1} s] {step}", t0.elapsed().as_secs_f64());
+                    // A hidden bar (output not a terminal) drops println: say it on stderr then.
+                    if bar.is_hidden() {
+                        eprintln!("{line}");
+                    } else {
+                        bar.println(line);
+                    }
+                },
                 |i, n| {
                     bar.set_length(n as u64);
                     bar.set_position(i as u64);

@@ -5,12 +5,18 @@
 
 pub mod contact;
 
+use crate::appliance::sweep::{Mode, Sweep};
+use crate::appliance::{run_sweep, Rig, SimClock};
+use crate::camera::lock::ExposureLock;
+use crate::camera::replay::ReplayCamera;
+use crate::camera::{Camera, CameraSettings};
+use crate::hw::sim::SimIndicator;
 use crate::image_io::{self, LinearImage};
 use crate::probe::transfer::Transfer;
 use crate::session::eval::{self, EvalReport};
-use crate::session::import::{self, ImportOptions, ProbeLocation};
 use crate::session::relight::{self, ProbeSource, Trained};
 use crate::session::train::{self, TrainOptions};
+use crate::session::{Manifest, Session, FORMAT_VERSION};
 use crate::solver::{Eta, MapOptions};
 use crate::synth::{self, SynthOptions};
 use std::fmt::Write as _;
@@ -91,13 +97,8 @@ pub fn run(
         seed: 1,
     };
     let out = synth::synthesize(&synth_opts, &capture, &mut progress)?;
-    step("importing");
-    let import_opts = ImportOptions {
-        probe: ProbeLocation::InFrame(out.info.probe_box),
-        target_box: Some(out.info.target_box),
-        transfer: Transfer::Linear,
-    };
-    let session = import::import(&capture, &session_dir, &import_opts, &mut progress)?;
+    step("sweeping through the replay camera, as the box would");
+    let session = sweep_recording(&capture, &session_dir, &out, &mut progress)?;
     step("training");
     let report = train::train(&session, &TrainOptions::default())?;
     step(&format!(
@@ -172,6 +173,55 @@ pub fn run(
     let tile_w = (tile_h as f64 * f64::from(region.w) / f64::from(region.h)).round() as u32;
     contact::save_sheet(&sheet, &rows, tile_w, tile_h)?;
     Ok(DemoOutput { contact_sheet: sheet, table, relit, report: eval })
+}
+
+/// Captures the recording with the replay camera and the sweep state machine (continuous mode,
+/// simulated clock, sim indicator), exactly as `probelight sweep` on a box does.
+fn sweep_recording(
+    recording: &Path,
+    session_dir: &Path,
+    out: &synth::SynthOutput,
+    progress: &mut impl FnMut(usize, usize),
+) -> DemoResult<Session> {
+    let info = &out.info;
+    let manifest = Manifest {
+        format_version: FORMAT_VERSION,
+        width: info.width,
+        height: info.height,
+        probe_box: Some(info.probe_box),
+        target_box: Some(info.target_box),
+        transfer: Transfer::Linear,
+        source: format!("demo sweep of {}", recording.display()),
+        truth: Some(std::fs::canonicalize(recording.join("truth"))?),
+    };
+    let mut session = Session::create(session_dir, manifest)?;
+    let settings = CameraSettings {
+        width: info.width,
+        height: info.height,
+        exposure_us: 10_000.0,
+        analogue_gain: 1.0,
+        colour_gains: [1.0, 1.0],
+    };
+    let mut camera = ReplayCamera::open(recording, false)?;
+    camera.start(&settings)?;
+    let mut indicator = SimIndicator::default();
+    let mut rig = Rig {
+        camera: &mut camera,
+        indicator: &mut indicator,
+        session: &mut session,
+        lock: ExposureLock::new(settings),
+        probe_box: info.probe_box,
+        max_rejected: 8,
+        frame_timeout: std::time::Duration::from_secs(2),
+    };
+    let mut sweep = Sweep::new(Mode::Continuous { interval_ms: 250 }, info.captures, 0);
+    let total = info.captures;
+    let report =
+        run_sweep(&mut rig, &mut sweep, &mut SimClock::default(), || None, |r| progress(r.seq as usize, total))?;
+    if let Some(e) = report.error {
+        return Err(e.into());
+    }
+    Ok(session)
 }
 
 /// Where the demo writes by default.

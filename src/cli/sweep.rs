@@ -1,0 +1,146 @@
+//! `probelight sweep`: a sweep with the board's camera into a session, as the box runs it.
+//! Each durable capture prints `captured SEQ` on stdout (flushed), which scripts and the crash
+//! tests read as the acknowledgement.
+
+use super::CliResult;
+use probelight::appliance::sweep::{Event, Mode, Sweep};
+use probelight::appliance::{run_sweep, Clock, RealClock, Rig, SimClock};
+use probelight::board::{Board, SweepMode};
+use probelight::camera::lock::ExposureLock;
+use probelight::camera::{self, CameraSpec};
+use probelight::hw;
+use probelight::probe::{transfer::Transfer, ProbeBox};
+use probelight::session::{Manifest, Session, FORMAT_VERSION};
+use std::io::{BufRead, Write};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+pub struct SweepArgs {
+    pub board: PathBuf,
+    pub session: PathBuf,
+    pub camera: Option<String>,
+    pub probe_box: Option<ProbeBox>,
+    pub target_box: Option<ProbeBox>,
+    pub captures: Option<usize>,
+    pub realtime: bool,
+}
+
+/// Boxes recorded beside a replayed recording (`scene.json` from `probelight synth`).
+fn recorded_boxes(spec: &CameraSpec) -> Option<(ProbeBox, ProbeBox)> {
+    let CameraSpec::Replay { dir, .. } = spec else { return None };
+    let info: probelight::synth::SceneInfo =
+        serde_json::from_slice(&std::fs::read(dir.join("scene.json")).ok()?).ok()?;
+    Some((info.probe_box, info.target_box))
+}
+
+fn open_or_create(
+    path: &Path,
+    board: &Board,
+    probe_box: Option<ProbeBox>,
+    target_box: Option<ProbeBox>,
+) -> Result<Session, Box<dyn std::error::Error + Send + Sync>> {
+    if path.join("manifest.json").exists() {
+        let s = Session::open(path)?;
+        if let Some(bytes) = s.dropped_tail {
+            eprintln!(
+                "resuming {}: dropped a torn record of {bytes} bytes from an interrupted capture",
+                path.display()
+            );
+        }
+        return Ok(s);
+    }
+    let probe_box = probe_box.ok_or("give --probe-box X,Y,W,H (where the ball is in the frame)")?;
+    probe_box.validate(board.camera.width, board.camera.height)?;
+    let manifest = Manifest {
+        format_version: FORMAT_VERSION,
+        width: board.camera.width,
+        height: board.camera.height,
+        probe_box: Some(probe_box),
+        target_box,
+        transfer: Transfer::Linear,
+        source: format!("sweep on board {}", board.name),
+        truth: None,
+    };
+    Ok(Session::create(path, manifest)?)
+}
+
+pub fn run(a: SweepArgs) -> CliResult {
+    let board = Board::load(&a.board)?;
+    let spec: CameraSpec = match &a.camera {
+        Some(c) => c.parse()?,
+        None => board.camera_spec(&a.board)?,
+    };
+    let recorded = recorded_boxes(&spec);
+    let mut session = open_or_create(
+        &a.session,
+        &board,
+        a.probe_box.or(recorded.map(|r| r.0)),
+        a.target_box.or(recorded.map(|r| r.1)),
+    )?;
+    let probe_box = session.manifest.probe_box.ok_or("the session has no probe box")?;
+    let profile = board.sensor_profile(&a.board)?;
+    let mut cam = camera::open(&spec, &profile)?;
+    let settings = board.camera_settings();
+    cam.start(&settings)?;
+    let mut indicator = hw::open_indicator(&board.indicator)?;
+    let target = a.captures.unwrap_or(board.sweep.captures);
+    let mode = match board.sweep.mode {
+        SweepMode::Continuous => Mode::Continuous { interval_ms: board.sweep.interval_ms },
+        SweepMode::Step => Mode::Step,
+    };
+    let already = session.captures.len();
+    let mut sweep = Sweep::new(mode, target, already);
+    eprintln!(
+        "sweeping with {} into {} ({} captures there, {} wanted)",
+        cam.describe(),
+        a.session.display(),
+        already,
+        target
+    );
+    let mut rig = Rig {
+        camera: cam.as_mut(),
+        indicator: indicator.as_mut(),
+        session: &mut session,
+        lock: ExposureLock::new(settings),
+        probe_box,
+        max_rejected: board.camera.max_rejected,
+        frame_timeout: Duration::from_millis(board.camera.frame_timeout_ms),
+    };
+    let replay = matches!(spec, CameraSpec::Replay { .. });
+    let mut clock: Box<dyn Clock> =
+        if replay && !a.realtime { Box::new(SimClock::default()) } else { Box::new(RealClock::default()) };
+    // Step mode: each line on stdin is a trigger; `stop` or end of input ends the sweep.
+    let stdin = std::io::stdin();
+    let mut lines = stdin.lock().lines();
+    let step = mode == Mode::Step;
+    let input = || {
+        if !step {
+            return None;
+        }
+        match lines.next() {
+            Some(Ok(l)) if l.trim() == "stop" => Some(Event::Stop),
+            Some(Ok(_)) => Some(Event::Trigger),
+            _ => None,
+        }
+    };
+    let mut out = std::io::stdout();
+    let report = run_sweep(&mut rig, &mut sweep, clock.as_mut(), input, |r| {
+        let _ = writeln!(out, "captured {}", r.seq);
+        let _ = out.flush();
+    })?;
+    cam.stop()?;
+    eprintln!(
+        "sweep {:?}: {} stored, {} frames rejected by the exposure lock, {:.0} % of the probe lit (coverage map: {})",
+        report.state,
+        report.stored,
+        report.rejected,
+        100.0 * report.coverage.lit_fraction(0.25),
+        session.dir.join("coverage.png").display()
+    );
+    match report.error {
+        Some(e) => {
+            Err(format!("the sweep stopped: {e} ({} captures were stored and kept)", session.captures.len()).into())
+        }
+        None => Ok(()),
+    }
+}
