@@ -11,6 +11,7 @@ pub mod appliance;
 pub mod bench;
 pub mod board;
 pub mod camera;
+pub mod console;
 pub mod demo;
 pub mod hw;
 pub mod image_io;

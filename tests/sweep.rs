@@ -155,3 +155,23 @@ fn step_mode_takes_a_capture_per_trigger_and_stops_when_input_ends() {
     let report = run_sweep(&mut rig, &mut sweep, &mut SimClock::default(), || script.next(), |_| {}).unwrap();
     assert_eq!((report.state, report.stored), (State::Done, 3));
 }
+
+#[test]
+fn the_probe_is_found_automatically_in_the_first_frames() {
+    use probelight::image_io;
+    use probelight::probe::locate::{iou, locate};
+    let info = info();
+    let frames: Vec<_> = (1..=8)
+        .map(|i| image_io::load(&fixture().join(format!("frame_{i:04}.ppm")), Transfer::Linear).unwrap())
+        .collect();
+    let found = locate(&frames).expect("the ball is found");
+    let overlap = iou(found, info.probe_box);
+    assert!(overlap > 0.6, "found {found}, truth {}, IoU {overlap:.2}", info.probe_box);
+    // Frames without a ball (a flat grey card under changing light) give no answer.
+    let flat: Vec<_> = frames
+        .iter()
+        .enumerate()
+        .map(|(i, f)| image_io::LinearImage { data: vec![0.2 + 0.05 * i as f32; f.data.len()], ..f.clone() })
+        .collect();
+    assert_eq!(locate(&flat), None);
+}

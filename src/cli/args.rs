@@ -118,9 +118,10 @@ pub enum Command {
         /// Overrides the board's camera: replay:DIR, v4l:/dev/videoN, libcamera[:ID].
         #[arg(long)]
         camera: Option<String>,
-        /// Where the ball is in the frame (default: the recording's scene.json, or the session's).
-        #[arg(long, value_parser = parse_box)]
-        probe_box: Option<ProbeBox>,
+        /// Where the ball is in the frame: X,Y,W,H, or `auto` to find it in the first frames
+        /// (default: the session's, or a replayed recording's scene.json).
+        #[arg(long)]
+        probe_box: Option<String>,
         #[arg(long, value_parser = parse_box)]
         target_box: Option<ProbeBox>,
         /// Captures in the sweep (default: the board's).

@@ -102,6 +102,11 @@ pub fn dispatch(cmd: Command) -> CliResult {
             Ok(())
         }
         Command::Sweep { board, session, camera, probe_box, target_box, captures, realtime } => {
+            let probe_box = match probe_box.as_deref() {
+                None => super::sweep::BoxChoice::Default,
+                Some("auto") => super::sweep::BoxChoice::Auto,
+                Some(text) => super::sweep::BoxChoice::Given(text.parse()?),
+            };
             super::sweep::run(super::sweep::SweepArgs {
                 board,
                 session,

@@ -15,11 +15,21 @@ use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+/// Where the probe box comes from.
+pub enum BoxChoice {
+    Default,
+    Auto,
+    Given(ProbeBox),
+}
+
+/// Frames looked at to find the ball (not stored).
+const LOCATE_FRAMES: usize = 8;
+
 pub struct SweepArgs {
     pub board: PathBuf,
     pub session: PathBuf,
     pub camera: Option<String>,
-    pub probe_box: Option<ProbeBox>,
+    pub probe_box: BoxChoice,
     pub target_box: Option<ProbeBox>,
     pub captures: Option<usize>,
     pub realtime: bool,
@@ -71,17 +81,25 @@ pub fn run(a: SweepArgs) -> CliResult {
         None => board.camera_spec(&a.board)?,
     };
     let recorded = recorded_boxes(&spec);
-    let mut session = open_or_create(
-        &a.session,
-        &board,
-        a.probe_box.or(recorded.map(|r| r.0)),
-        a.target_box.or(recorded.map(|r| r.1)),
-    )?;
-    let probe_box = session.manifest.probe_box.ok_or("the session has no probe box")?;
     let profile = board.sensor_profile(&a.board)?;
     let mut cam = camera::open(&spec, &profile)?;
     let settings = board.camera_settings();
     cam.start(&settings)?;
+    let chosen = match a.probe_box {
+        BoxChoice::Given(b) => Some(b),
+        BoxChoice::Default => recorded.map(|r| r.0),
+        BoxChoice::Auto => {
+            let frames = (0..LOCATE_FRAMES)
+                .map(|_| cam.next_frame(Duration::from_millis(board.camera.frame_timeout_ms)).map(|f| f.image))
+                .collect::<Result<Vec<_>, _>>()?;
+            let found = probelight::probe::locate::locate(&frames)
+                .ok_or("could not find the ball in the first frames: give --probe-box X,Y,W,H")?;
+            eprintln!("found the probe at {found} (correct it with --probe-box X,Y,W,H if it is off)");
+            Some(found)
+        }
+    };
+    let mut session = open_or_create(&a.session, &board, chosen, a.target_box.or(recorded.map(|r| r.1)))?;
+    let probe_box = session.manifest.probe_box.ok_or("the session has no probe box")?;
     let mut indicator = hw::open_indicator(&board.indicator)?;
     let target = a.captures.unwrap_or(board.sweep.captures);
     let mode = match board.sweep.mode {

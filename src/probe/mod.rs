@@ -13,6 +13,7 @@ pub mod ball;
 pub mod brdf;
 pub mod directions;
 pub mod envmap;
+pub mod locate;
 pub mod transfer;
 
 use crate::image_io::LinearImage;

@@ -1,0 +1,262 @@
+//! The console's commands: a const table with help text, and a parser from a line to a
+//! [`Command`]. Numbers saturate rather than overflow; names are checked so that no path built
+//! from them can leave the session directory.
+
+/// A row of the command table.
+#[derive(Debug, Clone, Copy)]
+pub struct Spec {
+    pub name: &'static str,
+    pub usage: &'static str,
+    pub help: &'static str,
+}
+
+pub const COMMANDS: &[Spec] = &[
+    Spec { name: "help", usage: "help [COMMAND]", help: "list the commands, or explain one" },
+    Spec { name: "status", usage: "status", help: "sweep state, captures, rejected frames, session, η" },
+    Spec {
+        name: "sweep",
+        usage: "sweep start [continuous MS|step] [n N] | sweep pause|resume|stop",
+        help: "run a sweep",
+    },
+    Spec { name: "capture", usage: "capture", help: "take one capture (step mode)" },
+    Spec { name: "probe", usage: "probe box X Y W H | probe box auto", help: "set where the ball is in the frame" },
+    Spec { name: "train", usage: "train [rank K]", help: "learn the prior and the factors of the session" },
+    Spec {
+        name: "relight",
+        usage: "relight light X Y Z [E] | relight envmap NAME | relight last-probe",
+        help: "relight the target; writes a file into the session",
+    },
+    Spec { name: "eta", usage: "eta V|auto", help: "noise level η relative to σ₁², or per-probe GCV" },
+    Spec { name: "sessions", usage: "sessions", help: "list the sessions" },
+    Spec { name: "session", usage: "session select|delete NAME", help: "choose or remove a session" },
+    Spec { name: "config", usage: "config get KEY | config set KEY VALUE", help: "read or change a setting" },
+    Spec { name: "coverage", usage: "coverage", help: "share of the probe lit so far; writes coverage.png" },
+];
+
+/// Longest session or file name.
+pub const MAX_NAME: usize = 64;
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum SweepCmd {
+    Start { interval_ms: Option<u32>, step: bool, captures: Option<u32> },
+    Pause,
+    Resume,
+    Stop,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Command {
+    Help(Option<String>),
+    Status,
+    Sweep(SweepCmd),
+    Capture,
+    ProbeBox(Option<[u32; 4]>),
+    Train { rank: Option<u32> },
+    RelightLight { direction: [f64; 3], exponent: Option<f64> },
+    RelightEnvmap(String),
+    RelightLastProbe,
+    Eta(Option<f64>),
+    Sessions,
+    SessionSelect(String),
+    SessionDelete(String),
+    ConfigGet(String),
+    ConfigSet(String, String),
+    Coverage,
+}
+
+/// A parse failure: the reply's code and message.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ParseError {
+    pub code: &'static str,
+    pub message: String,
+}
+
+fn err(code: &'static str, message: impl Into<String>) -> ParseError {
+    ParseError { code, message: message.into() }
+}
+
+/// Decimal digits to u32, saturating at `u32::MAX`.
+pub fn parse_u32_saturating(s: &str) -> Option<u32> {
+    if s.is_empty() || !s.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    Some(s.bytes().fold(0u32, |acc, b| acc.saturating_mul(10).saturating_add(u32::from(b - b'0'))))
+}
+
+fn number(s: &str) -> Result<f64, ParseError> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        _ => Err(err("syntax", format!("`{s}` is not a finite number"))),
+    }
+}
+
+fn count(s: &str, what: &str) -> Result<u32, ParseError> {
+    parse_u32_saturating(s).ok_or_else(|| err("syntax", format!("{what} must be a whole number, got `{s}`")))
+}
+
+/// A session or file name: 1–64 of `A-Z a-z 0-9 . _ -`, not starting with a dot.
+pub fn valid_name(s: &str) -> Result<String, ParseError> {
+    let ok = !s.is_empty()
+        && s.len() <= MAX_NAME
+        && !s.starts_with('.')
+        && s.bytes().all(|b| b.is_ascii_alphanumeric() || matches!(b, b'.' | b'_' | b'-'));
+    if ok {
+        Ok(s.to_owned())
+    } else {
+        Err(err(
+            "name",
+            format!("`{s}` is not a valid name (1–{MAX_NAME} of A-Z a-z 0-9 . _ -, not starting with a dot)"),
+        ))
+    }
+}
+
+pub fn parse(line: &str) -> Result<Command, ParseError> {
+    let words: Vec<&str> = line.split_whitespace().collect();
+    let usage = |name: &str| {
+        let spec = COMMANDS.iter().find(|s| s.name == name).map_or("", |s| s.usage);
+        err("syntax", format!("usage: {spec}"))
+    };
+    let Some((&head, rest)) = words.split_first() else {
+        return Err(err("syntax", "empty line; type `help`"));
+    };
+    match (head, rest) {
+        ("help", []) => Ok(Command::Help(None)),
+        ("help", [topic]) => Ok(Command::Help(Some((*topic).to_owned()))),
+        ("status", []) => Ok(Command::Status),
+        ("capture", []) => Ok(Command::Capture),
+        ("sessions", []) => Ok(Command::Sessions),
+        ("coverage", []) => Ok(Command::Coverage),
+        ("sweep", ["pause"]) => Ok(Command::Sweep(SweepCmd::Pause)),
+        ("sweep", ["resume"]) => Ok(Command::Sweep(SweepCmd::Resume)),
+        ("sweep", ["stop"]) => Ok(Command::Sweep(SweepCmd::Stop)),
+        ("sweep", ["start", opts @ ..]) => {
+            let (mut interval_ms, mut step, mut captures) = (None, false, None);
+            let mut i = 0;
+            while i < opts.len() {
+                match (opts[i], opts.get(i + 1)) {
+                    ("continuous", Some(t)) => {
+                        interval_ms = Some(count(t, "the interval (ms)")?);
+                        i += 2;
+                    }
+                    ("step", _) => {
+                        step = true;
+                        i += 1;
+                    }
+                    ("n", Some(n)) => {
+                        captures = Some(count(n, "the number of captures")?);
+                        i += 2;
+                    }
+                    _ => return Err(usage("sweep")),
+                }
+            }
+            if step && interval_ms.is_some() {
+                return Err(err("syntax", "choose continuous MS or step, not both"));
+            }
+            if interval_ms == Some(0) {
+                return Err(err("range", "the interval must be at least 1 ms"));
+            }
+            Ok(Command::Sweep(SweepCmd::Start { interval_ms, step, captures }))
+        }
+        ("probe", ["box", "auto"]) => Ok(Command::ProbeBox(None)),
+        ("probe", ["box", x, y, w, h]) => {
+            let v = [count(x, "X")?, count(y, "Y")?, count(w, "W")?, count(h, "H")?];
+            if v[2] == 0 || v[3] == 0 {
+                return Err(err("range", "the box needs a positive width and height"));
+            }
+            Ok(Command::ProbeBox(Some(v)))
+        }
+        ("train", []) => Ok(Command::Train { rank: None }),
+        ("train", ["rank", k]) => match count(k, "the rank")? {
+            0 => Err(err("range", "the rank must be at least 1")),
+            k => Ok(Command::Train { rank: Some(k) }),
+        },
+        ("relight", ["light", x, y, z, e @ ..]) if e.len() <= 1 => {
+            let direction = [number(x)?, number(y)?, number(z)?];
+            if direction.iter().all(|c| *c == 0.0) {
+                return Err(err("range", "the light direction must not be zero"));
+            }
+            let exponent = e.first().map(|e| number(e)).transpose()?;
+            if exponent.is_some_and(|e| e < 0.0) {
+                return Err(err("range", "the exponent must be ≥ 0"));
+            }
+            Ok(Command::RelightLight { direction, exponent })
+        }
+        ("relight", ["envmap", name]) => Ok(Command::RelightEnvmap(valid_name(name)?)),
+        ("relight", ["last-probe"]) => Ok(Command::RelightLastProbe),
+        ("eta", ["auto"]) => Ok(Command::Eta(None)),
+        ("eta", [v]) => match number(v)? {
+            v if v >= 0.0 => Ok(Command::Eta(Some(v))),
+            _ => Err(err("range", "η must be ≥ 0")),
+        },
+        ("session", ["select", name]) => Ok(Command::SessionSelect(valid_name(name)?)),
+        ("session", ["delete", name]) => Ok(Command::SessionDelete(valid_name(name)?)),
+        ("config", ["get", key]) => Ok(Command::ConfigGet((*key).to_owned())),
+        ("config", ["set", key, value]) => Ok(Command::ConfigSet((*key).to_owned(), (*value).to_owned())),
+        (name, _) if COMMANDS.iter().any(|s| s.name == name) => Err(usage(name)),
+        (name, _) => {
+            Err(err("unknown", format!("unknown command `{}`; type `help`", name.chars().take(32).collect::<String>())))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn commands_parse() {
+        assert_eq!(parse("status"), Ok(Command::Status));
+        assert_eq!(
+            parse("  sweep   start continuous 400 n 272 "),
+            Ok(Command::Sweep(SweepCmd::Start { interval_ms: Some(400), step: false, captures: Some(272) }))
+        );
+        assert_eq!(
+            parse("sweep start step"),
+            Ok(Command::Sweep(SweepCmd::Start { interval_ms: None, step: true, captures: None }))
+        );
+        assert_eq!(parse("probe box 1 2 30 40"), Ok(Command::ProbeBox(Some([1, 2, 30, 40]))));
+        assert_eq!(parse("probe box auto"), Ok(Command::ProbeBox(None)));
+        assert_eq!(
+            parse("relight light 0 1 1 40"),
+            Ok(Command::RelightLight { direction: [0.0, 1.0, 1.0], exponent: Some(40.0) })
+        );
+        assert_eq!(parse("eta 1e-3"), Ok(Command::Eta(Some(1e-3))));
+        assert_eq!(parse("eta auto"), Ok(Command::Eta(None)));
+        assert_eq!(parse("train rank 32"), Ok(Command::Train { rank: Some(32) }));
+        assert_eq!(parse("session select kitchen-2"), Ok(Command::SessionSelect("kitchen-2".into())));
+    }
+
+    #[test]
+    fn bad_lines_get_codes() {
+        assert_eq!(parse("frobnicate").unwrap_err().code, "unknown");
+        assert_eq!(parse("sweep sideways").unwrap_err().code, "syntax");
+        assert_eq!(parse("sweep start continuous 0").unwrap_err().code, "range");
+        assert_eq!(parse("relight light 0 0 0").unwrap_err().code, "range");
+        assert_eq!(parse("eta NaN").unwrap_err().code, "syntax");
+        assert_eq!(parse("eta -1").unwrap_err().code, "range");
+        assert_eq!(parse("").unwrap_err().code, "syntax");
+        for hostile in ["../etc", "a/b", ".hidden", "x\\y", "", &"n".repeat(65)] {
+            assert_eq!(valid_name(hostile).unwrap_err().code, "name", "{hostile:?}");
+        }
+        assert_eq!(parse("session delete ../../etc").unwrap_err().code, "name");
+    }
+
+    #[test]
+    fn numbers_saturate() {
+        assert_eq!(parse_u32_saturating("99999999999999999999"), Some(u32::MAX));
+        assert_eq!(parse_u32_saturating("12"), Some(12));
+        assert_eq!(parse_u32_saturating("-1"), None);
+        assert_eq!(parse_u32_saturating("1e3"), None);
+        assert_eq!(
+            parse("sweep start n 99999999999999999999"),
+            Ok(Command::Sweep(SweepCmd::Start { interval_ms: None, step: false, captures: Some(u32::MAX) }))
+        );
+    }
+
+    #[test]
+    fn every_command_has_help() {
+        for s in COMMANDS {
+            assert!(!s.help.is_empty() && s.usage.starts_with(s.name));
+        }
+    }
+}
