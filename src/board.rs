@@ -3,7 +3,7 @@
 
 use crate::camera::sensor_profile::{ProfileError, SensorProfile};
 use crate::camera::{CameraSettings, CameraSpec};
-use crate::hw::IndicatorSpec;
+use crate::hw::{ButtonSpec, IndicatorSpec};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -70,6 +70,19 @@ fn default_budget() -> usize {
     16
 }
 
+/// Where the console is: `stdin` (development) or a serial device (e.g. /dev/ttyGS0).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConsoleSection {
+    pub device: String,
+    #[serde(default = "default_baud")]
+    pub baud: u32,
+}
+
+fn default_baud() -> u32 {
+    115_200
+}
+
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Board {
@@ -77,6 +90,8 @@ pub struct Board {
     pub camera: CameraSection,
     pub sweep: SweepSection,
     pub indicator: IndicatorSpec,
+    pub button: ButtonSpec,
+    pub console: ConsoleSection,
     pub storage: StorageSection,
 }
 
@@ -124,6 +139,26 @@ impl Board {
         }
         if self.sweep.mode == SweepMode::Continuous && self.sweep.interval_ms == 0 {
             return invalid("sweep.interval_ms", "must be positive in continuous mode");
+        }
+        if let ButtonSpec::Gpio { pin, debounce_ms, long_press_ms } = self.button {
+            if pin > 27 {
+                return invalid("button.pin", "must be a BCM GPIO number 0–27");
+            }
+            if debounce_ms == 0 || long_press_ms <= debounce_ms {
+                return invalid("button.long_press_ms", "must exceed button.debounce_ms (> 0)");
+            }
+        }
+        if let IndicatorSpec::Gpio { pin } = self.indicator {
+            if pin > 27 {
+                return invalid("indicator.pin", "must be a BCM GPIO number 0–27");
+            }
+        }
+        if matches!(&self.button, ButtonSpec::Gpio { pin: b, .. } if matches!(self.indicator, IndicatorSpec::Gpio { pin: i } if i == *b))
+        {
+            return invalid("indicator.pin", "must differ from button.pin");
+        }
+        if self.console.device != "stdin" && !self.console.device.starts_with("/dev/") {
+            return invalid("console.device", "must be `stdin` or a device path such as /dev/ttyGS0");
         }
         if self.storage.band_budget_mib == 0 {
             return invalid("storage.band_budget_mib", "must be positive");

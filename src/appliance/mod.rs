@@ -2,6 +2,8 @@
 //! camera, an indicator and the session store.
 
 pub mod coverage;
+pub mod notify;
+pub mod serve;
 pub mod sweep;
 
 use crate::camera::lock::ExposureLock;
@@ -90,7 +92,11 @@ pub struct SweepReport {
 }
 
 /// Takes one capture: frames until one passes the lock, then probe, then the store.
-fn capture(rig: &mut Rig<'_>, rejected: &mut u64, coverage: &mut Coverage) -> Result<CaptureRecord, ApplianceError> {
+pub(crate) fn capture(
+    rig: &mut Rig<'_>,
+    rejected: &mut u64,
+    coverage: &mut Coverage,
+) -> Result<CaptureRecord, ApplianceError> {
     let mut in_row = 0;
     loop {
         let frame = rig.camera.next_frame(rig.frame_timeout)?;

@@ -131,6 +131,20 @@ pub enum Command {
         #[arg(long)]
         realtime: bool,
     },
+    /// The appliance: button, console, indicator, camera and store, until SIGTERM.
+    Serve {
+        #[arg(long)]
+        board: PathBuf,
+        /// Overrides the board's console: `stdin` or a serial device such as /dev/ttyGS0.
+        #[arg(long)]
+        console: Option<String>,
+        /// Overrides the board's sessions folder.
+        #[arg(long)]
+        sessions: Option<PathBuf>,
+        /// Overrides the board's camera: replay:DIR, replay-loop:DIR, v4l:/dev/videoN, libcamera[:ID].
+        #[arg(long)]
+        camera: Option<String>,
+    },
     /// Leave-one-out table over the captures (and fidelity against ground truth, if known).
     Eval {
         session: PathBuf,

@@ -117,6 +117,7 @@ pub fn dispatch(cmd: Command) -> CliResult {
                 realtime,
             })
         }
+        Command::Serve { board, console, sessions, camera } => serve(&board, console, sessions, camera),
         Command::Bench { store, captures, width, height } => {
             super::bench::compute()?;
             match store {
@@ -194,4 +195,42 @@ fn progress_bar(what: &'static str) -> indicatif::ProgressBar {
     );
     bar.set_prefix(what);
     bar
+}
+
+fn serve(
+    board_path: &std::path::Path,
+    console: Option<String>,
+    sessions: Option<std::path::PathBuf>,
+    camera: Option<String>,
+) -> CliResult {
+    use probelight::appliance::notify::Notifier;
+    use probelight::appliance::serve::{self, Appliance, ConsoleIo, SerialConsole, StdioConsole};
+    use std::sync::atomic::AtomicBool;
+    use std::sync::Arc;
+    let board = probelight::board::Board::load(board_path)?;
+    let spec = match camera {
+        Some(c) => c.parse()?,
+        None => board.camera_spec(board_path)?,
+    };
+    let sessions = sessions.unwrap_or_else(|| board.storage.sessions.clone());
+    let device = console.unwrap_or_else(|| board.console.device.clone());
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
+        signal_hook::flag::register(sig, stop.clone())?;
+    }
+    let indicator = probelight::hw::open_indicator(&board.indicator)?;
+    let mut button = probelight::hw::open_button(&board.button)?;
+    let baud = board.console.baud;
+    let mut io: Box<dyn ConsoleIo> = if device == "stdin" {
+        Box::new(StdioConsole::default())
+    } else {
+        Box::new(
+            SerialConsole::open(&device, baud)
+                .map_err(|e| format!("console {device}: {e} (is the service user in the `dialout` group?)"))?,
+        )
+    };
+    let mut app = Appliance::new(board, board_path, sessions, spec, indicator)?;
+    let mut notifier = Notifier::from_env();
+    serve::run(&mut app, io.as_mut(), button.as_mut(), &mut notifier, &stop)?;
+    Ok(())
 }

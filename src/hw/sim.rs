@@ -44,3 +44,33 @@ impl Button for SimButton {
         Ok(self.presses.lock().ok().and_then(|mut q| q.pop_front()))
     }
 }
+
+/// The sim button of a running appliance: SIGUSR1 is a short press, SIGUSR2 a long one.
+pub struct SignalButton {
+    short: Arc<std::sync::atomic::AtomicUsize>,
+    long: Arc<std::sync::atomic::AtomicUsize>,
+}
+
+impl SignalButton {
+    pub fn install() -> Result<Self, HwError> {
+        let short = Arc::new(std::sync::atomic::AtomicUsize::new(0));
+        let long = Arc::new(std::sync::atomic::AtomicUsize::new(0));
+        let err = |e: std::io::Error| HwError::Button { name: "sim".into(), why: e.to_string() };
+        signal_hook::flag::register_usize(signal_hook::consts::SIGUSR1, short.clone(), 1).map_err(err)?;
+        signal_hook::flag::register_usize(signal_hook::consts::SIGUSR2, long.clone(), 1).map_err(err)?;
+        Ok(SignalButton { short, long })
+    }
+}
+
+impl Button for SignalButton {
+    fn poll(&mut self, _wait: Duration) -> Result<Option<Press>, HwError> {
+        use std::sync::atomic::Ordering;
+        if self.long.swap(0, Ordering::SeqCst) > 0 {
+            return Ok(Some(Press::Long));
+        }
+        if self.short.swap(0, Ordering::SeqCst) > 0 {
+            return Ok(Some(Press::Short));
+        }
+        Ok(None)
+    }
+}

@@ -1,0 +1,648 @@
+//! `probelight serve`: the appliance. One loop reads console bytes, polls the button, paces the
+//! sweep, pings the watchdog and watches for SIGTERM. Captures run inside the loop, so when a
+//! stop is asked for no capture is half done: a capture is either acknowledged (its log record is
+//! on disk) or was never started.
+
+use super::coverage::Coverage;
+use super::notify::Notifier;
+use super::sweep::{Action, Event, Mode, Outcome, State, Sweep};
+use super::{capture, Clock, RealClock, Rig};
+use crate::board::{Board, SweepMode};
+use crate::camera::lock::ExposureLock;
+use crate::camera::sensor_profile::SensorProfile;
+use crate::camera::{self, Camera, CameraSpec};
+use crate::console::command::{self, Command, SweepCmd};
+use crate::console::{event, Console, Handler, Reply};
+use crate::hw::{Button, Indicator, Press, Signal};
+use crate::probe::transfer::Transfer;
+use crate::probe::{self, ProbeBox};
+use crate::session::relight::{self, ProbeSource, Trained};
+use crate::session::train::{self, TrainOptions};
+use crate::session::{Manifest, Session, FORMAT_VERSION};
+use crate::solver::{Eta, MapOptions};
+use std::io;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+/// Frames looked at by `probe box auto`.
+const LOCATE_FRAMES: usize = 8;
+
+/// Where console bytes come from and go to.
+pub trait ConsoleIo {
+    /// Bytes read within `timeout` (0 on timeout); `None` once the console is closed.
+    fn read(&mut self, buf: &mut [u8], timeout: Duration) -> io::Result<Option<usize>>;
+    fn write(&mut self, bytes: &[u8]) -> io::Result<()>;
+}
+
+/// Standard input and output (development, pipes).
+pub struct StdioConsole {
+    rx: std::sync::mpsc::Receiver<Vec<u8>>,
+}
+
+impl Default for StdioConsole {
+    fn default() -> Self {
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            use std::io::Read;
+            let mut buf = [0u8; 256];
+            let mut stdin = io::stdin();
+            while let Ok(n) = stdin.read(&mut buf) {
+                if n == 0 || tx.send(buf[..n].to_vec()).is_err() {
+                    break;
+                }
+            }
+        });
+        StdioConsole { rx }
+    }
+}
+
+impl ConsoleIo for StdioConsole {
+    fn read(&mut self, buf: &mut [u8], timeout: Duration) -> io::Result<Option<usize>> {
+        match self.rx.recv_timeout(timeout) {
+            Ok(bytes) => {
+                let n = bytes.len().min(buf.len());
+                buf[..n].copy_from_slice(&bytes[..n]);
+                Ok(Some(n))
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => Ok(Some(0)),
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => Ok(None),
+        }
+    }
+    fn write(&mut self, bytes: &[u8]) -> io::Result<()> {
+        use std::io::Write;
+        let mut out = io::stdout();
+        out.write_all(bytes)?;
+        out.flush()
+    }
+}
+
+/// A serial device through the `serialport` crate (a USB gadget port, a UART, a pty in tests).
+pub struct SerialConsole {
+    port: Box<dyn serialport::SerialPort>,
+}
+
+impl SerialConsole {
+    pub fn open(device: &str, baud: u32) -> Result<Self, serialport::Error> {
+        Ok(SerialConsole { port: serialport::new(device, baud).timeout(Duration::from_millis(20)).open()? })
+    }
+}
+
+impl ConsoleIo for SerialConsole {
+    fn read(&mut self, buf: &mut [u8], timeout: Duration) -> io::Result<Option<usize>> {
+        let _ = self.port.set_timeout(timeout);
+        match io::Read::read(&mut self.port, buf) {
+            Ok(n) => Ok(Some(n)),
+            // A signal (the sim button, SIGTERM) interrupts the wait: not an error.
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    io::ErrorKind::TimedOut | io::ErrorKind::WouldBlock | io::ErrorKind::Interrupted
+                ) =>
+            {
+                Ok(Some(0))
+            }
+            Err(e) => Err(e),
+        }
+    }
+    fn write(&mut self, bytes: &[u8]) -> io::Result<()> {
+        io::Write::write_all(&mut self.port, bytes)?;
+        io::Write::flush(&mut self.port)
+    }
+}
+
+/// The appliance's state behind the console and the button.
+pub struct Appliance {
+    board: Board,
+    camera_spec: CameraSpec,
+    profile: SensorProfile,
+    sessions_root: PathBuf,
+    current: String,
+    session: Option<Session>,
+    camera: Option<Box<dyn Camera>>,
+    indicator: Box<dyn Indicator>,
+    sweep: Option<Sweep>,
+    coverage: Coverage,
+    rejected: u64,
+    eta: Eta,
+    clock: RealClock,
+    events: Vec<String>,
+    relit: u32,
+    pub echo: bool,
+}
+
+fn io_reply(e: impl std::fmt::Display) -> Reply {
+    Reply::err("io", e.to_string())
+}
+
+impl Appliance {
+    pub fn new(
+        board: Board,
+        board_path: &Path,
+        sessions_root: PathBuf,
+        camera_spec: CameraSpec,
+        indicator: Box<dyn Indicator>,
+    ) -> Result<Self, Box<dyn std::error::Error + Send + Sync>> {
+        let profile = board.sensor_profile(board_path)?;
+        std::fs::create_dir_all(&sessions_root)?;
+        Ok(Appliance {
+            board,
+            camera_spec,
+            profile,
+            sessions_root,
+            current: "default".into(),
+            session: None,
+            camera: None,
+            indicator,
+            sweep: None,
+            coverage: Coverage::default(),
+            rejected: 0,
+            eta: Eta::Auto,
+            clock: RealClock::default(),
+            events: Vec::new(),
+            relit: 0,
+            echo: true,
+        })
+    }
+
+    /// Event lines waiting to be written.
+    pub fn take_events(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.events)
+    }
+
+    fn sweeping(&self) -> bool {
+        self.sweep.as_ref().is_some_and(|s| !s.finished())
+    }
+
+    fn session_dir(&self) -> PathBuf {
+        self.sessions_root.join(&self.current)
+    }
+
+    fn open_camera(&mut self) -> Result<&mut Box<dyn Camera>, Reply> {
+        if self.camera.is_none() {
+            let mut cam =
+                camera::open(&self.camera_spec, &self.profile).map_err(|e| Reply::err("camera", e.to_string()))?;
+            cam.start(&self.board.camera_settings()).map_err(|e| Reply::err("camera", e.to_string()))?;
+            self.camera = Some(cam);
+        }
+        self.camera.as_mut().ok_or_else(|| Reply::err("camera", "no camera"))
+    }
+
+    /// The current session, opened or created (a new one needs a probe box).
+    fn session(&mut self, probe_box: Option<ProbeBox>) -> Result<&mut Session, Reply> {
+        if self.session.is_none() {
+            let dir = self.session_dir();
+            let s = if dir.join("manifest.json").exists() {
+                Session::open(&dir).map_err(io_reply)?
+            } else {
+                let recorded = match &self.camera_spec {
+                    CameraSpec::Replay { dir, .. } => std::fs::read(dir.join("scene.json"))
+                        .ok()
+                        .and_then(|b| serde_json::from_slice::<crate::synth::SceneInfo>(&b).ok()),
+                    _ => None,
+                };
+                let bx = probe_box.or(recorded.as_ref().map(|r| r.probe_box)).ok_or_else(|| {
+                    Reply::err("state", "the new session needs a probe box: `probe box X Y W H` or `probe box auto`")
+                })?;
+                let c = &self.board.camera;
+                bx.validate(c.width, c.height).map_err(|e| Reply::err("range", e.to_string()))?;
+                let manifest = Manifest {
+                    format_version: FORMAT_VERSION,
+                    width: c.width,
+                    height: c.height,
+                    probe_box: Some(bx),
+                    target_box: recorded.map(|r| r.target_box),
+                    transfer: Transfer::Linear,
+                    source: format!("probelight serve on {}", self.board.name),
+                    truth: None,
+                };
+                Session::create(&dir, manifest).map_err(io_reply)?
+            };
+            self.session = Some(s);
+        }
+        self.session.as_mut().ok_or_else(|| Reply::err("state", "no session"))
+    }
+
+    /// Feeds the sweep one event and carries out what it asks for.
+    fn apply(&mut self, ev: Event) -> Reply {
+        if self.sweep.is_none() {
+            return Reply::err("state", "no sweep; `sweep start`");
+        }
+        let mut pending = vec![ev];
+        let mut first = true;
+        while let Some(ev) = pending.pop() {
+            let outcome = match self.sweep.as_mut() {
+                Some(s) => s.handle(ev),
+                None => break,
+            };
+            let actions = match outcome {
+                Outcome::Accepted(a) => a,
+                Outcome::Rejected { state, .. } if first => {
+                    return Reply::err("state", format!("not now: the sweep is {state:?}"))
+                }
+                Outcome::Rejected { .. } => vec![],
+            };
+            first = false;
+            for a in actions {
+                match a {
+                    Action::Signal(s) => {
+                        if let Err(e) = self.indicator.signal(s) {
+                            tracing::warn!(%e, "indicator");
+                        }
+                    }
+                    Action::Capture => pending.push(self.capture_one()),
+                    Action::Finished(state) => {
+                        let taken = self.sweep.as_ref().map_or(0, |s| s.taken);
+                        self.events.push(format!("sweep {} {taken}", format!("{state:?}").to_lowercase()));
+                        let _ = self.write_coverage();
+                    }
+                }
+            }
+        }
+        Reply::ok(self.status_line())
+    }
+
+    fn capture_one(&mut self) -> Event {
+        let probe_box = match self.session(None) {
+            Ok(s) => s.manifest.probe_box,
+            Err(r) => {
+                self.events.push(format!("error {r}"));
+                return Event::CaptureFailed;
+            }
+        };
+        if self.open_camera().is_err() || probe_box.is_none() {
+            self.events.push("error camera unavailable".into());
+            return Event::CaptureFailed;
+        }
+        let (Some(cam), Some(session), Some(bx)) = (self.camera.as_mut(), self.session.as_mut(), probe_box) else {
+            return Event::CaptureFailed;
+        };
+        let mut rig = Rig {
+            camera: cam.as_mut(),
+            indicator: self.indicator.as_mut(),
+            session,
+            lock: ExposureLock::new(self.board.camera_settings()),
+            probe_box: bx,
+            max_rejected: self.board.camera.max_rejected,
+            frame_timeout: Duration::from_millis(self.board.camera.frame_timeout_ms),
+        };
+        match capture(&mut rig, &mut self.rejected, &mut self.coverage) {
+            Ok(record) => {
+                self.events.push(format!("captured {}", record.seq));
+                Event::Stored { now_ms: self.clock.now_ms() }
+            }
+            Err(e) => {
+                self.events.push(format!("error {e}"));
+                Event::CaptureFailed
+            }
+        }
+    }
+
+    fn start_sweep(&mut self, interval_ms: Option<u32>, step: bool, captures: Option<u32>) -> Reply {
+        if self.sweeping() {
+            return Reply::err("state", "a sweep is running; `sweep stop` first");
+        }
+        let already = match self.session(None) {
+            Ok(s) => s.captures.len(),
+            Err(r) => return r,
+        };
+        if let Err(r) = self.open_camera() {
+            return r;
+        }
+        let mode = if step || (interval_ms.is_none() && self.board.sweep.mode == SweepMode::Step) {
+            Mode::Step
+        } else {
+            Mode::Continuous { interval_ms: interval_ms.map_or(self.board.sweep.interval_ms, u64::from) }
+        };
+        let target = captures.map_or(self.board.sweep.captures, |n| n as usize);
+        self.sweep = Some(Sweep::new(mode, already + target, already));
+        self.rejected = 0;
+        self.apply(Event::Start { now_ms: self.clock.now_ms() })
+    }
+
+    /// Continuous sweeps: a capture when one is due.
+    pub fn tick(&mut self) {
+        let due = self.sweep.as_ref().and_then(Sweep::next_due_ms);
+        if due.is_some_and(|d| self.clock.now_ms() >= d) {
+            let now = self.clock.now_ms();
+            let _ = self.apply(Event::Tick { now_ms: now });
+        }
+    }
+
+    /// Short press: start a sweep, or take a capture in step mode. Long press: stop and train.
+    pub fn on_press(&mut self, press: Press) {
+        let reply = match (press, self.sweeping()) {
+            (Press::Short, false) => self.start_sweep(None, false, None),
+            (Press::Short, true) => self.apply(Event::Trigger),
+            (Press::Long, running) => {
+                if running {
+                    let _ = self.apply(Event::Stop);
+                }
+                self.train(None)
+            }
+        };
+        self.events.push(format!("button {press:?} {reply}").to_lowercase());
+    }
+
+    fn train(&mut self, rank: Option<u32>) -> Reply {
+        if self.sweeping() {
+            return Reply::err("state", "a sweep is running; `sweep stop` first");
+        }
+        let budget = self.board.storage.band_budget_mib << 20;
+        let session = match self.session(None) {
+            Ok(s) => s,
+            Err(r) => return r,
+        };
+        let opts =
+            TrainOptions { rank: rank.map_or(64, |r| r as usize), band_budget: budget, ..TrainOptions::default() };
+        match train::train(session, &opts) {
+            Ok(r) => {
+                let text =
+                    format!("trained n={} k={} in {:.1} s", r.meta.n, r.meta.k, r.prior_seconds + r.factor_seconds);
+                self.events.push(text.clone());
+                Reply::ok(text)
+            }
+            Err(e) => Reply::err("train", e.to_string()),
+        }
+    }
+
+    fn relight(&mut self, source: ProbeSource, kind: &str) -> Reply {
+        let eta = self.eta;
+        let number = self.relit + 1;
+        let session = match self.session(None) {
+            Ok(s) => s,
+            Err(r) => return r,
+        };
+        let trained = match Trained::load(session) {
+            Ok(t) => t,
+            Err(e) => return Reply::err("state", e.to_string()),
+        };
+        let result = (|| -> Result<PathBuf, Box<dyn std::error::Error + Send + Sync>> {
+            let grid = match &source {
+                ProbeSource::Image(p) if p.as_os_str() == "last-probe" => {
+                    let last = session.captures.len().checked_sub(1).ok_or("the session has no captures")?;
+                    session.probe(last)?
+                }
+                other => relight::probe_grid(session, &trained, other)?,
+            };
+            let sols = trained.solve(&grid, &MapOptions { eta, second_pass: None })?;
+            let dir = session.dir.join("relit");
+            std::fs::create_dir_all(&dir)?;
+            let name = format!("{kind}-{number}.png");
+            relight::relight_to_file(session, &trained, &sols, &dir.join(&name))?;
+            Ok(PathBuf::from("relit").join(name))
+        })();
+        match result {
+            Ok(rel) => {
+                self.relit += 1;
+                Reply::ok(format!("wrote {}", rel.display()))
+            }
+            Err(e) => Reply::err("relight", e.to_string()),
+        }
+    }
+
+    fn write_coverage(&mut self) -> Result<PathBuf, Reply> {
+        let dir = self.session_dir();
+        let path = dir.join("coverage.png");
+        crate::image_io::save_preview(&path, &self.coverage.image(), 1.0).map_err(io_reply)?;
+        Ok(path)
+    }
+
+    fn status_line(&self) -> String {
+        let (state, taken, target) = self.sweep.as_ref().map_or((State::Idle, 0, 0), |s| (s.state, s.taken, s.target));
+        format!(
+            "state={} captures={taken}/{target} rejected={} session={} eta={} lit={:.0}%",
+            format!("{state:?}").to_lowercase(),
+            self.rejected,
+            self.current,
+            self.eta,
+            100.0 * self.coverage.lit_fraction(0.25)
+        )
+    }
+
+    /// Ends a running sweep and releases the camera (SIGTERM, end of input).
+    pub fn shutdown(&mut self) {
+        if self.sweeping() {
+            let _ = self.apply(Event::Stop);
+        }
+        if let Some(mut c) = self.camera.take() {
+            let _ = c.stop();
+        }
+        let _ = self.indicator.signal(Signal::Idle);
+    }
+}
+
+impl Handler for Appliance {
+    fn handle(&mut self, cmd: Command) -> Reply {
+        match cmd {
+            Command::Help(_) => crate::console::help(None),
+            Command::Status => Reply::ok(self.status_line()),
+            Command::Sweep(SweepCmd::Start { interval_ms, step, captures }) => {
+                self.start_sweep(interval_ms, step, captures)
+            }
+            Command::Sweep(SweepCmd::Pause) => self.apply(Event::Pause),
+            Command::Sweep(SweepCmd::Resume) => self.apply(Event::Resume { now_ms: self.clock.now_ms() }),
+            Command::Sweep(SweepCmd::Stop) => self.apply(Event::Stop),
+            Command::Capture => self.apply(Event::Trigger),
+            Command::ProbeBox(b) => {
+                if self.session.as_ref().is_some_and(|s| !s.captures.is_empty())
+                    || self.session_dir().join("manifest.json").exists()
+                {
+                    return Reply::err("state", "this session already has its probe box; select a new session");
+                }
+                let bx = match b {
+                    Some([x, y, w, h]) => ProbeBox { x, y, w, h },
+                    None => {
+                        let timeout = Duration::from_millis(self.board.camera.frame_timeout_ms);
+                        let cam = match self.open_camera() {
+                            Ok(c) => c,
+                            Err(r) => return r,
+                        };
+                        let frames: Result<Vec<_>, _> =
+                            (0..LOCATE_FRAMES).map(|_| cam.next_frame(timeout).map(|f| f.image)).collect();
+                        match frames.map(|f| probe::locate::locate(&f)) {
+                            Ok(Some(found)) => found,
+                            Ok(None) => {
+                                return Reply::err("probe", "could not find the ball; give `probe box X Y W H`")
+                            }
+                            Err(e) => return Reply::err("camera", e.to_string()),
+                        }
+                    }
+                };
+                match self.session(Some(bx)) {
+                    Ok(_) => Reply::ok(format!("probe box {bx}")),
+                    Err(r) => r,
+                }
+            }
+            Command::Train { rank } => self.train(rank),
+            Command::RelightLight { direction, exponent } => {
+                self.relight(ProbeSource::Light { direction, exponent: exponent.unwrap_or(200.0) }, "light")
+            }
+            Command::RelightEnvmap(name) => {
+                let embedded = crate::synth::ENVMAPS.iter().find(|(n, _)| *n == name);
+                let path = self.sessions_root.join("envmaps").join(format!("{name}.hdr"));
+                let path = match embedded {
+                    Some((n, bytes)) => {
+                        let p = std::env::temp_dir().join(format!("probelight-{n}.hdr"));
+                        if let Err(e) = std::fs::write(&p, bytes) {
+                            return io_reply(e);
+                        }
+                        p
+                    }
+                    None if path.exists() => path,
+                    None => {
+                        return Reply::err(
+                            "name",
+                            format!("no environment map `{name}` (built in: venice-sunset, royal-esplanade)"),
+                        )
+                    }
+                };
+                self.relight(ProbeSource::Envmap { path, yaw: 0.0 }, &format!("envmap-{name}"))
+            }
+            Command::RelightLastProbe => self.relight(ProbeSource::Image("last-probe".into()), "last-probe"),
+            Command::Eta(v) => {
+                self.eta = v.map_or(Eta::Auto, Eta::Relative);
+                Reply::ok(format!("eta={}", self.eta))
+            }
+            Command::Sessions => match std::fs::read_dir(&self.sessions_root) {
+                Ok(rd) => {
+                    let mut names: Vec<String> = rd
+                        .filter_map(|e| e.ok())
+                        .filter(|e| e.path().join("manifest.json").exists())
+                        .filter_map(|e| e.file_name().into_string().ok())
+                        .collect();
+                    names.sort();
+                    Reply::ok(names.join(" "))
+                }
+                Err(e) => io_reply(e),
+            },
+            Command::SessionSelect(name) => {
+                if self.sweeping() {
+                    return Reply::err("state", "a sweep is running");
+                }
+                self.current = name;
+                self.session = None;
+                self.sweep = None;
+                self.coverage = Coverage::default();
+                Reply::ok(format!("session={}", self.current))
+            }
+            Command::SessionDelete(name) => {
+                if name == self.current && self.sweeping() {
+                    return Reply::err("state", "cannot delete the session being captured");
+                }
+                let dir = self.sessions_root.join(&name);
+                if !dir.join("manifest.json").exists() {
+                    return Reply::err("name", format!("no session `{name}`"));
+                }
+                if name == self.current {
+                    self.session = None;
+                    self.sweep = None;
+                }
+                match std::fs::remove_dir_all(&dir) {
+                    Ok(()) => Reply::ok(format!("deleted {name}")),
+                    Err(e) => io_reply(e),
+                }
+            }
+            Command::ConfigGet(key) => match key.as_str() {
+                "sweep.interval_ms" => Reply::ok(self.board.sweep.interval_ms.to_string()),
+                "sweep.captures" => Reply::ok(self.board.sweep.captures.to_string()),
+                "sweep.mode" => Reply::ok(format!("{:?}", self.board.sweep.mode).to_lowercase()),
+                "echo" => Reply::ok(if self.echo { "on" } else { "off" }),
+                other => Reply::err(
+                    "key",
+                    format!(
+                        "unknown key `{}` (sweep.interval_ms sweep.captures sweep.mode echo)",
+                        other.chars().take(32).collect::<String>()
+                    ),
+                ),
+            },
+            Command::ConfigSet(key, value) => match (key.as_str(), value.as_str()) {
+                ("sweep.interval_ms", v) => match command::parse_u32_saturating(v) {
+                    Some(ms) if ms > 0 => {
+                        self.board.sweep.interval_ms = u64::from(ms);
+                        Reply::ok(format!("sweep.interval_ms={ms}"))
+                    }
+                    _ => Reply::err("range", "sweep.interval_ms must be a positive whole number"),
+                },
+                ("sweep.captures", v) => match command::parse_u32_saturating(v) {
+                    Some(n) if n >= 3 => {
+                        self.board.sweep.captures = n as usize;
+                        Reply::ok(format!("sweep.captures={n}"))
+                    }
+                    _ => Reply::err("range", "sweep.captures must be at least 3"),
+                },
+                ("sweep.mode", "continuous") => {
+                    self.board.sweep.mode = SweepMode::Continuous;
+                    Reply::ok("sweep.mode=continuous")
+                }
+                ("sweep.mode", "step") => {
+                    self.board.sweep.mode = SweepMode::Step;
+                    Reply::ok("sweep.mode=step")
+                }
+                ("echo", "on" | "off") => {
+                    self.echo = value == "on";
+                    Reply::ok(format!("echo={value}"))
+                }
+                _ => Reply::err(
+                    "key",
+                    "settable: sweep.interval_ms N, sweep.captures N, sweep.mode continuous|step, echo on|off",
+                ),
+            },
+            Command::Coverage => match self.write_coverage() {
+                Ok(_) => Reply::ok(format!(
+                    "lit={:.0}% captures={} file=coverage.png",
+                    100.0 * self.coverage.lit_fraction(0.25),
+                    self.coverage.captures
+                )),
+                Err(r) => r,
+            },
+        }
+    }
+}
+
+/// Runs the appliance until SIGTERM (`stop`) or the console closes.
+pub fn run(
+    app: &mut Appliance,
+    io: &mut dyn ConsoleIo,
+    button: &mut dyn Button,
+    notifier: &mut Notifier,
+    stop: &AtomicBool,
+) -> io::Result<()> {
+    let mut console = Console::default();
+    let mut buf = [0u8; 256];
+    io.write(&event("ready"))?;
+    notifier.ready();
+    let mut last_status = String::new();
+    while !stop.load(Ordering::SeqCst) {
+        let Some(n) = io.read(&mut buf, Duration::from_millis(20))? else { break };
+        let mut out = Vec::new();
+        console.echo = app.echo;
+        console.feed(&buf[..n], app, &mut out);
+        match button.poll(Duration::ZERO) {
+            Ok(Some(p)) => app.on_press(p),
+            Ok(None) => {}
+            Err(e) => tracing::warn!(%e, "button"),
+        }
+        app.tick();
+        for e in app.take_events() {
+            out.extend(event(&e));
+        }
+        if !out.is_empty() {
+            io.write(&out)?;
+        }
+        notifier.tick();
+        let status = app.status_line();
+        if status != last_status {
+            notifier.status(&status);
+            last_status = status;
+        }
+    }
+    notifier.stopping();
+    app.shutdown();
+    let mut out = Vec::new();
+    for e in app.take_events() {
+        out.extend(event(&e));
+    }
+    out.extend(event("stopped"));
+    io.write(&out)
+}
