@@ -38,6 +38,7 @@ impl Indicator for SerialIndicator {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use serialport::SerialPort;
     use std::io::Read;
 
     #[test]
