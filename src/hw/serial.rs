@@ -46,7 +46,17 @@ mod tests {
         let (mut master, slave) = serialport::TTYPort::pair().expect("a pseudo-terminal pair");
         let path = slave.name().expect("the pty has a name");
         let lines = BTreeMap::from([(Signal::HoldStill, "HOLD".to_owned()), (Signal::Done, "DONE".to_owned())]);
-        let mut ind = SerialIndicator::open(Path::new(&path), 115_200, lines).unwrap();
+        let mut ind = match SerialIndicator::open(Path::new(&path), 115_200, lines) {
+            // qemu-user does not emulate every terminal ioctl serialport uses (ENOSYS); the cross
+            // run under qemu says so in PROBELIGHT_EMULATED. On real hardware this must work.
+            Err(e)
+                if std::env::var_os("PROBELIGHT_EMULATED").is_some() && e.to_string().contains("not implemented") =>
+            {
+                eprintln!("skipped under emulation: {e}");
+                return;
+            }
+            other => other.unwrap(),
+        };
         ind.signal(Signal::HoldStill).unwrap();
         ind.signal(Signal::MoveOn).unwrap(); // no line configured: nothing sent
         ind.signal(Signal::Done).unwrap();
