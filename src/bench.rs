@@ -5,7 +5,7 @@
 //! sensor-level noise (singular values spanning several decades), factors are random i16.
 
 use crate::probe::mask_indices;
-use crate::solver::factors::{FactorBasis, Relighter, CHANNELS};
+use crate::solver::factors::{b_len, FactorBasis, Relighter, CHANNELS};
 use crate::solver::map::{self, MapOptions, MapWorkspace};
 use crate::solver::{ChannelPrior, Eta, MapSolution, PcaMethod, PriorParams, PriorWorkspace};
 use std::time::Instant;
@@ -90,25 +90,31 @@ pub fn read_bandwidth(buf: &[u64], threads: usize) -> f64 {
     (buf.len() * 8) as f64 / best
 }
 
-/// Relights `pixels` pixels from random rank-`k` factors with two threads, as `relight` does.
-/// Returns (seconds, bytes of factors read).
-pub fn relight_in_memory(pixels: usize, k: usize, priors: &[ChannelPrior], sols: &[MapSolution]) -> (f64, usize) {
+/// Relights a `width × height` image from random rank-`k` factors with two threads, as
+/// `relight` does. Returns (seconds, bytes of factors read).
+pub fn relight_in_memory(
+    width: usize,
+    height: usize,
+    k: usize,
+    priors: &[ChannelPrior],
+    sols: &[MapSolution],
+) -> (f64, usize) {
     let basis = FactorBasis::new(priors);
     assert_eq!(basis.k, k, "priors must have rank k");
     let relighter = Relighter::new(&basis, sols);
     let mut rng = Mix(9);
-    let b: Vec<i16> = (0..pixels * CHANNELS * k).map(|_| ((rng.next() - 0.5) * 20000.0) as i16).collect();
-    let mean: Vec<f32> = (0..pixels * CHANNELS).map(|_| rng.next() as f32).collect();
-    let mut out = vec![0.0f32; pixels * CHANNELS];
+    let b: Vec<i16> = (0..b_len(height, width, k)).map(|_| ((rng.next() - 0.5) * 20000.0) as i16).collect();
+    let mean: Vec<f32> = (0..width * height * CHANNELS).map(|_| rng.next() as f32).collect();
+    let mut out = vec![0.0f32; width * height * CHANNELS];
     let secs = median_seconds(5, || {
-        let split = (pixels / 2) * CHANNELS;
-        let (o0, o1) = out.split_at_mut(split);
-        let (b0, b1) = b.split_at(split * k);
-        let (m0, m1) = mean.split_at(split);
+        let half = height / 2;
+        let (o0, o1) = out.split_at_mut(half * width * CHANNELS);
+        let (b0, b1) = b.split_at(b_len(half, width, k));
+        let (m0, m1) = mean.split_at(half * width * CHANNELS);
         let r = &relighter;
         std::thread::scope(|s| {
-            s.spawn(move || r.relight_band(b1, m1, o1));
-            r.relight_band(b0, m0, o0);
+            s.spawn(move || r.relight_band(b1, m1, o1, width));
+            r.relight_band(b0, m0, o0, width);
         });
     });
     std::hint::black_box(&out);
@@ -169,7 +175,7 @@ pub fn run_compute(mut report: impl FnMut(Figure)) {
     );
     drop(big);
     for (w, h) in [(708usize, 560usize), (2592, 1944)] {
-        let (secs, bytes) = relight_in_memory(w * h, 64, &priors, &sols);
+        let (secs, bytes) = relight_in_memory(w, h, 64, &priors, &sols);
         fig(
             format!("relight {w}x{h} from i16 factors, k = 64, 2 threads"),
             format!(

@@ -17,6 +17,8 @@ use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
 pub const DIR: &str = "factors";
+/// The layout of `b.i16` this build writes: blocks of 8 pixels of a row, `(channel, j, lane)`.
+pub const B_LAYOUT: &str = "blocks8-c-j-lane";
 const MAGIC: &[u8; 8] = b"PLPRIOR1";
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -37,6 +39,9 @@ pub struct FactorMeta {
     pub sigma1: Vec<f64>,
     /// Share of probe variance the kept components hold, per channel.
     pub energy: Vec<f64>,
+    /// How `b.i16` is laid out ([`B_LAYOUT`]); factors of another layout must be retrained.
+    #[serde(default)]
+    pub b_layout: String,
     /// η (relative to σ_1²) picked for the session by `eval`, used by `--eta session`.
     #[serde(default)]
     pub session_eta: Option<f64>,
@@ -52,7 +57,18 @@ pub fn load_meta(session: &Path) -> Result<FactorMeta, SessionError> {
         return Err(SessionError::NotTrained { path: session.to_owned() });
     }
     let bytes = std::fs::read(&path).map_err(|e| SessionError::io(&path, e))?;
-    serde_json::from_slice(&bytes).map_err(|e| SessionError::BadManifest { path, why: e.to_string() })
+    let meta: FactorMeta = serde_json::from_slice(&bytes)
+        .map_err(|e| SessionError::BadManifest { path: path.clone(), why: e.to_string() })?;
+    if meta.b_layout != B_LAYOUT {
+        return Err(SessionError::BadManifest {
+            path,
+            why: format!(
+                "factors laid out as `{}`, this build reads `{B_LAYOUT}`: run `probelight train` again",
+                meta.b_layout
+            ),
+        });
+    }
+    Ok(meta)
 }
 
 pub fn save_meta(dir: &Path, meta: &FactorMeta) -> Result<(), SessionError> {

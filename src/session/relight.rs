@@ -4,7 +4,7 @@ use super::factors::{self, FactorMeta};
 use super::{Session, SessionError};
 use crate::image_io::{self, ImageIoError, LinearImage};
 use crate::probe::{self, ball, brdf::Material, directions::DirectionSet, envmap, ProbeError};
-use crate::solver::factors::{FactorBasis, Relighter, CHANNELS};
+use crate::solver::factors::{b_len, FactorBasis, Relighter, CHANNELS};
 use crate::solver::map::{self, MapOptions, MapWorkspace};
 use crate::solver::{ChannelPrior, MapSolution, SolverError};
 use std::fs::File;
@@ -165,7 +165,7 @@ pub fn relight_stream(
     while y < h {
         let rows = band_rows.max(1).min(h - y) as usize;
         let vals = rows * w * CHANNELS;
-        b_bytes.resize(vals * k * 2, 0);
+        b_bytes.resize(b_len(rows, w, k) * 2, 0);
         mean_bytes.resize(vals * 4, 0);
         b_file.read_exact(&mut b_bytes).map_err(|_| damaged(&b_path, "shorter than its header says"))?;
         mean_file.read_exact(&mut mean_bytes).map_err(|_| damaged(&mean_path, "shorter than its header says"))?;
@@ -178,12 +178,12 @@ pub fn relight_stream(
         out.resize(vals, 0.0);
         let split = (rows / 2) * w * CHANNELS;
         let (o0, o1) = out.split_at_mut(split);
-        let (b0, b1) = b.split_at(split * k);
+        let (b0, b1) = b.split_at(b_len(rows / 2, w, k));
         let (m0, m1) = mean.split_at(split);
         let r = &relighter;
         std::thread::scope(|s| {
-            s.spawn(move || r.relight_band(b1, m1, o1));
-            r.relight_band(b0, m0, o0);
+            s.spawn(move || r.relight_band(b1, m1, o1, w));
+            r.relight_band(b0, m0, o0, w);
         });
         sink(y, &out)?;
         y += rows as u32;

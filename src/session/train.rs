@@ -5,7 +5,7 @@
 use super::factors::{self, CrcWriter, FactorMeta};
 use super::{Session, SessionError};
 use crate::probe::mask_indices;
-use crate::solver::factors::{FactorBasis, CHANNELS};
+use crate::solver::factors::{b_len, FactorBasis, CHANNELS};
 use crate::solver::{ChannelPrior, PcaMethod, PriorParams, PriorWorkspace, SolverError, MIN_CAPTURES};
 use std::io::{BufWriter, Write};
 use std::time::Instant;
@@ -117,16 +117,17 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
             halves[0].set_capture(i, a);
             halves[1].set_capture(i, b);
         }
-        let mut b_band = vec![0i16; (pixels[0] + pixels[1]) * CHANNELS * k];
+        let width = region.w as usize;
+        let mut b_band = vec![0i16; b_len(rows as usize, width, k)];
         let mut mean_band = vec![0.0f32; (pixels[0] + pixels[1]) * CHANNELS];
         {
-            let (b0, b1) = b_band.split_at_mut(pixels[0] * CHANNELS * k);
+            let (b0, b1) = b_band.split_at_mut(b_len(split as usize, width, k));
             let (m0, m1) = mean_band.split_at_mut(pixels[0] * CHANNELS);
             let [h0, h1] = &mut halves;
             let basis = &basis;
             std::thread::scope(|s| {
-                s.spawn(move || basis.build_band(h1, b1, m1));
-                basis.build_band(h0, b0, m0);
+                s.spawn(move || basis.build_band(h1, width, b1, m1));
+                basis.build_band(h0, width, b0, m0);
             });
         }
         let io = |p: &std::path::Path, e| SessionError::io(p, e);
@@ -158,6 +159,7 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
         mean_crc,
         sigma1: priors.iter().map(|p| p.sigma[0]).collect(),
         energy: priors.iter().map(|p| p.sigma.iter().map(|s| s * s).sum::<f64>() / p.total_variance).collect(),
+        b_layout: factors::B_LAYOUT.to_owned(),
         session_eta: None,
     };
     factors::save_meta(&new_dir, &meta)?;

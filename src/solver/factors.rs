@@ -4,7 +4,11 @@
 //! band of rows and one channel, `X = [I_1 … I_n]` (band pixels × n, one column per capture, exactly
 //! as the frames are read) times `[V_k | 1/n]` gives the band of `B` and of `Ī` in one product.
 //!
-//! Storage is pixel-major, `(pixel, channel, j)`, so relighting reads each pixel's k values together.
+//! Storage is pixel-major in blocks of [`LANES`] neighbouring pixels of a row: block by block,
+//! `(channel, j, lane)`, so relighting reads a block's k values together and its vector lanes are
+//! pixels: every step is one contiguous load of 8 i16, a broadcast multiply and an add, with no
+//! horizontal reduction (which made the plain `(pixel, channel, j)` dot latency-bound). A row's
+//! last block is padded with zeros.
 //! `B` is kept as i16 with one scale per (channel, component): frames are relative to white, so
 //! `I_i ∈ [0, 1]` and `B[p, j] ∈ [−Σ V⁻_ij, Σ V⁺_ij]`; `s_j = max(Σ V⁺, Σ V⁻) / 32767` can never
 //! overflow, and no pre-pass over the frames is needed. Each stored value is off by at most `s_j/2`,
@@ -16,6 +20,25 @@ use faer::{linalg::matmul::matmul, Accum, MatMut, MatRef, Par};
 
 /// Colour channels of targets and probes.
 pub const CHANNELS: usize = 3;
+/// Pixels in a storage block of `B`.
+pub const LANES: usize = 8;
+
+/// Blocks in a row of `width` pixels.
+pub fn blocks_per_row(width: usize) -> usize {
+    width.div_ceil(LANES)
+}
+
+/// i16 values of `B` for `rows` rows of `width` pixels at rank `k`.
+pub fn b_len(rows: usize, width: usize, k: usize) -> usize {
+    rows * blocks_per_row(width) * LANES * CHANNELS * k
+}
+
+/// Position of `B[pixel (row, col), c, j]` in a band.
+#[inline]
+fn b_index(row: usize, col: usize, width: usize, c: usize, j: usize, k: usize) -> usize {
+    let block = row * blocks_per_row(width) + col / LANES;
+    ((block * CHANNELS + c) * k + j) * LANES + col % LANES
+}
 
 /// `[V_k | 1/n]` per channel in f32, padded with zero columns to a common rank, plus the i16 scales.
 #[derive(Debug, Clone, PartialEq)]
@@ -60,13 +83,15 @@ impl FactorBasis {
         BandWorkspace { pixels, x: vec![0.0; pixels * self.n * CHANNELS], prod: vec![0.0; pixels * (self.k + 1)] }
     }
 
-    /// Turns one band into factors. `ws` must hold every capture's band, put there with
-    /// [`BandWorkspace::set_capture`]. Writes `b` (pixels × 3 × k, pixel-major i16) and `mean`
-    /// (pixels × 3, f32).
-    pub fn build_band(&self, ws: &mut BandWorkspace, b: &mut [i16], mean: &mut [f32]) {
+    /// Turns one band of rows `width` pixels wide into factors. `ws` must hold every capture's
+    /// band, put there with [`BandWorkspace::set_capture`]. Writes `b` (blocked i16, length
+    /// [`b_len`]) and `mean` (pixels × 3, f32).
+    pub fn build_band(&self, ws: &mut BandWorkspace, width: usize, b: &mut [i16], mean: &mut [f32]) {
         let (p, n, k) = (ws.pixels, self.n, self.k);
-        assert_eq!(b.len(), p * CHANNELS * k);
+        assert!(width > 0 && p.is_multiple_of(width), "a band is whole rows");
+        assert_eq!(b.len(), b_len(p / width, width, k));
         assert_eq!(mean.len(), p * CHANNELS);
+        b.iter_mut().for_each(|v| *v = 0);
         for c in 0..CHANNELS {
             let x = MatRef::from_column_major_slice(&ws.x[c * p * n..(c + 1) * p * n], p, n);
             let v = MatRef::from_column_major_slice(&self.v_ext[c], n, k + 1);
@@ -75,7 +100,8 @@ impl FactorBasis {
             for j in 0..k {
                 let inv = if self.scales[c][j] > 0.0 { 1.0 / self.scales[c][j] } else { 0.0 };
                 for (px, &val) in ws.prod[j * p..(j + 1) * p].iter().enumerate() {
-                    b[(px * CHANNELS + c) * k + j] = (val * inv).round().clamp(-32767.0, 32767.0) as i16;
+                    b[b_index(px / width, px % width, width, c, j, k)] =
+                        (val * inv).round().clamp(-32767.0, 32767.0) as i16;
                 }
             }
             for (px, &val) in ws.prod[k * p..(k + 1) * p].iter().enumerate() {
@@ -144,47 +170,57 @@ impl Relighter {
         self.bound
     }
 
-    /// Relights one band: `out[p, c] = w_c Ī[p, c] + Σ_j B[p, c, j] e_cj`.
-    pub fn relight_band(&self, b: &[i16], mean: &[f32], out: &mut [f32]) {
-        let k = self.k;
-        assert_eq!(b.len(), out.len() * k);
+    /// Relights one band of rows `width` pixels wide:
+    /// `out[p, c] = w_c Ī[p, c] + Σ_j B[p, c, j] e_cj`.
+    pub fn relight_band(&self, b: &[i16], mean: &[f32], out: &mut [f32], width: usize) {
+        assert!(width > 0 && out.len().is_multiple_of(width * CHANNELS), "a band is whole rows");
+        assert_eq!(b.len(), b_len(out.len() / (width * CHANNELS), width, self.k));
         assert_eq!(mean.len(), out.len());
-        assert_eq!(out.len() % CHANNELS, 0);
-        let pixels = out.chunks_exact_mut(CHANNELS).zip(mean.chunks_exact(CHANNELS)).zip(b.chunks_exact(CHANNELS * k));
-        for ((o, mu), row) in pixels {
-            let dots = dot3_i16(row, &self.e, k);
-            for c in 0..CHANNELS {
-                o[c] = self.mean_weight[c] * mu[c] + dots[c];
+        #[cfg(target_arch = "x86_64")]
+        if super::avx2::relight_rows(self, b, mean, out, width) {
+            return;
+        }
+        relight_rows(self, b, mean, out, width);
+    }
+}
+
+/// The relight loop over whole rows; `inline(always)` so that the AVX2 entry point compiles it
+/// with its own target features.
+#[inline(always)]
+pub(super) fn relight_rows(r: &Relighter, b: &[i16], mean: &[f32], out: &mut [f32], width: usize) {
+    let k = r.k;
+    let bpr = blocks_per_row(width);
+    let block_len = LANES * CHANNELS * k;
+    for (row, (o_row, m_row)) in
+        out.chunks_exact_mut(width * CHANNELS).zip(mean.chunks_exact(width * CHANNELS)).enumerate()
+    {
+        for blk in 0..bpr {
+            let start = (row * bpr + blk) * block_len;
+            let dots = block_dots(&b[start..start + block_len], &r.e, k);
+            let first = blk * LANES;
+            for lane in 0..LANES.min(width - first) {
+                let p = (first + lane) * CHANNELS;
+                for c in 0..CHANNELS {
+                    o_row[p + c] = r.mean_weight[c] * m_row[p + c] + dots[c][lane];
+                }
             }
         }
     }
 }
 
-/// The three channel dots of one pixel, `Σ_j b[c k + j] e[c k + j]`, accumulated together: three
-/// independent chains of eight lanes over fixed-size chunks, which LLVM vectorises (i16 → f32
-/// conversion included) and the core overlaps. Measured 3.4× faster than one dot at a time.
-#[inline]
-fn dot3_i16(b: &[i16], e: &[f32], k: usize) -> [f32; CHANNELS] {
-    let mut acc = [[0.0f32; 8]; CHANNELS];
-    let mut tail = [0.0f32; CHANNELS];
+/// `Σ_j B[lane, c, j] e_cj` for the 8 pixels of one block, all lanes at once.
+#[inline(always)]
+fn block_dots(b: &[i16], e: &[f32], k: usize) -> [[f32; LANES]; CHANNELS] {
+    let mut acc = [[0.0f32; LANES]; CHANNELS];
     for c in 0..CHANNELS {
-        let (bc, rb) = b[c * k..(c + 1) * k].as_chunks::<8>();
-        let (ec, re) = e[c * k..(c + 1) * k].as_chunks::<8>();
-        for (x, y) in bc.iter().zip(ec) {
-            for l in 0..8 {
-                acc[c][l] += f32::from(x[l]) * y[l];
+        let (rows, _) = b[c * k * LANES..(c + 1) * k * LANES].as_chunks::<LANES>();
+        for (row, &ej) in rows.iter().zip(&e[c * k..(c + 1) * k]) {
+            for l in 0..LANES {
+                acc[c][l] += f32::from(row[l]) * ej;
             }
         }
-        for (x, y) in rb.iter().zip(re) {
-            tail[c] += f32::from(*x) * y;
-        }
     }
-    let mut out = [0.0f32; CHANNELS];
-    for c in 0..CHANNELS {
-        let a = &acc[c];
-        out[c] = ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7])) + tail[c];
-    }
-    out
+    acc
 }
 
 #[cfg(test)]
@@ -196,7 +232,9 @@ mod tests {
 
     #[test]
     fn low_rank_relight_equals_the_sum_of_weighted_captures() {
-        let (m, n, pixels) = (80, 24, 37);
+        // 3 rows of 13 pixels: each row ends in a padded block.
+        let (m, n, width, rows) = (80, 24, 13, 3);
+        let pixels = width * rows;
         let mut rng = Lcg::new(31);
         let mut priors = Vec::new();
         let mut probes = Vec::new();
@@ -214,9 +252,9 @@ mod tests {
         for (i, f) in frames.iter().enumerate() {
             ws.set_capture(i, f);
         }
-        let mut b = vec![0i16; pixels * CHANNELS * basis.k];
+        let mut b = vec![0i16; b_len(rows, width, basis.k)];
         let mut mean = vec![0.0f32; pixels * CHANNELS];
-        basis.build_band(&mut ws, &mut b, &mut mean);
+        basis.build_band(&mut ws, width, &mut b, &mut mean);
 
         let opts = MapOptions { eta: Eta::Relative(1e-3), second_pass: None };
         let sols: Vec<MapSolution> = (0..CHANNELS)
@@ -224,7 +262,13 @@ mod tests {
             .collect();
         let relighter = Relighter::new(&basis, &sols);
         let mut out = vec![0.0f32; pixels * CHANNELS];
-        relighter.relight_band(&b, &mean, &mut out);
+        relighter.relight_band(&b, &mean, &mut out, width);
+        // The portable loop and the dispatched one (AVX2 where the CPU has it) agree.
+        let mut portable = vec![0.0f32; pixels * CHANNELS];
+        relight_rows(&relighter, &b, &mean, &mut portable, width);
+        for (a, p) in out.iter().zip(&portable) {
+            assert!((a - p).abs() <= 1e-5 * (1.0 + p.abs()), "{a} vs {p}");
+        }
 
         let bound = relighter.error_bound();
         for c in 0..CHANNELS {
@@ -241,14 +285,20 @@ mod tests {
     }
 
     #[test]
-    fn i16_dots_match_scalar_for_ranks_with_and_without_a_tail() {
-        for k in [5usize, 8, 67] {
-            let b: Vec<i16> = (0..3 * k as i32).map(|i| (i * 977 % 65535 - 32767) as i16).collect();
-            let e: Vec<f32> = (0..3 * k).map(|i| (i as f32 * 0.37).sin()).collect();
-            let got = dot3_i16(&b, &e, k);
+    fn block_dots_match_scalar_for_odd_ranks() {
+        for k in [1usize, 5, 67] {
+            let b: Vec<i16> = (0..(LANES * CHANNELS * k) as i32).map(|i| (i * 977 % 65535 - 32767) as i16).collect();
+            let e: Vec<f32> = (0..CHANNELS * k).map(|i| (i as f32 * 0.37).sin()).collect();
+            let got = block_dots(&b, &e, k);
             for c in 0..CHANNELS {
-                let want: f64 = (c * k..(c + 1) * k).map(|j| f64::from(b[j]) * f64::from(e[j])).sum();
-                assert!((f64::from(got[c]) - want).abs() < 1e-3 * want.abs().max(1.0), "k {k} c {c}");
+                for lane in 0..LANES {
+                    let want: f64 =
+                        (0..k).map(|j| f64::from(b[(c * k + j) * LANES + lane]) * f64::from(e[c * k + j])).sum();
+                    assert!(
+                        (f64::from(got[c][lane]) - want).abs() < 1e-3 * want.abs().max(1.0),
+                        "k {k} c {c} lane {lane}"
+                    );
+                }
             }
         }
     }

@@ -17,6 +17,8 @@
 //!
 //! Nothing here does I/O: callers stream data in and own the scratch memory.
 
+#[cfg(target_arch = "x86_64")]
+mod avx2;
 pub mod factors;
 pub mod fixed;
 pub mod gcv;
