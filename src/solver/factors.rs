@@ -99,9 +99,13 @@ impl FactorBasis {
             matmul(dst, Accum::Replace, x, v, 1.0f32, Par::Seq);
             for j in 0..k {
                 let inv = if self.scales[c][j] > 0.0 { 1.0 / self.scales[c][j] } else { 0.0 };
-                for (px, &val) in ws.prod[j * p..(j + 1) * p].iter().enumerate() {
-                    b[b_index(px / width, px % width, width, c, j, k)] =
-                        (val * inv).round().clamp(-32767.0, 32767.0) as i16;
+                // Row by row, so the index needs no division by the width.
+                for (row, vals) in ws.prod[j * p..(j + 1) * p].chunks_exact(width).enumerate() {
+                    let row_base = b_index(row, 0, width, c, j, k);
+                    for (col, &val) in vals.iter().enumerate() {
+                        let at = row_base + (col / LANES) * LANES * CHANNELS * k + col % LANES;
+                        b[at] = (val * inv).round().clamp(-32767.0, 32767.0) as i16;
+                    }
                 }
             }
             for (px, &val) in ws.prod[k * p..(k + 1) * p].iter().enumerate() {
