@@ -20,10 +20,7 @@ pub fn dispatch(cmd: Command) -> CliResult {
                 (None, None) => return Err("give --probe-box X,Y,W,H or --probe-dir DIR".into()),
             };
             let bar = progress_bar("import");
-            let s = import::import(&dir, &session, &ImportOptions { probe, target_box, transfer }, |i, n| {
-                bar.set_length(n as u64);
-                bar.set_position(i as u64);
-            })?;
+            let s = import::import(&dir, &session, &ImportOptions { probe, target_box, transfer }, advance(&bar))?;
             bar.finish_and_clear();
             println!(
                 "imported {} captures of {}x{} into {}",
@@ -131,10 +128,7 @@ pub fn dispatch(cmd: Command) -> CliResult {
         Command::Synth { scene, captures, out, seed, width, height } => {
             let bar = progress_bar("render");
             let opts = SynthOptions { scene, captures, width, height, seed };
-            let o = synth::synthesize(&opts, &out, |i, n| {
-                bar.set_length(n as u64);
-                bar.set_position(i as u64);
-            })?;
+            let o = synth::synthesize(&opts, &out, advance(&bar))?;
             bar.finish_and_clear();
             println!(
                 "wrote {} frames and {} truth lights to {}; import with --probe-box {} --target-box {}",
@@ -170,10 +164,7 @@ pub fn dispatch(cmd: Command) -> CliResult {
                         bar.println(line);
                     }
                 },
-                |i, n| {
-                    bar.set_length(n as u64);
-                    bar.set_position(i as u64);
-                },
+                advance(&bar),
             )?;
             bar.finish_and_clear();
             print!("{}", demo::format_report(&result.report));
@@ -183,6 +174,14 @@ pub fn dispatch(cmd: Command) -> CliResult {
             println!("done in {:.1} s", t0.elapsed().as_secs_f64());
             Ok(())
         }
+    }
+}
+
+/// A progress callback `(done, total)` that moves `bar`.
+fn advance(bar: &indicatif::ProgressBar) -> impl FnMut(usize, usize) + '_ {
+    move |i, n| {
+        bar.set_length(n as u64);
+        bar.set_position(i as u64);
     }
 }
 
