@@ -223,8 +223,3 @@ fn sweep_recording(
     }
     Ok(session)
 }
-
-/// Where the demo writes by default.
-pub fn default_out() -> &'static Path {
-    Path::new("demo-out")
-}

@@ -72,17 +72,12 @@ pub enum SessionError {
 impl SessionError {
     /// Maps an I/O error on `path`, telling a full disk apart.
     pub fn io(path: &Path, source: io::Error) -> Self {
-        if source.raw_os_error() == Some(libc_enospc()) {
+        if source.kind() == io::ErrorKind::StorageFull {
             SessionError::DiskFull { path: path.to_owned() }
         } else {
             SessionError::Io { path: path.to_owned(), source }
         }
     }
-}
-
-/// ENOSPC on Linux (all architectures we build for).
-const fn libc_enospc() -> i32 {
-    28
 }
 
 /// The manifest, `manifest.json`.

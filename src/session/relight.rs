@@ -245,9 +245,9 @@ pub fn relight_to_file(
             prev.write_all(&bytes).map_err(|e| wr(&preview, e))
         })?;
         if let Some(stream) = main {
-            finish_png(stream, &out_tmp).map_err(|e| wr(out, e))?;
+            finish_png(stream).map_err(|e| wr(out, e))?;
         }
-        finish_png(prev, &prev_tmp).map_err(|e| wr(&preview, e))?;
+        finish_png(prev).map_err(|e| wr(&preview, e))?;
         if let Some(img) = full.as_ref() {
             image_io::save_linear(&out_tmp_with_ext(out), img)?;
             std::fs::rename(out_tmp_with_ext(out), out).map_err(|e| wr(out, e))?;
@@ -286,8 +286,7 @@ fn png_stream(path: &Path, w: u32, h: u32, depth: png::BitDepth) -> Result<PngSt
     writer.into_stream_writer().map_err(|e| wr(std::io::Error::other(e)))
 }
 
-fn finish_png(stream: PngStream, path: &Path) -> std::io::Result<()> {
-    let _ = path;
+fn finish_png(stream: PngStream) -> std::io::Result<()> {
     stream.finish().map_err(std::io::Error::other)
 }
 
