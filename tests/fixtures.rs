@@ -29,6 +29,7 @@ fn the_renderer_reproduces_the_recorded_sweep() {
         width: info.width,
         height: info.height,
         seed: info.seed,
+        bayer: false,
     };
     synth::synthesize(&opts, tmp.path(), |_, _| {}).unwrap();
     let lsb = 1.0 / 4095.0;

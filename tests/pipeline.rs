@@ -13,7 +13,7 @@ use probelight::synth::{self, SynthOptions};
 use std::path::Path;
 
 fn tiny_capture(dir: &Path, captures: usize) -> synth::SynthOutput {
-    let opts = SynthOptions { scene: "still-life".into(), captures, width: 120, height: 90, seed: 5 };
+    let opts = SynthOptions { scene: "still-life".into(), captures, width: 120, height: 90, seed: 5, bayer: false };
     synth::synthesize(&opts, dir, |_, _| {}).expect("synthesis")
 }
 

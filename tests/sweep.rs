@@ -175,3 +175,28 @@ fn the_probe_is_found_automatically_in_the_first_frames() {
         .collect();
     assert_eq!(locate(&flat), None);
 }
+
+#[test]
+fn a_raw_bayer_recording_is_demosaiced_on_the_way_in() {
+    use probelight::image_io;
+    use probelight::synth::{self, SynthOptions};
+    let tmp = tempfile::tempdir().unwrap();
+    let (rgb, raw) = (tmp.path().join("rgb"), tmp.path().join("raw"));
+    let opts = |bayer| SynthOptions { scene: "still-life".into(), captures: 4, width: 96, height: 72, seed: 3, bayer };
+    let info = synth::synthesize(&opts(false), &rgb, |_, _| {}).unwrap().info;
+    synth::synthesize(&opts(true), &raw, |_, _| {}).unwrap();
+    assert!(raw.join("frame_0001.pgm").exists() && !raw.join("frame_0001.ppm").exists());
+    let mut session = new_session(&tmp.path().join("s"), &info);
+    let (report, _, _) = sweep_from(&raw, 4, &mut session);
+    assert_eq!((report.state, report.stored), (State::Done, 4));
+    // The demosaiced frame matches the RGB rendering of the same exposure (same noise draws):
+    // exactly at each pixel's own colour, closely elsewhere.
+    let stored = session.frame_reader(0).unwrap().read_all().unwrap();
+    let truth = image_io::load(&rgb.join("frame_0001.ppm"), Transfer::Linear).unwrap();
+    let mse: f64 = stored.data.iter().zip(&truth.data).map(|(a, b)| f64::from(a - b).powi(2)).sum::<f64>()
+        / stored.data.len() as f64;
+    let psnr = -10.0 * mse.log10();
+    assert!(psnr > 25.0, "demosaiced vs RGB: {psnr:.1} dB");
+    let own = stored.pixel(10, 10)[0]; // (10, 10) is a red site of RGGB
+    assert!((own - truth.pixel(10, 10)[0]).abs() < 2e-4, "{own} vs {}", truth.pixel(10, 10)[0]);
+}

@@ -18,6 +18,10 @@ struct Sidecar {
     exposure_us: Option<f64>,
     analogue_gain: Option<f64>,
     colour_gains: Option<[f64; 2]>,
+    cfa: Option<super::sensor_profile::Cfa>,
+    black_level: Option<f64>,
+    white_level: Option<f64>,
+    bit_depth: Option<u32>,
 }
 
 pub struct ReplayCamera {
@@ -36,7 +40,8 @@ impl ReplayCamera {
             .filter_map(|e| e.ok().map(|e| e.path()))
             .filter(|p| {
                 let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
-                name.starts_with("frame_") && [".ppm", ".png", ".tif", ".tiff"].iter().any(|e| name.ends_with(e))
+                name.starts_with("frame_")
+                    && [".ppm", ".pgm", ".png", ".tif", ".tiff"].iter().any(|e| name.ends_with(e))
             })
             .collect();
         frames.sort();
@@ -59,6 +64,31 @@ impl ReplayCamera {
     }
 }
 
+/// A raw mosaic recording (a one-channel image of sensor codes with its CFA and levels in the
+/// sidecar), demosaiced as a raw sensor's frames are.
+fn raw_frame(
+    path: &Path,
+    sidecar: &Sidecar,
+    cfa: super::sensor_profile::Cfa,
+) -> Result<crate::image_io::LinearImage, CameraError> {
+    let bad = |why: String| CameraError::Frame { path: path.to_owned(), why };
+    let img = image::open(path).map_err(|e| bad(e.to_string()))?.into_luma16();
+    let bits = sidecar.bit_depth.unwrap_or(16).clamp(1, 16);
+    let profile = super::sensor_profile::SensorProfile {
+        name: "recording".into(),
+        bits,
+        black_level: sidecar.black_level.unwrap_or(0.0),
+        white_level: sidecar.white_level.unwrap_or(f64::from((1u32 << bits) - 1)),
+        cfa,
+        colour_matrix: None,
+    };
+    if profile.white_level <= profile.black_level {
+        return Err(bad("white_level must exceed black_level".into()));
+    }
+    let (w, h) = img.dimensions();
+    Ok(super::decode::demosaic(img.as_raw(), w, h, &profile, sidecar.colour_gains.unwrap_or([1.0, 1.0])))
+}
+
 impl Camera for ReplayCamera {
     fn start(&mut self, _settings: &CameraSettings) -> Result<(), CameraError> {
         self.started = true;
@@ -77,12 +107,15 @@ impl Camera for ReplayCamera {
         }
         let path = &self.frames[self.next];
         self.next += 1;
-        let image = image_io::load(path, Transfer::Linear)
-            .map_err(|e| CameraError::Frame { path: path.clone(), why: e.to_string() })?;
         let sidecar: Sidecar = match std::fs::read(path.with_extension("json")) {
             Ok(bytes) => serde_json::from_slice(&bytes)
                 .map_err(|e| CameraError::Frame { path: path.with_extension("json"), why: e.to_string() })?,
             Err(_) => Sidecar::default(),
+        };
+        let image = match sidecar.cfa {
+            Some(cfa) => raw_frame(path, &sidecar, cfa)?,
+            None => image_io::load(path, Transfer::Linear)
+                .map_err(|e| CameraError::Frame { path: path.clone(), why: e.to_string() })?,
         };
         self.delivered += 1;
         let meta = FrameMeta {

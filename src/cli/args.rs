@@ -36,6 +36,9 @@ pub enum Command {
         width: u32,
         #[arg(long, default_value_t = 300)]
         height: u32,
+        /// Write raw RGGB mosaics (16-bit PGM of sensor codes) instead of RGB frames.
+        #[arg(long)]
+        bayer: bool,
     },
     /// Import a folder of photographs as a session.
     Import {

@@ -125,9 +125,9 @@ pub fn dispatch(cmd: Command) -> CliResult {
         Command::BenchPhase { phase, dir, captures, width, height } => {
             super::bench::phase(&phase, &dir, captures, width, height)
         }
-        Command::Synth { scene, captures, out, seed, width, height } => {
+        Command::Synth { scene, captures, out, seed, width, height, bayer } => {
             let bar = progress_bar("render");
-            let opts = SynthOptions { scene, captures, width, height, seed };
+            let opts = SynthOptions { scene, captures, width, height, seed, bayer };
             let o = synth::synthesize(&opts, &out, advance(&bar))?;
             bar.finish_and_clear();
             println!(

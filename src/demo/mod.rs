@@ -95,6 +95,7 @@ pub fn run(
         width: opts.width,
         height: opts.height,
         seed: 1,
+        bayer: false,
     };
     let out = synth::synthesize(&synth_opts, &capture, &mut progress)?;
     step("sweeping through the replay camera, as the box would");

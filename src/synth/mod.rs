@@ -58,6 +58,9 @@ pub struct SynthOptions {
     pub width: u32,
     pub height: u32,
     pub seed: u64,
+    /// Write the sweep's frames as raw RGGB mosaics (16-bit PGM of 12-bit sensor codes), as a raw
+    /// sensor delivers them; the replay camera demosaics them. Ground truth stays RGB.
+    pub bayer: bool,
 }
 
 /// `scene.json`: what an import needs to know.
@@ -82,6 +85,13 @@ pub struct FrameInfo {
     pub analogue_gain: f64,
     pub colour_gains: [f64; 2],
     pub bit_depth: u32,
+    /// For raw mosaics: the CFA pattern and the levels of the codes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cfa: Option<crate::camera::sensor_profile::Cfa>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub black_level: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub white_level: Option<f64>,
 }
 
 /// One novel light of the ground truth, an entry of `truth/lights.json`.
@@ -202,7 +212,23 @@ pub fn synthesize(
         let clean = if i == 0 { first.clone() } else { prepared.render(light) };
         let frame = LinearImage { data: sensor.expose(&clean.data, &mut rng), ..clean };
         let name = format!("frame_{:04}", i + 1);
-        image_io::save_linear(&out.join(format!("{name}.ppm")), &frame)?;
+        let cfa = crate::camera::sensor_profile::Cfa::Rggb;
+        if opts.bayer {
+            let white = sensor.white_code();
+            let codes: Vec<u16> = (0..frame.width * frame.height)
+                .map(|p| {
+                    let c = cfa.colour_at(p % frame.width, p / frame.width);
+                    (f64::from(frame.data[p as usize * 3 + c]) * white).round() as u16
+                })
+                .collect();
+            let path = out.join(format!("{name}.pgm"));
+            image::ImageBuffer::<image::Luma<u16>, _>::from_raw(frame.width, frame.height, codes)
+                .expect("buffer length matches dimensions")
+                .save(&path)
+                .map_err(|source| ImageIoError::Write { path, source })?;
+        } else {
+            image_io::save_linear(&out.join(format!("{name}.ppm")), &frame)?;
+        }
         let info = FrameInfo {
             sequence: i as u32 + 1,
             timestamp_ns: i as u64 * 250_000_000,
@@ -211,6 +237,9 @@ pub fn synthesize(
             analogue_gain: 1.0,
             colour_gains: [1.0, 1.0],
             bit_depth: sensor.bits,
+            cfa: opts.bayer.then_some(cfa),
+            black_level: opts.bayer.then_some(0.0),
+            white_level: opts.bayer.then(|| sensor.white_code()),
         };
         write_json(&out.join(format!("{name}.json")), &info)?;
         if let Ok(grid) = probe::extract(&frame, probe_box) {
