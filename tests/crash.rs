@@ -51,7 +51,7 @@ fn sigkill_at_random_moments_loses_no_acknowledged_capture() {
         state ^= state << 13;
         state ^= state >> 7;
         state ^= state << 17;
-        let delay = Duration::from_millis(20 + state % 180);
+        let delay = Duration::from_millis(40 + state % 360);
         let mut child = sweep(&session, 100_000).spawn().unwrap();
         let stdout = child.stdout.take().unwrap();
         let (tx, rx) = mpsc::channel();
