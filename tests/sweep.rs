@@ -10,7 +10,7 @@ use probelight::camera::{CameraError, CameraSettings};
 use probelight::hw::sim::SimIndicator;
 use probelight::hw::Signal;
 use probelight::probe::transfer::Transfer;
-use probelight::session::{Manifest, Session, FORMAT_VERSION};
+use probelight::session::{Manifest, Session};
 use probelight::synth::SceneInfo;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -34,16 +34,7 @@ fn settings(info: &SceneInfo) -> CameraSettings {
 }
 
 fn new_session(dir: &Path, info: &SceneInfo) -> Session {
-    let m = Manifest {
-        format_version: FORMAT_VERSION,
-        width: info.width,
-        height: info.height,
-        probe_box: Some(info.probe_box),
-        target_box: Some(info.target_box),
-        transfer: Transfer::Linear,
-        source: "sweep test".into(),
-        truth: None,
-    };
+    let m = Manifest::for_camera(info.width, info.height, info.probe_box, Some(info.target_box), "sweep test".into());
     Session::create(dir, m).unwrap()
 }
 

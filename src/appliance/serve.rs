@@ -14,11 +14,10 @@ use crate::camera::{self, Camera, CameraSpec};
 use crate::console::command::{self, Command, SweepCmd};
 use crate::console::{event, Console, Handler, Reply};
 use crate::hw::{Button, Indicator, Press, Signal};
-use crate::probe::transfer::Transfer;
 use crate::probe::{self, ProbeBox};
 use crate::session::relight::{self, ProbeSource, Trained};
 use crate::session::train::{self, TrainOptions};
-use crate::session::{Manifest, Session, FORMAT_VERSION};
+use crate::session::{Manifest, Session};
 use crate::solver::{Eta, MapOptions};
 use std::io;
 use std::path::{Path, PathBuf};
@@ -206,16 +205,13 @@ impl Appliance {
                 })?;
                 let c = &self.board.camera;
                 bx.validate(c.width, c.height).map_err(|e| Reply::err("range", e.to_string()))?;
-                let manifest = Manifest {
-                    format_version: FORMAT_VERSION,
-                    width: c.width,
-                    height: c.height,
-                    probe_box: Some(bx),
-                    target_box: recorded.map(|r| r.target_box),
-                    transfer: Transfer::Linear,
-                    source: format!("probelight serve on {}", self.board.name),
-                    truth: None,
-                };
+                let manifest = Manifest::for_camera(
+                    c.width,
+                    c.height,
+                    bx,
+                    recorded.map(|r| r.target_box),
+                    format!("probelight serve on {}", self.board.name),
+                );
                 Session::create(&dir, manifest).map_err(io_reply)?
             };
             self.session = Some(s);

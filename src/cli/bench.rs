@@ -5,11 +5,10 @@
 use super::CliResult;
 use probelight::bench;
 use probelight::image_io::LinearImage;
-use probelight::probe::transfer::Transfer;
 use probelight::probe::ProbeBox;
 use probelight::session::relight::{self, ProbeSource, Trained};
 use probelight::session::train::{self, TrainOptions};
-use probelight::session::{CaptureMeta, Manifest, Session, FORMAT_VERSION};
+use probelight::session::{CaptureMeta, Manifest, Session};
 use probelight::solver::fixed::PROBE_LEN;
 use probelight::solver::MapOptions;
 use std::path::Path;
@@ -54,16 +53,8 @@ pub fn phase(name: &str, dir: &Path, captures: usize, width: u32, height: u32) -
             if session_dir.exists() {
                 std::fs::remove_dir_all(&session_dir)?;
             }
-            let manifest = Manifest {
-                format_version: FORMAT_VERSION,
-                width,
-                height,
-                probe_box: Some(ProbeBox { x: 0, y: 0, w: 64, h: 64 }),
-                target_box: None,
-                transfer: Transfer::Linear,
-                source: "bench".into(),
-                truth: None,
-            };
+            let manifest =
+                Manifest::for_camera(width, height, ProbeBox { x: 0, y: 0, w: 64, h: 64 }, None, "bench".into());
             let mut s = Session::create(&session_dir, manifest)?;
             let mask = probelight::probe::mask_indices();
             let data = bench::probe_data(mask.len(), captures, 3);

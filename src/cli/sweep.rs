@@ -9,8 +9,8 @@ use probelight::board::{Board, SweepMode};
 use probelight::camera::lock::ExposureLock;
 use probelight::camera::{self, CameraSpec};
 use probelight::hw;
-use probelight::probe::{transfer::Transfer, ProbeBox};
-use probelight::session::{Manifest, Session, FORMAT_VERSION};
+use probelight::probe::ProbeBox;
+use probelight::session::{Manifest, Session};
 use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -61,16 +61,13 @@ fn open_or_create(
     }
     let probe_box = probe_box.ok_or("give --probe-box X,Y,W,H (where the ball is in the frame)")?;
     probe_box.validate(board.camera.width, board.camera.height)?;
-    let manifest = Manifest {
-        format_version: FORMAT_VERSION,
-        width: board.camera.width,
-        height: board.camera.height,
-        probe_box: Some(probe_box),
+    let manifest = Manifest::for_camera(
+        board.camera.width,
+        board.camera.height,
+        probe_box,
         target_box,
-        transfer: Transfer::Linear,
-        source: format!("sweep on board {}", board.name),
-        truth: None,
-    };
+        format!("sweep on board {}", board.name),
+    );
     Ok(Session::create(path, manifest)?)
 }
 

@@ -16,7 +16,7 @@ use crate::probe::transfer::Transfer;
 use crate::session::eval::{self, EvalReport};
 use crate::session::relight::{self, ProbeSource, Trained};
 use crate::session::train::{self, TrainOptions};
-use crate::session::{Manifest, Session, FORMAT_VERSION};
+use crate::session::{Manifest, Session};
 use crate::solver::{Eta, MapOptions};
 use crate::synth::{self, SynthOptions};
 use std::fmt::Write as _;
@@ -186,14 +186,14 @@ fn sweep_recording(
 ) -> DemoResult<Session> {
     let info = &out.info;
     let manifest = Manifest {
-        format_version: FORMAT_VERSION,
-        width: info.width,
-        height: info.height,
-        probe_box: Some(info.probe_box),
-        target_box: Some(info.target_box),
-        transfer: Transfer::Linear,
-        source: format!("demo sweep of {}", recording.display()),
         truth: Some(std::fs::canonicalize(recording.join("truth"))?),
+        ..Manifest::for_camera(
+            info.width,
+            info.height,
+            info.probe_box,
+            Some(info.target_box),
+            format!("demo sweep of {}", recording.display()),
+        )
     };
     let mut session = Session::create(session_dir, manifest)?;
     let settings = CameraSettings {

@@ -99,6 +99,27 @@ pub struct Manifest {
 }
 
 impl Manifest {
+    /// A session filled by a camera: linear frames of `width × height` with the probe at
+    /// `probe_box`, no ground truth.
+    pub fn for_camera(
+        width: u32,
+        height: u32,
+        probe_box: ProbeBox,
+        target_box: Option<ProbeBox>,
+        source: String,
+    ) -> Self {
+        Manifest {
+            format_version: FORMAT_VERSION,
+            width,
+            height,
+            probe_box: Some(probe_box),
+            target_box,
+            transfer: Transfer::Linear,
+            source,
+            truth: None,
+        }
+    }
+
     /// The relit region (target box or whole frame).
     pub fn region(&self) -> ProbeBox {
         self.target_box.unwrap_or(ProbeBox { x: 0, y: 0, w: self.width, h: self.height })
