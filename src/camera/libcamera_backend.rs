@@ -29,6 +29,9 @@ pub struct LibcameraCamera {
     frames: Receiver<Result<Frame, CameraError>>,
     id: String,
     started: bool,
+    /// The thread that owns the camera manager; joined on drop so that libcamera is torn down
+    /// before the process can exit (exiting during its teardown crashes).
+    thread: Option<std::thread::JoinHandle<()>>,
 }
 
 const HINT: &str = "libcamera lists no cameras: check the ribbon cable, `camera_auto_detect=1` (or the sensor's dtoverlay) in /boot/firmware/config.txt, and that the service user is in the `video` group";
@@ -38,12 +41,23 @@ impl LibcameraCamera {
         let (cmd_tx, cmd_rx) = mpsc::channel();
         let (frame_tx, frame_rx) = mpsc::sync_channel(4);
         let (init_tx, init_rx) = mpsc::sync_channel(1);
-        std::thread::Builder::new()
+        let thread = std::thread::Builder::new()
             .name("libcamera".into())
             .spawn(move || camera_thread(id, profile, init_tx, cmd_rx, frame_tx))
             .map_err(|e| CameraError::Device(e.to_string()))?;
-        let chosen = init_rx.recv().map_err(|_| CameraError::Device("the libcamera thread ended".into()))??;
-        Ok(LibcameraCamera { commands: cmd_tx, frames: frame_rx, id: chosen, started: false })
+        let chosen = match init_rx.recv() {
+            Ok(Ok(id)) => id,
+            Ok(Err(e)) => {
+                // The thread is dropping the camera manager: wait for it.
+                let _ = thread.join();
+                return Err(e);
+            }
+            Err(_) => {
+                let _ = thread.join();
+                return Err(CameraError::Device("the libcamera thread ended".into()));
+            }
+        };
+        Ok(LibcameraCamera { commands: cmd_tx, frames: frame_rx, id: chosen, started: false, thread: Some(thread) })
     }
 }
 
@@ -81,6 +95,11 @@ impl Camera for LibcameraCamera {
 impl Drop for LibcameraCamera {
     fn drop(&mut self) {
         let _ = self.commands.send(Command::Stop);
+        // Unblock a thread waiting to hand over a frame, then wait for it to release the camera.
+        while self.frames.try_recv().is_ok() {}
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
     }
 }
 
