@@ -30,6 +30,7 @@ fn the_renderer_reproduces_the_recorded_sweep() {
         height: info.height,
         seed: info.seed,
         bayer: false,
+        ball: probelight::probe::calibrate::BallPreset::Snooker,
     };
     synth::synthesize(&opts, tmp.path(), |_, _| {}).unwrap();
     let lsb = 1.0 / 4095.0;
@@ -67,7 +68,13 @@ fn the_recorded_sweep_relights_better_than_the_baselines() {
         assert!(ours > psnr("mean image") + 3.0, "{}: {ours} vs the mean image", light.light);
         assert!(ours > 15.0, "{}: {ours} dB", light.light);
         for s in &light.scores {
-            assert!(s.psnr <= psnr("oracle") + 1e-6, "{}: {} beats the oracle", light.light, s.method);
+            // A row a light has no source for (the synthetic probe of a photo-only light) is NaN.
+            assert!(
+                s.psnr.is_nan() || s.psnr <= psnr("oracle") + 1e-6,
+                "{}: {} beats the oracle",
+                light.light,
+                s.method
+            );
         }
     }
 }

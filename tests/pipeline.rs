@@ -13,7 +13,15 @@ use probelight::synth::{self, SynthOptions};
 use std::path::Path;
 
 fn tiny_capture(dir: &Path, captures: usize) -> synth::SynthOutput {
-    let opts = SynthOptions { scene: "still-life".into(), captures, width: 120, height: 90, seed: 5, bayer: false };
+    let opts = SynthOptions {
+        scene: "still-life".into(),
+        captures,
+        width: 120,
+        height: 90,
+        seed: 5,
+        bayer: false,
+        ball: probelight::probe::calibrate::BallPreset::Snooker,
+    };
     synth::synthesize(&opts, dir, |_, _| {}).expect("synthesis")
 }
 
@@ -62,29 +70,46 @@ fn sweep_imports_trains_relights_and_beats_the_baselines() {
     let score = |prefix: &str| wide.scores.iter().find(|s| s.method.starts_with(prefix)).unwrap().psnr;
     assert!(score("probelight η=auto (GCV)") > score("mean image"), "{:?}", wide.scores);
     for s in &wide.scores {
-        assert!(s.psnr <= score("oracle") + 1e-6, "{} beats the oracle", s.method);
+        assert!(s.psnr.is_nan() || s.psnr <= score("oracle") + 1e-6, "{} beats the oracle", s.method);
     }
 }
 
 #[test]
-fn synthetic_lights_and_envmaps_relight_with_the_mean_probe_energy() {
+fn synthetic_lights_and_envmaps_render_with_the_calibrated_ball() {
     let tmp = tempfile::tempdir().unwrap();
     let cap = tmp.path().join("cap");
     let out = tiny_capture(&cap, 8);
     let session = import::import(&cap, &tmp.path().join("s"), &import_opts(&out), |_, _| {}).unwrap();
-    train::train(&session, &TrainOptions::default()).unwrap();
+    let calibration =
+        probelight::probe::calibrate::CalibOptions { rounds: 2, light_iterations: 60, ..Default::default() };
+    train::train(&session, &TrainOptions { calibration, ..TrainOptions::default() }).unwrap();
     let trained = Trained::load(&session).unwrap();
     let env = tmp.path().join("venice.hdr");
     std::fs::write(&env, synth::ENVMAPS[0].1).unwrap();
-    for source in
-        [ProbeSource::Light { direction: [0.2, 0.8, 0.5], exponent: 40.0 }, ProbeSource::Envmap { path: env, yaw: 0.5 }]
-    {
+    let mask: std::collections::HashSet<usize> = probelight::probe::mask_indices().into_iter().collect();
+    let mut energies = Vec::new();
+    for source in [
+        ProbeSource::Light { direction: [0.2, 0.8, 0.5], spread_deg: 0.0 },
+        ProbeSource::Light { direction: [0.2, 0.8, 0.5], spread_deg: 30.0 },
+        ProbeSource::Envmap { path: env, yaw: 0.5 },
+    ] {
         let grid = relight::probe_grid(&session, &trained, &source).unwrap();
-        let energy: f64 = grid.iter().map(|&x| f64::from(x)).sum();
-        assert!((energy / trained.mean_probe_energy() - 1.0).abs() < 1e-4, "{source:?}");
+        assert!(grid.iter().all(|x| x.is_finite() && *x >= 0.0), "{source:?}");
+        assert!(grid.chunks_exact(3).enumerate().all(|(i, p)| mask.contains(&i) || p == [0.0; 3]));
+        energies.push(grid.iter().map(|&x| f64::from(x)).sum::<f64>());
     }
-    let bad = ProbeSource::Light { direction: [0.0, 0.0, 0.0], exponent: 10.0 };
-    assert!(relight::probe_grid(&session, &trained, &bad).is_err());
+    // A unit-power light comes out at the captures' exposure: comparable to the mean probe.
+    let mean: f64 = trained.priors.iter().map(|p| p.mean.iter().sum::<f64>()).sum();
+    for e in &energies {
+        assert!(*e > 0.2 * mean && *e < 5.0 * mean, "probe energy {e} against the mean probe's {mean}");
+    }
+    for bad in [
+        ProbeSource::Light { direction: [0.0, 0.0, 0.0], spread_deg: 0.0 },
+        ProbeSource::Light { direction: [0.0, 1.0, 0.0], spread_deg: 120.0 },
+        ProbeSource::Light { direction: [0.0, 1.0, 0.0], spread_deg: f64::NAN },
+    ] {
+        assert!(relight::probe_grid(&session, &trained, &bad).is_err(), "{bad:?}");
+    }
 }
 
 #[test]

@@ -110,7 +110,8 @@ fn the_appliance_captures_trains_relights_and_survives_sigkill() {
     assert!(lines.last().unwrap().contains("n=6"), "{lines:?}");
     app.send("relight light 0 1 1 40");
     let lines = app.wait_for("ok wrote", Duration::from_secs(30));
-    let rel = lines.last().unwrap().trim_start_matches("ok wrote ").to_owned();
+    // `ok wrote PATH`, then a warning when the light lies outside what six captures span.
+    let rel = lines.last().unwrap().trim_start_matches("ok wrote ").split_whitespace().next().unwrap().to_owned();
     assert!(sessions.join("default").join(&rel).exists(), "{rel}");
     app.send("relight envmap ../../etc/passwd");
     assert!(app.wait_for("err", Duration::from_secs(5)).last().unwrap().starts_with("err name"));

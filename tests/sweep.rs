@@ -173,7 +173,15 @@ fn a_raw_bayer_recording_is_demosaiced_on_the_way_in() {
     use probelight::synth::{self, SynthOptions};
     let tmp = tempfile::tempdir().unwrap();
     let (rgb, raw) = (tmp.path().join("rgb"), tmp.path().join("raw"));
-    let opts = |bayer| SynthOptions { scene: "still-life".into(), captures: 4, width: 96, height: 72, seed: 3, bayer };
+    let opts = |bayer| SynthOptions {
+        scene: "still-life".into(),
+        captures: 4,
+        width: 96,
+        height: 72,
+        seed: 3,
+        bayer,
+        ball: probelight::probe::calibrate::BallPreset::Snooker,
+    };
     let info = synth::synthesize(&opts(false), &rgb, |_, _| {}).unwrap().info;
     synth::synthesize(&opts(true), &raw, |_, _| {}).unwrap();
     assert!(raw.join("frame_0001.pgm").exists() && !raw.join("frame_0001.ppm").exists());

@@ -18,7 +18,7 @@ use crate::probe::{self, ProbeBox};
 use crate::session::relight::{self, ProbeSource, Trained};
 use crate::session::train::{self, TrainOptions};
 use crate::session::{Manifest, Session};
-use crate::solver::{Eta, MapOptions};
+use crate::solver::Eta;
 use std::io;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -353,8 +353,16 @@ impl Appliance {
             TrainOptions { rank: rank.map_or(64, |r| r as usize), band_budget: budget, ..TrainOptions::default() };
         match train::train(session, &opts) {
             Ok(r) => {
-                let text =
-                    format!("trained n={} k={} in {:.1} s", r.meta.n, r.meta.k, r.prior_seconds + r.factor_seconds);
+                let b = &r.calibration.ball;
+                let text = format!(
+                    "trained n={} k={} in {:.1} s; ball {} exponent {:.0} explains {:.1}%",
+                    r.meta.n,
+                    r.meta.k,
+                    r.calibration.seconds + r.prior_seconds + r.factor_seconds + r.eta_seconds,
+                    b.preset,
+                    b.exponent,
+                    100.0 * b.explained
+                );
                 self.events.push(text.clone());
                 Reply::ok(text)
             }
@@ -373,7 +381,12 @@ impl Appliance {
             Ok(t) => t,
             Err(e) => return Reply::err("state", e.to_string()),
         };
-        let result = (|| -> Result<PathBuf, Box<dyn std::error::Error + Send + Sync>> {
+        // Console `eta auto` is GCV for photos; synthetic probes always take the session's η.
+        let choice = match eta {
+            Eta::Auto => relight::EtaChoice::Auto,
+            Eta::Relative(v) => relight::EtaChoice::Given(v),
+        };
+        let result = (|| -> Result<(PathBuf, f64), Box<dyn std::error::Error + Send + Sync>> {
             let grid = match &source {
                 ProbeSource::Image(p) if p.as_os_str() == "last-probe" => {
                     let last = session.captures.len().checked_sub(1).ok_or("the session has no captures")?;
@@ -381,17 +394,26 @@ impl Appliance {
                 }
                 other => relight::probe_grid(session, &trained, other)?,
             };
-            let sols = trained.solve(&grid, &MapOptions { eta, second_pass: None })?;
+            let (sols, _) = relight::solve_source(session, &trained, &source, &grid, choice, None)?;
             let dir = session.dir.join("relit");
             std::fs::create_dir_all(&dir)?;
             let name = format!("{kind}-{number}.png");
             relight::relight_to_file(session, &trained, &sols, &dir.join(&name))?;
-            Ok(PathBuf::from("relit").join(name))
+            relight::write_probe(&dir.join(&name), &grid)?;
+            Ok((PathBuf::from("relit").join(name), trained.outside_span(&grid)))
         })();
         match result {
-            Ok(rel) => {
+            Ok((rel, outside)) => {
                 self.relit += 1;
-                Reply::ok(format!("wrote {}", rel.display()))
+                let warning = if outside > relight::OUTSIDE_SPAN_WARNING {
+                    format!(
+                        " (warning: {:.0} % of this probe lies outside what the captures span: the light was never captured)",
+                        100.0 * outside
+                    )
+                } else {
+                    String::new()
+                };
+                Reply::ok(format!("wrote {}{warning}", rel.display()))
             }
             Err(e) => Reply::err("relight", e.to_string()),
         }
@@ -471,8 +493,8 @@ impl Handler for Appliance {
                 }
             }
             Command::Train { rank } => self.train(rank),
-            Command::RelightLight { direction, exponent } => {
-                self.relight(ProbeSource::Light { direction, exponent: exponent.unwrap_or(200.0) }, "light")
+            Command::RelightLight { direction, spread_deg } => {
+                self.relight(ProbeSource::Light { direction, spread_deg: spread_deg.unwrap_or(0.0) }, "light")
             }
             Command::RelightEnvmap(name) => {
                 let embedded = crate::synth::ENVMAPS.iter().find(|(n, _)| *n == name);

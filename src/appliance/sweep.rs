@@ -108,6 +108,11 @@ impl Sweep {
                 self.state = Armed;
                 vec![Signal(crate::hw::Signal::Idle)]
             }
+            // A session that already holds the captures asked for is done: nothing more is stored.
+            (Idle | Armed, Event::Start { .. }) if self.taken >= self.target => {
+                self.state = Done;
+                vec![Signal(crate::hw::Signal::Done), Finished(Done)]
+            }
             (Idle | Armed, Event::Start { now_ms }) => {
                 self.state = Capturing;
                 self.next_due_ms = now_ms;
@@ -219,6 +224,19 @@ mod tests {
         );
         assert_eq!(s.taken, 3);
         assert!(matches!(s.handle(Event::Tick { now_ms: 999 }), Outcome::Rejected { state: State::Done, .. }));
+    }
+
+    #[test]
+    fn a_session_already_full_stores_nothing_more() {
+        for mode in [Mode::Continuous { interval_ms: 100 }, Mode::Step] {
+            let mut s = Sweep::new(mode, 3, 3);
+            assert_eq!(
+                accepted(s.handle(Event::Start { now_ms: 0 })),
+                vec![Signal(crate::hw::Signal::Done), Finished(State::Done)]
+            );
+            assert!(s.finished() && s.taken == 3);
+            assert!(matches!(s.handle(Event::Trigger), Outcome::Rejected { .. }));
+        }
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! Argument definitions (names and flags as DESIGN.md gives them).
 
 use clap::{Parser, Subcommand};
+use probelight::probe::calibrate::BallPreset;
 use probelight::probe::{transfer::Transfer, ProbeBox};
 use probelight::solver::Eta;
 use std::path::PathBuf;
@@ -39,6 +40,9 @@ pub enum Command {
         /// Write raw RGGB mosaics (16-bit PGM of sensor codes) instead of RGB frames.
         #[arg(long)]
         bayer: bool,
+        /// The probe ball: snooker, gray or chrome.
+        #[arg(long, default_value = "snooker")]
+        ball: BallPreset,
     },
     /// Import a folder of photographs as a session.
     Import {
@@ -55,11 +59,34 @@ pub enum Command {
         #[arg(long, default_value = "auto")]
         transfer: Transfer,
     },
-    /// Learn the probe prior and the low-rank target factors.
+    /// Calibrate the probe (ball outline, material, per-capture lights), learn the probe prior
+    /// and the low-rank target factors, and choose the session's η by leave-one-out.
     Train {
         session: PathBuf,
         #[arg(long, default_value_t = 64)]
         rank: usize,
+        /// The ball the calibration starts from and prefers: snooker, gray, chrome or auto.
+        #[arg(long, default_value = "auto")]
+        ball: BallPreset,
+        /// Directions of the calibration's light model (more resolve sharper highlights; the
+        /// cost grows with their square).
+        #[arg(long, default_value_t = probelight::probe::calibrate::DIRECTIONS)]
+        directions: usize,
+    },
+    /// Re-run the probe calibration of a session (train does it too).
+    Calibrate {
+        session: PathBuf,
+        #[arg(long, default_value = "auto")]
+        ball: BallPreset,
+        #[arg(long, default_value_t = probelight::probe::calibrate::DIRECTIONS)]
+        directions: usize,
+    },
+    /// Export what the calibration learnt.
+    Export {
+        session: PathBuf,
+        /// A RelightLab / RTIBuilder light-position file: N, then `filename x y z` per capture.
+        #[arg(long)]
+        lp: PathBuf,
     },
     /// Relight the target for a novel probe.
     Relight {
@@ -68,17 +95,18 @@ pub enum Command {
         probe_photo: Option<PathBuf>,
         #[arg(long, group = "source")]
         probe_image: Option<PathBuf>,
-        /// X,Y,Z[:EXPONENT], camera space (+X right, +Y up, +Z towards the camera).
-        #[arg(long, group = "source")]
+        /// X,Y,Z[:SPREAD]: a distant light towards X,Y,Z in camera space (+X right, +Y up, +Z
+        /// towards the camera), SPREAD its angular radius in degrees (default 0: small).
+        #[arg(long, group = "source", allow_hyphen_values = true)]
         light: Option<String>,
         #[arg(long, group = "source")]
         envmap: Option<PathBuf>,
         /// Turn the environment map about +Y, in degrees.
-        #[arg(long, default_value_t = 0.0)]
+        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
         yaw: f64,
-        /// η relative to σ₁², `auto` (generalised cross-validation per probe), or `session` (the
-        /// leave-one-out η that `probelight eval` recorded for the session).
-        #[arg(long, default_value = "auto")]
+        /// η relative to σ₁², `session` (the leave-one-out η chosen at train time, or recorded
+        /// by `probelight eval`), or `auto` (generalised cross-validation per probe photo).
+        #[arg(long, default_value = "session")]
         eta: String,
         /// Run the negative-pixel second pass with η₂ = FACTOR · η.
         #[arg(long)]
@@ -160,19 +188,23 @@ fn parse_box(s: &str) -> Result<ProbeBox, String> {
     s.parse::<ProbeBox>().map_err(|e| e.to_string())
 }
 
-/// Parses `X,Y,Z[:EXPONENT]`.
+/// Parses `X,Y,Z[:SPREAD]` (spread in degrees, 0 to 90).
 pub fn parse_light(s: &str) -> Result<([f64; 3], f64), String> {
-    let (dir, exp) = match s.split_once(':') {
-        Some((d, e)) => (d, e.trim().parse::<f64>().map_err(|_| format!("bad exponent in `{s}`"))?),
-        None => (s, 200.0),
+    let (dir, spread) = match s.split_once(':') {
+        Some((d, e)) => (d, e.trim().parse::<f64>().map_err(|_| format!("bad spread in `{s}`: degrees 0 to 90"))?),
+        None => (s, 0.0),
     };
     let v: Vec<f64> = dir
         .split(',')
         .map(|x| x.trim().parse::<f64>())
         .collect::<Result<_, _>>()
-        .map_err(|_| format!("bad light `{s}`: expected X,Y,Z[:EXPONENT]"))?;
+        .map_err(|_| format!("bad light `{s}`: expected X,Y,Z[:SPREAD]"))?;
     match v[..] {
-        [x, y, z] if v.iter().all(|c| c.is_finite()) && exp.is_finite() && exp >= 0.0 => Ok(([x, y, z], exp)),
-        _ => Err(format!("bad light `{s}`: expected X,Y,Z[:EXPONENT] with finite numbers")),
+        [x, y, z]
+            if v.iter().all(|c| c.is_finite()) && (0.0..=90.0).contains(&spread) && v.iter().any(|c| *c != 0.0) =>
+        {
+            Ok(([x, y, z], spread))
+        }
+        _ => Err(format!("bad light `{s}`: expected X,Y,Z[:SPREAD], a non-zero direction and 0 ≤ SPREAD ≤ 90 degrees")),
     }
 }

@@ -92,10 +92,12 @@ pub fn phase(name: &str, dir: &Path, captures: usize, width: u32, height: u32) -
             let r = train::train(&s, &TrainOptions::default())?;
             report(
                 &format!(
-                    "train {captures} x {width}x{height}, k = {} (prior {:.0} ms, factors {:.1} s)",
+                    "train {captures} x {width}x{height}, k = {} (calibration {:.1} s, prior {:.0} ms, factors {:.1} s, η {:.1} s)",
                     r.meta.k,
+                    r.calibration.seconds,
                     r.prior_seconds * 1e3,
-                    r.factor_seconds
+                    r.factor_seconds,
+                    r.eta_seconds
                 ),
                 t0.elapsed().as_secs_f64(),
             );
@@ -103,8 +105,11 @@ pub fn phase(name: &str, dir: &Path, captures: usize, width: u32, height: u32) -
         "relight" => {
             let s = Session::open(&session_dir)?;
             let trained = Trained::load(&s)?;
-            let grid =
-                relight::probe_grid(&s, &trained, &ProbeSource::Light { direction: [0.3, 0.6, 0.7], exponent: 50.0 })?;
+            let grid = relight::probe_grid(
+                &s,
+                &trained,
+                &ProbeSource::Light { direction: [0.3, 0.6, 0.7], spread_deg: 10.0 },
+            )?;
             let sols = trained.solve(&grid, &MapOptions::default())?;
             let t1 = Instant::now();
             relight::relight_to_file(&s, &trained, &sols, &dir.join("relit.png"))?;

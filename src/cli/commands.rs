@@ -3,12 +3,13 @@
 use super::args::{parse_light, Command};
 use super::CliResult;
 use probelight::demo::{self, DemoOptions};
+use probelight::probe::calibrate::CalibOptions;
+use probelight::session::calib::{self, SessionCalibration};
 use probelight::session::eval;
 use probelight::session::import::{self, ImportOptions, ProbeLocation};
 use probelight::session::relight::{self, ProbeSource, Trained};
 use probelight::session::train::{self, TrainOptions};
 use probelight::session::Session;
-use probelight::solver::{Eta, MapOptions};
 use probelight::synth::{self, SynthOptions};
 
 pub fn dispatch(cmd: Command) -> CliResult {
@@ -31,9 +32,31 @@ pub fn dispatch(cmd: Command) -> CliResult {
             );
             Ok(())
         }
-        Command::Train { session, rank } => {
+        Command::Calibrate { session, ball, directions } => {
             let s = Session::open(&session)?;
-            let report = train::train(&s, &TrainOptions { rank, ..TrainOptions::default() })?;
+            let opts = CalibOptions { preset: ball, directions, ..CalibOptions::default() };
+            let (cal, _) = calib::calibrate_session(&s, &opts)?;
+            print_calibration(&cal);
+            println!("(retrain with `probelight train` so the prior uses the refined probe crop)");
+            Ok(())
+        }
+        Command::Export { session, lp } => {
+            let s = Session::open(&session)?;
+            let cal = calib::load(&s)?
+                .ok_or_else(|| format!("{} has no calibration: run `probelight calibrate` first", session.display()))?;
+            calib::write_lp(&s, &cal, &lp)?;
+            println!("wrote {} ({} captures)", lp.display(), cal.ball.lights.len());
+            Ok(())
+        }
+        Command::Train { session, rank, ball, directions } => {
+            let s = Session::open(&session)?;
+            let calibration = CalibOptions { preset: ball, directions, ..CalibOptions::default() };
+            let report = train::train(&s, &TrainOptions { rank, calibration, ..TrainOptions::default() })?;
+            print_calibration(&report.calibration);
+            println!(
+                "session η = {:.2e} σ₁² (leave-one-out over the captures, {:.2} s)",
+                report.session_eta, report.eta_seconds
+            );
             let m = &report.meta;
             println!(
                 "trained {} captures: rank {} (per channel {:?}, variance kept {}), prior {:.1} ms, factors {:.2} s ({} rows a band)",
@@ -64,8 +87,8 @@ pub fn dispatch(cmd: Command) -> CliResult {
             } else if let Some(p) = probe_image {
                 ProbeSource::Image(p)
             } else if let Some(l) = light {
-                let (direction, exponent) = parse_light(&l)?;
-                ProbeSource::Light { direction, exponent }
+                let (direction, spread_deg) = parse_light(&l)?;
+                ProbeSource::Light { direction, spread_deg }
             } else if let Some(p) = envmap {
                 ProbeSource::Envmap { path: p, yaw: yaw.to_radians() }
             } else {
@@ -73,29 +96,35 @@ pub fn dispatch(cmd: Command) -> CliResult {
             };
             let s = Session::open(&session)?;
             let trained = Trained::load(&s)?;
-            let eta = match eta.as_str() {
-                "session" => Eta::Relative(
-                    trained
-                        .meta
-                        .session_eta
-                        .ok_or("this session has no recorded η: run `probelight eval` on it first")?,
-                ),
-                other => other.parse::<Eta>()?,
-            };
+            let choice: relight::EtaChoice = eta.parse()?;
+            if let Some(p) = second_pass {
+                if !(p.is_finite() && p > 0.0) {
+                    return Err(format!("--second-pass must be a finite factor > 0, got {p}").into());
+                }
+            }
             let grid = relight::probe_grid(&s, &trained, &source)?;
-            let sols = trained.solve(&grid, &MapOptions { eta, second_pass })?;
+            let (sols, which) = relight::solve_source(&s, &trained, &source, &grid, choice, second_pass)?;
             let written = relight::relight_to_file(&s, &trained, &sols, &out)?;
+            let probe = relight::write_probe(&out, &grid)?;
             if let Some(csv) = coefficients {
                 relight::write_coefficients(&csv, &s, &trained, &sols)?;
             }
             let etas: Vec<String> = sols.iter().map(|s| format!("{:.3e}", s.eta_relative)).collect();
             println!(
-                "wrote {} and {} (η/σ₁² per channel {}, storage error ≤ {:.1e})",
+                "wrote {}, {} and the probe used, {} (η/σ₁² per channel {} by {which}, storage error ≤ {:.1e})",
                 written.image.display(),
                 written.preview.display(),
+                probe.display(),
                 etas.join("/"),
                 written.error_bound.iter().cloned().fold(0.0, f64::max)
             );
+            let outside = trained.outside_span(&grid);
+            if outside > relight::OUTSIDE_SPAN_WARNING {
+                eprintln!(
+                    "warning: {:.0} % of this probe lies outside what the captures span: the light asked for was never captured, expect a poor relight",
+                    100.0 * outside
+                );
+            }
             Ok(())
         }
         Command::Sweep { board, session, camera, probe_box, target_box, captures, realtime } => {
@@ -125,9 +154,9 @@ pub fn dispatch(cmd: Command) -> CliResult {
         Command::BenchPhase { phase, dir, captures, width, height } => {
             super::bench::phase(&phase, &dir, captures, width, height)
         }
-        Command::Synth { scene, captures, out, seed, width, height, bayer } => {
+        Command::Synth { scene, captures, out, seed, width, height, bayer, ball } => {
             let bar = progress_bar("render");
-            let opts = SynthOptions { scene, captures, width, height, seed, bayer };
+            let opts = SynthOptions { scene, captures, width, height, seed, bayer, ball };
             let o = synth::synthesize(&opts, &out, advance(&bar))?;
             bar.finish_and_clear();
             println!(
@@ -175,6 +204,20 @@ pub fn dispatch(cmd: Command) -> CliResult {
             Ok(())
         }
     }
+}
+
+fn print_calibration(cal: &SessionCalibration) {
+    if let Some(c) = cal.circle {
+        println!(
+            "probe outline: centre {:.2},{:.2} radius {:.2} px{} (captured box {})",
+            c.cx,
+            c.cy,
+            c.r,
+            cal.outline_rms_px.map(|r| format!(", edge RMS {r:.2} px")).unwrap_or_else(|| ", not refined".into()),
+            cal.captured_box.map(|b| b.to_string()).unwrap_or_default()
+        );
+    }
+    println!("{} ({:.1} s)", cal.ball.summary(), cal.seconds);
 }
 
 /// A progress callback `(done, total)` that moves `bar`.

@@ -23,7 +23,7 @@ pub const COMMANDS: &[Spec] = &[
     Spec { name: "train", usage: "train [rank K]", help: "learn the prior and the factors of the session" },
     Spec {
         name: "relight",
-        usage: "relight light X Y Z [E] | relight envmap NAME | relight last-probe",
+        usage: "relight light X Y Z [SPREAD_DEG] | relight envmap NAME | relight last-probe",
         help: "relight the target; writes a file into the session",
     },
     Spec { name: "eta", usage: "eta V|auto", help: "noise level η relative to σ₁², or per-probe GCV" },
@@ -52,7 +52,7 @@ pub enum Command {
     Capture,
     ProbeBox(Option<[u32; 4]>),
     Train { rank: Option<u32> },
-    RelightLight { direction: [f64; 3], exponent: Option<f64> },
+    RelightLight { direction: [f64; 3], spread_deg: Option<f64> },
     RelightEnvmap(String),
     RelightLastProbe,
     Eta(Option<f64>),
@@ -175,11 +175,11 @@ pub fn parse(line: &str) -> Result<Command, ParseError> {
             if direction.iter().all(|c| *c == 0.0) {
                 return Err(err("range", "the light direction must not be zero"));
             }
-            let exponent = e.first().map(|e| number(e)).transpose()?;
-            if exponent.is_some_and(|e| e < 0.0) {
-                return Err(err("range", "the exponent must be ≥ 0"));
+            let spread = e.first().map(|e| number(e)).transpose()?;
+            if spread.is_some_and(|e| !(0.0..=90.0).contains(&e)) {
+                return Err(err("range", "the spread must be 0 to 90 degrees"));
             }
-            Ok(Command::RelightLight { direction, exponent })
+            Ok(Command::RelightLight { direction, spread_deg: spread })
         }
         ("relight", ["envmap", name]) => Ok(Command::RelightEnvmap(valid_name(name)?)),
         ("relight", ["last-probe"]) => Ok(Command::RelightLastProbe),
@@ -218,7 +218,7 @@ mod tests {
         assert_eq!(parse("probe box auto"), Ok(Command::ProbeBox(None)));
         assert_eq!(
             parse("relight light 0 1 1 40"),
-            Ok(Command::RelightLight { direction: [0.0, 1.0, 1.0], exponent: Some(40.0) })
+            Ok(Command::RelightLight { direction: [0.0, 1.0, 1.0], spread_deg: Some(40.0) })
         );
         assert_eq!(parse("eta 1e-3"), Ok(Command::Eta(Some(1e-3))));
         assert_eq!(parse("eta auto"), Ok(Command::Eta(None)));

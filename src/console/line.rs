@@ -2,7 +2,8 @@
 //!
 //! Printable ASCII is kept and echoed; backspace (0x08) and delete (0x7f) erase; CR, LF and CRLF
 //! end a line (CRLF counts once); Ctrl-C drops the line; ANSI escape sequences (`ESC [ … final`,
-//! arrow keys from a terminal) and every other control or non-ASCII byte are swallowed. A line
+//! arrow keys from a terminal) and every other control or non-ASCII byte are swallowed, except
+//! that CR and LF end a line even inside an unfinished escape sequence. A line
 //! longer than the buffer is not grown: the rest of it is discarded and its end reports
 //! [`Step::TooLong`], once.
 
@@ -55,6 +56,11 @@ impl LineEditor {
         }
         let after_cr = self.mode == Mode::AfterCr;
         if after_cr {
+            self.mode = Mode::Normal;
+        }
+        // CR and LF always end the line: an escape sequence left open by line noise or an
+        // unplugged terminal must not swallow it (nor the command after it).
+        if matches!(self.mode, Mode::Escape | Mode::Csi) && (byte == b'\r' || byte == b'\n') {
             self.mode = Mode::Normal;
         }
         match self.mode {
@@ -148,6 +154,15 @@ mod tests {
         assert_eq!(lines(b"st\x1b[Aat\x1b[1;5Dus\r"), ["status"]);
         assert_eq!(lines(b"sta\x03status\r"), ["status"]);
         assert_eq!(lines(b"\xff\xfestatus\x00\r"), ["status"]);
+    }
+
+    #[test]
+    fn an_escape_left_open_does_not_swallow_the_line_end() {
+        // A terminal unplugged mid-sequence: the CR/LF still end the line, the next command is
+        // whole, whether the sequence stopped after ESC or inside its parameters.
+        assert_eq!(lines(b"status \x1b[\r\nhelp\r\n"), ["status ", "help"]);
+        assert_eq!(lines(b"status\x1b\rhelp\n"), ["status", "help"]);
+        assert_eq!(lines(b"status\x1b[12;\nhelp\r"), ["status", "help"]);
     }
 
     #[test]

@@ -17,7 +17,7 @@ use crate::session::eval::{self, EvalReport};
 use crate::session::relight::{self, ProbeSource, Trained};
 use crate::session::train::{self, TrainOptions};
 use crate::session::{Manifest, Session};
-use crate::solver::{Eta, MapOptions};
+use crate::solver::Eta;
 use crate::synth::{self, SynthOptions};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -66,7 +66,8 @@ pub fn format_report(r: &EvalReport) -> String {
     for (i, m) in methods.iter().enumerate() {
         let _ = write!(s, "| {m} |");
         for l in &r.truth {
-            let _ = write!(s, " {:.2} |", l.scores[i].psnr);
+            let v = l.scores[i].psnr;
+            let _ = if v.is_nan() { write!(s, " – |") } else { write!(s, " {v:.2} |") };
         }
         let _ = writeln!(s);
     }
@@ -96,6 +97,7 @@ pub fn run(
         height: opts.height,
         seed: 1,
         bayer: false,
+        ball: crate::probe::calibrate::BallPreset::Snooker,
     };
     let out = synth::synthesize(&synth_opts, &capture, &mut progress)?;
     step("sweeping through the replay camera, as the box would");
@@ -128,7 +130,15 @@ pub fn run(
             ));
         }
     }
-    sources.push(("light-upper-left".into(), ProbeSource::Light { direction: [-0.5, 0.7, 0.5], exponent: 60.0 }, None));
+    for t in &out.truth {
+        if let Some(spec) = t.light {
+            sources.push((
+                format!("{}-light", t.name),
+                ProbeSource::Light { direction: spec.direction, spread_deg: spec.spread_deg },
+                Some(capture.join(&t.target)),
+            ));
+        }
+    }
     for (name, bytes) in synth::ENVMAPS {
         let path = env_dir.join(format!("{name}.hdr"));
         std::fs::write(&path, bytes)?;
@@ -153,8 +163,8 @@ pub fn run(
     let mut relit = Vec::new();
     for (i, (name, source, truth)) in sources.iter().enumerate() {
         let grid = relight::probe_grid(&session, &trained, source)?;
-        // The session's leave-one-out η scores better than per-probe GCV (see fidelity.md).
-        let sols = trained.solve(&grid, &MapOptions { eta: Eta::Relative(eval.loo_eta), second_pass: None })?;
+        // The session's η scores better than per-probe GCV (see fidelity.md).
+        let (sols, _) = relight::solve_source(&session, &trained, source, &grid, relight::EtaChoice::Session, None)?;
         let path = relit_dir.join(format!("{name}.png"));
         relight::relight_to_file(&session, &trained, &sols, &path)?;
         let img = image_io::load(&path, Transfer::Linear)?;
@@ -187,6 +197,7 @@ fn sweep_recording(
     let info = &out.info;
     let manifest = Manifest {
         truth: Some(std::fs::canonicalize(recording.join("truth"))?),
+        focal_px: info.focal_px,
         ..Manifest::for_camera(
             info.width,
             info.height,

@@ -10,6 +10,7 @@
 
 use super::brdf::{dot, reflect, Material, Vec3};
 use super::directions::DirectionSet;
+use super::geometry::BallView;
 use super::in_mask;
 use crate::solver::fixed::{PROBE_LEN, PROBE_RES};
 
@@ -53,23 +54,33 @@ pub fn shade(
     out
 }
 
-/// The probe grid (64 × 64 × 3, zero outside the mask) of a ball of material `m`.
+/// The probe grid (64 × 64 × 3, zero outside the mask) of a ball of material `m` filling the
+/// grid, seen orthographically.
 pub fn render_ball(m: &Material, set: &DirectionSet, radiance: &[[f32; 3]]) -> Vec<f32> {
+    render_view(m, &BallView::orthographic(), set, radiance)
+}
+
+/// The probe grid of a ball of material `m` as `view` sees it: each cell is the weighted mean of
+/// its samples, as the probe crop is an area average (samples off the ball count as black).
+pub fn render_view(m: &Material, view: &BallView, set: &DirectionSet, radiance: &[[f32; 3]]) -> Vec<f32> {
     let act = active(radiance);
     let mut grid = vec![0.0f32; PROBE_LEN];
-    let half = PROBE_RES as f64 / 2.0;
     for y in 0..PROBE_RES {
         for x in 0..PROBE_RES {
             if !in_mask(x, y) {
                 continue;
             }
-            let u = (x as f64 + 0.5 - half) / half;
-            let w = (half - (y as f64 + 0.5)) / half;
-            let z = (1.0 - u * u - w * w).max(0.0).sqrt();
-            let rgb = shade(m, [u, w, z], [0.0, 0.0, 1.0], set, radiance, &act, |_| true);
-            let i = (y * PROBE_RES + x) * 3;
+            let cell = y * PROBE_RES + x;
+            let mut rgb = [0.0f64; 3];
+            for (s, weight) in view.cell(cell) {
+                let Some(s) = s else { continue };
+                let o = shade(m, s.n, s.v, set, radiance, &act, |_| true);
+                for c in 0..3 {
+                    rgb[c] += weight * o[c];
+                }
+            }
             for c in 0..3 {
-                grid[i + c] = rgb[c] as f32;
+                grid[cell * 3 + c] = rgb[c] as f32;
             }
         }
     }

@@ -55,6 +55,12 @@ pub enum Specular {
     Metal {
         f0: [f64; 3],
     },
+    /// A calibrated lobe: the dielectric Fresnel curve of index `ior` times a per-channel `tint`
+    /// (which also carries the camera's channel gains and the light's scale).
+    Tinted {
+        ior: f64,
+        tint: [f64; 3],
+    },
 }
 
 /// A material of the model above.
@@ -75,6 +81,7 @@ impl Material {
         match self.specular {
             Specular::None => [0.0; 3],
             Specular::Dielectric { ior } => [fresnel_dielectric(cos_v, ior); 3],
+            Specular::Tinted { ior, tint } => tint.map(|t| t * fresnel_dielectric(cos_v, ior)),
             Specular::Metal { f0 } => {
                 let t = (1.0 - cos_v.clamp(0.0, 1.0)).powi(5);
                 [f0[0] + (1.0 - f0[0]) * t, f0[1] + (1.0 - f0[1]) * t, f0[2] + (1.0 - f0[2]) * t]

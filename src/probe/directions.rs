@@ -61,6 +61,34 @@ impl DirectionSet {
         best.0
     }
 
+    /// Angular spacing of the directions, radians (`√(4π/N)`).
+    pub fn spacing(&self) -> f64 {
+        self.solid_angle.sqrt()
+    }
+
+    /// A smooth disc of light around `towards` of angular radius `radius` (radians), carrying
+    /// power `power · colour` (`Σ_k L_k Δω`): weights `(1 − (θ/r)²)²` for `θ < r`. A radius below
+    /// the spacing is widened to it, so a point light interpolates between its nearest directions
+    /// instead of snapping to one.
+    pub fn disc_light(&self, towards: Vec3, radius: f64, colour: [f64; 3], power: f64) -> Vec<[f32; 3]> {
+        let c = normalize(towards);
+        let r = radius.max(self.spacing());
+        let w: Vec<f64> = self
+            .dirs
+            .iter()
+            .map(|&d| {
+                let t = dot(d, c).clamp(-1.0, 1.0).acos() / r;
+                if t < 1.0 {
+                    (1.0 - t * t).powi(2)
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let total: f64 = w.iter().sum::<f64>() * self.solid_angle;
+        w.iter().map(|&x| colour.map(|ch| (x / total.max(1e-30) * power * ch) as f32)).collect()
+    }
+
     /// A light lobe around `towards` of exponent `exponent`, carrying irradiance `power · colour` at
     /// normal incidence, as radiance on the set (normalised so the sampled lobe keeps its power).
     pub fn lobe_light(&self, towards: Vec3, exponent: f64, colour: [f64; 3], power: f64) -> Vec<[f32; 3]> {
@@ -101,6 +129,25 @@ mod tests {
         assert!((set.solid_angle * 2048.0 - 4.0 * std::f64::consts::PI).abs() < 1e-9);
         let probe = normalize([0.3, 0.5, -0.8]);
         assert!(dot(set.dirs[set.nearest(probe)], probe) > (0.1f64).cos());
+    }
+
+    #[test]
+    fn a_disc_keeps_its_power_and_centre_however_small() {
+        let set = DirectionSet::fibonacci(2048);
+        for radius in [0.0, 0.02, 0.3] {
+            let towards = normalize([0.3, 0.6, 0.7]);
+            let l = set.disc_light(towards, radius, [1.0, 1.0, 1.0], 1.5);
+            let total: f64 = l.iter().map(|x| f64::from(x[0])).sum::<f64>() * set.solid_angle;
+            assert!((total - 1.5).abs() < 1e-5, "{total}");
+            let mut mean = [0.0; 3];
+            for (x, d) in l.iter().zip(&set.dirs) {
+                for c in 0..3 {
+                    mean[c] += f64::from(x[0]) * d[c];
+                }
+            }
+            let angle = dot(normalize(mean), towards).min(1.0).acos().to_degrees();
+            assert!(angle < 1.0, "radius {radius}: centre off by {angle}°");
+        }
     }
 
     #[test]

@@ -80,6 +80,14 @@ pub fn to_directions(map: &LinearImage, set: &DirectionSet, yaw: f64, gain: f64)
         .collect()
 }
 
+/// Radiance scaled to power `power` (`Σ_k mean_c L_k Δω`), and the gain that took.
+pub fn scale_to_power(raw: &[[f32; 3]], set: &DirectionSet, power: f64) -> (Vec<[f32; 3]>, f64) {
+    let have: f64 =
+        raw.iter().map(|r| r.iter().map(|&x| f64::from(x)).sum::<f64>() / 3.0).sum::<f64>() * set.solid_angle;
+    let gain = power / have.max(1e-30);
+    (raw.iter().map(|r| r.map(|x| (f64::from(x) * gain) as f32)).collect(), gain)
+}
+
 /// Map coordinates of a direction (inverse of [`direction`]).
 pub fn coordinates(d: Vec3, yaw: f64) -> (f64, f64) {
     let two_pi = 2.0 * std::f64::consts::PI;

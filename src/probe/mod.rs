@@ -11,8 +11,10 @@
 
 pub mod ball;
 pub mod brdf;
+pub mod calibrate;
 pub mod directions;
 pub mod envmap;
+pub mod geometry;
 pub mod locate;
 pub mod transfer;
 
@@ -92,8 +94,27 @@ pub fn mask_indices() -> Vec<usize> {
 /// Area-resamples the box of `frame` to the 64 × 64 × 3 grid and zeroes what lies outside the mask.
 pub fn extract(frame: &LinearImage, bx: ProbeBox) -> Result<Vec<f32>, ProbeError> {
     bx.validate(frame.width, frame.height)?;
-    let cols = area_weights(bx.x, bx.w);
-    let rows = area_weights(bx.y, bx.h);
+    Ok(resample(
+        frame,
+        &area_weights(f64::from(bx.x), f64::from(bx.w), frame.width),
+        &area_weights(f64::from(bx.y), f64::from(bx.h), frame.height),
+    ))
+}
+
+/// Area-resamples the square around a sub-pixel circle (the ball's fitted outline) to the grid.
+pub fn extract_circle(frame: &LinearImage, circle: &geometry::Circle) -> Result<Vec<f32>, ProbeError> {
+    let bx = circle.bounding_box(frame.width, frame.height);
+    if !circle.inside(frame.width, frame.height) {
+        return Err(ProbeError::OutsideFrame { bx, width: frame.width, height: frame.height });
+    }
+    if 2.0 * circle.r < f64::from(MIN_BOX_SIDE) {
+        return Err(ProbeError::TooSmall { bx });
+    }
+    let (x0, y0, side) = (circle.cx - circle.r, circle.cy - circle.r, 2.0 * circle.r);
+    Ok(resample(frame, &area_weights(x0, side, frame.width), &area_weights(y0, side, frame.height)))
+}
+
+fn resample(frame: &LinearImage, cols: &[Vec<(u32, f64)>], rows: &[Vec<(u32, f64)>]) -> Vec<f32> {
     let mut grid = vec![0.0f32; PROBE_LEN];
     for (gy, row_w) in rows.iter().enumerate() {
         for (gx, col_w) in cols.iter().enumerate() {
@@ -115,7 +136,7 @@ pub fn extract(frame: &LinearImage, bx: ProbeBox) -> Result<Vec<f32>, ProbeError
             }
         }
     }
-    Ok(grid)
+    grid
 }
 
 /// Extracts a probe from an image of the probe alone: its whole extent is the ball's bounding box.
@@ -123,18 +144,19 @@ pub fn extract_whole(img: &LinearImage) -> Result<Vec<f32>, ProbeError> {
     extract(img, ProbeBox { x: 0, y: 0, w: img.width, h: img.height })
 }
 
-/// For each of the 64 output cells, the source pixels it covers and their weights (summing to 1).
-fn area_weights(start: u32, len: u32) -> Vec<Vec<(u32, f64)>> {
-    let scale = f64::from(len) / PROBE_RES as f64;
+/// For each of the 64 output cells of the span `[start, start + len)` (continuous pixel
+/// coordinates, inside `[0, limit]`), the source pixels it covers and their weights (summing to 1).
+pub(crate) fn area_weights(start: f64, len: f64, limit: u32) -> Vec<Vec<(u32, f64)>> {
+    let scale = len / PROBE_RES as f64;
     (0..PROBE_RES)
         .map(|g| {
-            let (a, b) = (g as f64 * scale, (g + 1) as f64 * scale);
+            let (a, b) = (start + g as f64 * scale, start + (g + 1) as f64 * scale);
             let mut w = Vec::new();
-            let mut s = a.floor() as u32;
-            while f64::from(s) < b && s < len {
+            let mut s = a.floor().max(0.0) as u32;
+            while f64::from(s) < b && s < limit {
                 let cover = (f64::from(s + 1)).min(b) - f64::from(s).max(a);
                 if cover > 0.0 {
-                    w.push((start + s, cover / scale));
+                    w.push((s, cover / scale));
                 }
                 s += 1;
             }
@@ -174,7 +196,7 @@ mod tests {
         }
         // Full-grid mean of the ramp (mask off) equals the box mean: check on one row.
         let row: f64 = (0..PROBE_RES)
-            .map(|gx| area_weights(10, 100)[gx].iter().map(|&(s, w)| w * f64::from(s)).sum::<f64>())
+            .map(|gx| area_weights(10.0, 100.0, 130)[gx].iter().map(|&(s, w)| w * f64::from(s)).sum::<f64>())
             .sum::<f64>()
             / 64.0;
         let want: f64 = (10..110).map(f64::from).sum::<f64>() / 100.0;
@@ -195,5 +217,17 @@ mod tests {
         assert!("1,2,30".parse::<ProbeBox>().is_err());
         assert!("1,2,0,4".parse::<ProbeBox>().is_err());
         assert!("a,b,c,d".parse::<ProbeBox>().is_err());
+    }
+
+    #[test]
+    fn a_circle_on_whole_pixels_crops_like_its_box() {
+        let mut frame = LinearImage::new(90, 70);
+        frame.data.iter_mut().enumerate().for_each(|(i, x)| *x = ((i * 37) % 101) as f32 / 100.0);
+        let bx = ProbeBox { x: 7, y: 3, w: 64, h: 64 };
+        let a = extract(&frame, bx).unwrap();
+        let b = extract_circle(&frame, &geometry::Circle::inscribed(bx)).unwrap();
+        assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-6));
+        let off = geometry::Circle { cx: 80.0, cy: 30.0, r: 20.0 };
+        assert!(matches!(extract_circle(&frame, &off), Err(ProbeError::OutsideFrame { .. })));
     }
 }

@@ -10,7 +10,7 @@
 //! Leave-one-out uses [`crate::solver::loo`] on the centred `R`; its baselines are the mean of the
 //! other captures (`‖I_j − Ī_{−j}‖² = (n/(n−1))² G_jj`) and the capture nearest in probe space.
 
-use super::relight::Trained;
+use super::relight::{self, ProbeSource, Trained};
 use super::{Session, SessionError};
 use crate::image_io::{self, ImageIoError};
 use crate::probe::{self, transfer::Transfer};
@@ -64,7 +64,14 @@ struct TruthEntry {
     name: String,
     frame: String,
     target: String,
+    #[serde(default)]
+    envmap: Option<(String, f64)>,
+    #[serde(default)]
+    light: Option<crate::synth::LightSpec>,
 }
+
+/// The method name of the synthetic-probe row of the truth table.
+pub const SYNTHETIC_ROW: &str = "probelight synthetic probe (--light / --envmap), synthetic η";
 
 /// Fixed η values (relative to σ₁²) that the tables sweep.
 pub const ETA_SWEEP: &[f64] = &[1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1];
@@ -146,13 +153,14 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
     let values = (pixels * CHANNELS) as f64;
 
     // Leave-one-out over the captures.
-    let grid = loo::log_grid(1e-8, 1.0, 33);
+    let grid = session_eta_grid();
     let chans: Vec<(&crate::solver::ChannelPrior, &[f64])> =
         trained.priors.iter().zip(&centred).map(|(p, g)| (p, g.as_slice())).collect();
     let loo_eta = match eta {
         Eta::Relative(r) => r,
         Eta::Auto => loo::choose_eta(&chans, &grid).0,
     };
+    let synthetic_eta = trained.meta.synthetic_eta.or(trained.meta.session_eta).unwrap_or(loo_eta);
     let loo_scores = |rel: f64| -> Vec<f64> {
         let per: Vec<Vec<f64>> = chans.iter().map(|(p, g)| loo::loo_errors(p, g, rel * p.sigma[0].powi(2))).collect();
         (0..n).map(|j| psnr(per.iter().map(|e| e[j]).sum::<f64>() / values)).collect()
@@ -223,6 +231,29 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
             scores.push(single(format!("probelight η={rel:.0e}"), err(&solve(Eta::Relative(rel), None)?)));
         }
         scores.push(single("η=0 (pseudo-inverse)".into(), err(&solve(Eta::Relative(0.0), None)?)));
+        let synthetic = match (&e.light, &e.envmap, trained.calibration.as_ref()) {
+            (Some(spec), _, Some(_)) => Some(relight::probe_grid(
+                session,
+                trained,
+                &ProbeSource::Light { direction: spec.direction, spread_deg: spec.spread_deg },
+            )?),
+            (None, Some((name, _)), Some(cal)) => crate::synth::ENVMAPS
+                .iter()
+                .find(|(n, _)| n == name)
+                .map(|(n, bytes)| crate::synth::embedded_envmap(n, bytes))
+                .transpose()
+                .map_err(|err| EvalError::Truth { path: base.join(&e.target), why: err.to_string() })?
+                .map(|map| relight::envmap_grid(session, cal, &map, 0.0)),
+            _ => None,
+        };
+        let synthetic_psnr = match synthetic {
+            Some(g) => {
+                let sols = trained.solve_synthetic(session, &g, synthetic_eta)?;
+                err(&sols.iter().zip(&trained.priors).map(|(s, p)| s.lambda(p)).collect::<Vec<_>>())
+            }
+            None => f64::NAN,
+        };
+        scores.push(single(SYNTHETIC_ROW.into(), synthetic_psnr));
         let q = nearest_probe(&grids, usize::MAX, Some(&grid_l));
         let one_hot: Vec<f64> = (0..n).map(|i| if i == q { 1.0 } else { 0.0 }).collect();
         scores.push(single("nearest capture".into(), err(&vec![one_hot; CHANNELS])));
@@ -232,6 +263,117 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
         truth_rows.push(LightScores { light: e.name.clone(), scores });
     }
     Ok(EvalReport { n, pixels, loo_eta, loo: loo_rows, truth: truth_rows })
+}
+
+/// The uncentred target Gram `TᵀT` per channel (n × n, row-major) over every `stride`-th row
+/// and column of the relit region, in one pass over the frames.
+pub fn target_gram(session: &Session, n: usize, stride: u32) -> Result<Vec<Vec<f64>>, SessionError> {
+    let region = session.manifest.region();
+    let stride = stride.max(1);
+    let mut gram = vec![Mat::<f64>::zeros(n, n); CHANNELS];
+    let mut readers = (0..n).map(|i| session.frame_reader(i)).collect::<Result<Vec<_>, _>>()?;
+    let cols: Vec<usize> = (0..region.w as usize).step_by(stride as usize).collect();
+    let band_rows = 16 * stride;
+    let mut buf = vec![0.0f32; band_rows as usize * region.w as usize * CHANNELS];
+    let mut y = 0;
+    while y < region.h {
+        let rows = band_rows.min(region.h - y);
+        let picked: Vec<usize> = (0..rows as usize).step_by(stride as usize).collect();
+        let p = picked.len() * cols.len();
+        let mut x = vec![Mat::<f64>::zeros(p, n); CHANNELS];
+        for (i, r) in readers.iter_mut().enumerate() {
+            let band = &mut buf[..rows as usize * region.w as usize * CHANNELS];
+            r.read_rows(region.y + y, region.y + y + rows, region.x, region.w, band)?;
+            for (a, &ry) in picked.iter().enumerate() {
+                for (b, &cx) in cols.iter().enumerate() {
+                    let at = (ry * region.w as usize + cx) * CHANNELS;
+                    for c in 0..CHANNELS {
+                        x[c][(a * cols.len() + b, i)] = f64::from(band[at + c]);
+                    }
+                }
+            }
+        }
+        for c in 0..CHANNELS {
+            matmul(gram[c].as_mut(), Accum::Add, x[c].transpose(), x[c].as_ref(), 1.0, Par::Seq);
+        }
+        y += rows;
+    }
+    Ok(gram.iter().map(|g| (0..n * n).map(|ij| g[(ij / n, ij % n)]).collect()).collect())
+}
+
+/// The η grid the session's leave-one-out choice searches (relative to σ₁²): the pseudo-inverse
+/// corner below 1e-6 is left out, as it only wins when a capture is repeated.
+pub fn session_eta_grid() -> Vec<f64> {
+    loo::log_grid(1e-6, 1.0, 25)
+}
+
+/// The strided target Gram of at most about `max_pixels` pixels (see [`target_gram`]).
+pub fn strided_gram(session: &Session, n: usize, max_pixels: usize) -> Result<Vec<Vec<f64>>, SessionError> {
+    let region = session.manifest.region();
+    let pixels = region.w as f64 * region.h as f64;
+    let stride = (pixels / max_pixels.max(1) as f64).sqrt().ceil().max(1.0) as u32;
+    target_gram(session, n, stride)
+}
+
+/// The η (relative to σ₁²) that minimises the closed-form leave-one-out error over the captures,
+/// from the uncentred target Gram `raw` (per channel).
+pub fn session_eta(priors: &[crate::solver::ChannelPrior], raw: &[Vec<f64>]) -> f64 {
+    let n = priors[0].n;
+    let centred: Vec<Vec<f64>> = raw.iter().map(|r| loo::centre_gram(r, n)).collect();
+    let chans: Vec<(&crate::solver::ChannelPrior, &[f64])> =
+        priors.iter().zip(&centred).map(|(p, g)| (p, g.as_slice())).collect();
+    loo::choose_eta(&chans, &session_eta_grid()).0
+}
+
+/// The η for synthetic probes, chosen on held-out captures: the prior is learnt again without
+/// the captures `held` (whose probes the calibrated ball rendered for their fitted lights, as
+/// `model_probes`), each rendered probe relights the remaining captures (solved on the ball's
+/// cells, as [`Trained::solve_synthetic`] does), and the η minimising the summed error against
+/// the held-out capture's own target wins: `Σ_j Σ_c ‖T_r λ_j − T_j‖² = λᵀR_rrλ − 2λᵀR_rj + R_jj`
+/// from the uncentred target Gram `R`. A rendered probe of a light the prior never saw is what
+/// `--light` and `--envmap` give, so this is their error, not the photos'.
+pub fn synthetic_eta(
+    grids: &[Vec<f32>],
+    raw: &[Vec<f64>],
+    model_probes: &[(usize, Vec<f32>)],
+    keep: &[bool],
+    params: &crate::solver::PriorParams,
+) -> Result<Option<f64>, crate::session::train::TrainError> {
+    let n = grids.len();
+    let held: Vec<usize> = model_probes.iter().map(|(j, _)| *j).collect();
+    let rest: Vec<usize> = (0..n).filter(|i| !held.contains(i)).collect();
+    if held.is_empty() || rest.len() < crate::solver::MIN_CAPTURES {
+        return Ok(None);
+    }
+    let rest_grids: Vec<Vec<f32>> = rest.iter().map(|&i| grids[i].clone()).collect();
+    let priors = crate::session::train::train_priors(&rest_grids, params)?;
+    let mask = probe::mask_indices();
+    let systems: Vec<crate::solver::masked::MaskedSystem> =
+        priors.iter().map(|p| crate::solver::masked::MaskedSystem::new(p, keep)).collect();
+    let probes: Vec<Vec<Vec<f64>>> =
+        model_probes.iter().map(|(_, g)| (0..CHANNELS).map(|c| probe::channel_vector(g, &mask, c)).collect()).collect();
+    let mut best: Option<(f64, f64)> = None;
+    for &rel in &session_eta_grid() {
+        let mut total = 0.0;
+        for ((j, _), chans) in model_probes.iter().zip(&probes) {
+            for c in 0..CHANNELS {
+                let Ok(sol) = systems[c].solve(&chans[c], rel) else { continue };
+                let lam = sol.lambda(&priors[c]);
+                let r = &raw[c];
+                let quad: f64 = rest
+                    .iter()
+                    .zip(&lam)
+                    .map(|(&a, la)| la * rest.iter().zip(&lam).map(|(&b, lb)| r[a * n + b] * lb).sum::<f64>())
+                    .sum();
+                let lin: f64 = rest.iter().zip(&lam).map(|(&a, la)| la * r[a * n + j]).sum();
+                total += quad - 2.0 * lin + r[j * n + j];
+            }
+        }
+        if best.is_none_or(|(_, t)| total < t) {
+            best = Some((rel, total));
+        }
+    }
+    Ok(best.map(|(rel, _)| rel))
 }
 
 /// Records the leave-one-out η in the session's factors, for `relight --eta session`.

@@ -116,6 +116,7 @@ pub fn import(
         transfer: opts.transfer,
         source: dir.display().to_string(),
         truth: truth.join("lights.json").exists().then(|| std::fs::canonicalize(&truth).unwrap_or(truth)),
+        focal_px: scene_focal_px(dir),
     };
     let mut staging = session_dir.as_os_str().to_owned();
     staging.push(".importing");
@@ -164,4 +165,12 @@ pub fn import(
     }
     std::fs::rename(&staging, session_dir).map_err(|e| SessionError::io(session_dir, e))?;
     Ok(Session::open(session_dir)?)
+}
+
+/// The focal length a recording's `scene.json` gives (synthetic recordings carry their camera),
+/// if any.
+fn scene_focal_px(dir: &Path) -> Option<f64> {
+    let bytes = std::fs::read(dir.join("scene.json")).ok()?;
+    let value: serde_json::Value = serde_json::from_slice(&bytes).ok()?;
+    value.get("focal_px")?.as_f64().filter(|f| f.is_finite() && *f > 0.0)
 }

@@ -16,6 +16,7 @@
 //! record are leftovers of an interrupted capture and are ignored (and overwritten by the next).
 
 pub mod atomic;
+pub mod calib;
 pub mod eval;
 
 pub mod factors;
@@ -96,6 +97,10 @@ pub struct Manifest {
     /// A folder of ground truth (synthetic sessions), if any.
     #[serde(default)]
     pub truth: Option<PathBuf>,
+    /// The camera's focal length in pixels at this frame size (principal point at the centre),
+    /// if known: synthetic probes then see the ball from where the camera does.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub focal_px: Option<f64>,
 }
 
 impl Manifest {
@@ -117,6 +122,7 @@ impl Manifest {
             transfer: Transfer::Linear,
             source,
             truth: None,
+            focal_px: None,
         }
     }
 
@@ -164,16 +170,34 @@ const MANIFEST: &str = "manifest.json";
 const LOG: &str = "captures.log";
 
 impl Session {
-    /// Creates a new session directory (which must not exist, or be empty).
+    /// Creates a new session directory (which must not exist, or be empty, or hold only what
+    /// an interrupted creation left: empty `frames/` and `probes/`). The directory is built under
+    /// a temporary name and renamed into place, so a power cut leaves no session or a whole one.
     pub fn create(dir: &Path, manifest: Manifest) -> Result<Self, SessionError> {
-        if dir.exists() && std::fs::read_dir(dir).map_err(|e| SessionError::io(dir, e))?.next().is_some() {
-            return Err(SessionError::Exists { path: dir.to_owned() });
+        if dir.exists() {
+            if !unfinished_creation(dir)? {
+                return Err(SessionError::Exists { path: dir.to_owned() });
+            }
+            for sub in ["frames", "probes"] {
+                let p = dir.join(sub);
+                if p.exists() {
+                    std::fs::remove_dir_all(&p).map_err(|e| SessionError::io(&p, e))?;
+                }
+            }
+        }
+        let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "session".into());
+        let staging = dir.with_file_name(format!(".{name}.creating"));
+        if staging.exists() {
+            std::fs::remove_dir_all(&staging).map_err(|e| SessionError::io(&staging, e))?;
         }
         for sub in ["frames", "probes"] {
-            let p = dir.join(sub);
+            let p = staging.join(sub);
             std::fs::create_dir_all(&p).map_err(|e| SessionError::io(&p, e))?;
         }
-        write_manifest(dir, &manifest)?;
+        write_manifest(&staging, &manifest)?;
+        atomic::sync_dir(&staging).map_err(|e| SessionError::io(&staging, e))?;
+        // rename(2) replaces an empty directory, so an empty `dir` made by the user is fine too.
+        std::fs::rename(&staging, dir).map_err(|e| SessionError::io(dir, e))?;
         if let Some(parent) = dir.parent().filter(|p| !p.as_os_str().is_empty()) {
             atomic::sync_dir(parent).map_err(|e| SessionError::io(parent, e))?;
         }
@@ -275,6 +299,24 @@ impl Session {
     }
 }
 
+/// Whether `dir` holds nothing, or only the empty `frames/` and `probes/` of a creation that
+/// never got its manifest (made by an older build before it was killed).
+fn unfinished_creation(dir: &Path) -> Result<bool, SessionError> {
+    let io = |e| SessionError::io(dir, e);
+    for entry in std::fs::read_dir(dir).map_err(io)? {
+        let entry = entry.map_err(io)?;
+        let name = entry.file_name();
+        if name != "frames" && name != "probes" {
+            return Ok(false);
+        }
+        let p = entry.path();
+        if !p.is_dir() || std::fs::read_dir(&p).map_err(|e| SessionError::io(&p, e))?.next().is_some() {
+            return Ok(false);
+        }
+    }
+    Ok(true)
+}
+
 fn write_manifest(dir: &Path, manifest: &Manifest) -> Result<(), SessionError> {
     let path = dir.join(MANIFEST);
     let bytes = serde_json::to_vec_pretty(manifest).expect("manifest serialises");
@@ -305,6 +347,7 @@ pub(crate) mod tests {
             transfer: Transfer::Linear,
             source: "test".into(),
             truth: None,
+            focal_px: None,
         }
     }
 
@@ -339,6 +382,18 @@ pub(crate) mod tests {
         assert!(matches!(err, Err(SessionError::FrameSize { got_w: 21, .. })));
         assert!(s.captures.is_empty());
         assert!(matches!(Session::create(&sdir, manifest(20, 18)), Err(SessionError::Exists { .. })));
+        // What a kill during an older creation left (empty frames/ and probes/) is taken over;
+        // anything else is refused.
+        let half = dir.path().join("half");
+        std::fs::create_dir_all(half.join("frames")).unwrap();
+        std::fs::create_dir_all(half.join("probes")).unwrap();
+        let taken = Session::create(&half, manifest(20, 18)).unwrap();
+        assert!(taken.captures.is_empty() && half.join(MANIFEST).exists());
+        let busy = dir.path().join("busy");
+        std::fs::create_dir_all(busy.join("frames")).unwrap();
+        std::fs::write(busy.join("frames/000001.ppm"), b"x").unwrap();
+        assert!(matches!(Session::create(&busy, manifest(20, 18)), Err(SessionError::Exists { .. })));
+        assert!(!dir.path().join(".half.creating").exists());
         let mut m = manifest(20, 18);
         m.format_version = 7;
         std::fs::write(sdir.join(MANIFEST), serde_json::to_vec(&m).unwrap()).unwrap();

@@ -1,18 +1,78 @@
 //! Relighting a trained session for a novel probe, streaming the factors band by band.
 
+use super::calib::{self, SessionCalibration};
 use super::factors::{self, FactorMeta};
 use super::{Session, SessionError};
 use crate::image_io::{self, ImageIoError, LinearImage};
-use crate::probe::{self, ball, brdf::Material, directions::DirectionSet, envmap, ProbeError};
+use crate::probe::calibrate::RENDER_DIRECTIONS;
+use crate::probe::{self, ball, directions::DirectionSet, envmap, ProbeError};
 use crate::solver::factors::{b_len, FactorBasis, Relighter, CHANNELS};
 use crate::solver::map::{self, MapOptions, MapWorkspace};
-use crate::solver::{ChannelPrior, MapSolution, SolverError};
+use crate::solver::{ChannelPrior, Eta, MapSolution, SolverError};
 use std::fs::File;
 use std::io::{BufReader, Read, Write};
 use std::path::{Path, PathBuf};
 
-/// Directions used for synthetic probes.
-pub const SYNTH_DIRECTIONS: usize = 4096;
+/// How η is chosen for a relight.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum EtaChoice {
+    /// The session's: leave-one-out over the captures for photos, the synthetic η for lights and
+    /// maps (both chosen at train time).
+    Session,
+    /// Generalised cross-validation per probe photo; lights and maps use the session's.
+    Auto,
+    /// Relative to σ₁².
+    Given(f64),
+}
+
+impl std::str::FromStr for EtaChoice {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "session" => Ok(EtaChoice::Session),
+            other => match other.parse::<Eta>()? {
+                Eta::Auto => Ok(EtaChoice::Auto),
+                Eta::Relative(v) => Ok(EtaChoice::Given(v)),
+            },
+        }
+    }
+}
+
+/// Solves a probe of `source` with the η `choice` gives; returns the solutions and what chose η.
+/// Synthetic probes are solved on the ball's cells ([`Trained::solve_synthetic`]).
+pub fn solve_source(
+    session: &Session,
+    trained: &Trained,
+    source: &ProbeSource,
+    grid: &[f32],
+    choice: EtaChoice,
+    second_pass: Option<f64>,
+) -> Result<(Vec<MapSolution>, &'static str), RelightError> {
+    let synthetic = matches!(source, ProbeSource::Light { .. } | ProbeSource::Envmap { .. });
+    let meta = &trained.meta;
+    let untrained = || RelightError::Session(SessionError::NotTrained { path: session.dir.clone() });
+    if synthetic {
+        let (eta, which) = match choice {
+            EtaChoice::Given(v) => (v, "given"),
+            _ => match (meta.synthetic_eta, meta.session_eta) {
+                (Some(v), _) => (v, "the session's η for synthetic probes"),
+                (None, Some(v)) => (v, "the session's leave-one-out η"),
+                (None, None) => return Err(untrained()),
+            },
+        };
+        return Ok((trained.solve_synthetic(session, grid, eta)?, which));
+    }
+    let (eta, which) = match choice {
+        EtaChoice::Given(v) => (Eta::Relative(v), "given"),
+        EtaChoice::Auto => (Eta::Auto, "GCV per probe"),
+        EtaChoice::Session => (Eta::Relative(meta.session_eta.ok_or_else(untrained)?), "the session's leave-one-out η"),
+    };
+    Ok((trained.solve(grid, &MapOptions { eta, second_pass })?, which))
+}
+
+/// Above this share of a probe outside the captured span ([`Trained::outside_span`]) relighting
+/// warns that the light was never captured.
+pub const OUTSIDE_SPAN_WARNING: f64 = 0.5;
 
 /// Where the novel illumination comes from.
 #[derive(Debug, Clone, PartialEq)]
@@ -21,8 +81,9 @@ pub enum ProbeSource {
     Photo(PathBuf),
     /// A picture of the probe alone; its extent is the ball's bounding box.
     Image(PathBuf),
-    /// A light lobe towards `direction` (camera space: +X right, +Y up, +Z towards the camera).
-    Light { direction: [f64; 3], exponent: f64 },
+    /// A distant light towards `direction` (camera space: +X right, +Y up, +Z towards the
+    /// camera) of angular radius `spread_deg` (0: as small as the direction set resolves).
+    Light { direction: [f64; 3], spread_deg: f64 },
     /// An equirectangular HDR map, turned by `yaw` radians.
     Envmap { path: PathBuf, yaw: f64 },
 }
@@ -45,8 +106,10 @@ pub enum RelightError {
     Factors { path: PathBuf, why: String },
     #[error("{path}: {source}")]
     Write { path: PathBuf, source: std::io::Error },
-    #[error("the light direction must be a non-zero finite vector X,Y,Z")]
+    #[error("the light direction must be a non-zero finite vector X,Y,Z and its spread 0 to 90 degrees")]
     BadLight,
+    #[error("session {path} has no probe calibration: run `probelight calibrate {path}` (or train it again)")]
+    NotCalibrated { path: PathBuf },
 }
 
 /// A trained session, ready to relight.
@@ -54,18 +117,63 @@ pub struct Trained {
     pub meta: FactorMeta,
     pub priors: Vec<ChannelPrior>,
     pub mask: Vec<usize>,
+    pub calibration: Option<SessionCalibration>,
 }
 
 impl Trained {
     pub fn load(session: &Session) -> Result<Self, SessionError> {
         let meta = factors::load_meta(&session.dir)?;
         let priors = factors::load_priors(&session.dir, &meta)?;
-        Ok(Trained { meta, priors, mask: probe::mask_indices() })
+        let calibration = calib::load(session)?;
+        Ok(Trained { meta, priors, mask: probe::mask_indices(), calibration })
     }
 
-    /// Sum of the mean probe over channels and mask: the energy synthetic probes are scaled to.
-    pub fn mean_probe_energy(&self) -> f64 {
-        self.priors.iter().map(|p| p.mean.iter().sum::<f64>()).sum()
+    /// Per element of the channel probe vectors, whether it lies on the ball as the calibration
+    /// sees it (the cells a synthetic probe is fitted on); all true without a calibration.
+    pub fn ball_rows(&self, session: &Session) -> Vec<bool> {
+        match &self.calibration {
+            Some(cal) => calib::ball_rows(session, cal),
+            None => vec![true; self.mask.len()],
+        }
+    }
+
+    /// MAP solutions for a synthetic probe: fitted on the ball's cells only (a photo's rim shows
+    /// background there, a rendered ball does not), at `eta_relative`.
+    pub fn solve_synthetic(
+        &self,
+        session: &Session,
+        grid: &[f32],
+        eta_relative: f64,
+    ) -> Result<Vec<MapSolution>, RelightError> {
+        let keep = self.ball_rows(session);
+        (0..CHANNELS)
+            .map(|c| {
+                let s = probe::channel_vector(grid, &self.mask, c);
+                crate::solver::masked::solve_masked(&self.priors[c], &s, &keep, eta_relative)
+                    .map_err(|source| RelightError::Solver { channel: c, source })
+            })
+            .collect()
+    }
+
+    /// Share of a probe's deviation from the mean probe `‖S − S̄‖²` that lies outside the span
+    /// the prior keeps (`‖(I − U_kU_kᵀ)(S − S̄)‖²`), over all channels: near 0 for a light like
+    /// the captured ones, near 1 for one the captures never saw.
+    pub fn outside_span(&self, grid: &[f32]) -> f64 {
+        let (mut out, mut total) = (0.0, 0.0);
+        for (c, prior) in self.priors.iter().enumerate() {
+            let s = probe::channel_vector(grid, &self.mask, c);
+            let mut centred = vec![0.0; prior.m];
+            let mut p = vec![0.0; prior.rank()];
+            if let Ok(r0) = prior.project(&s, &mut centred, &mut p) {
+                total += r0;
+                out += (r0 - p.iter().map(|x| x * x).sum::<f64>()).max(0.0);
+            }
+        }
+        if total > 0.0 {
+            out / total
+        } else {
+            0.0
+        }
     }
 
     /// MAP solutions for a probe grid, one per channel.
@@ -81,22 +189,37 @@ impl Trained {
     }
 }
 
-/// Renders a synthetic probe and scales it to `energy` (the summed mean probe), if given.
-pub fn synthetic_grid(radiance: &[[f32; 3]], set: &DirectionSet, energy: Option<f64>) -> Vec<f32> {
-    let mut grid = ball::render_ball(&Material::SNOOKER_BALL, set, radiance);
-    if let Some(e) = energy {
-        let have: f64 = grid.iter().map(|&x| f64::from(x)).sum();
-        if have > 0.0 {
-            let s = (e / have) as f32;
-            grid.iter_mut().for_each(|x| *x *= s);
-        }
-    }
+/// A synthetic probe: the calibrated ball under `radiance` (unit power, on `set`) as the camera
+/// sees it. The light is weighted by where the sweep lit the ball from (light from elsewhere is
+/// blocked, by the table for one, or was never captured), and what remains is brought to unit
+/// power, the median power the captures' lights brought the ball (by at most 4×). Values are
+/// clipped at sensor white, as the camera clips.
+pub fn synthetic_grid(
+    session: &Session,
+    cal: &SessionCalibration,
+    set: &DirectionSet,
+    radiance: &[[f32; 3]],
+) -> Vec<f32> {
+    let (covered, kept) = cal.ball.covered(set, radiance);
+    let gain = (1.0 / kept.max(MIN_KEPT)) as f32;
+    let covered: Vec<[f32; 3]> = covered.iter().map(|r| r.map(|x| x * gain)).collect();
+    let mut grid = ball::render_view(&cal.ball.material(), &cal.view(session), set, &covered);
+    // The camera clips at white, and so did every captured probe: a rendered highlight above it
+    // would lie far outside their span.
+    grid.iter_mut().for_each(|x| *x = x.min(1.0));
     grid
 }
 
-/// The probe grid (64 × 64 × 3) for a source.
+/// The smallest share of a synthetic light's power that is brought back up to unit power.
+const MIN_KEPT: f64 = 0.25;
+
+/// The probe grid (64 × 64 × 3) for a source. Photos are cropped with the probe box; lights and
+/// maps are rendered with the calibrated ball at unit power,
+/// which is the median captured light's power.
 pub fn probe_grid(session: &Session, trained: &Trained, source: &ProbeSource) -> Result<Vec<f32>, RelightError> {
     let m = &session.manifest;
+    let calibrated =
+        || trained.calibration.as_ref().ok_or_else(|| RelightError::NotCalibrated { path: session.dir.clone() });
     match source {
         ProbeSource::Photo(path) => {
             let img = image_io::load(path, m.transfer)?;
@@ -116,22 +239,43 @@ pub fn probe_grid(session: &Session, trained: &Trained, source: &ProbeSource) ->
             let img = image_io::load(path, m.transfer)?;
             probe::extract_whole(&img).map_err(|source| RelightError::Probe { path: path.clone(), source })
         }
-        ProbeSource::Light { direction, exponent } => {
+        ProbeSource::Light { direction, spread_deg } => {
             let len = direction.iter().map(|x| x * x).sum::<f64>().sqrt();
-            if !(len.is_finite() && len > 0.0 && exponent.is_finite()) {
+            if !(len.is_finite() && len > 0.0 && spread_deg.is_finite() && (0.0..=90.0).contains(spread_deg)) {
                 return Err(RelightError::BadLight);
             }
-            let set = DirectionSet::fibonacci(SYNTH_DIRECTIONS);
-            let radiance = set.lobe_light(*direction, *exponent, [1.0; 3], 1.0);
-            Ok(synthetic_grid(&radiance, &set, Some(trained.mean_probe_energy())))
+            let cal = calibrated()?;
+            let set = DirectionSet::fibonacci(RENDER_DIRECTIONS);
+            let radiance = set.disc_light(*direction, spread_deg.to_radians(), [1.0; 3], 1.0);
+            Ok(synthetic_grid(session, cal, &set, &radiance))
         }
         ProbeSource::Envmap { path, yaw } => {
             let map = image_io::load(path, crate::probe::transfer::Transfer::Linear)?;
-            let set = DirectionSet::fibonacci(SYNTH_DIRECTIONS);
-            let radiance = envmap::to_directions(&map, &set, *yaw, 1.0);
-            Ok(synthetic_grid(&radiance, &set, Some(trained.mean_probe_energy())))
+            let cal = calibrated()?;
+            Ok(envmap_grid(session, cal, &map, *yaw))
         }
     }
+}
+
+/// The calibrated ball under an environment map scaled to unit power.
+pub fn envmap_grid(session: &Session, cal: &SessionCalibration, map: &LinearImage, yaw: f64) -> Vec<f32> {
+    let set = DirectionSet::fibonacci(RENDER_DIRECTIONS);
+    let raw = envmap::to_directions(map, &set, yaw, 1.0);
+    let (radiance, _) = envmap::scale_to_power(&raw, &set, 1.0);
+    synthetic_grid(session, cal, &set, &radiance)
+}
+
+/// The probe's path beside an output: `out.png` → `out.probe.png`.
+pub fn probe_path(out: &Path) -> PathBuf {
+    let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    out.with_file_name(format!("{stem}.probe.png"))
+}
+
+/// Writes the probe a relight used (linear 16-bit PNG, 64 × 64) next to its output.
+pub fn write_probe(out: &Path, grid: &[f32]) -> Result<PathBuf, RelightError> {
+    let path = probe_path(out);
+    image_io::save_linear(&path, &probe::grid_image(grid))?;
+    Ok(path)
 }
 
 /// Streams the relit region, band by band, to `sink(first_row, rows_rgb)`.

@@ -2,8 +2,10 @@
 //! and `Ī` band by band over the frames (see [`crate::solver::factors`]). Memory is bounded by the
 //! band: `rows × width × 3 × (n + k + 1) × 4` bytes plus the prior, whatever the frame count or size.
 
+use super::calib::{self, CalibrateError, SessionCalibration};
 use super::factors::{self, CrcWriter, FactorMeta};
 use super::{Session, SessionError};
+use crate::probe::calibrate::CalibOptions;
 use crate::probe::mask_indices;
 use crate::solver::factors::{b_len, FactorBasis, CHANNELS};
 use crate::solver::{ChannelPrior, PcaMethod, PriorParams, PriorWorkspace, SolverError, MIN_CAPTURES};
@@ -16,11 +18,21 @@ pub struct TrainOptions {
     pub method: PcaMethod,
     /// Bytes the band buffers may take.
     pub band_budget: usize,
+    /// The probe calibration run first (its refined outline crops the probes the prior learns).
+    pub calibration: CalibOptions,
+    /// Target pixels the session's leave-one-out η is chosen on (a strided subset).
+    pub eta_pixels: usize,
 }
 
 impl Default for TrainOptions {
     fn default() -> Self {
-        TrainOptions { rank: 64, method: PcaMethod::Gram, band_budget: 16 << 20 }
+        TrainOptions {
+            rank: 64,
+            method: PcaMethod::Gram,
+            band_budget: 16 << 20,
+            calibration: CalibOptions::default(),
+            eta_pixels: 1 << 16,
+        }
     }
 }
 
@@ -30,6 +42,8 @@ pub enum TrainError {
     Session(#[from] SessionError),
     #[error("training the probe prior of channel {channel}: {source}")]
     Solver { channel: usize, source: SolverError },
+    #[error(transparent)]
+    Calibrate(#[from] CalibrateError),
 }
 
 /// What training did, for the user.
@@ -39,6 +53,12 @@ pub struct TrainReport {
     pub prior_seconds: f64,
     pub factor_seconds: f64,
     pub band_rows: u32,
+    pub calibration: SessionCalibration,
+    /// The session's leave-one-out η (relative to σ₁²), recorded for `relight`.
+    pub session_eta: f64,
+    /// The η for synthetic probes, if the calibration gave model probes.
+    pub synthetic_eta: Option<f64>,
+    pub eta_seconds: f64,
 }
 
 /// Learns the prior for the three channels from the probe grids (in parallel, one thread each).
@@ -68,11 +88,10 @@ pub fn train_priors(grids: &[Vec<f32>], params: &PriorParams) -> Result<Vec<Chan
 pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, TrainError> {
     session.require_captures(MIN_CAPTURES)?;
     let n = session.captures.len();
+    let (calibration, grids) = calib::calibrate_session(session, &opts.calibration)?;
     let t0 = Instant::now();
-    let grids = (0..n).map(|i| session.probe(i)).collect::<Result<Vec<_>, _>>()?;
     let params = PriorParams { method: opts.method, max_rank: opts.rank.max(1), ..PriorParams::default() };
     let priors = train_priors(&grids, &params)?;
-    drop(grids);
     let prior_seconds = t0.elapsed().as_secs_f64();
 
     let t1 = Instant::now();
@@ -161,8 +180,26 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
         energy: priors.iter().map(|p| p.sigma.iter().map(|s| s * s).sum::<f64>() / p.total_variance).collect(),
         b_layout: factors::B_LAYOUT.to_owned(),
         session_eta: None,
+        synthetic_eta: None,
     };
+    let factor_seconds = t1.elapsed().as_secs_f64();
+    let t2 = Instant::now();
+    let raw = super::eval::strided_gram(session, n, opts.eta_pixels)?;
+    let session_eta = super::eval::session_eta(&priors, &raw);
+    let keep = calib::ball_rows(session, &calibration);
+    let synthetic_eta = super::eval::synthetic_eta(&grids, &raw, &calibration.ball.model_probes, &keep, &params)?;
+    drop(grids);
+    let meta = FactorMeta { session_eta: Some(session_eta), synthetic_eta, ..meta };
     factors::save_meta(&new_dir, &meta)?;
     factors::commit(&session.dir)?;
-    Ok(TrainReport { meta, prior_seconds, factor_seconds: t1.elapsed().as_secs_f64(), band_rows })
+    Ok(TrainReport {
+        meta,
+        prior_seconds,
+        factor_seconds,
+        band_rows,
+        calibration,
+        session_eta,
+        synthetic_eta,
+        eta_seconds: t2.elapsed().as_secs_f64(),
+    })
 }

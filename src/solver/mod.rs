@@ -24,6 +24,7 @@ pub mod fixed;
 pub mod gcv;
 pub mod loo;
 pub mod map;
+pub mod masked;
 pub mod prior;
 mod testutil;
 
@@ -46,6 +47,8 @@ pub enum SolverError {
     SvdFailed,
     #[error("the novel probe holds a non-finite value at element {element}")]
     NonFiniteProbe { element: usize },
+    #[error("too few probe pixels are kept to fit the prior's components (η = 0 with a masked probe)")]
+    MaskedSingular,
 }
 
 /// Minimum number of captures: with fewer, the prior has at most one direction and

@@ -17,7 +17,9 @@ pub mod scene;
 pub mod sensor;
 
 use crate::image_io::{self, ImageIoError, LinearImage};
-use crate::probe::brdf::{dot, normalize, Vec3};
+use crate::probe::brdf::Vec3;
+use crate::probe::brdf::{Material, Specular};
+use crate::probe::calibrate::BallPreset;
 use crate::probe::directions::DirectionSet;
 use crate::probe::{self, envmap, ProbeBox};
 use render::Prepared;
@@ -61,6 +63,8 @@ pub struct SynthOptions {
     /// Write the sweep's frames as raw RGGB mosaics (16-bit PGM of 12-bit sensor codes), as a raw
     /// sensor delivers them; the replay camera demosaics them. Ground truth stays RGB.
     pub bayer: bool,
+    /// The probe ball (`auto` renders the snooker ball).
+    pub ball: BallPreset,
 }
 
 /// `scene.json`: what an import needs to know.
@@ -74,6 +78,12 @@ pub struct SceneInfo {
     pub target_box: ProbeBox,
     pub sensor: Sensor,
     pub seed: u64,
+    /// The camera's focal length in pixels (principal point at the frame centre).
+    #[serde(default)]
+    pub focal_px: Option<f64>,
+    /// The probe ball.
+    #[serde(default)]
+    pub ball: Option<BallPreset>,
 }
 
 /// Per-frame metadata, `frame_NNNN.json`.
@@ -104,28 +114,53 @@ pub struct TruthLight {
     pub target: String,
     /// Noise-free probe grid (64 × 64, 16-bit PNG, linear): use with `--probe-image`.
     pub probe: String,
-    /// For environment maps: the embedded map's name and the gain applied.
+    /// For environment maps: the embedded map's name and the gain applied (novel lights are
+    /// scaled so the ball receives the median power the sweep's lights brought it).
     #[serde(default)]
     pub envmap: Option<(String, f64)>,
+    /// For distant lights: what `relight --light` is given for it.
+    #[serde(default)]
+    pub light: Option<LightSpec>,
+}
+
+/// A distant light as `relight --light X,Y,Z:SPREAD` gives it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LightSpec {
+    pub direction: Vec3,
+    /// Angular radius in degrees (0: as small as the direction set resolves).
+    pub spread_deg: f64,
+}
+
+/// Power `Σ_k L_k Δω` of each sweep light (a patch of power 1 plus the ambient light).
+pub const CAPTURE_POWER: f64 = 1.0 + AMBIENT as f64 * 4.0 * std::f64::consts::PI;
+
+/// Which directions reach the probe ball's centre past the other objects (the floor it rests on
+/// blocks the lower half, the backdrop the back).
+pub fn probe_visibility(scene: &Scene, set: &DirectionSet) -> Vec<bool> {
+    let Some((i, o)) = scene.objects.iter().enumerate().find(|(_, o)| o.is_probe) else {
+        return vec![true; set.len()];
+    };
+    let centre = match o.shape {
+        scene::Shape::Sphere { centre, .. } => centre,
+        scene::Shape::Plane { .. } => return vec![true; set.len()],
+    };
+    set.dirs.iter().map(|&d| !scene.occluded(centre, d, i)).collect()
+}
+
+/// Power of `radiance` that reaches the ball (mean over channels).
+pub fn received_power(radiance: &[[f32; 3]], visible: &[bool], set: &DirectionSet) -> f64 {
+    radiance
+        .iter()
+        .zip(visible)
+        .filter(|(_, &v)| v)
+        .map(|(r, _)| r.iter().map(|&x| f64::from(x)).sum::<f64>() / 3.0)
+        .sum::<f64>()
+        * set.solid_angle
 }
 
 /// A smooth patch of light around `centre` of angular radius `radius`, carrying irradiance `power`.
 pub fn patch(set: &DirectionSet, centre: Vec3, radius: f64, colour: [f64; 3], power: f64) -> Vec<[f32; 3]> {
-    let c = normalize(centre);
-    let w: Vec<f64> = set
-        .dirs
-        .iter()
-        .map(|&d| {
-            let t = dot(d, c).clamp(-1.0, 1.0).acos() / radius;
-            if t < 1.0 {
-                (1.0 - t * t).powi(2)
-            } else {
-                0.0
-            }
-        })
-        .collect();
-    let total: f64 = w.iter().sum::<f64>() * set.solid_angle;
-    w.iter().map(|&x| colour.map(|c| (x / total.max(1e-30) * power * c) as f32)).collect()
+    set.disc_light(centre, radius, colour, power)
 }
 
 /// A random patch centre on the walls and ceiling in front of the scene (where the operator can
@@ -159,8 +194,19 @@ pub fn embedded_envmap(name: &str, bytes: &[u8]) -> Result<LinearImage, SynthErr
     Ok(LinearImage { width: img.width(), height: img.height(), data: img.into_raw() })
 }
 
-/// A novel light: name, radiance, and the environment map it came from (name, gain).
-type NovelLight = (String, Vec<[f32; 3]>, Option<(String, f64)>);
+/// A novel light: name, radiance, the environment map it came from (name, gain), its light spec.
+type NovelLight = (String, Vec<[f32; 3]>, Option<(String, f64)>, Option<LightSpec>);
+
+/// The material of a probe ball preset (`auto`: the snooker ball).
+pub fn ball_material(ball: BallPreset) -> Material {
+    match ball {
+        BallPreset::Gray => Material { diffuse: [0.5, 0.5, 0.5], specular: Specular::None, exponent: 1.0 },
+        BallPreset::Chrome => {
+            Material { diffuse: [0.0; 3], specular: Specular::Metal { f0: [0.9, 0.9, 0.88] }, exponent: 3000.0 }
+        }
+        BallPreset::Snooker | BallPreset::Auto => Material::SNOOKER_BALL,
+    }
+}
 
 /// What a synthetic capture produced.
 pub struct SynthOutput {
@@ -185,8 +231,10 @@ pub fn synthesize(
     if opts.captures < 3 {
         return Err(SynthError::TooFew(opts.captures));
     }
-    let scene = Scene::named(&opts.scene, opts.width, opts.height)
+    let mut scene = Scene::named(&opts.scene, opts.width, opts.height)
         .ok_or_else(|| SynthError::UnknownScene { name: opts.scene.clone() })?;
+    scene.set_probe_material(ball_material(opts.ball));
+    let focal_px = (f64::from(opts.height) / 2.0) / (scene.fov / 2.0).tan();
     std::fs::create_dir_all(out.join("truth")).map_err(io_err(out))?;
     let set = DirectionSet::fibonacci(DIRECTIONS);
     let prepared = Prepared::new(&scene, set.clone());
@@ -197,7 +245,17 @@ pub fn synthesize(
     let ambient = vec![[AMBIENT; 3]; set.len()];
     let lights: Vec<Vec<[f32; 3]>> =
         sweep_lights(&set, opts.captures, &mut rng).iter().map(|l| add(l, &ambient)).collect();
-    let total = opts.captures + 6;
+    let total = opts.captures + 8;
+    // Novel lights carry, at the ball, the median power the sweep's lights brought there: what
+    // `relight` puts a synthetic probe at.
+    let visible = probe_visibility(&scene, &set);
+    let mut received: Vec<f64> = lights.iter().map(|l| received_power(l, &visible, &set)).collect();
+    received.sort_by(f64::total_cmp);
+    let capture_power = received[received.len() / 2];
+    let at_capture_power = |l: Vec<[f32; 3]>| -> (Vec<[f32; 3]>, f64) {
+        let gain = capture_power / received_power(&l, &visible, &set).max(1e-30);
+        (l.iter().map(|r| r.map(|x| (f64::from(x) * gain) as f32)).collect(), gain)
+    };
 
     // Lock the exposure on the first (largest) capture: its brightest target pixels at 0.8 white.
     let first = prepared.render(&lights[0]);
@@ -207,7 +265,6 @@ pub fn synthesize(
     let p99 = f64::from(values[values.len() * 99 / 100]).max(1e-6);
     let sensor = Sensor { full_well: 9000.0, read_noise: 3.0, bits: 12, exposure: 0.8 / p99 };
 
-    let mut probe_energy = 0.0;
     for (i, light) in lights.iter().enumerate() {
         let clean = if i == 0 { first.clone() } else { prepared.render(light) };
         let frame = LinearImage { data: sensor.expose(&clean.data, &mut rng), ..clean };
@@ -242,9 +299,6 @@ pub fn synthesize(
             white_level: opts.bayer.then(|| sensor.white_code()),
         };
         write_json(&out.join(format!("{name}.json")), &info)?;
-        if let Ok(grid) = probe::extract(&frame, probe_box) {
-            probe_energy += grid.iter().map(|&x| f64::from(x)).sum::<f64>() / opts.captures as f64;
-        }
         progress(i + 1, total);
     }
 
@@ -255,31 +309,39 @@ pub fn synthesize(
         "held-out-wide".into(),
         add(&patch(&set, wall_direction(&mut trng), 35f64.to_radians(), [1.0; 3], 1.0), &ambient),
         None,
+        None,
     ));
     novel.push((
         "held-out-small".into(),
         add(&patch(&set, wall_direction(&mut trng), 18f64.to_radians(), [1.0; 3], 1.0), &ambient),
         None,
+        None,
     ));
     let red = patch(&set, [-0.7, 0.5, 0.5], 25f64.to_radians(), [1.0, 0.25, 0.1], 0.7);
     let blue = patch(&set, [0.7, 0.4, 0.6], 25f64.to_radians(), [0.1, 0.3, 1.0], 0.7);
-    novel.push(("two-colours".into(), add(&add(&red, &blue), &ambient), None));
-    novel.push(("narrow".into(), add(&patch(&set, [0.3, 0.8, 0.5], 8f64.to_radians(), [1.0; 3], 1.0), &ambient), None));
+    novel.push(("two-colours".into(), add(&add(&red, &blue), &ambient), None, None));
+    novel.push((
+        "narrow".into(),
+        add(&patch(&set, [0.3, 0.8, 0.5], 8f64.to_radians(), [1.0; 3], 1.0), &ambient),
+        None,
+        None,
+    ));
+    // Distant lights as `relight --light` makes them: a point light and a 20° disc.
+    for (name, spec) in [
+        ("light-upper-left", LightSpec { direction: [-0.5, 0.7, 0.5], spread_deg: 0.0 }),
+        ("light-right-20deg", LightSpec { direction: [0.8, 0.35, 0.5], spread_deg: 20.0 }),
+    ] {
+        let (l, _) = at_capture_power(set.disc_light(spec.direction, spec.spread_deg.to_radians(), [1.0; 3], 1.0));
+        novel.push((name.into(), l, None, Some(spec)));
+    }
     for (name, bytes) in ENVMAPS {
         let map = embedded_envmap(name, bytes)?;
         let raw = envmap::to_directions(&map, &set, 0.0, 1.0);
-        // Scale the map so its probe carries the mean energy of the captured probes.
-        let img = prepared.render(&raw);
-        let frame =
-            LinearImage { data: img.data.iter().map(|&x| (f64::from(x) * sensor.exposure) as f32).collect(), ..img };
-        let energy =
-            probe::extract(&frame, probe_box).map(|g| g.iter().map(|&x| f64::from(x)).sum::<f64>()).unwrap_or(1.0);
-        let gain = probe_energy / energy.max(1e-30);
-        let scaled = raw.iter().map(|r| r.map(|x| (f64::from(x) * gain) as f32)).collect();
-        novel.push((name.to_string(), scaled, Some((name.to_string(), gain))));
+        let (scaled, gain) = at_capture_power(raw);
+        novel.push((name.to_string(), scaled, Some((name.to_string(), gain)), None));
     }
     let mut truth = Vec::new();
-    for (j, (name, light, env)) in novel.into_iter().enumerate() {
+    for (j, (name, light, env, spec)) in novel.into_iter().enumerate() {
         let clean = prepared.render(&light);
         let scaled = LinearImage {
             data: clean.data.iter().map(|&x| (f64::from(x) * sensor.exposure) as f32).collect(),
@@ -292,6 +354,7 @@ pub fn synthesize(
             target: format!("truth/{name}_target.exr"),
             probe: format!("truth/{name}_probe.png"),
             envmap: env,
+            light: spec,
         };
         image_io::save_linear(&out.join(&entry.frame), &frame)?;
         image_io::save_linear(
@@ -313,6 +376,8 @@ pub fn synthesize(
         target_box,
         sensor,
         seed: opts.seed,
+        focal_px: Some(focal_px),
+        ball: Some(opts.ball),
     };
     write_json(&out.join("scene.json"), &info)?;
     Ok(SynthOutput { info, truth })
@@ -385,5 +450,50 @@ mod tests {
             }
         }
         assert!(shadowed > 0 && lit > 0, "shadowed {shadowed}, lit {lit}");
+    }
+}
+
+#[cfg(test)]
+mod probe_tests {
+    use super::*;
+    use crate::probe::ball::render_view;
+    use crate::probe::geometry::{BallView, CameraModel, Circle};
+
+    /// The probe the calibrated renderer draws (perspective view of the fitted outline) must be
+    /// what the scene renderer's camera records for the same ball and light, when nothing else
+    /// is in the scene to cast shadows.
+    #[test]
+    fn the_ball_renderer_sees_the_ball_as_the_camera_does() {
+        let mut scene = Scene::named("still-life", 400, 300).unwrap();
+        scene.objects.retain(|o| o.is_probe);
+        let set = DirectionSet::fibonacci(1024);
+        let prepared = Prepared::new(&scene, set.clone());
+        let focal = 150.0 / (scene.fov / 2.0).tan();
+        let (x, y, w, h) = prepared.probe_bounds().unwrap();
+        // The exact outline from the pixels, by the same fit the sessions use.
+        let light = set.disc_light([0.8, 0.35, 0.5], 20f64.to_radians(), [1.0; 3], 1.0);
+        let frame = prepared.render(&light);
+        let rough = Circle::inscribed(ProbeBox { x, y, w, h });
+        let mut lit = LinearImage::new(400, 300);
+        for (i, p) in lit.data.chunks_exact_mut(3).enumerate() {
+            let hit = prepared.sees(i as u32 % 400, i as u32 / 400, 0).is_some();
+            p.copy_from_slice(&[if hit { 0.0 } else { 1.0 }; 3]);
+        }
+        let outline = crate::probe::geometry::fit_outline(&[lit.clone(), lit.clone(), lit], &rough).unwrap();
+        let circle = outline.circle;
+        let photo = probe::extract_circle(&frame, &circle).unwrap();
+        let camera = CameraModel { width: 400, height: 300, focal_px: Some(focal) };
+        let cone = crate::probe::geometry::fit_cone(&outline.points, &camera).unwrap();
+        let view = BallView::with_cone(&circle, &camera, &cone);
+        let rendered = render_view(&Material::SNOOKER_BALL, &view, &set, &light);
+        let cells = crate::probe::calibrate::fit_cells(&view);
+        let (mut err, mut norm) = (0.0, 0.0);
+        for &c in &cells {
+            for ch in 0..3 {
+                err += f64::from(photo[c * 3 + ch] - rendered[c * 3 + ch]).powi(2);
+                norm += f64::from(photo[c * 3 + ch]).powi(2);
+            }
+        }
+        assert!(err < 0.03f64.powi(2) * norm, "relative error {}", (err / norm).sqrt());
     }
 }

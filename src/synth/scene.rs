@@ -134,6 +134,11 @@ impl Scene {
         Some(Scene { name, width, height, eye: [0.0, 0.42, 2.6], fov: 34f64.to_radians(), objects })
     }
 
+    /// Replaces the probe ball's material.
+    pub fn set_probe_material(&mut self, m: Material) {
+        self.objects.iter_mut().filter(|o| o.is_probe).for_each(|o| o.material = m);
+    }
+
     /// The camera ray through the centre of pixel (x, y).
     pub fn ray(&self, x: u32, y: u32) -> Vec3 {
         let f = (f64::from(self.height) / 2.0) / (self.fov / 2.0).tan();

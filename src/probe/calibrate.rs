@@ -1,0 +1,928 @@
+//! Probe calibration: the ball's material, learnt from the captured probes with the lights unknown.
+//!
+//! A synthetic probe (a light, an environment map) only relights well if it looks like the
+//! captured probes, so the ball's reflectance must be the session's own. The model, per channel c
+//! and masked grid pixel p, for capture i:
+//!
+//! `S_ic(p) ≈ Σ_k [a_c D_pk + b_c G_pk(e, ior)] L_ik`,   `L_ik ≥ 0`
+//!
+//! * `L_i` is the capture's distant radiance on a [`DirectionSet`] (grey: one spotlight, whose
+//!   colour and the camera's channel gains go into `a_c`, `b_c`);
+//! * `D_pk = mean_s (1/π) max(n_s·d_k, 0) Δω`, the Lambertian response averaged over the cell's
+//!   samples ([`BallView`]);
+//! * `G_pk = mean_s F(n_s·v_s; ior) lobe_{e'}(r_s, d_k) Δω` for `n_s·d_k > 0`, the normalised Phong
+//!   lobe around the mirror direction `r_s` with the basis-blurred exponent `e' = eE/(e+E)`, and
+//!   the dielectric Fresnel curve of index `ior` (a large index is a flat, metal-like curve);
+//! * so `a_c/b_c` is the diffuse albedo relative to the Fresnel weight, `ior` gives `F0`, `e` the
+//!   lobe's sharpness. The overall scale of `a, b` against `L` is fixed by making the median
+//!   capture's light power `Σ_k L_ik Δω` one: a unit-power light rendered with the calibrated
+//!   material then sits at the captured probes' exposure.
+//!
+//! The fit alternates (as DESIGN.md says):
+//! 1. lights for fixed material: `min Σ_c ‖S_ic − M_c L_i‖²`, `L_i ≥ 0`, all captures at once by
+//!    accelerated projected gradient (FISTA) on the shared Gram `Q = Σ_c M_cᵀM_c` (`M_c = a_c D +
+//!    b_c G`), warm-started between rounds;
+//! 2. material for fixed lights: `a_c, b_c ≥ 0` in closed form (a 2 × 2 non-negative least squares
+//!    per channel on `X_D = D L`, `X_G = G L`), `e` and `ior` by golden-section search in log.
+//!
+//! It runs on an even subset of the captures (`fit_captures`), then estimates every capture's
+//! light once: its power, its dominant direction and spread (the densest 10° cap of `L_i`, then
+//! the weighted mean and RMS angle within 25° of it), its colour (per-channel gains of the fitted
+//! probe), and how much of the probe the model explains.
+
+use super::brdf::{dot, fresnel_dielectric, normalize, reflect, Material, Specular, Vec3};
+use super::directions::DirectionSet;
+use super::geometry::BallView;
+use super::mask_indices;
+use crate::solver::fixed::PROBE_LEN;
+use faer::{linalg::matmul::matmul, Accum, Mat, MatMut, MatRef, Par};
+use serde::{Deserialize, Serialize};
+
+/// Directions of the calibration's lights (6.3° apart).
+pub const DIRECTIONS: usize = 1024;
+/// Directions synthetic probes are rendered on (4.5° apart): as the scene renderer's, so a
+/// synthetic ball's highlight is as sharp as a rendered scene's.
+pub const RENDER_DIRECTIONS: usize = 2048;
+const CHANNELS: usize = 3;
+/// The broadest lobe the fit starts from (see [`calibrate`]).
+const START_EXPONENT: f64 = 8.0;
+/// Captures whose model-rendered probes are kept for choosing the η of synthetic probes.
+const MODEL_PROBES: usize = 16;
+/// The index whose dielectric Fresnel curve stands for a metal's (flat: 0.85 at normal incidence).
+const METAL_IOR: f64 = 25.0;
+/// `auto`: a ball whose diffuse weight is below this share of its lobe's (at normal incidence)
+/// is a mirror, one whose lobe is below this share of its diffuse weight is matte.
+const CLASS_RATIO: f64 = 0.05;
+/// Coverage (relative to its 90th percentile) at and above which a direction counts as lit.
+const COVERAGE_KNEE: f64 = 0.5;
+/// How much worse than the best fit (relative) a fit nearer the preset's lobe may be.
+const PRIOR_TOLERANCE: f64 = 0.02;
+/// Fresnel reflectance at normal incidence of a varnish of index 1.5.
+pub const VARNISH_F0: f64 = 0.04;
+
+/// Where the fit starts, and what it prefers when the data cannot tell.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BallPreset {
+    /// A black snooker ball: 2 % diffuse, varnish of index 1.5, glossy.
+    Snooker,
+    /// A matte gray sphere.
+    Gray,
+    /// A chrome (mirror) ball.
+    Chrome,
+    /// Try each and keep the one that explains the captures best.
+    Auto,
+}
+
+impl std::str::FromStr for BallPreset {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.to_ascii_lowercase().as_str() {
+            "snooker" | "black" => Ok(BallPreset::Snooker),
+            "gray" | "grey" | "matte" => Ok(BallPreset::Gray),
+            "chrome" | "mirror" => Ok(BallPreset::Chrome),
+            "auto" => Ok(BallPreset::Auto),
+            _ => Err(format!("unknown ball `{s}`: choose snooker, gray, chrome or auto")),
+        }
+    }
+}
+
+impl std::fmt::Display for BallPreset {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            BallPreset::Snooker => "snooker",
+            BallPreset::Gray => "gray",
+            BallPreset::Chrome => "chrome",
+            BallPreset::Auto => "auto",
+        })
+    }
+}
+
+/// A starting material: diffuse relative to the lobe weight, lobe weight, exponent, index.
+#[derive(Debug, Clone, Copy)]
+struct Start {
+    preset: BallPreset,
+    diffuse: f64,
+    spec: f64,
+    exponent: f64,
+    /// The Fresnel index, kept: 1.5 for varnish and plastic, a flat (metal-like) curve for chrome.
+    ior: f64,
+}
+
+impl BallPreset {
+    fn starts(self) -> Vec<Start> {
+        let one = |preset| match preset {
+            BallPreset::Snooker => Start { preset, diffuse: 0.02, spec: 1.0, exponent: 400.0, ior: 1.5 },
+            BallPreset::Gray => Start { preset, diffuse: 0.5, spec: 0.02, exponent: 10.0, ior: 1.5 },
+            _ => Start { preset: BallPreset::Chrome, diffuse: 0.0, spec: 1.0, exponent: 2000.0, ior: METAL_IOR },
+        };
+        match self {
+            BallPreset::Auto => vec![one(BallPreset::Snooker), one(BallPreset::Chrome)],
+            p => vec![one(p)],
+        }
+    }
+}
+
+/// What the fit may spend.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CalibOptions {
+    pub preset: BallPreset,
+    pub directions: usize,
+    /// Captures the material is fitted on (an even subset when there are more).
+    pub fit_captures: usize,
+    /// Alternations between lights and material.
+    pub rounds: usize,
+    /// Projected-gradient iterations per light solve.
+    pub light_iterations: usize,
+}
+
+impl Default for CalibOptions {
+    fn default() -> Self {
+        CalibOptions {
+            preset: BallPreset::Auto,
+            directions: DIRECTIONS,
+            fit_captures: 48,
+            rounds: 3,
+            light_iterations: 150,
+        }
+    }
+}
+
+/// One capture's light as the fit sees it (camera space: +X right, +Y up, +Z towards the camera).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LightEstimate {
+    pub direction: Vec3,
+    /// RMS angular radius of the light around `direction`, degrees.
+    pub spread_deg: f64,
+    /// Relative colour (largest channel 1).
+    pub colour: [f64; 3],
+    /// `Σ_k L_k Δω`, relative to the median capture.
+    pub power: f64,
+    /// Share of this probe's energy the model explains.
+    pub explained: f64,
+}
+
+/// The calibrated ball.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Calibration {
+    /// The preset the fit started from (the best one, for `auto`).
+    pub preset: BallPreset,
+    /// `a_c`: the diffuse weight per channel.
+    pub diffuse: [f64; 3],
+    /// `b_c`: the lobe's weight per channel.
+    pub tint: [f64; 3],
+    pub ior: f64,
+    pub exponent: f64,
+    /// Share of the captured probes' energy `Σ‖S_i‖²` the model explains.
+    pub explained: f64,
+    /// Share of their variance about the mean probe `Σ‖S_i − S̄‖²` it explains (stricter).
+    pub explained_variance: f64,
+    pub directions: usize,
+    pub lights: Vec<LightEstimate>,
+    /// Per direction of the set, 0 to 1: whether the sweep lit the ball from there (see
+    /// [`coverage`]). Synthetic lights are weighted by it: light from where no capture came is
+    /// light the captures cannot reproduce (or that the table and backdrop block).
+    #[serde(default)]
+    pub coverage: Vec<f32>,
+    /// For an even subset of the captures: (index, the probe grid the fitted model renders for
+    /// its light, zero off the fitted cells). Training chooses the η of synthetic probes on them.
+    #[serde(skip)]
+    pub model_probes: Vec<(usize, Vec<f32>)>,
+}
+
+impl Calibration {
+    /// The material that renders a unit-power light at the captured probes' exposure.
+    pub fn material(&self) -> Material {
+        Material {
+            diffuse: self.diffuse,
+            specular: Specular::Tinted { ior: self.ior, tint: self.tint },
+            exponent: self.exponent,
+        }
+    }
+
+    /// Diffuse albedo for a varnish of the usual 4 % reflectance at normal incidence. What the
+    /// probes pin down is the diffuse weight against the lobe's weight at normal incidence
+    /// (`a_c / (b_c F0)`); the Fresnel curve's shape, and so the index, is a weaker fit. `None`
+    /// for a ball with no measurable lobe (a matte ball's albedo cannot be told from its lights).
+    pub fn albedo(&self) -> Option<[f64; 3]> {
+        let f0 = self.f0();
+        (self.tint.iter().all(|&t| t * f0 > 1e-6 * self.diffuse.iter().cloned().fold(1e-30, f64::max)))
+            .then(|| [0, 1, 2].map(|c| VARNISH_F0 * self.diffuse[c] / (self.tint[c] * f0)))
+    }
+
+    /// Fresnel reflectance at normal incidence of the fitted index.
+    pub fn f0(&self) -> f64 {
+        fresnel_dielectric(1.0, self.ior)
+    }
+
+    /// `radiance` (on `set`) weighted by the coverage (of the nearest calibration direction),
+    /// and the share of its power kept.
+    pub fn covered(&self, set: &DirectionSet, radiance: &[[f32; 3]]) -> (Vec<[f32; 3]>, f64) {
+        if self.coverage.len() != self.directions || self.coverage.is_empty() {
+            return (radiance.to_vec(), 1.0);
+        }
+        let own = DirectionSet::fibonacci(self.directions);
+        let weights: Vec<f32> = set.dirs.iter().map(|&d| self.coverage[own.nearest(d)]).collect();
+        let (mut kept, mut total) = (0.0, 0.0);
+        let out = radiance
+            .iter()
+            .zip(&weights)
+            .map(|(r, &w)| {
+                let p: f64 = r.iter().map(|&x| f64::from(x)).sum();
+                total += p;
+                kept += p * f64::from(w);
+                r.map(|x| x * w)
+            })
+            .collect();
+        (out, if total > 0.0 { kept / total } else { 1.0 })
+    }
+
+    /// A line for the user.
+    pub fn summary(&self) -> String {
+        let albedo = match self.albedo() {
+            Some(a) => format!("albedo {:.3}/{:.3}/{:.3} (for a 4 % varnish)", a[0], a[1], a[2]),
+            None => "no specular lobe".into(),
+        };
+        format!(
+            "ball ({} start): {albedo}, lobe exponent {:.0}, Fresnel index {:.2} (F0 {:.3}); explains {:.1} % of the probes' energy, {:.1} % of their variance",
+            self.preset,
+            self.exponent,
+            self.ior,
+            self.f0(),
+            100.0 * self.explained,
+            100.0 * self.explained_variance
+        )
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CalibError {
+    #[error("calibration needs at least 3 captures, got {0}")]
+    TooFew(usize),
+    #[error("the captured probes are black (or not finite): check the probe box and the exposure")]
+    NoSignal,
+}
+
+/// Per fitted cell, its samples (normal, view, weight).
+struct Pixels {
+    samples: Vec<Vec<(Vec3, Vec3, f64)>>,
+}
+
+impl Pixels {
+    fn new(view: &BallView, cells: &[usize]) -> Self {
+        Pixels {
+            samples: cells
+                .iter()
+                .map(|&cell| view.cell(cell).filter_map(|(s, w)| s.map(|s| (s.n, s.v, w))).collect())
+                .collect(),
+        }
+    }
+}
+
+/// Grid radius (of 32) beyond which cells are left out of the fit: the outline's last pixels mix
+/// ball and background (an off-axis ball images as an ellipse, a fitted circle is not exact).
+pub const FIT_RADIUS: f64 = 29.5;
+
+/// The mask cells the fit uses: inside [`FIT_RADIUS`], every sample on the ball.
+pub fn fit_cells(view: &BallView) -> Vec<usize> {
+    let c = crate::solver::fixed::PROBE_RES as f64 / 2.0;
+    mask_indices()
+        .into_iter()
+        .filter(|&cell| {
+            let (x, y) = ((cell % 64) as f64 + 0.5 - c, (cell / 64) as f64 + 0.5 - c);
+            x * x + y * y <= FIT_RADIUS * FIT_RADIUS && view.cell(cell).all(|(s, _)| s.is_some())
+        })
+        .collect()
+}
+
+/// `D` (m × N).
+fn diffuse_matrix(px: &Pixels, set: &DirectionSet) -> Mat<f32> {
+    let w = set.solid_angle / std::f64::consts::PI;
+    Mat::from_fn(px.samples.len(), set.len(), |p, k| {
+        let d = set.dirs[k];
+        (w * px.samples[p].iter().map(|(n, _, sw)| sw * dot(*n, d).max(0.0)).sum::<f64>()) as f32
+    })
+}
+
+/// `G(e, ior)` (m × N), lobe values below 1e-4 of the peak dropped.
+fn lobe_matrix(px: &Pixels, set: &DirectionSet, exponent: f64, ior: f64) -> Mat<f32> {
+    let e = set.effective_exponent(exponent);
+    let norm = (e + 1.0) / (2.0 * std::f64::consts::PI) * set.solid_angle;
+    let c_min = (1e-4f64.ln() / e).exp();
+    let mut g = Mat::<f32>::zeros(px.samples.len(), set.len());
+    for (p, samples) in px.samples.iter().enumerate() {
+        for &(n, v, sw) in samples {
+            let cos_v = dot(n, v);
+            if cos_v <= 0.0 {
+                continue;
+            }
+            let r = reflect(v, n);
+            let f = fresnel_dielectric(cos_v, ior) * norm * sw;
+            for (k, &d) in set.dirs.iter().enumerate() {
+                let c = dot(r, d);
+                if c > c_min && dot(n, d) > 0.0 {
+                    g[(p, k)] += (f * (e * c.ln()).exp()) as f32;
+                }
+            }
+        }
+    }
+    g
+}
+
+/// `dst = lhs · rhs`, split over two threads by columns when large.
+fn gemm(dst: MatMut<'_, f32>, lhs: MatRef<'_, f32>, rhs: MatRef<'_, f32>) {
+    let cols = dst.ncols();
+    if cols < 2 || lhs.nrows() * lhs.ncols() * cols < (1 << 22) {
+        matmul(dst, Accum::Replace, lhs, rhs, 1.0, Par::Seq);
+        return;
+    }
+    let mid = cols / 2;
+    let (a, b) = dst.split_at_col_mut(mid);
+    let (ra, rb) = (rhs.subcols(0, mid), rhs.subcols(mid, cols - mid));
+    std::thread::scope(|s| {
+        s.spawn(move || matmul(b, Accum::Replace, lhs, rb, 1.0, Par::Seq));
+        matmul(a, Accum::Replace, lhs, ra, 1.0, Par::Seq);
+    });
+}
+
+fn product(lhs: MatRef<'_, f32>, rhs: MatRef<'_, f32>) -> Mat<f32> {
+    let mut out = Mat::<f32>::zeros(lhs.nrows(), rhs.ncols());
+    gemm(out.as_mut(), lhs, rhs);
+    out
+}
+
+fn frob_dot(a: &Mat<f32>, b: &Mat<f32>) -> f64 {
+    (0..a.ncols())
+        .map(|j| {
+            a.col_as_slice(j).iter().zip(b.col_as_slice(j)).map(|(x, y)| f64::from(*x) * f64::from(*y)).sum::<f64>()
+        })
+        .sum()
+}
+
+/// The probes of some captures, per channel, as m × n matrices.
+struct Data {
+    s: [Mat<f32>; CHANNELS],
+}
+
+impl Data {
+    fn new(grids: &[&[f32]], mask: &[usize]) -> Self {
+        let ch = |c: usize| Mat::from_fn(mask.len(), grids.len(), |p, i| grids[i][mask[p] * CHANNELS + c]);
+        Data { s: [ch(0), ch(1), ch(2)] }
+    }
+    fn n(&self) -> usize {
+        self.s[0].ncols()
+    }
+    /// `Σ_c w_c S_c`.
+    fn combine(&self, w: [f64; 3]) -> Mat<f32> {
+        let (m, n) = (self.s[0].nrows(), self.n());
+        Mat::from_fn(m, n, |p, i| (0..CHANNELS).map(|c| w[c] as f32 * self.s[c][(p, i)]).sum())
+    }
+}
+
+/// The current material: `a_c`, `b_c`, `e`, `ior`.
+#[derive(Debug, Clone, Copy)]
+struct Params {
+    a: [f64; 3],
+    b: [f64; 3],
+    exponent: f64,
+    ior: f64,
+}
+
+/// The fixed parts of the problem: geometry, `D` and `DᵀD`.
+struct Problem<'a> {
+    px: Pixels,
+    set: &'a DirectionSet,
+    d: Mat<f32>,
+    dtd: Mat<f32>,
+}
+
+impl<'a> Problem<'a> {
+    fn new(view: &BallView, mask: &[usize], set: &'a DirectionSet) -> Self {
+        let px = Pixels::new(view, mask);
+        let d = diffuse_matrix(&px, set);
+        let dtd = product(d.transpose(), d.as_ref());
+        Problem { px, set, d, dtd }
+    }
+
+    /// Solves the lights of `data` for `params`, warm-starting from `l`.
+    fn lights(&self, data: &Data, params: &Params, g: &Mat<f32>, l: &mut Mat<f32>, iterations: usize) {
+        let nd = self.set.len();
+        let (sa, sb): (f64, f64) =
+            (params.a.iter().map(|x| x * x).sum(), params.a.iter().zip(&params.b).map(|(x, y)| x * y).sum());
+        let sc: f64 = params.b.iter().map(|x| x * x).sum();
+        let dtg = product(self.d.transpose(), g.as_ref());
+        let gtg = product(g.transpose(), g.as_ref());
+        let q = Mat::<f32>::from_fn(nd, nd, |i, j| {
+            (sa * f64::from(self.dtd[(i, j)]) + sb * f64::from(dtg[(i, j)] + dtg[(j, i)]) + sc * f64::from(gtg[(i, j)]))
+                as f32
+        });
+        drop((dtg, gtg));
+        let rhs_d = product(self.d.transpose(), data.combine(params.a).as_ref());
+        let rhs_g = product(g.transpose(), data.combine(params.b).as_ref());
+        let rhs = Mat::<f32>::from_fn(nd, data.n(), |k, i| rhs_d[(k, i)] + rhs_g[(k, i)]);
+        fista(&q, &rhs, l, iterations);
+    }
+
+    /// Best `a, b` for fixed lights and `(e, ior)`, and the residual `Σ_c ‖S_c − a_c X_D − b_c X_G‖²`.
+    fn scales(&self, data: &Data, xd: &Mat<f32>, l: &Mat<f32>, exponent: f64, ior: f64) -> (Params, f64) {
+        let g = lobe_matrix(&self.px, self.set, exponent, ior);
+        let xg = product(g.as_ref(), l.as_ref());
+        let (g11, g12, g22) = (frob_dot(xd, xd), frob_dot(xd, &xg), frob_dot(&xg, &xg));
+        let mut params = Params { a: [0.0; 3], b: [0.0; 3], exponent, ior };
+        let mut resid = 0.0;
+        for c in 0..CHANNELS {
+            let (r1, r2, ss) = (frob_dot(&data.s[c], xd), frob_dot(&data.s[c], &xg), frob_dot(&data.s[c], &data.s[c]));
+            let (a, b) = nnls2(g11, g12, g22, r1, r2);
+            params.a[c] = a;
+            params.b[c] = b;
+            resid += ss - 2.0 * (a * r1 + b * r2) + a * a * g11 + 2.0 * a * b * g12 + b * b * g22;
+        }
+        (params, resid.max(0.0))
+    }
+
+    /// Material for fixed lights: golden-section search of `e` in log (the index stays the
+    /// preset's: see [`calibrate`]).
+    fn material(&self, data: &Data, l: &Mat<f32>, start: &Params) -> (Params, f64) {
+        let xd = product(self.d.as_ref(), l.as_ref());
+        let mut best = self.scales(data, &xd, l, start.exponent, start.ior);
+        let ior = best.0.ior;
+        let (e, _) = golden(1f64.ln(), 20000f64.ln(), 11, |x| self.scales(data, &xd, l, x.exp(), ior).1);
+        let cand = self.scales(data, &xd, l, e.exp(), ior);
+        if cand.1 < best.1 {
+            best = cand;
+        }
+        best
+    }
+}
+
+/// Non-negative least squares in two unknowns from the normal equations.
+fn nnls2(g11: f64, g12: f64, g22: f64, r1: f64, r2: f64) -> (f64, f64) {
+    let det = g11 * g22 - g12 * g12;
+    if det > 1e-12 * g11 * g22 {
+        let a = (g22 * r1 - g12 * r2) / det;
+        let b = (g11 * r2 - g12 * r1) / det;
+        if a >= 0.0 && b >= 0.0 {
+            return (a, b);
+        }
+    }
+    let only_a = if g11 > 0.0 { (r1 / g11).max(0.0) } else { 0.0 };
+    let only_b = if g22 > 0.0 { (r2 / g22).max(0.0) } else { 0.0 };
+    // Pick the one-sided fit with the smaller residual: −2ar1 + a²g11 vs −2br2 + b²g22.
+    if -only_a * r1 <= -only_b * r2 {
+        (only_a, 0.0)
+    } else {
+        (0.0, only_b)
+    }
+}
+
+/// Golden-section search of a unimodal `f` on `[lo, hi]`: (argmin, min).
+fn golden(mut lo: f64, mut hi: f64, iterations: usize, mut f: impl FnMut(f64) -> f64) -> (f64, f64) {
+    let ratio = (5f64.sqrt() - 1.0) / 2.0;
+    let mut x1 = hi - ratio * (hi - lo);
+    let mut x2 = lo + ratio * (hi - lo);
+    let (mut f1, mut f2) = (f(x1), f(x2));
+    for _ in 0..iterations {
+        if f1 <= f2 {
+            hi = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = hi - ratio * (hi - lo);
+            f1 = f(x1);
+        } else {
+            lo = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = lo + ratio * (hi - lo);
+            f2 = f(x2);
+        }
+    }
+    if f1 <= f2 {
+        (x1, f1)
+    } else {
+        (x2, f2)
+    }
+}
+
+/// `min ½ xᵀQx − rhsᵀx` over `x ≥ 0`, every column at once (FISTA with step `1/λ_max(Q)`).
+fn fista(q: &Mat<f32>, rhs: &Mat<f32>, x: &mut Mat<f32>, iterations: usize) {
+    let (nd, n) = (q.nrows(), rhs.ncols());
+    // λ_max by power iteration.
+    let mut v = Mat::<f32>::from_fn(nd, 1, |i, _| 1.0 + (i % 7) as f32 * 0.01);
+    let mut lmax = 0.0f64;
+    for _ in 0..40 {
+        let w = product(q.as_ref(), v.as_ref());
+        let norm = w.col_as_slice(0).iter().map(|x| f64::from(*x).powi(2)).sum::<f64>().sqrt();
+        if norm <= 0.0 || !norm.is_finite() {
+            return;
+        }
+        lmax = norm;
+        v = Mat::from_fn(nd, 1, |i, _| (f64::from(w[(i, 0)]) / norm) as f32);
+    }
+    let step = (1.0 / (1.05 * lmax)) as f32;
+    let mut y = x.clone();
+    let mut grad = Mat::<f32>::zeros(nd, n);
+    let mut t = 1.0f64;
+    for _ in 0..iterations {
+        gemm(grad.as_mut(), q.as_ref(), y.as_ref());
+        let t_next = (1.0 + (1.0 + 4.0 * t * t).sqrt()) / 2.0;
+        let momentum = ((t - 1.0) / t_next) as f32;
+        for j in 0..n {
+            let (xc, yc, gc, rc) =
+                (x.col_as_slice_mut(j), y.col_as_slice_mut(j), grad.col_as_slice(j), rhs.col_as_slice(j));
+            for k in 0..nd {
+                let new = (yc[k] - step * (gc[k] - rc[k])).max(0.0);
+                yc[k] = new + momentum * (new - xc[k]);
+                xc[k] = new;
+            }
+        }
+        t = t_next;
+    }
+}
+
+/// Indices of `count` captures spread evenly over `n`.
+fn even_subset(n: usize, count: usize) -> Vec<usize> {
+    if n <= count {
+        return (0..n).collect();
+    }
+    (0..count).map(|i| i * (n - 1) / (count - 1).max(1)).collect()
+}
+
+/// Calibrates the ball from the captured probe grids (64 × 64 × 3 each) as `view` sees them.
+pub fn calibrate(grids: &[Vec<f32>], view: &BallView, opts: &CalibOptions) -> Result<Calibration, CalibError> {
+    let n = grids.len();
+    if n < 3 {
+        return Err(CalibError::TooFew(n));
+    }
+    assert!(grids.iter().all(|g| g.len() == PROBE_LEN), "probe grids are 64 × 64 × 3");
+    let mask = fit_cells(view);
+    let energy: f64 = grids.iter().flat_map(|g| g.iter()).map(|&x| f64::from(x).powi(2)).sum();
+    if !(energy.is_finite() && energy > 0.0) {
+        return Err(CalibError::NoSignal);
+    }
+    let set = DirectionSet::fibonacci(opts.directions.max(64));
+    let problem = Problem::new(view, &mask, &set);
+    let subset = even_subset(n, opts.fit_captures.max(3));
+    let sub: Vec<&[f32]> = subset.iter().map(|&i| grids[i].as_slice()).collect();
+    let data = Data::new(&sub, &mask);
+
+    // The Fresnel curve cannot be told from light behind the ball (only the rim sees either),
+    // nor a varnished black ball from a mirror by the probes alone: `auto` fits the dielectric
+    // model, then calls the ball a mirror when its diffuse part is negligible against its lobe
+    // (and refits with a metal's flat curve), matte when its lobe is negligible.
+    let starts = opts.preset.starts();
+    let fit = |start: &Start| {
+        let mut params = Params {
+            a: [start.diffuse; 3],
+            b: [start.spec; 3],
+            // The first lights are solved with a broad lobe, so they come out as compact as the
+            // data allows; the lobe then narrows to what the probes show. Starting sharp would
+            // let broad lights and a too-sharp lobe explain the same highlights (lobe ⊛ light is
+            // all the data sees), and the fit would stay there: the fitted lobe is the broadest
+            // consistent one.
+            exponent: start.exponent.min(START_EXPONENT),
+            ior: start.ior,
+        };
+        let mut l = Mat::<f32>::zeros(set.len(), data.n());
+        let resid = rounds(&problem, &data, &mut params, &mut l, opts.rounds.max(1), opts.light_iterations);
+        (params, resid, l)
+    };
+    let mut start = starts[0];
+    let (mut params, mut resid, mut l) = fit(&start);
+    if opts.preset == BallPreset::Auto {
+        let lobe = params.b.iter().sum::<f64>() * fresnel_dielectric(1.0, params.ior);
+        let diffuse = params.a.iter().sum::<f64>();
+        if diffuse < CLASS_RATIO * lobe {
+            start = starts[1];
+            (params, resid, l) = fit(&start);
+        } else if lobe < CLASS_RATIO * diffuse {
+            start = BallPreset::Gray.starts()[0];
+        }
+    }
+    let preset = start.preset;
+    // Lobe and light blur trade against each other (the probes show their convolution): from
+    // the broadest consistent lobe, move towards the preset's exponent while the residual, with
+    // the lights solved again, stays within tolerance of the best. The preset is the prior.
+    let target = start.exponent;
+    if target > params.exponent * 1.2 {
+        let tolerance = resid * (1.0 + PRIOR_TOLERANCE) + 1e-6 * energy;
+        let steps = 4;
+        for j in 1..=steps {
+            let e = (params.exponent.ln() + (target.ln() - params.exponent.ln()) * j as f64 / steps as f64).exp();
+            let mut cand_l = l.clone();
+            let mut cand = Params { exponent: e, ..params };
+            // Lights, then scales, then lights again with the new scales, at the fixed exponent.
+            for _ in 0..2 {
+                let g = lobe_matrix(&problem.px, &set, e, cand.ior);
+                problem.lights(&data, &cand, &g, &mut cand_l, opts.light_iterations / 2 + 1);
+                let xd = product(problem.d.as_ref(), cand_l.as_ref());
+                cand = problem.scales(&data, &xd, &cand_l, e, cand.ior).0;
+            }
+            let xd = product(problem.d.as_ref(), cand_l.as_ref());
+            let (scaled, r) = problem.scales(&data, &xd, &cand_l, e, cand.ior);
+            if r > tolerance {
+                break;
+            }
+            cand = scaled;
+            normalise(&mut cand, &mut cand_l, set.solid_angle);
+            params = cand;
+            l = cand_l;
+        }
+    }
+
+    // Every capture's light, with the final material.
+    let all: Vec<&[f32]> = grids.iter().map(|g| g.as_slice()).collect();
+    let data = Data::new(&all, &mask);
+    let g = lobe_matrix(&problem.px, &set, params.exponent, params.ior);
+    let mut l = Mat::<f32>::zeros(set.len(), n);
+    problem.lights(&data, &params, &g, &mut l, opts.light_iterations);
+    let xd = product(problem.d.as_ref(), l.as_ref());
+    let xg = product(g.as_ref(), l.as_ref());
+    let powers: Vec<f64> =
+        (0..n).map(|i| l.col_as_slice(i).iter().map(|&x| f64::from(x)).sum::<f64>() * set.solid_angle).collect();
+    let median = median_of(&powers).max(1e-30);
+    let neighbours = neighbourhoods(&set, 10f64.to_radians());
+    let mut lights = Vec::with_capacity(n);
+    let (mut resid_all, mut energy_all) = (0.0, 0.0);
+    for i in 0..n {
+        let mut kappa = [0.0; 3];
+        let (mut res_i, mut en_i) = (0.0, 0.0);
+        for c in 0..CHANNELS {
+            let s = data.s[c].col_as_slice(i);
+            let model: Vec<f64> = (0..mask.len())
+                .map(|p| params.a[c] * f64::from(xd[(p, i)]) + params.b[c] * f64::from(xg[(p, i)]))
+                .collect();
+            let mm: f64 = model.iter().map(|x| x * x).sum();
+            let sm: f64 = model.iter().zip(s).map(|(x, y)| x * f64::from(*y)).sum();
+            kappa[c] = if mm > 0.0 { sm / mm } else { 0.0 };
+            res_i += model.iter().zip(s).map(|(x, y)| (f64::from(*y) - x).powi(2)).sum::<f64>();
+            en_i += s.iter().map(|&y| f64::from(y).powi(2)).sum::<f64>();
+        }
+        resid_all += res_i;
+        energy_all += en_i;
+        let top = kappa.iter().cloned().fold(0.0, f64::max);
+        let (direction, spread) = dominant(&set, l.col_as_slice(i), &neighbours);
+        lights.push(LightEstimate {
+            direction,
+            spread_deg: spread.to_degrees(),
+            colour: if top > 0.0 { kappa.map(|k| k / top) } else { [1.0; 3] },
+            power: powers[i] / median,
+            explained: if en_i > 0.0 { 1.0 - res_i / en_i } else { 0.0 },
+        });
+    }
+    let mut variance = 0.0;
+    for s in &data.s {
+        for p in 0..mask.len() {
+            let mean = (0..n).map(|i| f64::from(s[(p, i)])).sum::<f64>() / n as f64;
+            variance += (0..n).map(|i| (f64::from(s[(p, i)]) - mean).powi(2)).sum::<f64>();
+        }
+    }
+    // The final lights were solved for all captures; rescale so the median capture has power 1.
+    let scale = median;
+    let params = Params { a: params.a.map(|x| x * scale), b: params.b.map(|x| x * scale), ..params };
+    let coverage = coverage(&set, &l, &powers, &neighbours);
+    // Held out for the η of synthetic probes: every few captures, so the rest still spans the sweep.
+    let held = if n >= 4 * MODEL_PROBES { even_subset(n, MODEL_PROBES) } else { (0..n).step_by(4).collect() };
+    let model_probes = held
+        .into_iter()
+        .map(|i| {
+            let mut grid = vec![0.0f32; PROBE_LEN];
+            for (p, &cell) in mask.iter().enumerate() {
+                for c in 0..CHANNELS {
+                    grid[cell * CHANNELS + c] =
+                        (params.a[c] * f64::from(xd[(p, i)]) + params.b[c] * f64::from(xg[(p, i)])) as f32;
+                }
+            }
+            (i, grid)
+        })
+        .collect();
+    Ok(Calibration {
+        model_probes,
+        coverage,
+        preset,
+        diffuse: params.a,
+        tint: params.b,
+        ior: params.ior,
+        exponent: params.exponent,
+        explained: 1.0 - resid_all / energy_all.max(1e-300),
+        explained_variance: if variance > 0.0 { 1.0 - resid_all / variance } else { 0.0 },
+        directions: set.len(),
+        lights,
+    })
+}
+
+/// Alternates lights and material `count` times; returns the last residual.
+fn rounds(
+    problem: &Problem<'_>,
+    data: &Data,
+    params: &mut Params,
+    l: &mut Mat<f32>,
+    count: usize,
+    iterations: usize,
+) -> f64 {
+    let mut resid = f64::INFINITY;
+    for _ in 0..count {
+        let g = lobe_matrix(&problem.px, problem.set, params.exponent, params.ior);
+        problem.lights(data, params, &g, l, iterations);
+        let (next, r) = problem.material(data, l, params);
+        *params = next;
+        resid = r;
+        normalise(params, l, problem.set.solid_angle);
+    }
+    resid
+}
+
+/// Scales the lights so the median capture's power is one, and the material the other way.
+fn normalise(params: &mut Params, l: &mut Mat<f32>, solid_angle: f64) {
+    let powers: Vec<f64> =
+        (0..l.ncols()).map(|i| l.col_as_slice(i).iter().map(|&x| f64::from(x)).sum::<f64>() * solid_angle).collect();
+    let median = median_of(&powers);
+    if !(median > 0.0 && median.is_finite()) {
+        return;
+    }
+    for i in 0..l.ncols() {
+        l.col_as_slice_mut(i).iter_mut().for_each(|x| *x = (f64::from(*x) / median) as f32);
+    }
+    params.a = params.a.map(|x| x * median);
+    params.b = params.b.map(|x| x * median);
+}
+
+/// Which directions the sweep lit: `c_k = max_i L_ik / P_i` (each capture's radiance relative
+/// to its power), averaged over a 10° cap; `w_k = 1` where `c_k ≥ 0.5 c_90` (`c_90` the 90th
+/// percentile over the directions), else 0.
+fn coverage(set: &DirectionSet, l: &Mat<f32>, powers: &[f64], neighbours: &[Vec<usize>]) -> Vec<f32> {
+    let raw: Vec<f64> = (0..set.len())
+        .map(|k| (0..l.ncols()).map(|i| f64::from(l[(k, i)]) / powers[i].max(1e-30)).fold(0.0, f64::max))
+        .collect();
+    let smooth: Vec<f64> =
+        neighbours.iter().map(|nb| nb.iter().map(|&j| raw[j]).sum::<f64>() / nb.len().max(1) as f64).collect();
+    let mut sorted = smooth.clone();
+    sorted.sort_by(f64::total_cmp);
+    let c90 = sorted[sorted.len() * 9 / 10].max(1e-30);
+    // A soft weight would take part of a compact light (the sun of a map) and the power
+    // renormalisation would then brighten the rest: a direction is lit or not.
+    smooth.iter().map(|&c| if c >= COVERAGE_KNEE * c90 { 1.0 } else { 0.0 }).collect()
+}
+
+fn median_of(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    s.get(s.len() / 2).copied().unwrap_or(0.0)
+}
+
+/// For each direction, the directions within `radius` of it.
+fn neighbourhoods(set: &DirectionSet, radius: f64) -> Vec<Vec<usize>> {
+    let c = radius.cos();
+    (0..set.len()).map(|k| (0..set.len()).filter(|&j| dot(set.dirs[k], set.dirs[j]) >= c).collect()).collect()
+}
+
+/// The densest 10° cap of a light, then its weighted mean direction and RMS angle within 25°.
+fn dominant(set: &DirectionSet, l: &[f32], neighbours: &[Vec<usize>]) -> (Vec3, f64) {
+    let mut best = (0, -1.0f64);
+    for (k, nb) in neighbours.iter().enumerate() {
+        let s: f64 = nb.iter().map(|&j| f64::from(l[j])).sum();
+        if s > best.1 {
+            best = (k, s);
+        }
+    }
+    let mut dir = set.dirs[best.0];
+    let cap = 25f64.to_radians().cos();
+    for _ in 0..3 {
+        let mut acc = [0.0; 3];
+        for (k, &d) in set.dirs.iter().enumerate() {
+            if dot(d, dir) >= cap {
+                for c in 0..3 {
+                    acc[c] += f64::from(l[k]) * d[c];
+                }
+            }
+        }
+        if dot(acc, acc) > 0.0 {
+            dir = normalize(acc);
+        }
+    }
+    let (mut w, mut th2) = (0.0, 0.0);
+    for (k, &d) in set.dirs.iter().enumerate() {
+        let c = dot(d, dir);
+        if c >= cap {
+            let a = c.clamp(-1.0, 1.0).acos();
+            w += f64::from(l[k]);
+            th2 += f64::from(l[k]) * a * a;
+        }
+    }
+    (dir, if w > 0.0 { (th2 / w).sqrt() } else { 0.0 })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::probe::ball::render_view;
+
+    /// A smooth cap of light of angular radius `radius` around `centre`, unit power.
+    fn cap(set: &DirectionSet, centre: Vec3, radius: f64) -> Vec<[f32; 3]> {
+        set.disc_light(centre, radius, [1.0; 3], 1.0)
+    }
+
+    fn random_directions(count: usize, seed: u64) -> Vec<Vec3> {
+        let mut s = seed;
+        let mut next = || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        (0..count)
+            .map(|_| {
+                let elev = (5.0 + 70.0 * next()).to_radians();
+                let az = (-90.0 + 180.0 * next()).to_radians();
+                [elev.cos() * az.sin(), elev.sin(), elev.cos() * az.cos()]
+            })
+            .collect()
+    }
+
+    fn captures(m: &Material, set: &DirectionSet, dirs: &[Vec3], radius: f64) -> Vec<Vec<f32>> {
+        let view = BallView::orthographic();
+        dirs.iter()
+            .map(|&d| {
+                let mut l = cap(set, d, radius);
+                l.iter_mut().for_each(|x| x.iter_mut().for_each(|v| *v += 0.005));
+                render_view(m, &view, set, &l)
+            })
+            .collect()
+    }
+
+    fn small_opts(preset: BallPreset) -> CalibOptions {
+        CalibOptions { preset, directions: 512, fit_captures: 16, rounds: 3, light_iterations: 120 }
+    }
+
+    #[test]
+    fn a_glossy_black_ball_is_recovered() {
+        let truth =
+            Material { diffuse: [0.05, 0.03, 0.02], specular: Specular::Dielectric { ior: 1.5 }, exponent: 60.0 };
+        let set = DirectionSet::fibonacci(512);
+        let dirs = random_directions(16, 3);
+        let grids = captures(&truth, &set, &dirs, 14f64.to_radians());
+        let cal = calibrate(&grids, &BallView::orthographic(), &small_opts(BallPreset::Snooker)).unwrap();
+        let albedo = cal.albedo().unwrap();
+        for c in 0..3 {
+            assert!((albedo[c] - truth.diffuse[c]).abs() < 0.25 * truth.diffuse[c], "{:?}", cal.summary());
+        }
+        assert!((cal.exponent / 60.0 - 1.0).abs() < 0.35, "{}", cal.summary());
+        assert!((cal.ior - 1.5).abs() < 0.25, "{}", cal.summary());
+        assert!(cal.explained > 0.98, "{}", cal.summary());
+        // Compact lights: each capture's direction within 5° of the truth.
+        for (est, d) in cal.lights.iter().zip(&dirs) {
+            let angle = dot(est.direction, normalize(*d)).clamp(-1.0, 1.0).acos().to_degrees();
+            assert!(angle < 5.0, "direction off by {angle:.1}°: {est:?} vs {d:?}");
+        }
+    }
+
+    #[test]
+    fn a_matte_ball_has_no_lobe_and_an_unrecovered_lobe_fails_to_explain() {
+        let truth = Material { diffuse: [0.6, 0.5, 0.4], specular: Specular::None, exponent: 1.0 };
+        let set = DirectionSet::fibonacci(512);
+        let dirs = random_directions(12, 9);
+        let grids = captures(&truth, &set, &dirs, 10f64.to_radians());
+        let cal = calibrate(&grids, &BallView::orthographic(), &small_opts(BallPreset::Gray)).unwrap();
+        let top = cal.diffuse.iter().cloned().fold(0.0, f64::max);
+        let ratio = [0, 1, 2].map(|c| cal.diffuse[c] / top);
+        assert!((ratio[1] - 0.5 / 0.6).abs() < 0.03 && (ratio[2] - 0.4 / 0.6).abs() < 0.03, "{ratio:?}");
+        let lobe = cal.tint.iter().cloned().fold(0.0, f64::max);
+        assert!(lobe < 0.05 * top, "{}", cal.summary());
+        assert!(cal.explained > 0.99, "{}", cal.summary());
+    }
+
+    #[test]
+    fn rendering_with_the_calibration_reproduces_a_capture() {
+        // The calibrated material under the fitted light must give back the probe (identity of
+        // the model), and a held-out light rendered with it must match the truth's probe.
+        let truth = Material { diffuse: [0.02; 3], specular: Specular::Dielectric { ior: 1.5 }, exponent: 40.0 };
+        let set = DirectionSet::fibonacci(512);
+        let dirs = random_directions(17, 21);
+        let grids = captures(&truth, &set, &dirs[..16], 15f64.to_radians());
+        let cal = calibrate(&grids, &BallView::orthographic(), &small_opts(BallPreset::Auto)).unwrap();
+        let held = captures(&truth, &set, &dirs[16..], 15f64.to_radians()).remove(0);
+        let mut l = cap(&set, dirs[16], 15f64.to_radians());
+        l.iter_mut().for_each(|x| x.iter_mut().for_each(|v| *v += 0.005));
+        // Put the light at the captures' median power, as relighting does.
+        let rendered = render_view(&cal.material(), &BallView::orthographic(), &set, &l);
+        let ratio: f64 =
+            held.iter().map(|&x| f64::from(x)).sum::<f64>() / rendered.iter().map(|&x| f64::from(x)).sum::<f64>();
+        let err: f64 = held.iter().zip(&rendered).map(|(a, b)| f64::from(a - b * ratio as f32).powi(2)).sum();
+        let norm: f64 = held.iter().map(|&a| f64::from(a).powi(2)).sum();
+        assert!(err < 0.02 * norm, "relative error {}: {}", err / norm, cal.summary());
+        // Powers are about equal in this sweep, so the scale is right to within 15 %.
+        assert!((ratio - 1.0).abs() < 0.15, "scale {ratio}");
+    }
+
+    #[test]
+    fn nnls_and_golden_section_agree_with_brute_force() {
+        let (a, b) = nnls2(2.0, 0.5, 1.0, 1.0, -3.0);
+        assert!(b == 0.0 && (a - 0.5).abs() < 1e-12);
+        let (x, _) = golden(0.0, 4.0, 40, |x| (x - 1.3f64).powi(2));
+        assert!((x - 1.3).abs() < 1e-6);
+        // FISTA on a small positive-definite system whose solution has a zero component.
+        let q = Mat::<f32>::from_fn(3, 3, |i, j| if i == j { 2.0 } else { 0.5 });
+        let rhs = Mat::<f32>::from_fn(3, 1, |i, _| [1.0, 2.0, -3.0][i]);
+        let mut x = Mat::<f32>::zeros(3, 1);
+        fista(&q, &rhs, &mut x, 500);
+        // KKT: x₂ = 0, and [2 .5; .5 2] x = [1, 2] → x = (0.2667, 0.9333).
+        assert!((x[(0, 0)] - 0.26667).abs() < 1e-3 && (x[(1, 0)] - 0.93333).abs() < 1e-3 && x[(2, 0)] == 0.0, "{x:?}");
+    }
+}

@@ -1,0 +1,190 @@
+//! The session's calibrated probe, `calibration.json`: the ball's outline refined from the frames,
+//! the camera's focal length if known, and the ball's material and per-capture lights (see
+//! [`crate::probe::calibrate`]). `train` writes it first; `probelight calibrate` re-runs it.
+
+use super::{atomic, Session, SessionError};
+use crate::image_io::LinearImage;
+use crate::probe::calibrate::{self, CalibError, CalibOptions, Calibration};
+use crate::probe::geometry::{fit_cone, BallView, CameraModel, Circle, Cone, Outline, Window};
+use crate::probe::{self, ProbeError};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+pub const FILE: &str = "calibration.json";
+/// Frames the outline is refined from (spread over the sweep).
+const OUTLINE_FRAMES: usize = 48;
+
+#[derive(Debug, thiserror::Error)]
+pub enum CalibrateError {
+    #[error(transparent)]
+    Session(#[from] SessionError),
+    #[error("calibrating the probe of {path}: {source}")]
+    Fit { path: PathBuf, source: CalibError },
+    #[error("capture {seq}: the refined probe circle {circle:?} does not fit the frame: {source}")]
+    Crop { seq: u32, circle: Circle, source: ProbeError },
+    #[error("{path}: {source}")]
+    Write { path: PathBuf, source: std::io::Error },
+}
+
+/// What `calibration.json` holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SessionCalibration {
+    /// The ball's outline in frame pixels; `None` for probes shot in separate pictures.
+    pub circle: Option<Circle>,
+    /// RMS distance of the outline's edge points from the circle, pixels.
+    pub outline_rms_px: Option<f64>,
+    /// The sphere through the outline's edge rays (with a known focal length).
+    #[serde(default)]
+    pub cone: Option<Cone>,
+    /// The box the session was captured with, for comparison.
+    pub captured_box: Option<probe::ProbeBox>,
+    pub focal_px: Option<f64>,
+    pub ball: Calibration,
+    pub seconds: f64,
+}
+
+impl SessionCalibration {
+    /// How the camera sees the ball.
+    pub fn view(&self, session: &Session) -> BallView {
+        view_of(session, self.circle.as_ref(), self.focal_px, self.cone.as_ref())
+    }
+}
+
+fn camera_of(session: &Session, focal_px: Option<f64>) -> CameraModel {
+    CameraModel { width: session.manifest.width, height: session.manifest.height, focal_px }
+}
+
+/// The ball as its outline (and cone) says, sampled through the session's probe crop.
+fn view_of(session: &Session, circle: Option<&Circle>, focal_px: Option<f64>, cone: Option<&Cone>) -> BallView {
+    let camera = camera_of(session, focal_px);
+    match (circle, session.manifest.probe_box) {
+        (Some(outline), Some(bx)) => BallView::with_outline(&Circle::inscribed(bx), &camera, outline, cone),
+        _ => BallView::orthographic(),
+    }
+}
+
+pub fn load(session: &Session) -> Result<Option<SessionCalibration>, SessionError> {
+    let path = session.dir.join(FILE);
+    if !path.exists() {
+        return Ok(None);
+    }
+    let bytes = std::fs::read(&path).map_err(|e| SessionError::io(&path, e))?;
+    serde_json::from_slice(&bytes)
+        .map(Some)
+        .map_err(|e| SessionError::BadManifest { path, why: format!("{e}: run `probelight calibrate` again") })
+}
+
+fn save(session: &Session, cal: &SessionCalibration) -> Result<(), SessionError> {
+    let path = session.dir.join(FILE);
+    let bytes = serde_json::to_vec_pretty(cal).expect("calibration serialises");
+    atomic::write_bytes(&path, &bytes).map_err(|e| SessionError::io(&path, e))
+}
+
+/// Reads the frame rows of `circle`'s box of capture `i` as a frame-sized image (zeros elsewhere
+/// would cost memory: only the box's rows are filled, the crop reads no others).
+fn box_rows(session: &Session, i: usize, circle: &Circle) -> Result<LinearImage, SessionError> {
+    let m = &session.manifest;
+    let bx = circle.bounding_box(m.width, m.height);
+    let mut r = session.frame_reader(i)?;
+    let mut rows = vec![0.0f32; bx.h as usize * m.width as usize * 3];
+    r.read_rows(bx.y, bx.y + bx.h, 0, m.width, &mut rows)?;
+    Ok(LinearImage { width: m.width, height: bx.h, data: rows })
+}
+
+/// Every capture's probe grid cropped with `circle` (from the frames), or the stored probes.
+pub fn probe_grids(session: &Session, circle: Option<&Circle>) -> Result<Vec<Vec<f32>>, CalibrateError> {
+    let n = session.captures.len();
+    match circle {
+        None => Ok((0..n).map(|i| session.probe(i)).collect::<Result<Vec<_>, _>>()?),
+        Some(c) => (0..n)
+            .map(|i| {
+                let band = box_rows(session, i, c)?;
+                let top = c.bounding_box(session.manifest.width, session.manifest.height).y;
+                let local = Circle { cy: c.cy - f64::from(top), ..*c };
+                probe::extract_circle(&band, &local).map_err(|source| CalibrateError::Crop {
+                    seq: session.captures[i].seq,
+                    circle: *c,
+                    source,
+                })
+            })
+            .collect(),
+    }
+}
+
+/// The ball's outline refined from up to [`OUTLINE_FRAMES`] frames; `None` without a probe box
+/// or when no consistent outline is found (the captured box is kept then).
+pub fn refine_outline(session: &Session) -> Result<Option<Outline>, SessionError> {
+    let m = &session.manifest;
+    let Some(bx) = m.probe_box else { return Ok(None) };
+    let rough = Circle::inscribed(bx);
+    let mut win = Window::around(&rough, m.width, m.height);
+    let n = session.captures.len();
+    let count = n.min(OUTLINE_FRAMES);
+    let mut rows = vec![0.0f32; win.w * win.h * 3];
+    for j in 0..count {
+        let i = if count > 1 { j * (n - 1) / (count - 1) } else { 0 };
+        session.frame_reader(i)?.read_rows(win.y0, win.y0 + win.h as u32, win.x0, win.w as u32, &mut rows)?;
+        win.add(&rows);
+    }
+    Ok(win
+        .fit(&rough)
+        .filter(|o| o.circle.inside(m.width, m.height) && 2.0 * o.circle.r >= f64::from(probe::MIN_BOX_SIDE)))
+}
+
+/// Calibrates the session's probe and writes `calibration.json`; returns it with the probe grids
+/// it was fitted on (the stored ones), which training reuses.
+pub fn calibrate_session(
+    session: &Session,
+    opts: &CalibOptions,
+) -> Result<(SessionCalibration, Vec<Vec<f32>>), CalibrateError> {
+    let t0 = Instant::now();
+    let outline = refine_outline(session)?;
+    let circle = outline.as_ref().map(|o| o.circle).or_else(|| session.manifest.probe_box.map(Circle::inscribed));
+    // The probes stay as captured, cropped with the session's box: the crop's rim holds some of
+    // the scene around the ball, which tells the photos' relighting about the light (cropping
+    // to the outline instead cost 1.4 to 3 dB on the recorded fixture). Synthetic probes are
+    // rendered through the same crop and solved on the cells the ball fills.
+    let grids = probe_grids(session, None)?;
+    let focal_px = session.manifest.focal_px;
+    let cone = outline.as_ref().and_then(|o| fit_cone(&o.points, &camera_of(session, focal_px)));
+    let view = view_of(session, circle.as_ref(), focal_px, cone.as_ref());
+    let ball: Calibration = calibrate::calibrate(&grids, &view, opts)
+        .map_err(|source| CalibrateError::Fit { path: session.dir.clone(), source })?;
+    let cal = SessionCalibration {
+        circle,
+        outline_rms_px: outline.as_ref().map(|o| o.rms),
+        cone,
+        captured_box: session.manifest.probe_box,
+        focal_px,
+        ball,
+        seconds: t0.elapsed().as_secs_f64(),
+    };
+    save(session, &cal)?;
+    Ok((cal, grids))
+}
+
+/// Writes the captures' light directions as a RelightLab / RTIBuilder `.lp` file: the count,
+/// then `filename x y z` per capture (camera space, +Z towards the camera).
+pub fn write_lp(session: &Session, cal: &SessionCalibration, path: &Path) -> Result<(), CalibrateError> {
+    let mut text = format!("{}\n", cal.ball.lights.len());
+    for (rec, l) in session.captures.iter().zip(&cal.ball.lights) {
+        let name = session.dir.join(&rec.frame);
+        text.push_str(&format!(
+            "{} {:.6} {:.6} {:.6}\n",
+            name.display(),
+            l.direction[0],
+            l.direction[1],
+            l.direction[2]
+        ));
+    }
+    atomic::write_bytes(path, text.as_bytes()).map_err(|source| CalibrateError::Write { path: path.to_owned(), source })
+}
+
+/// Per element of the channel probe vectors, whether it lies on the calibrated ball (the cells
+/// the calibration fitted, which synthetic probes are solved on).
+pub fn ball_rows(session: &Session, cal: &SessionCalibration) -> Vec<bool> {
+    let cells: std::collections::HashSet<usize> =
+        crate::probe::calibrate::fit_cells(&cal.view(session)).into_iter().collect();
+    probe::mask_indices().iter().map(|c| cells.contains(c)).collect()
+}

@@ -1,0 +1,167 @@
+//! Probe calibration on a synthetic sweep: the refined outline, the `.lp` export, synthetic
+//! probes relit with the calibrated ball against the ground truth.
+
+use probelight::probe::calibrate::{BallPreset, CalibOptions};
+use probelight::probe::geometry::Circle;
+use probelight::probe::transfer::Transfer;
+use probelight::session::calib;
+use probelight::session::eval;
+use probelight::session::import::{self, ImportOptions, ProbeLocation};
+use probelight::session::relight::{self, EtaChoice, ProbeSource, Trained};
+use probelight::session::train::{self, TrainOptions};
+use probelight::synth::{self, scene::Scene, SynthOptions};
+
+fn options() -> TrainOptions {
+    TrainOptions {
+        rank: 24,
+        calibration: CalibOptions { fit_captures: 24, light_iterations: 100, ..CalibOptions::default() },
+        ..TrainOptions::default()
+    }
+}
+
+/// Intersection over union of the pixels inside `c` and the ball's own pixels in the scene.
+fn pixel_iou(width: u32, height: u32, c: &Circle) -> f64 {
+    let scene = Scene::named("still-life", width, height).unwrap();
+    let (mut inter, mut union) = (0u32, 0u32);
+    for y in 0..height {
+        for x in 0..width {
+            let ball = scene.intersect(scene.eye, scene.ray(x, y)).is_some_and(|(i, _)| scene.objects[i].is_probe);
+            let inside = (f64::from(x) + 0.5 - c.cx).hypot(f64::from(y) + 0.5 - c.cy) <= c.r;
+            inter += u32::from(ball && inside);
+            union += u32::from(ball || inside);
+        }
+    }
+    f64::from(inter) / f64::from(union)
+}
+
+#[test]
+fn a_synthetic_sweep_calibrates_its_ball_and_relights_synthetic_lights() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cap = tmp.path().join("cap");
+    let opts = SynthOptions {
+        scene: "still-life".into(),
+        captures: 28,
+        width: 240,
+        height: 180,
+        seed: 11,
+        bayer: false,
+        ball: BallPreset::Snooker,
+    };
+    let out = synth::synthesize(&opts, &cap, |_, _| {}).unwrap();
+    // A rough box, as the ball finder gives one: off by a few pixels and too small.
+    let exact = out.info.probe_box;
+    let rough =
+        probelight::probe::ProbeBox { x: exact.x + 3, y: exact.y.saturating_sub(2), w: exact.w - 5, h: exact.h - 5 };
+    let imp = ImportOptions {
+        probe: ProbeLocation::InFrame(rough),
+        target_box: Some(out.info.target_box),
+        transfer: Transfer::Linear,
+    };
+    let session = import::import(&cap, &tmp.path().join("s"), &imp, |_, _| {}).unwrap();
+    assert!(session.manifest.focal_px.is_some(), "the recording's focal length reaches the manifest");
+    let report = train::train(&session, &options()).unwrap();
+    let cal = &report.calibration;
+
+    // The outline: refined from the rough box to the ball. The ball images as an ellipse (it sits
+    // off the optical axis): the best any circle reaches here is a pixel IoU of 0.972.
+    let fitted = cal.circle.unwrap();
+    let (iou, before) = (pixel_iou(240, 180, &fitted), pixel_iou(240, 180, &Circle::inscribed(rough)));
+    let exact_iou = pixel_iou(240, 180, &Circle::inscribed(exact));
+    assert!(
+        iou >= 0.955 && iou > exact_iou,
+        "IoU {iou:.3} (rough box {before:.3}, exact box {exact_iou:.3}): {fitted:?}"
+    );
+    assert!(cal.outline_rms_px.unwrap() < 0.6, "{:?}", cal.outline_rms_px);
+
+    // A black varnished ball: dark diffuse, a sharp lobe, and the model explains the probes.
+    let ball = &cal.ball;
+    assert_eq!(ball.preset, BallPreset::Snooker, "{}", ball.summary());
+    let albedo = ball.albedo().unwrap();
+    assert!(albedo.iter().all(|&a| a > 0.005 && a < 0.06), "{}", ball.summary());
+    assert!(ball.explained > 0.98, "{}", ball.summary());
+    assert_eq!(ball.lights.len(), 28);
+
+    // The `.lp` file lists every capture with a unit direction.
+    let lp = tmp.path().join("s.lp");
+    calib::write_lp(&session, cal, &lp).unwrap();
+    let text = std::fs::read_to_string(&lp).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("28"));
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len(), 28);
+    for (row, rec) in rows.iter().zip(&session.captures) {
+        let parts: Vec<&str> = row.split_whitespace().collect();
+        assert!(parts[0].ends_with(&rec.frame), "{row}");
+        let d: Vec<f64> = parts[1..].iter().map(|x| x.parse().unwrap()).collect();
+        assert!((d.iter().map(|x| x * x).sum::<f64>() - 1.0).abs() < 1e-4, "{row}");
+    }
+
+    // Synthetic lights and maps against the truth: scored (the demo's fidelity table has them).
+    let trained = Trained::load(&session).unwrap();
+    assert!(trained.meta.session_eta.is_some() && trained.meta.synthetic_eta.is_some());
+    let table = eval::evaluate(&session, &trained, probelight::solver::Eta::Auto).unwrap();
+    for light in &table.truth {
+        let synthetic = light.scores.iter().find(|s| s.method == eval::SYNTHETIC_ROW).unwrap().psnr;
+        let is_synthetic = out.truth.iter().any(|t| t.name == light.light && (t.light.is_some() || t.envmap.is_some()));
+        assert_eq!(!synthetic.is_nan(), is_synthetic, "{}", light.light);
+        assert!(!is_synthetic || synthetic.is_finite(), "{}", light.light);
+    }
+
+    // In probe space the calibrated ball, seen from where the camera sees it, matches a photo of
+    // the same light far better than the built-in ball seen head-on and scaled to the mean
+    // probe's energy (what relighting did before calibration).
+    let keep = calib::ball_rows(&session, trained.calibration.as_ref().unwrap());
+    let mask = probelight::probe::mask_indices();
+    let rel_err = |a: &[f32], b: &[f32]| {
+        let (mut e, mut n) = (0.0, 0.0);
+        for (_, &cell) in mask.iter().enumerate().filter(|(j, _)| keep[*j]) {
+            for c in 0..3 {
+                e += f64::from(a[cell * 3 + c] - b[cell * 3 + c]).powi(2);
+                n += f64::from(b[cell * 3 + c]).powi(2);
+            }
+        }
+        (e / n).sqrt()
+    };
+    for t in out.truth.iter().filter(|t| t.light.is_some()) {
+        let spec = t.light.unwrap();
+        let photo = relight::probe_grid(&session, &trained, &ProbeSource::Photo(cap.join(&t.frame))).unwrap();
+        let ours = relight::probe_grid(
+            &session,
+            &trained,
+            &ProbeSource::Light { direction: spec.direction, spread_deg: spec.spread_deg },
+        )
+        .unwrap();
+        let set = probelight::probe::directions::DirectionSet::fibonacci(2048);
+        let mut old = probelight::probe::ball::render_ball(
+            &probelight::probe::brdf::Material::SNOOKER_BALL,
+            &set,
+            &set.disc_light(spec.direction, spec.spread_deg.to_radians(), [1.0; 3], 1.0),
+        );
+        let mean: f64 = trained.priors.iter().map(|p| p.mean.iter().sum::<f64>()).sum();
+        let have: f64 = old.iter().map(|&x| f64::from(x)).sum();
+        old.iter_mut().for_each(|x| *x *= (mean / have) as f32);
+        let (new_err, old_err) = (rel_err(&ours, &photo), rel_err(&old, &photo));
+
+        assert!(
+            new_err < 0.4 && new_err < 0.5 * old_err,
+            "{}: probe error {new_err:.3} (built-in ball {old_err:.3}); {}",
+            t.name,
+            ball.summary()
+        );
+    }
+
+    // `relight --light` writes the probe it used, rendered with the calibrated ball.
+    let source = ProbeSource::Light { direction: [-0.5, 0.7, 0.5], spread_deg: 0.0 };
+    let grid = relight::probe_grid(&session, &trained, &source).unwrap();
+    let (sols, which) = relight::solve_source(&session, &trained, &source, &grid, EtaChoice::Session, None).unwrap();
+    assert!(which.contains("synthetic"), "{which}");
+    let png = tmp.path().join("light.png");
+    relight::relight_to_file(&session, &trained, &sols, &png).unwrap();
+    let probe = relight::write_probe(&png, &grid).unwrap();
+    assert!(probe.ends_with("light.probe.png") && probe.exists());
+    // An uncalibrated session says how to calibrate.
+    std::fs::remove_file(session.dir.join(calib::FILE)).unwrap();
+    let bare = Trained::load(&session).unwrap();
+    let err = relight::probe_grid(&session, &bare, &source).unwrap_err();
+    assert!(err.to_string().contains("probelight calibrate"), "{err}");
+}
