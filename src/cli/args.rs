@@ -108,8 +108,8 @@ pub enum Command {
         /// by `probelight eval`), or `auto` (generalised cross-validation per probe photo).
         #[arg(long, default_value = "session")]
         eta: String,
-        /// Run the negative-pixel second pass with η₂ = FACTOR · η.
-        #[arg(long)]
+        /// Run the negative-pixel second pass with η₂ = FACTOR · η (a finite factor > 0).
+        #[arg(long, allow_hyphen_values = true)]
         second_pass: Option<f64>,
         #[arg(long)]
         out: PathBuf,

@@ -51,8 +51,11 @@ const MODEL_PROBES: usize = 16;
 /// The index whose dielectric Fresnel curve stands for a metal's (flat: 0.85 at normal incidence).
 const METAL_IOR: f64 = 25.0;
 /// `auto`: a ball whose diffuse weight is below this share of its lobe's (at normal incidence)
-/// is a mirror, one whose lobe is below this share of its diffuse weight is matte.
+/// is a mirror.
 const CLASS_RATIO: f64 = 0.05;
+/// `auto`: a ball that a model without a lobe explains within this share of the probes' energy
+/// of the glossy model is matte.
+const MATTE_TOLERANCE: f64 = 2e-3;
 /// Coverage (relative to its 90th percentile) at and above which a direction counts as lit.
 const COVERAGE_KNEE: f64 = 0.5;
 /// How much worse than the best fit (relative) a fit nearer the preset's lobe may be.
@@ -386,6 +389,9 @@ struct Params {
     b: [f64; 3],
     exponent: f64,
     ior: f64,
+    /// No lobe at all (`b = 0`): a matte ball, whose diffuse and a broad lobe would otherwise
+    /// trade against each other under lights the ball cannot resolve.
+    matte: bool,
 }
 
 /// The fixed parts of the problem: geometry, `D` and `DᵀD`.
@@ -424,15 +430,19 @@ impl<'a> Problem<'a> {
     }
 
     /// Best `a, b` for fixed lights and `(e, ior)`, and the residual `Σ_c ‖S_c − a_c X_D − b_c X_G‖²`.
-    fn scales(&self, data: &Data, xd: &Mat<f32>, l: &Mat<f32>, exponent: f64, ior: f64) -> (Params, f64) {
+    fn scales(&self, data: &Data, xd: &Mat<f32>, l: &Mat<f32>, exponent: f64, ior: f64, matte: bool) -> (Params, f64) {
         let g = lobe_matrix(&self.px, self.set, exponent, ior);
         let xg = product(g.as_ref(), l.as_ref());
         let (g11, g12, g22) = (frob_dot(xd, xd), frob_dot(xd, &xg), frob_dot(&xg, &xg));
-        let mut params = Params { a: [0.0; 3], b: [0.0; 3], exponent, ior };
+        let mut params = Params { a: [0.0; 3], b: [0.0; 3], exponent, ior, matte };
         let mut resid = 0.0;
         for c in 0..CHANNELS {
             let (r1, r2, ss) = (frob_dot(&data.s[c], xd), frob_dot(&data.s[c], &xg), frob_dot(&data.s[c], &data.s[c]));
-            let (a, b) = nnls2(g11, g12, g22, r1, r2);
+            let (a, b) = if matte {
+                (if g11 > 0.0 { (r1 / g11).max(0.0) } else { 0.0 }, 0.0)
+            } else {
+                nnls2(g11, g12, g22, r1, r2)
+            };
             params.a[c] = a;
             params.b[c] = b;
             resid += ss - 2.0 * (a * r1 + b * r2) + a * a * g11 + 2.0 * a * b * g12 + b * b * g22;
@@ -444,10 +454,14 @@ impl<'a> Problem<'a> {
     /// preset's: see [`calibrate`]).
     fn material(&self, data: &Data, l: &Mat<f32>, start: &Params) -> (Params, f64) {
         let xd = product(self.d.as_ref(), l.as_ref());
-        let mut best = self.scales(data, &xd, l, start.exponent, start.ior);
+        let matte = start.matte;
+        let mut best = self.scales(data, &xd, l, start.exponent, start.ior, matte);
+        if matte {
+            return best;
+        }
         let ior = best.0.ior;
-        let (e, _) = golden(1f64.ln(), 20000f64.ln(), 11, |x| self.scales(data, &xd, l, x.exp(), ior).1);
-        let cand = self.scales(data, &xd, l, e.exp(), ior);
+        let (e, _) = golden(1f64.ln(), 20000f64.ln(), 11, |x| self.scales(data, &xd, l, x.exp(), ior, false).1);
+        let cand = self.scales(data, &xd, l, e.exp(), ior, false);
         if cand.1 < best.1 {
             best = cand;
         }
@@ -567,8 +581,8 @@ pub fn calibrate(grids: &[Vec<f32>], view: &BallView, opts: &CalibOptions) -> Re
 
     // The Fresnel curve cannot be told from light behind the ball (only the rim sees either),
     // nor a varnished black ball from a mirror by the probes alone: `auto` fits the dielectric
-    // model, then calls the ball a mirror when its diffuse part is negligible against its lobe
-    // (and refits with a metal's flat curve), matte when its lobe is negligible.
+    // model and a lobe-free one; the ball is matte when the latter does as well, a mirror when
+    // its diffuse part is negligible against its lobe (refitted with a metal's flat curve).
     let starts = opts.preset.starts();
     let fit = |start: &Start| {
         let mut params = Params {
@@ -581,6 +595,7 @@ pub fn calibrate(grids: &[Vec<f32>], view: &BallView, opts: &CalibOptions) -> Re
             // consistent one.
             exponent: start.exponent.min(START_EXPONENT),
             ior: start.ior,
+            matte: start.preset == BallPreset::Gray,
         };
         let mut l = Mat::<f32>::zeros(set.len(), data.n());
         let resid = rounds(&problem, &data, &mut params, &mut l, opts.rounds.max(1), opts.light_iterations);
@@ -591,11 +606,14 @@ pub fn calibrate(grids: &[Vec<f32>], view: &BallView, opts: &CalibOptions) -> Re
     if opts.preset == BallPreset::Auto {
         let lobe = params.b.iter().sum::<f64>() * fresnel_dielectric(1.0, params.ior);
         let diffuse = params.a.iter().sum::<f64>();
-        if diffuse < CLASS_RATIO * lobe {
+        // A matte ball is explained as well without any lobe.
+        let gray = BallPreset::Gray.starts()[0];
+        let (m_params, m_resid, m_l) = fit(&gray);
+        if m_resid <= resid + MATTE_TOLERANCE * energy {
+            (start, params, resid, l) = (gray, m_params, m_resid, m_l);
+        } else if diffuse < CLASS_RATIO * lobe {
             start = starts[1];
             (params, resid, l) = fit(&start);
-        } else if lobe < CLASS_RATIO * diffuse {
-            start = BallPreset::Gray.starts()[0];
         }
     }
     let preset = start.preset;
@@ -603,7 +621,7 @@ pub fn calibrate(grids: &[Vec<f32>], view: &BallView, opts: &CalibOptions) -> Re
     // the broadest consistent lobe, move towards the preset's exponent while the residual, with
     // the lights solved again, stays within tolerance of the best. The preset is the prior.
     let target = start.exponent;
-    if target > params.exponent * 1.2 {
+    if !params.matte && target > params.exponent * 1.2 {
         let tolerance = resid * (1.0 + PRIOR_TOLERANCE) + 1e-6 * energy;
         let steps = 4;
         for j in 1..=steps {
@@ -615,10 +633,10 @@ pub fn calibrate(grids: &[Vec<f32>], view: &BallView, opts: &CalibOptions) -> Re
                 let g = lobe_matrix(&problem.px, &set, e, cand.ior);
                 problem.lights(&data, &cand, &g, &mut cand_l, opts.light_iterations / 2 + 1);
                 let xd = product(problem.d.as_ref(), cand_l.as_ref());
-                cand = problem.scales(&data, &xd, &cand_l, e, cand.ior).0;
+                cand = problem.scales(&data, &xd, &cand_l, e, cand.ior, false).0;
             }
             let xd = product(problem.d.as_ref(), cand_l.as_ref());
-            let (scaled, r) = problem.scales(&data, &xd, &cand_l, e, cand.ior);
+            let (scaled, r) = problem.scales(&data, &xd, &cand_l, e, cand.ior, false);
             if r > tolerance {
                 break;
             }
