@@ -30,12 +30,14 @@
 //! the weighted mean and RMS angle within 25° of it), its colour (per-channel gains of the fitted
 //! probe), and how much of the probe the model explains.
 
-use super::brdf::{dot, fresnel_dielectric, normalize, reflect, Material, Specular, Vec3};
+use super::brdf::{dot, fresnel_dielectric, reflect, Material, Specular, Vec3};
 use super::directions::DirectionSet;
 use super::geometry::BallView;
+use super::light_estimate::{coverage, dominant, median_of, neighbourhoods};
 use super::mask_indices;
+use super::nnls::{fista, frob_dot, golden, nnls2, product};
 use crate::solver::fixed::PROBE_LEN;
-use faer::{linalg::matmul::matmul, Accum, Mat, MatMut, MatRef, Par};
+use faer::Mat;
 use serde::{Deserialize, Serialize};
 
 /// Directions of the calibration's lights (6.3° apart).
@@ -57,7 +59,7 @@ const CLASS_RATIO: f64 = 0.05;
 /// of the glossy model is matte.
 const MATTE_TOLERANCE: f64 = 2e-3;
 /// Coverage (relative to its 90th percentile) at and above which a direction counts as lit.
-const COVERAGE_KNEE: f64 = 0.5;
+pub(crate) const COVERAGE_KNEE: f64 = 0.5;
 /// How much worse than the best fit (relative) a fit nearer the preset's lobe may be.
 const PRIOR_TOLERANCE: f64 = 0.02;
 /// Fresnel reflectance at normal incidence of a varnish of index 1.5.
@@ -332,36 +334,6 @@ fn lobe_matrix(px: &Pixels, set: &DirectionSet, exponent: f64, ior: f64) -> Mat<
     g
 }
 
-/// `dst = lhs · rhs`, split over two threads by columns when large.
-fn gemm(dst: MatMut<'_, f32>, lhs: MatRef<'_, f32>, rhs: MatRef<'_, f32>) {
-    let cols = dst.ncols();
-    if cols < 2 || lhs.nrows() * lhs.ncols() * cols < (1 << 22) {
-        matmul(dst, Accum::Replace, lhs, rhs, 1.0, Par::Seq);
-        return;
-    }
-    let mid = cols / 2;
-    let (a, b) = dst.split_at_col_mut(mid);
-    let (ra, rb) = (rhs.subcols(0, mid), rhs.subcols(mid, cols - mid));
-    std::thread::scope(|s| {
-        s.spawn(move || matmul(b, Accum::Replace, lhs, rb, 1.0, Par::Seq));
-        matmul(a, Accum::Replace, lhs, ra, 1.0, Par::Seq);
-    });
-}
-
-fn product(lhs: MatRef<'_, f32>, rhs: MatRef<'_, f32>) -> Mat<f32> {
-    let mut out = Mat::<f32>::zeros(lhs.nrows(), rhs.ncols());
-    gemm(out.as_mut(), lhs, rhs);
-    out
-}
-
-fn frob_dot(a: &Mat<f32>, b: &Mat<f32>) -> f64 {
-    (0..a.ncols())
-        .map(|j| {
-            a.col_as_slice(j).iter().zip(b.col_as_slice(j)).map(|(x, y)| f64::from(*x) * f64::from(*y)).sum::<f64>()
-        })
-        .sum()
-}
-
 /// The probes of some captures, per channel, as m × n matrices.
 struct Data {
     s: [Mat<f32>; CHANNELS],
@@ -466,90 +438,6 @@ impl<'a> Problem<'a> {
             best = cand;
         }
         best
-    }
-}
-
-/// Non-negative least squares in two unknowns from the normal equations.
-fn nnls2(g11: f64, g12: f64, g22: f64, r1: f64, r2: f64) -> (f64, f64) {
-    let det = g11 * g22 - g12 * g12;
-    if det > 1e-12 * g11 * g22 {
-        let a = (g22 * r1 - g12 * r2) / det;
-        let b = (g11 * r2 - g12 * r1) / det;
-        if a >= 0.0 && b >= 0.0 {
-            return (a, b);
-        }
-    }
-    let only_a = if g11 > 0.0 { (r1 / g11).max(0.0) } else { 0.0 };
-    let only_b = if g22 > 0.0 { (r2 / g22).max(0.0) } else { 0.0 };
-    // Pick the one-sided fit with the smaller residual: −2ar1 + a²g11 vs −2br2 + b²g22.
-    if -only_a * r1 <= -only_b * r2 {
-        (only_a, 0.0)
-    } else {
-        (0.0, only_b)
-    }
-}
-
-/// Golden-section search of a unimodal `f` on `[lo, hi]`: (argmin, min).
-fn golden(mut lo: f64, mut hi: f64, iterations: usize, mut f: impl FnMut(f64) -> f64) -> (f64, f64) {
-    let ratio = (5f64.sqrt() - 1.0) / 2.0;
-    let mut x1 = hi - ratio * (hi - lo);
-    let mut x2 = lo + ratio * (hi - lo);
-    let (mut f1, mut f2) = (f(x1), f(x2));
-    for _ in 0..iterations {
-        if f1 <= f2 {
-            hi = x2;
-            x2 = x1;
-            f2 = f1;
-            x1 = hi - ratio * (hi - lo);
-            f1 = f(x1);
-        } else {
-            lo = x1;
-            x1 = x2;
-            f1 = f2;
-            x2 = lo + ratio * (hi - lo);
-            f2 = f(x2);
-        }
-    }
-    if f1 <= f2 {
-        (x1, f1)
-    } else {
-        (x2, f2)
-    }
-}
-
-/// `min ½ xᵀQx − rhsᵀx` over `x ≥ 0`, every column at once (FISTA with step `1/λ_max(Q)`).
-fn fista(q: &Mat<f32>, rhs: &Mat<f32>, x: &mut Mat<f32>, iterations: usize) {
-    let (nd, n) = (q.nrows(), rhs.ncols());
-    // λ_max by power iteration.
-    let mut v = Mat::<f32>::from_fn(nd, 1, |i, _| 1.0 + (i % 7) as f32 * 0.01);
-    let mut lmax = 0.0f64;
-    for _ in 0..40 {
-        let w = product(q.as_ref(), v.as_ref());
-        let norm = w.col_as_slice(0).iter().map(|x| f64::from(*x).powi(2)).sum::<f64>().sqrt();
-        if norm <= 0.0 || !norm.is_finite() {
-            return;
-        }
-        lmax = norm;
-        v = Mat::from_fn(nd, 1, |i, _| (f64::from(w[(i, 0)]) / norm) as f32);
-    }
-    let step = (1.0 / (1.05 * lmax)) as f32;
-    let mut y = x.clone();
-    let mut grad = Mat::<f32>::zeros(nd, n);
-    let mut t = 1.0f64;
-    for _ in 0..iterations {
-        gemm(grad.as_mut(), q.as_ref(), y.as_ref());
-        let t_next = (1.0 + (1.0 + 4.0 * t * t).sqrt()) / 2.0;
-        let momentum = ((t - 1.0) / t_next) as f32;
-        for j in 0..n {
-            let (xc, yc, gc, rc) =
-                (x.col_as_slice_mut(j), y.col_as_slice_mut(j), grad.col_as_slice(j), rhs.col_as_slice(j));
-            for k in 0..nd {
-                let new = (yc[k] - step * (gc[k] - rc[k])).max(0.0);
-                yc[k] = new + momentum * (new - xc[k]);
-                xc[k] = new;
-            }
-        }
-        t = t_next;
     }
 }
 
@@ -764,75 +652,11 @@ fn normalise(params: &mut Params, l: &mut Mat<f32>, solid_angle: f64) {
     params.b = params.b.map(|x| x * median);
 }
 
-/// Which directions the sweep lit: `c_k = max_i L_ik / P_i` (each capture's radiance relative
-/// to its power), averaged over a 10° cap; `w_k = 1` where `c_k ≥ 0.5 c_90` (`c_90` the 90th
-/// percentile over the directions), else 0.
-fn coverage(set: &DirectionSet, l: &Mat<f32>, powers: &[f64], neighbours: &[Vec<usize>]) -> Vec<f32> {
-    let raw: Vec<f64> = (0..set.len())
-        .map(|k| (0..l.ncols()).map(|i| f64::from(l[(k, i)]) / powers[i].max(1e-30)).fold(0.0, f64::max))
-        .collect();
-    let smooth: Vec<f64> =
-        neighbours.iter().map(|nb| nb.iter().map(|&j| raw[j]).sum::<f64>() / nb.len().max(1) as f64).collect();
-    let mut sorted = smooth.clone();
-    sorted.sort_by(f64::total_cmp);
-    let c90 = sorted[sorted.len() * 9 / 10].max(1e-30);
-    // A soft weight would take part of a compact light (the sun of a map) and the power
-    // renormalisation would then brighten the rest: a direction is lit or not.
-    smooth.iter().map(|&c| if c >= COVERAGE_KNEE * c90 { 1.0 } else { 0.0 }).collect()
-}
-
-fn median_of(v: &[f64]) -> f64 {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    s.get(s.len() / 2).copied().unwrap_or(0.0)
-}
-
-/// For each direction, the directions within `radius` of it.
-fn neighbourhoods(set: &DirectionSet, radius: f64) -> Vec<Vec<usize>> {
-    let c = radius.cos();
-    (0..set.len()).map(|k| (0..set.len()).filter(|&j| dot(set.dirs[k], set.dirs[j]) >= c).collect()).collect()
-}
-
-/// The densest 10° cap of a light, then its weighted mean direction and RMS angle within 25°.
-fn dominant(set: &DirectionSet, l: &[f32], neighbours: &[Vec<usize>]) -> (Vec3, f64) {
-    let mut best = (0, -1.0f64);
-    for (k, nb) in neighbours.iter().enumerate() {
-        let s: f64 = nb.iter().map(|&j| f64::from(l[j])).sum();
-        if s > best.1 {
-            best = (k, s);
-        }
-    }
-    let mut dir = set.dirs[best.0];
-    let cap = 25f64.to_radians().cos();
-    for _ in 0..3 {
-        let mut acc = [0.0; 3];
-        for (k, &d) in set.dirs.iter().enumerate() {
-            if dot(d, dir) >= cap {
-                for c in 0..3 {
-                    acc[c] += f64::from(l[k]) * d[c];
-                }
-            }
-        }
-        if dot(acc, acc) > 0.0 {
-            dir = normalize(acc);
-        }
-    }
-    let (mut w, mut th2) = (0.0, 0.0);
-    for (k, &d) in set.dirs.iter().enumerate() {
-        let c = dot(d, dir);
-        if c >= cap {
-            let a = c.clamp(-1.0, 1.0).acos();
-            w += f64::from(l[k]);
-            th2 += f64::from(l[k]) * a * a;
-        }
-    }
-    (dir, if w > 0.0 { (th2 / w).sqrt() } else { 0.0 })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::probe::ball::render_view;
+    use crate::probe::brdf::normalize;
 
     /// A smooth cap of light of angular radius `radius` around `centre`, unit power.
     fn cap(set: &DirectionSet, centre: Vec3, radius: f64) -> Vec<[f32; 3]> {
@@ -927,20 +751,5 @@ mod tests {
         assert!(err < 0.02 * norm, "relative error {}: {}", err / norm, cal.summary());
         // Powers are about equal in this sweep, so the scale is right to within 15 %.
         assert!((ratio - 1.0).abs() < 0.15, "scale {ratio}");
-    }
-
-    #[test]
-    fn nnls_and_golden_section_agree_with_brute_force() {
-        let (a, b) = nnls2(2.0, 0.5, 1.0, 1.0, -3.0);
-        assert!(b == 0.0 && (a - 0.5).abs() < 1e-12);
-        let (x, _) = golden(0.0, 4.0, 40, |x| (x - 1.3f64).powi(2));
-        assert!((x - 1.3).abs() < 1e-6);
-        // FISTA on a small positive-definite system whose solution has a zero component.
-        let q = Mat::<f32>::from_fn(3, 3, |i, j| if i == j { 2.0 } else { 0.5 });
-        let rhs = Mat::<f32>::from_fn(3, 1, |i, _| [1.0, 2.0, -3.0][i]);
-        let mut x = Mat::<f32>::zeros(3, 1);
-        fista(&q, &rhs, &mut x, 500);
-        // KKT: x₂ = 0, and [2 .5; .5 2] x = [1, 2] → x = (0.2667, 0.9333).
-        assert!((x[(0, 0)] - 0.26667).abs() < 1e-3 && (x[(1, 0)] - 0.93333).abs() < 1e-3 && x[(2, 0)] == 0.0, "{x:?}");
     }
 }
