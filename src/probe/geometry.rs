@@ -541,14 +541,11 @@ mod tests {
         let cam = CameraModel { width: 640, height: 480, focal_px: Some(500.0) };
         let axis = normalize([0.35, -0.2, -1.0]);
         let alpha = 0.08f64;
-        let (u, v) = (normalize([1.0, 0.0, axis[0]]), normalize([0.0, 1.0, axis[1] / axis[2] * 0.0 + 0.0]));
-        let u =
-            normalize([u[0] - dot(u, axis) * axis[0], u[1] - dot(u, axis) * axis[1], u[2] - dot(u, axis) * axis[2]]);
-        let v = normalize([
-            v[0] - dot(v, axis) * axis[0] - dot(v, u) * u[0],
-            v[1] - dot(v, axis) * axis[1] - dot(v, u) * u[1],
-            v[2] - dot(v, axis) * axis[2] - dot(v, u) * u[2],
-        ]);
+        // An orthonormal frame (u, v) around the axis, by cross products.
+        let cross =
+            |a: Vec3, b: Vec3| [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+        let u = normalize(cross(axis, [0.0, 1.0, 0.0]));
+        let v = cross(axis, u);
         let points: Vec<(f64, f64)> = (0..90)
             .map(|i| {
                 let t = i as f64 / 90.0 * std::f64::consts::TAU;

@@ -3,10 +3,9 @@
 //! [`crate::probe::calibrate`]). `train` writes it first; `probelight calibrate` re-runs it.
 
 use super::{atomic, Session, SessionError};
-use crate::image_io::LinearImage;
+use crate::probe;
 use crate::probe::calibrate::{self, CalibError, CalibOptions, Calibration};
 use crate::probe::geometry::{fit_cone, BallView, CameraModel, Circle, Cone, Outline, Window};
-use crate::probe::{self, ProbeError};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -21,8 +20,6 @@ pub enum CalibrateError {
     Session(#[from] SessionError),
     #[error("calibrating the probe of {path}: {source}")]
     Fit { path: PathBuf, source: CalibError },
-    #[error("capture {seq}: the refined probe circle {circle:?} does not fit the frame: {source}")]
-    Crop { seq: u32, circle: Circle, source: ProbeError },
     #[error("{path}: {source}")]
     Write { path: PathBuf, source: std::io::Error },
 }
@@ -81,37 +78,6 @@ fn save(session: &Session, cal: &SessionCalibration) -> Result<(), SessionError>
     atomic::write_bytes(&path, &bytes).map_err(|e| SessionError::io(&path, e))
 }
 
-/// Reads the frame rows of `circle`'s box of capture `i` as a frame-sized image (zeros elsewhere
-/// would cost memory: only the box's rows are filled, the crop reads no others).
-fn box_rows(session: &Session, i: usize, circle: &Circle) -> Result<LinearImage, SessionError> {
-    let m = &session.manifest;
-    let bx = circle.bounding_box(m.width, m.height);
-    let mut r = session.frame_reader(i)?;
-    let mut rows = vec![0.0f32; bx.h as usize * m.width as usize * 3];
-    r.read_rows(bx.y, bx.y + bx.h, 0, m.width, &mut rows)?;
-    Ok(LinearImage { width: m.width, height: bx.h, data: rows })
-}
-
-/// Every capture's probe grid cropped with `circle` (from the frames), or the stored probes.
-pub fn probe_grids(session: &Session, circle: Option<&Circle>) -> Result<Vec<Vec<f32>>, CalibrateError> {
-    let n = session.captures.len();
-    match circle {
-        None => Ok((0..n).map(|i| session.probe(i)).collect::<Result<Vec<_>, _>>()?),
-        Some(c) => (0..n)
-            .map(|i| {
-                let band = box_rows(session, i, c)?;
-                let top = c.bounding_box(session.manifest.width, session.manifest.height).y;
-                let local = Circle { cy: c.cy - f64::from(top), ..*c };
-                probe::extract_circle(&band, &local).map_err(|source| CalibrateError::Crop {
-                    seq: session.captures[i].seq,
-                    circle: *c,
-                    source,
-                })
-            })
-            .collect(),
-    }
-}
-
 /// The ball's outline refined from up to [`OUTLINE_FRAMES`] frames; `None` without a probe box
 /// or when no consistent outline is found (the captured box is kept then).
 pub fn refine_outline(session: &Session) -> Result<Option<Outline>, SessionError> {
@@ -145,7 +111,7 @@ pub fn calibrate_session(
     // the scene around the ball, which tells the photos' relighting about the light (cropping
     // to the outline instead cost 1.4 to 3 dB on the recorded fixture). Synthetic probes are
     // rendered through the same crop and solved on the cells the ball fills.
-    let grids = probe_grids(session, None)?;
+    let grids = (0..session.captures.len()).map(|i| session.probe(i)).collect::<Result<Vec<_>, _>>()?;
     let focal_px = session.manifest.focal_px;
     let cone = outline.as_ref().and_then(|o| fit_cone(&o.points, &camera_of(session, focal_px)));
     let view = view_of(session, circle.as_ref(), focal_px, cone.as_ref());

@@ -63,7 +63,7 @@ pub fn dense_map_reference(s: &[f64], m: usize, n: usize, probe: &[f64], eta: f6
 pub fn gauss_solve(mut sys: Vec<Vec<f64>>) -> Vec<f64> {
     let n = sys.len();
     for col in 0..n {
-        let piv = (col..n).max_by(|&a, &b| sys[a][col].abs().total_cmp(&sys[b][col].abs())).unwrap();
+        let piv = (col..n).max_by(|&a, &b| sys[a][col].abs().total_cmp(&sys[b][col].abs())).unwrap(); // ok: test-only module (#![cfg(test)])
         sys.swap(col, piv);
         for row in col + 1..n {
             let f = sys[row][col] / sys[col][col];
