@@ -98,7 +98,10 @@ fn a_synthetic_sweep_calibrates_its_ball_and_relights_synthetic_lights() {
 
     // Synthetic lights and maps against the truth: scored (the demo's fidelity table has them).
     let trained = Trained::load(&session).unwrap();
-    assert!(trained.meta.session_eta.is_some() && trained.meta.synthetic_eta.is_some());
+    assert!(trained.meta.session_eta.is_some());
+    // A typed light's probe is measured against the captured ones: its error is real, not zero.
+    let d2 = cal.typed_light_misfit.expect("measured at calibration");
+    assert!(d2 > 1e-5 && d2 < 1.0, "δ² = {d2}");
     let table = eval::evaluate(&session, &trained, probelight::solver::Eta::Auto).unwrap();
     for light in &table.truth {
         let synthetic = light.scores.iter().find(|s| s.method == eval::SYNTHETIC_ROW).unwrap().psnr;
@@ -154,7 +157,11 @@ fn a_synthetic_sweep_calibrates_its_ball_and_relights_synthetic_lights() {
     let source = ProbeSource::Light { direction: [-0.5, 0.7, 0.5], spread_deg: 0.0 };
     let grid = relight::probe_grid(&session, &trained, &source).unwrap();
     let (sols, which) = relight::solve_source(&session, &trained, &source, &grid, EtaChoice::Session, None).unwrap();
-    assert!(which.contains("synthetic"), "{which}");
+    assert!(which.contains("discrepancy"), "{which}");
+    let floor = trained.meta.session_eta.unwrap();
+    assert!(sols.iter().all(|s| s.eta_relative >= floor && s.eta_relative <= 1.0), "η {}", sols[0].eta_relative);
+    // One η for all channels, so the light's colour is not bent by the regularisation.
+    assert!(sols.iter().all(|s| s.eta_relative == sols[0].eta_relative));
     let png = tmp.path().join("light.png");
     relight::relight_to_file(&session, &trained, &sols, &png).unwrap();
     let probe = relight::write_probe(&png, &grid).unwrap();

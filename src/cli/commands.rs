@@ -218,6 +218,12 @@ fn print_calibration(cal: &SessionCalibration) {
         );
     }
     println!("{} ({:.1} s)", cal.ball.summary(), cal.seconds);
+    if let Some(d2) = cal.typed_light_misfit {
+        println!(
+            "a typed --light of a capture's estimated light misses {:.1} % of its probe (RMS); --light and --envmap are fitted no closer",
+            100.0 * d2.sqrt()
+        );
+    }
 }
 
 /// A progress callback `(done, total)` that moves `bar`.

@@ -48,8 +48,6 @@ pub const RENDER_DIRECTIONS: usize = 2048;
 const CHANNELS: usize = 3;
 /// The broadest lobe the fit starts from (see [`calibrate`]).
 const START_EXPONENT: f64 = 8.0;
-/// Captures whose model-rendered probes are kept for choosing the η of synthetic probes.
-const MODEL_PROBES: usize = 16;
 /// The index whose dielectric Fresnel curve stands for a metal's (flat: 0.85 at normal incidence).
 const METAL_IOR: f64 = 25.0;
 /// `auto`: a ball whose diffuse weight is below this share of its lobe's (at normal incidence)
@@ -189,13 +187,21 @@ pub struct Calibration {
     /// light the captures cannot reproduce (or that the table and backdrop block).
     #[serde(default)]
     pub coverage: Vec<f32>,
-    /// For an even subset of the captures: (index, the probe grid the fitted model renders for
-    /// its light, zero off the fitted cells). Training chooses the η of synthetic probes on them.
-    #[serde(skip)]
-    pub model_probes: Vec<(usize, Vec<f32>)>,
 }
 
 impl Calibration {
+    /// `δ²`: the median over the captures of the share of a probe's energy the model misses,
+    /// `‖S_i − Ŝ_i‖² / ‖S_i‖²`. A probe the calibrated ball renders is known to about this
+    /// relative error (see `Trained::solve_synthetic`).
+    pub fn model_misfit(&self) -> f64 {
+        let missed: Vec<f64> = self.lights.iter().map(|l| (1.0 - l.explained).clamp(0.0, 1.0)).collect();
+        if missed.is_empty() {
+            1.0 - self.explained.clamp(0.0, 1.0)
+        } else {
+            median_of(&missed)
+        }
+    }
+
     /// The material that renders a unit-power light at the captured probes' exposure.
     pub fn material(&self) -> Material {
         Material {
@@ -586,23 +592,7 @@ pub fn calibrate(grids: &[Vec<f32>], view: &BallView, opts: &CalibOptions) -> Re
     let scale = median;
     let params = Params { a: params.a.map(|x| x * scale), b: params.b.map(|x| x * scale), ..params };
     let coverage = coverage(&set, &l, &powers, &neighbours);
-    // Held out for the η of synthetic probes: every few captures, so the rest still spans the sweep.
-    let held = if n >= 4 * MODEL_PROBES { even_subset(n, MODEL_PROBES) } else { (0..n).step_by(4).collect() };
-    let model_probes = held
-        .into_iter()
-        .map(|i| {
-            let mut grid = vec![0.0f32; PROBE_LEN];
-            for (p, &cell) in mask.iter().enumerate() {
-                for c in 0..CHANNELS {
-                    grid[cell * CHANNELS + c] =
-                        (params.a[c] * f64::from(xd[(p, i)]) + params.b[c] * f64::from(xg[(p, i)])) as f32;
-                }
-            }
-            (i, grid)
-        })
-        .collect();
     Ok(Calibration {
-        model_probes,
         coverage,
         preset,
         diffuse: params.a,

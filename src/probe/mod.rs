@@ -15,7 +15,7 @@ pub mod calibrate;
 pub mod directions;
 pub mod envmap;
 pub mod geometry;
-mod light_estimate;
+pub(crate) mod light_estimate;
 pub mod locate;
 mod nnls;
 pub mod transfer;

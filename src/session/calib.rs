@@ -2,7 +2,7 @@
 //! the camera's focal length if known, and the ball's material and per-capture lights (see
 //! [`crate::probe::calibrate`]). `train` writes it first; `probelight calibrate` re-runs it.
 
-use super::{atomic, Session, SessionError};
+use super::{atomic, typed_light, Session, SessionError};
 use crate::probe;
 use crate::probe::calibrate::{self, CalibError, CalibOptions, Calibration};
 use crate::probe::geometry::{fit_cone, BallView, CameraModel, Circle, Cone, Outline, Window};
@@ -38,10 +38,19 @@ pub struct SessionCalibration {
     pub captured_box: Option<probe::ProbeBox>,
     pub focal_px: Option<f64>,
     pub ball: Calibration,
+    /// `δ²`, how far the probe of a typed light lies from the captured one ([`typed_light`]).
+    #[serde(default)]
+    pub typed_light_misfit: Option<f64>,
     pub seconds: f64,
 }
 
 impl SessionCalibration {
+    /// The relative error `δ²` of a synthetic probe: a typed light's misfit if measured, else the
+    /// calibration's own (which its per-capture lights fit, so smaller).
+    pub fn probe_misfit(&self) -> f64 {
+        self.typed_light_misfit.unwrap_or_else(|| self.ball.model_misfit())
+    }
+
     /// How the camera sees the ball.
     pub fn view(&self, session: &Session) -> BallView {
         view_of(session, self.circle.as_ref(), self.focal_px, self.cone.as_ref())
@@ -117,15 +126,18 @@ pub fn calibrate_session(
     let view = view_of(session, circle.as_ref(), focal_px, cone.as_ref());
     let ball: Calibration = calibrate::calibrate(&grids, &view, opts)
         .map_err(|source| CalibrateError::Fit { path: session.dir.clone(), source })?;
-    let cal = SessionCalibration {
+    let mut cal = SessionCalibration {
         circle,
         outline_rms_px: outline.as_ref().map(|o| o.rms),
         cone,
         captured_box: session.manifest.probe_box,
         focal_px,
         ball,
-        seconds: t0.elapsed().as_secs_f64(),
+        typed_light_misfit: None,
+        seconds: 0.0,
     };
+    cal.typed_light_misfit = typed_light::misfit(session, &cal, &grids);
+    cal.seconds = t0.elapsed().as_secs_f64();
     save(session, &cal)?;
     Ok((cal, grids))
 }

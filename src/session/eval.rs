@@ -71,7 +71,7 @@ struct TruthEntry {
 }
 
 /// The method name of the synthetic-probe row of the truth table.
-pub const SYNTHETIC_ROW: &str = "probelight synthetic probe (--light / --envmap), synthetic η";
+pub const SYNTHETIC_ROW: &str = "probelight synthetic probe (--light / --envmap), discrepancy η";
 
 /// Fixed η values (relative to σ₁²) that the tables sweep.
 pub const ETA_SWEEP: &[f64] = &[1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1];
@@ -160,7 +160,6 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
         Eta::Relative(r) => r,
         Eta::Auto => loo::choose_eta(&chans, &grid).0,
     };
-    let synthetic_eta = trained.meta.synthetic_eta.or(trained.meta.session_eta).unwrap_or(loo_eta);
     let loo_scores = |rel: f64| -> Vec<f64> {
         let per: Vec<Vec<f64>> = chans.iter().map(|(p, g)| loo::loo_errors(p, g, rel * p.sigma[0].powi(2))).collect();
         (0..n).map(|j| psnr(per.iter().map(|e| e[j]).sum::<f64>() / values)).collect()
@@ -248,7 +247,7 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
         };
         let synthetic_psnr = match synthetic {
             Some(g) => {
-                let sols = trained.solve_synthetic(session, &g, synthetic_eta)?;
+                let sols = trained.solve_synthetic(session, &g, None, trained.meta.session_eta.unwrap_or(loo_eta))?;
                 err(&sols.iter().zip(&trained.priors).map(|(s, p)| s.lambda(p)).collect::<Vec<_>>())
             }
             None => f64::NAN,
@@ -323,57 +322,6 @@ pub fn session_eta(priors: &[crate::solver::ChannelPrior], raw: &[Vec<f64>]) -> 
     let chans: Vec<(&crate::solver::ChannelPrior, &[f64])> =
         priors.iter().zip(&centred).map(|(p, g)| (p, g.as_slice())).collect();
     loo::choose_eta(&chans, &session_eta_grid()).0
-}
-
-/// The η for synthetic probes, chosen on held-out captures: the prior is learnt again without
-/// the captures `held` (whose probes the calibrated ball rendered for their fitted lights, as
-/// `model_probes`), each rendered probe relights the remaining captures (solved on the ball's
-/// cells, as [`Trained::solve_synthetic`] does), and the η minimising the summed error against
-/// the held-out capture's own target wins: `Σ_j Σ_c ‖T_r λ_j − T_j‖² = λᵀR_rrλ − 2λᵀR_rj + R_jj`
-/// from the uncentred target Gram `R`. A rendered probe of a light the prior never saw is what
-/// `--light` and `--envmap` give, so this is their error, not the photos'.
-pub fn synthetic_eta(
-    grids: &[Vec<f32>],
-    raw: &[Vec<f64>],
-    model_probes: &[(usize, Vec<f32>)],
-    keep: &[bool],
-    params: &crate::solver::PriorParams,
-) -> Result<Option<f64>, crate::session::train::TrainError> {
-    let n = grids.len();
-    let held: Vec<usize> = model_probes.iter().map(|(j, _)| *j).collect();
-    let rest: Vec<usize> = (0..n).filter(|i| !held.contains(i)).collect();
-    if held.is_empty() || rest.len() < crate::solver::MIN_CAPTURES {
-        return Ok(None);
-    }
-    let rest_grids: Vec<Vec<f32>> = rest.iter().map(|&i| grids[i].clone()).collect();
-    let priors = crate::session::train::train_priors(&rest_grids, params)?;
-    let mask = probe::mask_indices();
-    let systems: Vec<crate::solver::masked::MaskedSystem> =
-        priors.iter().map(|p| crate::solver::masked::MaskedSystem::new(p, keep)).collect();
-    let probes: Vec<Vec<Vec<f64>>> =
-        model_probes.iter().map(|(_, g)| (0..CHANNELS).map(|c| probe::channel_vector(g, &mask, c)).collect()).collect();
-    let mut best: Option<(f64, f64)> = None;
-    for &rel in &session_eta_grid() {
-        let mut total = 0.0;
-        for ((j, _), chans) in model_probes.iter().zip(&probes) {
-            for c in 0..CHANNELS {
-                let Ok(sol) = systems[c].solve(&chans[c], rel) else { continue };
-                let lam = sol.lambda(&priors[c]);
-                let r = &raw[c];
-                let quad: f64 = rest
-                    .iter()
-                    .zip(&lam)
-                    .map(|(&a, la)| la * rest.iter().zip(&lam).map(|(&b, lb)| r[a * n + b] * lb).sum::<f64>())
-                    .sum();
-                let lin: f64 = rest.iter().zip(&lam).map(|(&a, la)| la * r[a * n + j]).sum();
-                total += quad - 2.0 * lin + r[j * n + j];
-            }
-        }
-        if best.is_none_or(|(_, t)| total < t) {
-            best = Some((rel, total));
-        }
-    }
-    Ok(best.map(|(rel, _)| rel))
 }
 
 /// Records the leave-one-out η in the session's factors, for `relight --eta session`.

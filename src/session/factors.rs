@@ -45,10 +45,6 @@ pub struct FactorMeta {
     /// η (relative to σ_1²) picked for the session by `eval`, used by `--eta session`.
     #[serde(default)]
     pub session_eta: Option<f64>,
-    /// η (relative to σ_1²) for synthetic probes (lights, maps), chosen at train time on the
-    /// calibrated ball's renders of the captures' own lights.
-    #[serde(default)]
-    pub synthetic_eta: Option<f64>,
 }
 
 pub fn meta_path(session: &Path) -> PathBuf {

@@ -26,6 +26,7 @@ pub mod import;
 pub mod log;
 pub mod relight;
 pub mod train;
+pub mod typed_light;
 
 use crate::image_io::LinearImage;
 use crate::probe::{transfer::Transfer, ProbeBox};

@@ -8,6 +8,7 @@ use crate::probe::calibrate::RENDER_DIRECTIONS;
 use crate::probe::{self, ball, directions::DirectionSet, envmap, ProbeError};
 use crate::solver::factors::{b_len, FactorBasis, Relighter, CHANNELS};
 use crate::solver::map::{self, MapOptions, MapWorkspace};
+use crate::solver::masked;
 use crate::solver::{ChannelPrior, Eta, MapSolution, SolverError};
 use std::fs::File;
 use std::io::{BufReader, Read, Write};
@@ -52,15 +53,14 @@ pub fn solve_source(
     let meta = &trained.meta;
     let untrained = || RelightError::Session(SessionError::NotTrained { path: session.dir.clone() });
     if synthetic {
-        let (eta, which) = match choice {
-            EtaChoice::Given(v) => (v, "given"),
-            _ => match (meta.synthetic_eta, meta.session_eta) {
-                (Some(v), _) => (v, "the session's η for synthetic probes"),
-                (None, Some(v)) => (v, "the session's leave-one-out η"),
-                (None, None) => return Err(untrained()),
-            },
-        };
-        return Ok((trained.solve_synthetic(session, grid, eta)?, which));
+        let floor = meta.session_eta.ok_or_else(untrained)?;
+        return Ok(match choice {
+            EtaChoice::Given(v) => (trained.solve_synthetic(session, grid, Some(v), floor)?, "given"),
+            _ => (
+                trained.solve_synthetic(session, grid, None, floor)?,
+                "the discrepancy principle at a typed light's misfit, at least the session's leave-one-out η",
+            ),
+        });
     }
     let (eta, which) = match choice {
         EtaChoice::Given(v) => (Eta::Relative(v), "given"),
@@ -138,20 +138,36 @@ impl Trained {
     }
 
     /// MAP solutions for a synthetic probe: fitted on the ball's cells only (a photo's rim shows
-    /// background there, a rendered ball does not), at `eta_relative`.
+    /// background there, a rendered ball does not), at `eta_relative` if given. Otherwise η
+    /// follows the discrepancy principle ([`masked::discrepancy_eta`]): a rendered probe is
+    /// only as right as a typed light's render of a captured one, relative misfit
+    /// `δ² =` [`SessionCalibration::probe_misfit`] ([`super::typed_light`]), so it is fitted no
+    /// closer than that, and never with a smaller η than the session's leave-one-out η (`floor`).
     pub fn solve_synthetic(
         &self,
         session: &Session,
         grid: &[f32],
-        eta_relative: f64,
+        eta_relative: Option<f64>,
+        floor: f64,
     ) -> Result<Vec<MapSolution>, RelightError> {
         let keep = self.ball_rows(session);
-        (0..CHANNELS)
-            .map(|c| {
-                let s = probe::channel_vector(grid, &self.mask, c);
-                crate::solver::masked::solve_masked(&self.priors[c], &s, &keep, eta_relative)
-                    .map_err(|source| RelightError::Solver { channel: c, source })
-            })
+        let systems: Vec<masked::MaskedSystem> =
+            self.priors.iter().map(|p| masked::MaskedSystem::new(p, &keep)).collect();
+        let probes: Vec<Vec<f64>> = (0..CHANNELS).map(|c| probe::channel_vector(grid, &self.mask, c)).collect();
+        let eta = match (eta_relative, &self.calibration) {
+            (Some(v), _) => v,
+            (None, Some(cal)) => {
+                let delta2 = cal.probe_misfit();
+                masked::discrepancy_eta(&systems, &probes, delta2, floor, 1.0)
+                    .map_err(|source| RelightError::Solver { channel: 0, source })?
+            }
+            (None, None) => floor,
+        };
+        systems
+            .iter()
+            .zip(&probes)
+            .enumerate()
+            .map(|(c, (sys, s))| sys.solve(s, eta).map_err(|source| RelightError::Solver { channel: c, source }))
             .collect()
     }
 

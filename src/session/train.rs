@@ -56,8 +56,6 @@ pub struct TrainReport {
     pub calibration: SessionCalibration,
     /// The session's leave-one-out η (relative to σ₁²), recorded for `relight`.
     pub session_eta: f64,
-    /// The η for synthetic probes, if the calibration gave model probes.
-    pub synthetic_eta: Option<f64>,
     pub eta_seconds: f64,
 }
 
@@ -180,16 +178,13 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
         energy: priors.iter().map(|p| p.sigma.iter().map(|s| s * s).sum::<f64>() / p.total_variance).collect(),
         b_layout: factors::B_LAYOUT.to_owned(),
         session_eta: None,
-        synthetic_eta: None,
     };
     let factor_seconds = t1.elapsed().as_secs_f64();
     let t2 = Instant::now();
     let raw = super::eval::strided_gram(session, n, opts.eta_pixels)?;
     let session_eta = super::eval::session_eta(&priors, &raw);
-    let keep = calib::ball_rows(session, &calibration);
-    let synthetic_eta = super::eval::synthetic_eta(&grids, &raw, &calibration.ball.model_probes, &keep, &params)?;
     drop(grids);
-    let meta = FactorMeta { session_eta: Some(session_eta), synthetic_eta, ..meta };
+    let meta = FactorMeta { session_eta: Some(session_eta), ..meta };
     factors::save_meta(&new_dir, &meta)?;
     factors::commit(&session.dir)?;
     Ok(TrainReport {
@@ -199,7 +194,6 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
         band_rows,
         calibration,
         session_eta,
-        synthetic_eta,
         eta_seconds: t2.elapsed().as_secs_f64(),
     })
 }
