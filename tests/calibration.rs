@@ -5,10 +5,10 @@ use probelight::probe::calibrate::{BallPreset, CalibOptions};
 use probelight::probe::geometry::Circle;
 use probelight::probe::transfer::Transfer;
 use probelight::session::calib;
-use probelight::session::eval;
 use probelight::session::import::{self, ImportOptions, ProbeLocation};
 use probelight::session::relight::{self, EtaChoice, ProbeSource, Trained};
 use probelight::session::train::{self, TrainOptions};
+use probelight::session::{eval, known_lights};
 use probelight::synth::{self, scene::Scene, SynthOptions};
 
 fn options() -> TrainOptions {
@@ -46,6 +46,7 @@ fn a_synthetic_sweep_calibrates_its_ball_and_relights_synthetic_lights() {
         seed: 11,
         bayer: false,
         ball: BallPreset::Snooker,
+        rig: Default::default(),
     };
     let out = synth::synthesize(&opts, &cap, |_, _| {}).unwrap();
     // A rough box, as the ball finder gives one: off by a few pixels and too small.
@@ -171,4 +172,62 @@ fn a_synthetic_sweep_calibrates_its_ball_and_relights_synthetic_lights() {
     let bare = Trained::load(&session).unwrap();
     let err = relight::probe_grid(&session, &bare, &source).unwrap_err();
     assert!(err.to_string().contains("probelight calibrate"), "{err}");
+}
+
+#[test]
+fn a_dome_of_known_lights_is_found_and_relit_by_direction() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cap = tmp.path().join("dome");
+    let opts = SynthOptions {
+        scene: "still-life".into(),
+        captures: 12,
+        width: 200,
+        height: 150,
+        seed: 5,
+        bayer: false,
+        ball: BallPreset::Chrome,
+        rig: probelight::synth::rig::LightRig::Dome,
+    };
+    let out = synth::synthesize(&opts, &cap, |_, _| {}).unwrap();
+    let imp = ImportOptions {
+        probe: ProbeLocation::InFrame(out.info.probe_box),
+        target_box: Some(out.info.target_box),
+        transfer: Transfer::Linear,
+    };
+    let dir = tmp.path().join("s");
+    import::import(&cap, &dir, &imp, |_, _| {}).unwrap();
+    let session = probelight::session::Session::open(&dir).unwrap();
+    let calibration =
+        CalibOptions { preset: BallPreset::Chrome, directions: 512, light_iterations: 150, ..CalibOptions::default() };
+    train::train(&session, &TrainOptions { rank: 11, calibration, ..TrainOptions::default() }).unwrap();
+    let trained = Trained::load(&session).unwrap();
+
+    // The synthetic capture wrote its true directions as an RTI light file; every capture is in it.
+    let lp = cap.join("lights.lp");
+    let lights = known_lights::parse_lp(&std::fs::read_to_string(&lp).unwrap(), &lp).unwrap();
+    let truth = known_lights::directions_for(&session, &lights, &lp).unwrap();
+    assert_eq!(truth.len(), 12);
+
+    // Point lights on a mirror ball: each estimated direction within 5° of the true one.
+    let cal = trained.calibration.as_ref().unwrap();
+    for (i, (est, want)) in cal.ball.lights.iter().zip(&truth).enumerate() {
+        let cos: f64 = est.direction.iter().zip(want).map(|(a, b)| a * b).sum();
+        let deg = cos.clamp(-1.0, 1.0).acos().to_degrees();
+        assert!(deg < 5.0, "capture {i}: estimated {:?}, true {want:?}, {deg:.1}° apart", est.direction);
+    }
+
+    // Leave-one-out by known direction: every route scored, and each of the informed routes
+    // beats the mean of the other captures.
+    let report = known_lights::evaluate(&session, &trained, &truth, &calibration).unwrap();
+    assert!(report.psnr.iter().all(|r| r.len() == 12 && r.iter().all(|v| v.is_finite())));
+    let mean = report.mean(4);
+    for route in 0..3 {
+        assert!(report.mean(route) > mean + 1.0, "{}\n{}", known_lights::ROUTES[route], report.table());
+    }
+    // A file that lists another capture set is refused with the capture it lacks.
+    let other = tmp.path().join("other.lp");
+    std::fs::write(&other, "1\nelsewhere.ppm 0 0 1\n").unwrap();
+    let parsed = known_lights::parse_lp(&std::fs::read_to_string(&other).unwrap(), &other).unwrap();
+    let err = known_lights::directions_for(&session, &parsed, &other).unwrap_err().to_string();
+    assert!(err.contains("frame_0001.ppm"), "{err}");
 }

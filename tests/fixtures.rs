@@ -31,6 +31,7 @@ fn the_renderer_reproduces_the_recorded_sweep() {
         seed: info.seed,
         bayer: false,
         ball: probelight::probe::calibrate::BallPreset::Snooker,
+        rig: Default::default(),
     };
     synth::synthesize(&opts, tmp.path(), |_, _| {}).unwrap();
     let lsb = 1.0 / 4095.0;

@@ -21,6 +21,7 @@ fn tiny_capture(dir: &Path, captures: usize) -> synth::SynthOutput {
         seed: 5,
         bayer: false,
         ball: probelight::probe::calibrate::BallPreset::Snooker,
+        rig: Default::default(),
     };
     synth::synthesize(&opts, dir, |_, _| {}).expect("synthesis")
 }

@@ -181,6 +181,7 @@ fn a_raw_bayer_recording_is_demosaiced_on_the_way_in() {
         seed: 3,
         bayer,
         ball: probelight::probe::calibrate::BallPreset::Snooker,
+        rig: Default::default(),
     };
     let info = synth::synthesize(&opts(false), &rgb, |_, _| {}).unwrap().info;
     synth::synthesize(&opts(true), &raw, |_, _| {}).unwrap();

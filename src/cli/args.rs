@@ -43,6 +43,10 @@ pub enum Command {
         /// The probe ball: snooker, gray or chrome.
         #[arg(long, default_value = "snooker")]
         ball: BallPreset,
+        /// How the captures are lit: `sweep` (a spotlight over the walls) or `dome` (known point
+        /// lights, as an RTI dome); the true directions go to `lights.lp`.
+        #[arg(long, default_value = "sweep")]
+        rig: probelight::synth::rig::LightRig,
     },
     /// Import a folder of photographs as a session.
     Import {
@@ -181,6 +185,11 @@ pub enum Command {
         session: PathBuf,
         #[arg(long, default_value = "auto")]
         eta: Eta,
+        /// An RTI light file (`N`, then `filename x y z` per capture) with the captures' known
+        /// directions: hold each capture out and compare its probe photo, `--light` at its
+        /// direction, a PTM fit and the nearest light (instead of the usual table).
+        #[arg(long)]
+        lp: Option<PathBuf>,
     },
 }
 

@@ -5,11 +5,11 @@ use super::CliResult;
 use probelight::demo::{self, DemoOptions};
 use probelight::probe::calibrate::CalibOptions;
 use probelight::session::calib::{self, SessionCalibration};
-use probelight::session::eval;
 use probelight::session::import::{self, ImportOptions, ProbeLocation};
 use probelight::session::relight::{self, ProbeSource, Trained};
 use probelight::session::train::{self, TrainOptions};
 use probelight::session::Session;
+use probelight::session::{eval, known_lights};
 use probelight::synth::{self, SynthOptions};
 
 pub fn dispatch(cmd: Command) -> CliResult {
@@ -154,9 +154,9 @@ pub fn dispatch(cmd: Command) -> CliResult {
         Command::BenchPhase { phase, dir, captures, width, height } => {
             super::bench::phase(&phase, &dir, captures, width, height)
         }
-        Command::Synth { scene, captures, out, seed, width, height, bayer, ball } => {
+        Command::Synth { scene, captures, out, seed, width, height, bayer, ball, rig } => {
             let bar = progress_bar("render");
-            let opts = SynthOptions { scene, captures, width, height, seed, bayer, ball };
+            let opts = SynthOptions { scene, captures, width, height, seed, bayer, ball, rig };
             let o = synth::synthesize(&opts, &out, advance(&bar))?;
             bar.finish_and_clear();
             println!(
@@ -169,9 +169,18 @@ pub fn dispatch(cmd: Command) -> CliResult {
             );
             Ok(())
         }
-        Command::Eval { session, eta } => {
+        Command::Eval { session, eta, lp } => {
             let s = Session::open(&session)?;
             let trained = Trained::load(&s)?;
+            if let Some(path) = lp {
+                let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+                let lights = known_lights::parse_lp(&text, &path)?;
+                let dirs = known_lights::directions_for(&s, &lights, &path)?;
+                let report = known_lights::evaluate(&s, &trained, &dirs, &CalibOptions::default())?;
+                print!("{}", report.table());
+                println!("(PSNR over the relit region after one best gain; each route sees only the other captures)");
+                return Ok(());
+            }
             let report = eval::evaluate(&s, &trained, eta)?;
             eval::record_session_eta(&s, report.loo_eta)?;
             print!("{}", demo::format_report(&report));

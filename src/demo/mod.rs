@@ -98,6 +98,7 @@ pub fn run(
         seed: 1,
         bayer: false,
         ball: crate::probe::calibrate::BallPreset::Snooker,
+        rig: Default::default(),
     };
     let out = synth::synthesize(&synth_opts, &capture, &mut progress)?;
     step("sweeping through the replay camera, as the box would");

@@ -76,7 +76,7 @@ pub const SYNTHETIC_ROW: &str = "probelight synthetic probe (--light / --envmap)
 /// Fixed η values (relative to σ₁²) that the tables sweep.
 pub const ETA_SWEEP: &[f64] = &[1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1];
 
-fn psnr(mse: f64) -> f64 {
+pub(crate) fn psnr_of(mse: f64) -> f64 {
     if mse <= 0.0 {
         f64::INFINITY
     } else {
@@ -162,7 +162,7 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
     };
     let loo_scores = |rel: f64| -> Vec<f64> {
         let per: Vec<Vec<f64>> = chans.iter().map(|(p, g)| loo::loo_errors(p, g, rel * p.sigma[0].powi(2))).collect();
-        (0..n).map(|j| psnr(per.iter().map(|e| e[j]).sum::<f64>() / values)).collect()
+        (0..n).map(|j| psnr_of(per.iter().map(|e| e[j]).sum::<f64>() / values)).collect()
     };
     let summarise = |method: String, v: Vec<f64>| Score {
         method,
@@ -178,14 +178,14 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
     }
     let nf = n as f64;
     let mean_other: Vec<f64> = (0..n)
-        .map(|j| psnr(centred.iter().map(|g| g[j * n + j]).sum::<f64>() * (nf / (nf - 1.0)).powi(2) / values))
+        .map(|j| psnr_of(centred.iter().map(|g| g[j * n + j]).sum::<f64>() * (nf / (nf - 1.0)).powi(2) / values))
         .collect();
     loo_rows.push(summarise("mean of the other captures".into(), mean_other));
     let grids = (0..n).map(|i| session.probe(i)).collect::<Result<Vec<_>, _>>()?;
     let nearest: Vec<f64> = (0..n)
         .map(|j| {
             let q = nearest_probe(&grids, j, None);
-            psnr(raw.iter().map(|r| r[j * n + j] + r[q * n + q] - 2.0 * r[j * n + q]).sum::<f64>() / values)
+            psnr_of(raw.iter().map(|r| r[j * n + j] + r[q * n + q] - 2.0 * r[j * n + q]).sum::<f64>() / values)
         })
         .collect();
     loo_rows.push(summarise("nearest capture (probe distance)".into(), nearest));
@@ -205,7 +205,7 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
                 let lin: f64 = lam.iter().zip(&rhs[c][l]).map(|(a, b)| a * b).sum();
                 total += quad - 2.0 * lin + norms[c];
             }
-            psnr(total.max(0.0) / values)
+            psnr_of(total.max(0.0) / values)
         };
         let photo = image_io::load(&base.join(&e.frame), session.manifest.transfer)?;
         let bx = session

@@ -22,6 +22,7 @@ pub mod eval;
 pub mod factors;
 pub mod frame;
 pub mod import;
+pub mod known_lights;
 
 pub mod log;
 pub mod relight;

@@ -151,24 +151,13 @@ impl Trained {
         floor: f64,
     ) -> Result<Vec<MapSolution>, RelightError> {
         let keep = self.ball_rows(session);
-        let systems: Vec<masked::MaskedSystem> =
-            self.priors.iter().map(|p| masked::MaskedSystem::new(p, &keep)).collect();
-        let probes: Vec<Vec<f64>> = (0..CHANNELS).map(|c| probe::channel_vector(grid, &self.mask, c)).collect();
-        let eta = match (eta_relative, &self.calibration) {
-            (Some(v), _) => v,
-            (None, Some(cal)) => {
-                let delta2 = cal.probe_misfit();
-                masked::discrepancy_eta(&systems, &probes, delta2, floor, 1.0)
-                    .map_err(|source| RelightError::Solver { channel: 0, source })?
+        let delta2 = self.calibration.as_ref().map(SessionCalibration::probe_misfit);
+        match delta2 {
+            Some(d2) => solve_on_ball(&self.priors, &self.mask, &keep, grid, eta_relative, d2, floor),
+            None => {
+                solve_on_ball(&self.priors, &self.mask, &keep, grid, Some(eta_relative.unwrap_or(floor)), 0.0, floor)
             }
-            (None, None) => floor,
-        };
-        systems
-            .iter()
-            .zip(&probes)
-            .enumerate()
-            .map(|(c, (sys, s))| sys.solve(s, eta).map_err(|source| RelightError::Solver { channel: c, source }))
-            .collect()
+        }
     }
 
     /// Share of a probe's deviation from the mean probe `‖S − S̄‖²` that lies outside the span
@@ -205,18 +194,49 @@ impl Trained {
     }
 }
 
+/// MAP solutions for a synthetic probe fitted on the rows `keep` of the channel vectors, at
+/// `eta_relative` if given, else by the discrepancy principle at relative error `delta2`, never
+/// below `floor` (see [`Trained::solve_synthetic`]); one η for all channels.
+pub fn solve_on_ball(
+    priors: &[ChannelPrior],
+    mask: &[usize],
+    keep: &[bool],
+    grid: &[f32],
+    eta_relative: Option<f64>,
+    delta2: f64,
+    floor: f64,
+) -> Result<Vec<MapSolution>, RelightError> {
+    let systems: Vec<masked::MaskedSystem> = priors.iter().map(|p| masked::MaskedSystem::new(p, keep)).collect();
+    let probes: Vec<Vec<f64>> = (0..priors.len()).map(|c| probe::channel_vector(grid, mask, c)).collect();
+    let eta = match eta_relative {
+        Some(v) => v,
+        None => masked::discrepancy_eta(&systems, &probes, delta2, floor, 1.0)
+            .map_err(|source| RelightError::Solver { channel: 0, source })?,
+    };
+    systems
+        .iter()
+        .zip(&probes)
+        .enumerate()
+        .map(|(c, (sys, s))| sys.solve(s, eta).map_err(|source| RelightError::Solver { channel: c, source }))
+        .collect()
+}
+
 /// A synthetic probe: the calibrated ball under `radiance` (unit power, on `set`) as the camera
-/// sees it. The light is weighted by where the sweep lit the ball from (light from elsewhere is
-/// blocked, by the table for one, or was never captured), and what remains is brought to unit
-/// power, the median power the captures' lights brought the ball (by at most 4×). Values are
-/// clipped at sensor white, as the camera clips.
+/// sees it. With `weigh`, the light is weighted by where the sweep lit the ball from (light from
+/// elsewhere is blocked, by the table for one, or was never captured), and what remains is
+/// brought to unit power, the median power the captures' lights brought the ball (by at most
+/// 4×): what an environment map needs, whose light comes from everywhere. A typed light is
+/// rendered as given (weighing a light between a dome's sparse lights would remove it; one the
+/// captures never came near is flagged by [`Trained::outside_span`]). Values are clipped at
+/// sensor white, as the camera clips.
 pub fn synthetic_grid(
     session: &Session,
     cal: &SessionCalibration,
     set: &DirectionSet,
     radiance: &[[f32; 3]],
+    weigh: bool,
 ) -> Vec<f32> {
-    let (covered, kept) = cal.ball.covered(set, radiance);
+    let (covered, kept) = if weigh { cal.ball.covered(set, radiance) } else { (radiance.to_vec(), 1.0) };
     let gain = (1.0 / kept.max(MIN_KEPT)) as f32;
     let covered: Vec<[f32; 3]> = covered.iter().map(|r| r.map(|x| x * gain)).collect();
     let mut grid = ball::render_view(&cal.ball.material(), &cal.view(session), set, &covered);
@@ -263,7 +283,7 @@ pub fn probe_grid(session: &Session, trained: &Trained, source: &ProbeSource) ->
             let cal = calibrated()?;
             let set = DirectionSet::fibonacci(RENDER_DIRECTIONS);
             let radiance = set.disc_light(*direction, spread_deg.to_radians(), [1.0; 3], 1.0);
-            Ok(synthetic_grid(session, cal, &set, &radiance))
+            Ok(synthetic_grid(session, cal, &set, &radiance, false))
         }
         ProbeSource::Envmap { path, yaw } => {
             let map = image_io::load(path, crate::probe::transfer::Transfer::Linear)?;
@@ -278,7 +298,7 @@ pub fn envmap_grid(session: &Session, cal: &SessionCalibration, map: &LinearImag
     let set = DirectionSet::fibonacci(RENDER_DIRECTIONS);
     let raw = envmap::to_directions(map, &set, yaw, 1.0);
     let (radiance, _) = envmap::scale_to_power(&raw, &set, 1.0);
-    synthetic_grid(session, cal, &set, &radiance)
+    synthetic_grid(session, cal, &set, &radiance, true)
 }
 
 /// The probe's path beside an output: `out.png` → `out.probe.png`.

@@ -5,7 +5,7 @@
 //! and the light itself are approximations. For captures spread over the sweep, the calibrated
 //! ball is rendered under *the light the calibration estimated for the capture, reduced to what
 //! `--light` takes* (direction, angular radius, colour and power: [`LightEstimate`]), exactly as
-//! `relight --light` renders (coverage, clipping, the session's crop), and compared with the
+//! `relight --light` renders (clipping, the session's crop), and compared with the
 //! captured probe on the ball's cells:
 //!
 //! `δ² = median_j ‖W(Ŝ_j − S_j)‖² / ‖W S_j‖²`.
@@ -44,7 +44,7 @@ pub fn typed_light_probe(
     light: &LightEstimate,
 ) -> Vec<f32> {
     let radiance = set.disc_light(light.direction, 2.0 * light.spread_deg.to_radians(), light.colour, light.power);
-    synthetic_grid(session, cal, set, &radiance)
+    synthetic_grid(session, cal, set, &radiance, false)
 }
 
 /// `δ²` over the captured probe grids `grids` (see the module docs); `None` without lights.

@@ -13,6 +13,7 @@
 //!   frame as the camera sees it, the noise-free target (`.exr`) and the clean probe image.
 
 pub mod render;
+pub mod rig;
 pub mod scene;
 pub mod sensor;
 
@@ -65,6 +66,8 @@ pub struct SynthOptions {
     pub bayer: bool,
     /// The probe ball (`auto` renders the snooker ball).
     pub ball: BallPreset,
+    /// How the captures are lit.
+    pub rig: rig::LightRig,
 }
 
 /// `scene.json`: what an import needs to know.
@@ -84,6 +87,9 @@ pub struct SceneInfo {
     /// The probe ball.
     #[serde(default)]
     pub ball: Option<BallPreset>,
+    /// How the captures were lit; their true directions are in `lights.lp`.
+    #[serde(default)]
+    pub rig: rig::LightRig,
 }
 
 /// Per-frame metadata, `frame_NNNN.json`.
@@ -165,21 +171,10 @@ pub fn patch(set: &DirectionSet, centre: Vec3, radius: f64, colour: [f64; 3], po
 
 /// A random patch centre on the walls and ceiling in front of the scene (where the operator can
 /// point the spotlight: elevation −5° to 85°, not behind the backdrop).
-fn wall_direction(rng: &mut Rng) -> Vec3 {
+pub(crate) fn wall_direction(rng: &mut Rng) -> Vec3 {
     let elev = (-5.0 + 90.0 * rng.uniform()).to_radians();
     let az = (-100.0 + 200.0 * rng.uniform()).to_radians();
     [elev.cos() * az.sin(), elev.sin(), elev.cos() * az.cos()]
-}
-
-/// The sweep's lights, largest first.
-pub fn sweep_lights(set: &DirectionSet, n: usize, rng: &mut Rng) -> Vec<Vec<[f32; 3]>> {
-    (0..n)
-        .map(|i| {
-            let t = i as f64 / (n.max(2) - 1) as f64;
-            let radius = (55.0 - 40.0 * t).to_radians();
-            patch(set, wall_direction(rng), radius, [1.0; 3], 1.0)
-        })
-        .collect()
 }
 
 fn add(a: &[[f32; 3]], b: &[[f32; 3]]) -> Vec<[f32; 3]> {
@@ -243,8 +238,13 @@ pub fn synthesize(
     let target_box = ProbeBox { x: 0, y: 0, w: px.saturating_sub(4).max(16), h: opts.height };
     let mut rng = Rng::new(opts.seed);
     let ambient = vec![[AMBIENT; 3]; set.len()];
-    let lights: Vec<Vec<[f32; 3]>> =
-        sweep_lights(&set, opts.captures, &mut rng).iter().map(|l| add(l, &ambient)).collect();
+    let rigged = rig::lights(opts.rig, &set, opts.captures, &mut rng);
+    let names: Vec<String> =
+        (1..=opts.captures).map(|i| format!("frame_{i:04}.{}", if opts.bayer { "pgm" } else { "ppm" })).collect();
+    let directions: Vec<Vec3> = rigged.iter().map(|l| l.direction).collect();
+    let lp = out.join("lights.lp");
+    std::fs::write(&lp, rig::lp_text(&names, &directions)).map_err(io_err(&lp))?;
+    let lights: Vec<Vec<[f32; 3]>> = rigged.into_iter().map(|l| l.radiance).collect();
     let total = opts.captures + 8;
     // Novel lights carry, at the ball, the median power the sweep's lights brought there: what
     // `relight` puts a synthetic probe at.
@@ -378,6 +378,7 @@ pub fn synthesize(
         seed: opts.seed,
         focal_px: Some(focal_px),
         ball: Some(opts.ball),
+        rig: opts.rig,
     };
     write_json(&out.join("scene.json"), &info)?;
     Ok(SynthOutput { info, truth })

@@ -1,0 +1,303 @@
+//! Leave-one-out against known light directions: what RTI and photometric-stereo users check.
+//!
+//! Given an RTI light file (`.lp`: the count, then `filename x y z` per capture) for a session
+//! whose captures were lit by known, compact lights, every capture `j` in turn is held out and
+//! relit from the other captures `r` by four routes, each a combination `Σ_{i∈r} λ_i I_i`:
+//!
+//! * **probe photo**: the MAP estimate for capture `j`'s own probe, with the prior learnt again
+//!   without `j`, at the session's leave-one-out η;
+//! * **`--light`**: the ball calibrated again from the other captures' probes alone, rendered
+//!   under a small light at `j`'s known direction, solved as `relight --light` solves;
+//! * **PTM** (Malzbender et al. 2001): per pixel the biquadratic
+//!   `I(l) = a₀l_u² + a₁l_v² + a₂l_ul_v + a₃l_u + a₄l_v + a₅` fitted by least squares to the
+//!   other captures at their known `(l_u, l_v)`; its prediction at `l_j` is linear in the images,
+//!   `λ_i = φ(l_j)ᵀ(ΦᵀΦ)⁻¹φ(l_i)`;
+//! * **nearest light**: the capture whose known direction is nearest.
+//!
+//! Scores are PSNR over the relit region against capture `j`'s own frame after one best gain `g`
+//! over all channels (the captures' light power is not known to the routes): with the target
+//! Gram `R`, `min_g ‖g T_rλ − T_j‖² = R_jj − (λᵀR_rj)²/(λᵀR_rrλ)` summed over channels.
+
+use super::calib::SessionCalibration;
+use super::relight::{self, Trained};
+use super::train::{train_priors, TrainError};
+use super::{Session, SessionError};
+use crate::probe::brdf::{normalize, Vec3};
+use crate::probe::calibrate::{self, CalibOptions, RENDER_DIRECTIONS};
+use crate::probe::directions::DirectionSet;
+use crate::solver::factors::CHANNELS;
+use crate::solver::map::{self, MapOptions, MapWorkspace};
+use crate::solver::{Eta, PriorParams};
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum KnownLightsError {
+    #[error("{path}: {why}")]
+    Lp { path: PathBuf, why: String },
+    #[error(transparent)]
+    Session(#[from] SessionError),
+    #[error(transparent)]
+    Train(#[from] TrainError),
+    #[error(transparent)]
+    Relight(#[from] relight::RelightError),
+    #[error("calibrating without capture {held}: {source}")]
+    Calibrate { held: usize, source: calibrate::CalibError },
+    #[error("need at least 7 captures with known lights (PTM fits 6 coefficients from the others), got {0}")]
+    TooFew(usize),
+}
+
+/// Parses an RTI light file: the count on the first line, then `filename x y z` per line
+/// (blank lines and `#` comments skipped). Directions are normalised; a zero or non-finite one,
+/// a count that disagrees with the lines, or a malformed line is an error naming the line.
+pub fn parse_lp(text: &str, path: &Path) -> Result<Vec<(String, Vec3)>, KnownLightsError> {
+    let bad = |why: String| KnownLightsError::Lp { path: path.to_owned(), why };
+    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
+    let (_, first) = lines.next().ok_or_else(|| bad("empty: an .lp file starts with the number of lights".into()))?;
+    let count: usize =
+        first.trim().parse().map_err(|_| bad(format!("line 1: `{}` is not the number of lights", first.trim())))?;
+    let mut out = Vec::with_capacity(count);
+    for (no, line) in lines {
+        let parts: Vec<&str> = line.split_whitespace().collect();
+        let (name, xyz) = match parts.as_slice() {
+            [name, x, y, z] => (*name, [*x, *y, *z]),
+            _ => return Err(bad(format!("line {}: want `filename x y z`, got `{}`", no + 1, line.trim()))),
+        };
+        let mut d = [0.0; 3];
+        for (v, s) in d.iter_mut().zip(xyz) {
+            *v = s.parse().map_err(|_| bad(format!("line {}: `{s}` is not a number", no + 1)))?;
+        }
+        let len = d.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if !(len.is_finite() && len > 0.0) {
+            return Err(bad(format!("line {}: the direction {d:?} has no length", no + 1)));
+        }
+        out.push((name.to_owned(), normalize(d)));
+    }
+    if out.len() != count {
+        return Err(bad(format!("says {count} lights but lists {}", out.len())));
+    }
+    Ok(out)
+}
+
+/// File name of a path as written in an `.lp` (RTI tools write bare names or relative paths).
+fn base_name(s: &str) -> &str {
+    s.rsplit(['/', '\\']).next().unwrap_or(s)
+}
+
+/// Each capture's known direction, matched by the file name it was imported from.
+pub fn directions_for(session: &Session, lp: &[(String, Vec3)], path: &Path) -> Result<Vec<Vec3>, KnownLightsError> {
+    session
+        .captures
+        .iter()
+        .map(|rec| {
+            let name = base_name(if rec.meta.origin.is_empty() { &rec.frame } else { &rec.meta.origin });
+            lp.iter().find(|(n, _)| base_name(n) == name).map(|(_, d)| *d).ok_or_else(|| KnownLightsError::Lp {
+                path: path.to_owned(),
+                why: format!("lists no light for {name} (capture {})", rec.seq),
+            })
+        })
+        .collect()
+}
+
+/// PTM's basis at a light direction.
+fn ptm_basis(d: Vec3) -> [f64; 6] {
+    let (u, v) = (d[0], d[1]);
+    [u * u, v * v, u * v, u, v, 1.0]
+}
+
+/// PTM's prediction at `at` from lights `dirs` as weights on the images (see the module docs).
+pub fn ptm_weights(dirs: &[Vec3], at: Vec3) -> Option<Vec<f64>> {
+    let phi: Vec<[f64; 6]> = dirs.iter().map(|&d| ptm_basis(d)).collect();
+    let mut m = [[0.0; 6]; 6];
+    for p in &phi {
+        for a in 0..6 {
+            for b in 0..6 {
+                m[a][b] += p[a] * p[b];
+            }
+        }
+    }
+    let x = solve6(m, ptm_basis(at))?;
+    Some(phi.iter().map(|p| p.iter().zip(&x).map(|(a, b)| a * b).sum()).collect())
+}
+
+/// Solves the 6 × 6 system `M x = b` by Gaussian elimination with partial pivoting.
+fn solve6(mut m: [[f64; 6]; 6], mut b: [f64; 6]) -> Option<[f64; 6]> {
+    let scale = (0..6).map(|i| m[i][i].abs()).fold(0.0, f64::max).max(f64::MIN_POSITIVE);
+    for col in 0..6 {
+        let piv = (col..6).max_by(|&a, &b| m[a][col].abs().total_cmp(&m[b][col].abs()))?;
+        if m[piv][col].abs() < 1e-12 * scale {
+            return None;
+        }
+        m.swap(col, piv);
+        b.swap(col, piv);
+        for r in col + 1..6 {
+            let f = m[r][col] / m[col][col];
+            for c in col..6 {
+                m[r][c] -= f * m[col][c];
+            }
+            b[r] -= f * b[col];
+        }
+    }
+    let mut x = [0.0; 6];
+    for r in (0..6).rev() {
+        x[r] = (b[r] - (r + 1..6).map(|c| m[r][c] * x[c]).sum::<f64>()) / m[r][r];
+    }
+    Some(x)
+}
+
+/// The routes compared, in table order.
+pub const ROUTES: [&str; 5] =
+    ["probe photo", "--light at the known direction", "PTM", "nearest light", "mean of the others"];
+
+/// PSNR (dB, peak 1) per route and held-out capture.
+#[derive(Debug, Clone)]
+pub struct KnownLightsReport {
+    pub n: usize,
+    /// `psnr[route][capture]`.
+    pub psnr: Vec<Vec<f64>>,
+}
+
+impl KnownLightsReport {
+    pub fn mean(&self, route: usize) -> f64 {
+        let v = &self.psnr[route];
+        v.iter().sum::<f64>() / v.len() as f64
+    }
+
+    pub fn table(&self) -> String {
+        let mut s = format!(
+            "| relit from the other {} captures | mean PSNR (dB) | worst PSNR (dB) |\n|---|---|---|\n",
+            self.n - 1
+        );
+        for (r, name) in ROUTES.iter().enumerate() {
+            let worst = self.psnr[r].iter().cloned().fold(f64::INFINITY, f64::min);
+            s.push_str(&format!("| {name} | {:.2} | {:.2} |\n", self.mean(r), worst));
+        }
+        s
+    }
+}
+
+/// Runs the comparison (see the module docs) for `session`, trained and calibrated, with the
+/// known directions `dirs` (one per capture).
+pub fn evaluate(
+    session: &Session,
+    trained: &Trained,
+    dirs: &[Vec3],
+    opts: &CalibOptions,
+) -> Result<KnownLightsReport, KnownLightsError> {
+    let n = session.captures.len();
+    if n < 7 {
+        return Err(KnownLightsError::TooFew(n));
+    }
+    let cal = trained
+        .calibration
+        .as_ref()
+        .ok_or_else(|| relight::RelightError::NotCalibrated { path: session.dir.clone() })?;
+    let eta = trained.meta.session_eta.ok_or_else(|| SessionError::NotTrained { path: session.dir.clone() })?;
+    let grids = (0..n).map(|i| session.probe(i)).collect::<Result<Vec<_>, _>>()?;
+    let raw = super::eval::target_gram(session, n, 1)?;
+    let region = session.manifest.region();
+    let values = (region.w as usize * region.h as usize * CHANNELS) as f64;
+    let set = DirectionSet::fibonacci(RENDER_DIRECTIONS);
+    let view = cal.view(session);
+    let params = PriorParams { max_rank: trained.meta.k.max(1), ..PriorParams::default() };
+    let mut psnr = vec![Vec::with_capacity(n); ROUTES.len()];
+    for j in 0..n {
+        let rest: Vec<usize> = (0..n).filter(|&i| i != j).collect();
+        let rest_grids: Vec<Vec<f32>> = rest.iter().map(|&i| grids[i].clone()).collect();
+        let priors = train_priors(&rest_grids, &params)?;
+        let score = |lambdas: &[Vec<f64>]| -> f64 {
+            let (mut a, mut b, mut c) = (0.0, 0.0, 0.0);
+            for (ch, lam) in lambdas.iter().enumerate() {
+                let r = &raw[ch];
+                for (x, &p) in rest.iter().enumerate() {
+                    b += lam[x] * r[p * n + j];
+                    for (y, &q) in rest.iter().enumerate() {
+                        a += lam[x] * r[p * n + q] * lam[y];
+                    }
+                }
+                c += r[j * n + j];
+            }
+            let err = if a > 0.0 { c - b * b / a } else { c };
+            super::eval::psnr_of(err.max(0.0) / values)
+        };
+        let lambdas = |sols: &[crate::solver::MapSolution]| -> Vec<Vec<f64>> {
+            sols.iter().zip(&priors).map(|(s, p)| s.lambda(p)).collect()
+        };
+        // The probe photo.
+        let photo = (0..CHANNELS)
+            .map(|c| {
+                let s = crate::probe::channel_vector(&grids[j], &trained.mask, c);
+                map::solve(
+                    &priors[c],
+                    &s,
+                    &MapOptions { eta: Eta::Relative(eta), second_pass: None },
+                    &mut MapWorkspace::new(&priors[c]),
+                )
+                .map_err(|source| relight::RelightError::Solver { channel: c, source })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        psnr[0].push(score(&lambdas(&photo)));
+        // `--light`, from a ball calibrated without capture j.
+        let ball = calibrate::calibrate(&rest_grids, &view, &CalibOptions { preset: cal.ball.preset, ..*opts })
+            .map_err(|source| KnownLightsError::Calibrate { held: j, source })?;
+        let mut fold = SessionCalibration { ball, typed_light_misfit: None, ..cal.clone() };
+        fold.typed_light_misfit = super::typed_light::misfit(session, &fold, &rest_grids);
+        let radiance = set.disc_light(dirs[j], 0.0, [1.0; 3], 1.0);
+        let grid = relight::synthetic_grid(session, &fold, &set, &radiance, false);
+        let keep = super::calib::ball_rows(session, &fold);
+        let light = relight::solve_on_ball(&priors, &trained.mask, &keep, &grid, None, fold.probe_misfit(), eta)?;
+        psnr[1].push(score(&lambdas(&light)));
+        // PTM, the nearest light and the mean.
+        let rest_dirs: Vec<Vec3> = rest.iter().map(|&i| dirs[i]).collect();
+        let ptm = ptm_weights(&rest_dirs, dirs[j]).unwrap_or_else(|| vec![1.0 / rest.len() as f64; rest.len()]);
+        psnr[2].push(score(&vec![ptm; CHANNELS]));
+        let dot = |a: Vec3, b: Vec3| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+        let near = (0..rest.len())
+            .max_by(|&a, &b| dot(rest_dirs[a], dirs[j]).total_cmp(&dot(rest_dirs[b], dirs[j])))
+            .unwrap_or(0);
+        let one_hot: Vec<f64> = (0..rest.len()).map(|i| if i == near { 1.0 } else { 0.0 }).collect();
+        psnr[3].push(score(&vec![one_hot; CHANNELS]));
+        psnr[4].push(score(&vec![vec![1.0 / rest.len() as f64; rest.len()]; CHANNELS]));
+    }
+    Ok(KnownLightsReport { n, psnr })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ptm_reproduces_a_biquadratic_exactly() {
+        // Images that are a biquadratic in (l_u, l_v): PTM's prediction is the biquadratic's value.
+        let dirs = crate::synth::rig::dome_directions(11);
+        let f = |d: Vec3| 0.3 + 0.5 * d[0] - 0.2 * d[1] + 0.7 * d[0] * d[0] + 0.1 * d[0] * d[1] - 0.4 * d[1] * d[1];
+        let at = normalize([0.2, 0.6, 0.7]);
+        let w = ptm_weights(&dirs, at).unwrap();
+        let got: f64 = w.iter().zip(&dirs).map(|(w, &d)| w * f(d)).sum();
+        assert!((got - f(at)).abs() < 1e-9, "{got} vs {}", f(at));
+        // The weights reproduce the constant image too: they sum to one.
+        assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-9);
+        // Five lights cannot fix six coefficients.
+        assert!(ptm_weights(&dirs[..5], at).is_none());
+    }
+
+    #[test]
+    fn lp_files_parse_and_bad_ones_say_which_line() {
+        let p = Path::new("x.lp");
+        let ok = parse_lp("2\n# comment\nframe_0001.ppm 0 0 2\n\nsub/frame_0002.ppm 0.6 0 0.8\n", p).unwrap();
+        assert_eq!(ok.len(), 2);
+        assert_eq!(ok[0], ("frame_0001.ppm".to_owned(), [0.0, 0.0, 1.0]));
+        assert_eq!(base_name(&ok[1].0), "frame_0002.ppm");
+        for (text, want) in [
+            ("", "empty"),
+            ("two\n", "line 1"),
+            ("2\na.ppm 0 0 1\n", "says 2 lights but lists 1"),
+            ("1\na.ppm 0 0\n", "line 2"),
+            ("1\na.ppm 0 x 1\n", "`x` is not a number"),
+            ("1\na.ppm 0 0 0\n", "no length"),
+            ("1\na.ppm nan 0 1\n", "no length"),
+        ] {
+            let err = parse_lp(text, p).unwrap_err().to_string();
+            assert!(err.contains(want), "{text:?}: {err}");
+        }
+    }
+}
