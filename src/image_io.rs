@@ -3,14 +3,33 @@
 //! In: PNG and TIFF (8/16-bit), JPEG, OpenEXR, Radiance HDR, PNM. 8-bit input is sRGB-decoded
 //! under [`Transfer::Auto`]; 16-bit and float input is taken as linear. Values are relative to the
 //! format's full scale (255, 65535, or 1.0 for float). Out: linear 16-bit PNG/TIFF/PPM or float EXR,
-//! and an 8-bit sRGB preview PNG. Decoding is bounded by [`MAX_PIXELS`] so a hostile header cannot
-//! make us allocate gigabytes.
+//! and an 8-bit sRGB preview PNG.
+//!
+//! Hostile or damaged input is refused before it costs memory or poisons a session:
+//! * the header is read first; an image of another size than expected ([`load_sized`]: a
+//!   session's frames) is refused without decoding;
+//! * decoding is bounded by a byte budget ([`decode_budget`], default [`DEFAULT_BUDGET_MB`],
+//!   `PROBELIGHT_DECODE_BUDGET_MB` to change it): the estimate `pixels × 20` bytes (a 16-bit
+//!   RGBA decode plus the f32 RGB result) must fit, and the decoder itself is held to it;
+//! * a JPEG whose entropy-coded data ends before its end-of-image marker is truncated (the
+//!   decoder would fill the missing rows with grey), an error naming the file.
 
 use crate::probe::transfer::{srgb8_table, srgb_encode, Transfer};
 use std::path::{Path, PathBuf};
 
-/// Largest image accepted, in pixels (a 12k × 10k frame).
+/// Largest image accepted, in pixels (a 12k × 10k frame), whatever the budget.
 pub const MAX_PIXELS: u64 = 120_000_000;
+/// The decode budget without `PROBELIGHT_DECODE_BUDGET_MB`, MiB: a 24-megapixel photo fits, a
+/// box with a few hundred MB is not pushed into the OOM killer.
+pub const DEFAULT_BUDGET_MB: u64 = 512;
+/// Bytes per pixel the budget counts (a 16-bit RGBA decode, 8, and the f32 RGB copy, 12).
+const BYTES_PER_PIXEL: u64 = 20;
+
+/// The decode budget in bytes.
+pub fn decode_budget() -> u64 {
+    let mb = std::env::var("PROBELIGHT_DECODE_BUDGET_MB").ok().and_then(|v| v.trim().parse::<u64>().ok());
+    mb.filter(|&m| m > 0).unwrap_or(DEFAULT_BUDGET_MB) << 20
+}
 
 #[derive(Debug, thiserror::Error)]
 pub enum ImageIoError {
@@ -20,6 +39,14 @@ pub enum ImageIoError {
     Open { path: PathBuf, source: std::io::Error },
     #[error("image {path} is {width}x{height}, larger than the {MAX_PIXELS}-pixel limit")]
     TooLarge { path: PathBuf, width: u32, height: u32 },
+    #[error(
+        "image {path} is {width}x{height}: decoding it needs about {need_mb} MB, over the budget of {budget_mb} MB (downscale it, or raise PROBELIGHT_DECODE_BUDGET_MB)"
+    )]
+    OverBudget { path: PathBuf, width: u32, height: u32, need_mb: u64, budget_mb: u64 },
+    #[error("image {path} is {width}x{height}, but this session's frames are {want_w}x{want_h}")]
+    WrongSize { path: PathBuf, width: u32, height: u32, want_w: u32, want_h: u32 },
+    #[error("image {path} is truncated: its data ends before the end-of-image marker (copy it again)")]
+    Truncated { path: PathBuf },
     #[error("image {path} holds a non-finite value at pixel ({x}, {y}); fix or re-export it")]
     NonFinite { path: PathBuf, x: u32, y: u32 },
     #[error("cannot write image {path}: {source}")]
@@ -69,20 +96,58 @@ fn is_eight_bit(color: image::ColorType) -> bool {
     matches!(color, L8 | La8 | Rgb8 | Rgba8)
 }
 
-fn reader(path: &Path) -> Result<image::ImageReader<std::io::BufReader<std::fs::File>>, ImageIoError> {
-    image::ImageReader::open(path)
-        .and_then(|r| r.with_guessed_format())
-        .map_err(|source| ImageIoError::Open { path: path.to_owned(), source })
-}
-
 /// Loads an image as linear RGB.
 pub fn load(path: &Path, transfer: Transfer) -> Result<LinearImage, ImageIoError> {
+    load_sized(path, transfer, None)
+}
+
+/// Loads an image as linear RGB, refusing from its header alone one that is not `expect`
+/// (width, height) pixels.
+pub fn load_sized(path: &Path, transfer: Transfer, expect: Option<(u32, u32)>) -> Result<LinearImage, ImageIoError> {
+    let bytes = std::fs::read(path).map_err(|source| ImageIoError::Open { path: path.to_owned(), source })?;
+    decode(path, &bytes, transfer, expect)
+}
+
+/// Decodes `bytes` (named `path` in errors); see [`load_sized`].
+pub fn decode(
+    path: &Path,
+    bytes: &[u8],
+    transfer: Transfer,
+    expect: Option<(u32, u32)>,
+) -> Result<LinearImage, ImageIoError> {
     let read_err = |source| ImageIoError::Read { path: path.to_owned(), source };
-    let (width, height) = reader(path)?.into_dimensions().map_err(read_err)?;
-    if u64::from(width) * u64::from(height) > MAX_PIXELS {
+    let reader = || {
+        image::ImageReader::new(std::io::Cursor::new(bytes))
+            .with_guessed_format()
+            .map_err(|source| ImageIoError::Open { path: path.to_owned(), source })
+    };
+    let (width, height) = reader()?.into_dimensions().map_err(read_err)?;
+    if let Some((want_w, want_h)) = expect.filter(|&e| e != (width, height)) {
+        return Err(ImageIoError::WrongSize { path: path.to_owned(), width, height, want_w, want_h });
+    }
+    let pixels = u64::from(width) * u64::from(height);
+    if pixels > MAX_PIXELS {
         return Err(ImageIoError::TooLarge { path: path.to_owned(), width, height });
     }
-    let img = reader(path)?.decode().map_err(read_err)?;
+    let budget = decode_budget();
+    let need = pixels * BYTES_PER_PIXEL;
+    if need > budget {
+        return Err(ImageIoError::OverBudget {
+            path: path.to_owned(),
+            width,
+            height,
+            need_mb: need.div_ceil(1 << 20),
+            budget_mb: budget >> 20,
+        });
+    }
+    let mut r = reader()?;
+    if r.format() == Some(image::ImageFormat::Jpeg) && !jpeg_complete(bytes) {
+        return Err(ImageIoError::Truncated { path: path.to_owned() });
+    }
+    let mut limits = image::Limits::default();
+    limits.max_alloc = Some(budget);
+    r.limits(limits);
+    let img = r.decode().map_err(read_err)?;
     let srgb = match transfer {
         Transfer::Srgb => true,
         Transfer::Linear => false,
@@ -109,6 +174,34 @@ pub fn load(path: &Path, transfer: Transfer) -> Result<LinearImage, ImageIoError
         return Err(ImageIoError::NonFinite { path: path.to_owned(), x: p % width, y: p / width });
     }
     Ok(LinearImage { width, height, data })
+}
+
+/// Whether a JPEG's entropy-coded data reaches its end-of-image marker. The segments up to the
+/// first start-of-scan are walked by their lengths (an EXIF thumbnail's own markers sit inside
+/// them); after it, `FF D9` can only be the end of the image, since the coder stuffs every
+/// `FF` data byte as `FF 00`.
+pub fn jpeg_complete(bytes: &[u8]) -> bool {
+    if bytes.len() < 4 || bytes[0] != 0xFF || bytes[1] != 0xD8 {
+        return false;
+    }
+    let mut i = 2;
+    while i + 4 <= bytes.len() {
+        if bytes[i] != 0xFF {
+            return false;
+        }
+        let marker = bytes[i + 1];
+        if marker == 0xFF {
+            i += 1; // fill byte
+            continue;
+        }
+        let len = usize::from(bytes[i + 2]) << 8 | usize::from(bytes[i + 3]);
+        if marker == 0xDA {
+            let scan = i + 2 + len;
+            return scan <= bytes.len() && bytes[scan..].windows(2).any(|w| w == [0xFF, 0xD9]);
+        }
+        i += 2 + len;
+    }
+    false
 }
 
 /// Writes a linear image: 16-bit for PNG/TIFF/PPM (clamped to [0, 1]), float for EXR.
@@ -206,5 +299,48 @@ mod tests {
             Err(ImageIoError::NonFinite { x: 2, y: 1, .. }) => {}
             other => panic!("expected NonFinite at (2, 1), got {other:?}"),
         }
+    }
+
+    fn jpeg_bytes() -> Vec<u8> {
+        let mut img = image::RgbImage::new(48, 32);
+        for (x, y, p) in img.enumerate_pixels_mut() {
+            *p = image::Rgb([(x * 5) as u8, (y * 7) as u8, ((x + y) * 3) as u8]);
+        }
+        let mut out = std::io::Cursor::new(Vec::new());
+        img.write_to(&mut out, image::ImageFormat::Jpeg).unwrap();
+        out.into_inner()
+    }
+
+    #[test]
+    fn a_truncated_jpeg_is_refused_and_a_whole_one_loads() {
+        let dir = tempfile::tempdir().unwrap();
+        let bytes = jpeg_bytes();
+        assert!(jpeg_complete(&bytes));
+        let whole = dir.path().join("whole.jpg");
+        std::fs::write(&whole, &bytes).unwrap();
+        assert_eq!(load(&whole, Transfer::Auto).unwrap().width, 48);
+        // Bytes after the end-of-image marker (some cameras append data) do not matter.
+        let mut trailing = bytes.clone();
+        trailing.extend_from_slice(b"appended");
+        assert!(jpeg_complete(&trailing));
+        for keep in [bytes.len() * 6 / 10, bytes.len() - 2, bytes.len() / 5] {
+            let cut = dir.path().join("cut.jpg");
+            std::fs::write(&cut, &bytes[..keep]).unwrap();
+            let err = load(&cut, Transfer::Auto).unwrap_err();
+            assert!(err.to_string().contains("cut.jpg"), "{err}");
+            assert!(!jpeg_complete(&bytes[..keep]), "cut at {keep} of {}", bytes.len());
+        }
+    }
+
+    #[test]
+    fn a_frame_of_another_size_is_refused_from_its_header() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("f.png");
+        save_linear(&p, &LinearImage::new(40, 30)).unwrap();
+        match load_sized(&p, Transfer::Auto, Some((400, 300))) {
+            Err(ImageIoError::WrongSize { width: 40, height: 30, want_w: 400, want_h: 300, .. }) => {}
+            other => panic!("expected WrongSize, got {other:?}"),
+        }
+        assert_eq!(load_sized(&p, Transfer::Auto, Some((40, 30))).unwrap().height, 30);
     }
 }

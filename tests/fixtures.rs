@@ -98,4 +98,18 @@ bad_input! {
     header_only_ppm => "header-only.ppm",
     huge_header_ppm => "huge-header.ppm",
     bad_crc_png => "bad-crc.png",
+    truncated_jpeg => "truncated.jpg",
+    decompression_bomb_png => "bomb.png",
+}
+
+#[test]
+fn a_decompression_bomb_is_refused_from_its_header_by_the_budget() {
+    // 10900 × 10900 grey, 115 kB on disk, under the pixel limit: decoding would take gigabytes.
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bad-inputs/bomb.png");
+    match image_io::load(&path, Transfer::Auto) {
+        Err(image_io::ImageIoError::OverBudget { width: 10900, height: 10900, need_mb, budget_mb, .. }) => {
+            assert!(need_mb > budget_mb, "{need_mb} MB within {budget_mb} MB");
+        }
+        other => panic!("expected the budget to refuse it, got {other:?}"),
+    }
 }

@@ -46,6 +46,8 @@ impl Box_ {
             .arg("--sessions")
             .arg(sessions)
             .args(["--console", &tty])
+            // Its own temporary directory, so a test can see that nothing is written there.
+            .env("TMPDIR", sessions.parent().unwrap().join("tmp"))
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(Stdio::null())
@@ -98,6 +100,7 @@ fn the_appliance_captures_trains_relights_and_survives_sigkill() {
     let tmp = tempfile::tempdir().unwrap();
     let board = board(tmp.path());
     let sessions = tmp.path().join("sessions");
+    std::fs::create_dir_all(tmp.path().join("tmp")).unwrap();
     let mut app = Box_::start(&board, &sessions);
 
     // A short button press starts a sweep with the board's settings (6 captures).
@@ -113,6 +116,12 @@ fn the_appliance_captures_trains_relights_and_survives_sigkill() {
     // `ok wrote PATH`, then a warning when the light lies outside what six captures span.
     let rel = lines.last().unwrap().trim_start_matches("ok wrote ").split_whitespace().next().unwrap().to_owned();
     assert!(sessions.join("default").join(&rel).exists(), "{rel}");
+    // A built-in map is decoded from memory: nothing is written to the temporary directory.
+    app.send("relight envmap venice-sunset");
+    let lines = app.wait_for("ok wrote", Duration::from_secs(30));
+    let rel = lines.last().unwrap().trim_start_matches("ok wrote ").split_whitespace().next().unwrap().to_owned();
+    assert!(rel.contains("envmap-venice-sunset") && sessions.join("default").join(&rel).exists(), "{rel}");
+    assert_eq!(std::fs::read_dir(tmp.path().join("tmp")).unwrap().count(), 0, "files left in TMPDIR");
     app.send("relight envmap ../../etc/passwd");
     assert!(app.wait_for("err", Duration::from_secs(5)).last().unwrap().starts_with("err name"));
 

@@ -497,25 +497,18 @@ impl Handler for Appliance {
                 self.relight(ProbeSource::Light { direction, spread_deg: spread_deg.unwrap_or(0.0) }, "light")
             }
             Command::RelightEnvmap(name) => {
-                let embedded = crate::synth::ENVMAPS.iter().find(|(n, _)| *n == name);
+                let kind = format!("envmap-{name}");
+                if crate::synth::ENVMAPS.iter().any(|(n, _)| *n == name) {
+                    return self.relight(ProbeSource::BuiltinEnvmap { name, yaw: 0.0 }, &kind);
+                }
                 let path = self.sessions_root.join("envmaps").join(format!("{name}.hdr"));
-                let path = match embedded {
-                    Some((n, bytes)) => {
-                        let p = std::env::temp_dir().join(format!("probelight-{n}.hdr"));
-                        if let Err(e) = std::fs::write(&p, bytes) {
-                            return io_reply(e);
-                        }
-                        p
-                    }
-                    None if path.exists() => path,
-                    None => {
-                        return Reply::err(
-                            "name",
-                            format!("no environment map `{name}` (built in: venice-sunset, royal-esplanade)"),
-                        )
-                    }
-                };
-                self.relight(ProbeSource::Envmap { path, yaw: 0.0 }, &format!("envmap-{name}"))
+                if !path.exists() {
+                    return Reply::err(
+                        "name",
+                        format!("no environment map `{name}` (built in: venice-sunset, royal-esplanade)"),
+                    );
+                }
+                self.relight(ProbeSource::Envmap { path, yaw: 0.0 }, &kind)
             }
             Command::RelightLastProbe => self.relight(ProbeSource::Image("last-probe".into()), "last-probe"),
             Command::Eta(v) => {

@@ -236,13 +236,9 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
                 trained,
                 &ProbeSource::Light { direction: spec.direction, spread_deg: spec.spread_deg },
             )?),
-            (None, Some((name, _)), Some(cal)) => crate::synth::ENVMAPS
-                .iter()
-                .find(|(n, _)| n == name)
-                .map(|(n, bytes)| crate::synth::embedded_envmap(n, bytes))
-                .transpose()
-                .map_err(|err| EvalError::Truth { path: base.join(&e.target), why: err.to_string() })?
-                .map(|map| relight::envmap_grid(session, cal, &map, 0.0)),
+            (None, Some((name, _)), Some(_)) if crate::synth::ENVMAPS.iter().any(|(n, _)| n == name) => Some(
+                relight::probe_grid(session, trained, &ProbeSource::BuiltinEnvmap { name: name.clone(), yaw: 0.0 })?,
+            ),
             _ => None,
         };
         let synthetic_psnr = match synthetic {

@@ -128,16 +128,16 @@ pub fn import(
         let mut session = Session::create(&staging, manifest)?;
         for (i, path) in frames.iter().enumerate() {
             progress(i, frames.len());
-            let img = if i == 0 { first.clone() } else { image_io::load(path, opts.transfer)? };
-            if (img.width, img.height) != (first.width, first.height) {
-                return Err(ImportError::MixedSizes {
-                    path: path.clone(),
-                    got_w: img.width,
-                    got_h: img.height,
-                    want_w: first.width,
-                    want_h: first.height,
-                });
-            }
+            let img = if i == 0 {
+                first.clone()
+            } else {
+                image_io::load_sized(path, opts.transfer, Some((first.width, first.height))).map_err(|e| match e {
+                    ImageIoError::WrongSize { path, width, height, want_w, want_h } => {
+                        ImportError::MixedSizes { path, got_w: width, got_h: height, want_w, want_h }
+                    }
+                    other => ImportError::Image(other),
+                })?
+            };
             let grid = match (&opts.probe, &probes) {
                 (ProbeLocation::InFrame(bx), _) => {
                     probe::extract(&img, *bx).map_err(|source| ImportError::Probe { path: path.clone(), source })?

@@ -49,7 +49,8 @@ pub fn solve_source(
     choice: EtaChoice,
     second_pass: Option<f64>,
 ) -> Result<(Vec<MapSolution>, &'static str), RelightError> {
-    let synthetic = matches!(source, ProbeSource::Light { .. } | ProbeSource::Envmap { .. });
+    let synthetic =
+        matches!(source, ProbeSource::Light { .. } | ProbeSource::Envmap { .. } | ProbeSource::BuiltinEnvmap { .. });
     let meta = &trained.meta;
     let untrained = || RelightError::Session(SessionError::NotTrained { path: session.dir.clone() });
     if synthetic {
@@ -86,10 +87,16 @@ pub enum ProbeSource {
     Light { direction: [f64; 3], spread_deg: f64 },
     /// An equirectangular HDR map, turned by `yaw` radians.
     Envmap { path: PathBuf, yaw: f64 },
+    /// One of the maps built in ([`crate::synth::ENVMAPS`]), decoded from memory.
+    BuiltinEnvmap { name: String, yaw: f64 },
 }
 
 #[derive(Debug, thiserror::Error)]
 pub enum RelightError {
+    #[error("no built-in environment map `{name}` (built in: venice-sunset, royal-esplanade)")]
+    UnknownEnvmap { name: String },
+    #[error("decoding a built-in map: {0}")]
+    Builtin(String),
     #[error(transparent)]
     Session(#[from] SessionError),
     #[error(transparent)]
@@ -258,16 +265,12 @@ pub fn probe_grid(session: &Session, trained: &Trained, source: &ProbeSource) ->
         || trained.calibration.as_ref().ok_or_else(|| RelightError::NotCalibrated { path: session.dir.clone() });
     match source {
         ProbeSource::Photo(path) => {
-            let img = image_io::load(path, m.transfer)?;
-            if (img.width, img.height) != (m.width, m.height) {
-                return Err(RelightError::PhotoSize {
-                    path: path.clone(),
-                    got_w: img.width,
-                    got_h: img.height,
-                    want_w: m.width,
-                    want_h: m.height,
-                });
-            }
+            let img = image_io::load_sized(path, m.transfer, Some((m.width, m.height))).map_err(|e| match e {
+                ImageIoError::WrongSize { path, width, height, want_w, want_h } => {
+                    RelightError::PhotoSize { path, got_w: width, got_h: height, want_w, want_h }
+                }
+                other => RelightError::Image(other),
+            })?;
             let bx = m.probe_box.ok_or_else(|| RelightError::NoProbeBox { path: session.dir.clone() })?;
             probe::extract(&img, bx).map_err(|source| RelightError::Probe { path: path.clone(), source })
         }
@@ -288,6 +291,15 @@ pub fn probe_grid(session: &Session, trained: &Trained, source: &ProbeSource) ->
         ProbeSource::Envmap { path, yaw } => {
             let map = image_io::load(path, crate::probe::transfer::Transfer::Linear)?;
             let cal = calibrated()?;
+            Ok(envmap_grid(session, cal, &map, *yaw))
+        }
+        ProbeSource::BuiltinEnvmap { name, yaw } => {
+            let cal = calibrated()?;
+            let (n, bytes) = crate::synth::ENVMAPS
+                .iter()
+                .find(|(n, _)| n == name)
+                .ok_or_else(|| RelightError::UnknownEnvmap { name: name.clone() })?;
+            let map = crate::synth::embedded_envmap(n, bytes).map_err(|e| RelightError::Builtin(e.to_string()))?;
             Ok(envmap_grid(session, cal, &map, *yaw))
         }
     }
