@@ -20,10 +20,21 @@ pub fn write_with(path: &Path, fill: impl FnOnce(&mut BufWriter<File>) -> io::Re
         let mut w = BufWriter::with_capacity(1 << 16, file);
         fill(&mut w)?;
         let file = w.into_inner().map_err(|e| e.into_error())?;
+        #[cfg(test)]
+        fault::check(fault::Op::Write, Some(&tmp))?;
         file.sync_all()?;
+        #[cfg(test)]
+        fault::check(fault::Op::Sync, None)?;
         fs::rename(&tmp, path)?;
+        #[cfg(test)]
+        fault::check(fault::Op::Rename, None)?;
         sync_dir(path.parent().unwrap_or(Path::new(".")))
     })();
+    #[cfg(test)]
+    if fault::dead() {
+        // The power is gone: nothing cleans up after it.
+        return result;
+    }
     if result.is_err() {
         let _ = fs::remove_file(&tmp);
     }
@@ -37,5 +48,71 @@ pub fn write_bytes(path: &Path, bytes: &[u8]) -> io::Result<()> {
 
 /// fsyncs a directory so that renames and new entries in it are durable.
 pub fn sync_dir(dir: &Path) -> io::Result<()> {
+    #[cfg(test)]
+    fault::check(fault::Op::SyncDir, None)?;
     File::open(dir)?.sync_all()
+}
+
+/// A power cut injected at the n-th durable-write step, for tests: the step fails, a file
+/// being written keeps only part of its bytes (what reached the disk), and every later step
+/// fails too, as in a process that lost its power. Per thread, so tests run side by side.
+#[cfg(test)]
+pub(crate) mod fault {
+    use std::cell::Cell;
+    use std::io;
+    use std::path::Path;
+
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    pub enum Op {
+        Write,
+        Sync,
+        Rename,
+        SyncDir,
+        LogWrite,
+        LogSync,
+    }
+
+    thread_local! {
+        /// Steps left before the cut (`None`: no cut planned), and whether it happened.
+        static PLAN: Cell<(Option<u64>, bool)> = const { Cell::new((None, false)) };
+        static STEPS: Cell<u64> = const { Cell::new(0) };
+    }
+
+    /// Cuts the power at step `n` (0-based) from now; `None` disarms and revives.
+    pub fn arm(n: Option<u64>) {
+        PLAN.with(|p| p.set((n, false)));
+        STEPS.with(|s| s.set(0));
+    }
+
+    /// Steps taken since [`arm`].
+    pub fn steps() -> u64 {
+        STEPS.with(Cell::get)
+    }
+
+    pub fn dead() -> bool {
+        PLAN.with(|p| p.get().1)
+    }
+
+    /// Counts a step; fails it (tearing `partial`, the file being written, to half) at the cut.
+    pub fn check(_op: Op, partial: Option<&Path>) -> io::Result<()> {
+        let cut = || io::Error::other("injected power cut");
+        if dead() {
+            return Err(cut());
+        }
+        let step = STEPS.with(|s| {
+            let v = s.get();
+            s.set(v + 1);
+            v
+        });
+        let (plan, _) = PLAN.with(Cell::get);
+        if plan == Some(step) {
+            PLAN.with(|p| p.set((plan, true)));
+            if let Some(path) = partial {
+                let len = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+                std::fs::OpenOptions::new().write(true).open(path)?.set_len(len / 2)?;
+            }
+            return Err(cut());
+        }
+        Ok(())
+    }
 }

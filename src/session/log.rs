@@ -100,7 +100,21 @@ impl CaptureLog {
     /// Appends a record and makes it durable before returning.
     pub fn append<T: Serialize>(&mut self, record: &T) -> Result<(), LogError> {
         let io_err = |source| LogError::Io { path: self.path.clone(), source };
-        self.file.write_all(&encode_line(record)).map_err(io_err)?;
+        let line = encode_line(record);
+        #[cfg(test)]
+        {
+            let was_dead = super::atomic::fault::dead();
+            if let Err(e) = super::atomic::fault::check(super::atomic::fault::Op::LogWrite, None) {
+                if !was_dead {
+                    // Half the record reached the disk when the power went.
+                    let _ = self.file.write_all(&line[..line.len() / 2]);
+                }
+                return Err(io_err(e));
+            }
+        }
+        self.file.write_all(&line).map_err(io_err)?;
+        #[cfg(test)]
+        super::atomic::fault::check(super::atomic::fault::Op::LogSync, None).map_err(io_err)?;
         self.file.sync_data().map_err(io_err)
     }
 }
