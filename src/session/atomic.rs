@@ -84,11 +84,6 @@ pub(crate) mod fault {
         STEPS.with(|s| s.set(0));
     }
 
-    /// Steps taken since [`arm`].
-    pub fn steps() -> u64 {
-        STEPS.with(Cell::get)
-    }
-
     pub fn dead() -> bool {
         PLAN.with(|p| p.get().1)
     }
