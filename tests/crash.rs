@@ -102,3 +102,36 @@ fn a_full_disk_stops_the_sweep_with_a_clear_error_and_keeps_what_was_written() {
     assert!(stderr.contains("disk is full"), "{stderr}");
     assert!(acked > 0 && seqs.len() >= acked, "acknowledged {acked}, kept {}", seqs.len());
 }
+
+#[test]
+fn sigkill_during_session_creation_never_bricks_the_path() {
+    // Kills early in a fresh sweep land before, during and just after the session is created;
+    // whatever is left, the next sweep on the same path (the unit restarting it) just works.
+    let tmp = tempfile::tempdir().unwrap();
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let mut opened_after_kill = 0;
+    for round in 0..16 {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        let session = tmp.path().join(format!("s{round}"));
+        let mut child = sweep(&session, 2).spawn().unwrap();
+        std::thread::sleep(Duration::from_millis(state % 80));
+        let _ = child.kill();
+        child.wait().unwrap();
+        if session.exists() {
+            verify(&session);
+            opened_after_kill += 1;
+        }
+        let out = sweep(&session, 2).output().unwrap();
+        assert!(out.status.success(), "round {round}: {}", String::from_utf8_lossy(&out.stderr));
+        assert_eq!(verify(&session).len(), 2, "round {round}");
+        let leftovers: Vec<_> = std::fs::read_dir(tmp.path())
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .filter(|e| e.file_name().to_string_lossy().ends_with(".creating"))
+            .collect();
+        assert!(leftovers.is_empty(), "round {round}: a staging directory stayed behind");
+    }
+    assert!(opened_after_kill > 0, "no kill landed after the session existed");
+}
