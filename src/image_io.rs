@@ -1,6 +1,6 @@
 //! Reading images as linear RGB and writing results.
 //!
-//! In: PNG and TIFF (8/16-bit), JPEG, OpenEXR, Radiance HDR, PNM. 8-bit input is sRGB-decoded
+//! In: PNG and TIFF (8/16-bit), JPEG, OpenEXR, Radiance HDR, PNM, TGA. 8-bit input is sRGB-decoded
 //! under [`Transfer::Auto`]; 16-bit and float input is taken as linear. Values are relative to the
 //! format's full scale (255, 65535, or 1.0 for float). Out: linear 16-bit PNG/TIFF/PPM or float EXR,
 //! and an 8-bit sRGB preview PNG.
@@ -51,7 +51,7 @@ pub enum ImageIoError {
     NonFinite { path: PathBuf, x: u32, y: u32 },
     #[error("cannot write image {path}: {source}")]
     Write { path: PathBuf, source: image::ImageError },
-    #[error("cannot write {path}: unknown extension (use .png, .tif, .tiff, .ppm or .exr)")]
+    #[error("cannot write {path}: unknown extension (use .png, .tif, .tiff, .ppm, .exr, or .jpg for an 8-bit sRGB copy to share)")]
     UnknownExtension { path: PathBuf },
 }
 
@@ -96,6 +96,17 @@ fn is_eight_bit(color: image::ColorType) -> bool {
     matches!(color, L8 | La8 | Rgb8 | Rgba8)
 }
 
+/// Whether `path` holds an 8-bit image (from its header; false if it cannot be read).
+pub fn is_eight_bit_file(path: &Path) -> bool {
+    use image::ImageDecoder;
+    let Ok(bytes) = std::fs::read(path) else { return false };
+    let mut r = image::ImageReader::new(std::io::Cursor::new(&bytes[..]));
+    if let Ok(format) = image::ImageFormat::from_path(path) {
+        r.set_format(format);
+    }
+    r.with_guessed_format().ok().and_then(|r| r.into_decoder().ok()).is_some_and(|d| is_eight_bit(d.color_type()))
+}
+
 /// Loads an image as linear RGB.
 pub fn load(path: &Path, transfer: Transfer) -> Result<LinearImage, ImageIoError> {
     load_sized(path, transfer, None)
@@ -117,9 +128,12 @@ pub fn decode(
 ) -> Result<LinearImage, ImageIoError> {
     let read_err = |source| ImageIoError::Read { path: path.to_owned(), source };
     let reader = || {
-        image::ImageReader::new(std::io::Cursor::new(bytes))
-            .with_guessed_format()
-            .map_err(|source| ImageIoError::Open { path: path.to_owned(), source })
+        let mut r = image::ImageReader::new(std::io::Cursor::new(bytes));
+        // The name's format, unless the content says otherwise (TGA has no magic number).
+        if let Ok(format) = image::ImageFormat::from_path(path) {
+            r.set_format(format);
+        }
+        r.with_guessed_format().map_err(|source| ImageIoError::Open { path: path.to_owned(), source })
     };
     let (width, height) = reader()?.into_dimensions().map_err(read_err)?;
     if let Some((want_w, want_h)) = expect.filter(|&e| e != (width, height)) {
@@ -204,20 +218,70 @@ pub fn jpeg_complete(bytes: &[u8]) -> bool {
     false
 }
 
-/// Writes a linear image: 16-bit for PNG/TIFF/PPM (clamped to [0, 1]), float for EXR.
+/// A PNG encoder for RGB rows that says how to show them: `linear` data carries `gAMA` 1.0 and
+/// `cHRM` with the sRGB/Rec. 709 primaries (viewers that read them show it right, not too dark),
+/// sRGB data the `sRGB` chunk. Compression is fast: deflate dominates a streamed relight.
+pub fn png_encoder<W: std::io::Write>(
+    w: W,
+    width: u32,
+    height: u32,
+    depth: png::BitDepth,
+    linear: bool,
+) -> png::Encoder<'static, W> {
+    let mut enc = png::Encoder::new(w, width, height);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(depth);
+    enc.set_compression(png::Compression::Fast);
+    if linear {
+        enc.set_source_gamma(png::ScaledFloat::new(1.0));
+        enc.set_source_chromaticities(png::SourceChromaticities::new(
+            (0.3127, 0.3290),
+            (0.64, 0.33),
+            (0.30, 0.60),
+            (0.15, 0.06),
+        ));
+    } else {
+        enc.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
+    }
+    enc
+}
+
+/// Writes a linear image: 16-bit for PNG (marked linear), TIFF and binary PPM (`P6`, 16-bit,
+/// what common readers take), clamped to [0, 1]; float for EXR; 8-bit sRGB for JPEG (to share).
 pub fn save_linear(path: &Path, img: &LinearImage) -> Result<(), ImageIoError> {
     let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
     let write_err = |source| ImageIoError::Write { path: path.to_owned(), source };
+    let io_err =
+        |e: std::io::Error| ImageIoError::Write { path: path.to_owned(), source: image::ImageError::IoError(e) };
     match ext.as_deref() {
         Some("exr") => {
             let buf = image::Rgb32FImage::from_raw(img.width, img.height, img.data.clone())
                 .expect("buffer length matches dimensions");
             image::DynamicImage::ImageRgb32F(buf).save(path).map_err(write_err)
         }
-        Some("png" | "tif" | "tiff" | "ppm") => {
+        Some("png") => {
+            let file = std::fs::File::create(path).map_err(io_err)?;
+            let enc = png_encoder(std::io::BufWriter::new(file), img.width, img.height, png::BitDepth::Sixteen, true);
+            let mut w = enc.write_header().map_err(|e| io_err(std::io::Error::other(e)))?;
+            let bytes: Vec<u8> = img.data.iter().flat_map(|&x| to_u16(x).to_be_bytes()).collect();
+            w.write_image_data(&bytes).map_err(|e| io_err(std::io::Error::other(e)))?;
+            w.finish().map_err(|e| io_err(std::io::Error::other(e)))
+        }
+        Some("ppm") => {
+            let file = std::fs::File::create(path).map_err(io_err)?;
+            let mut w = std::io::BufWriter::new(file);
+            crate::session::frame::write_ppm16(&mut w, img).map_err(io_err)?;
+            std::io::Write::flush(&mut w).map_err(io_err)
+        }
+        Some("tif" | "tiff") => {
             let raw: Vec<u16> = img.data.iter().map(|&x| to_u16(x)).collect();
             let buf = image::ImageBuffer::<image::Rgb<u16>, _>::from_raw(img.width, img.height, raw)
                 .expect("buffer length matches dimensions");
+            buf.save(path).map_err(write_err)
+        }
+        Some("jpg" | "jpeg") => {
+            let raw: Vec<u8> = img.data.iter().map(|&x| (srgb_encode(x) * 255.0).round() as u8).collect();
+            let buf = image::RgbImage::from_raw(img.width, img.height, raw).expect("buffer length matches dimensions");
             buf.save(path).map_err(write_err)
         }
         _ => Err(ImageIoError::UnknownExtension { path: path.to_owned() }),
@@ -342,5 +406,27 @@ mod tests {
             other => panic!("expected WrongSize, got {other:?}"),
         }
         assert_eq!(load_sized(&p, Transfer::Auto, Some((40, 30))).unwrap().height, 30);
+    }
+
+    #[test]
+    fn tga_as_photometric_stereo_sets_ship_it_is_read() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("ps.tga");
+        image::RgbImage::from_fn(6, 4, |x, _| image::Rgb([(x * 40) as u8, 10, 200])).save(&p).unwrap();
+        let img = load(&p, Transfer::Linear).unwrap();
+        assert_eq!((img.width, img.height), (6, 4));
+        assert!((img.pixel(2, 1)[0] - 80.0 / 255.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn an_eight_bit_file_is_told_from_a_deep_one_by_its_header() {
+        let dir = tempfile::tempdir().unwrap();
+        let (ldr, deep, hdr) = (dir.path().join("a.png"), dir.path().join("b.png"), dir.path().join("c.exr"));
+        image::RgbImage::new(4, 4).save(&ldr).unwrap();
+        save_linear(&deep, &LinearImage::new(4, 4)).unwrap();
+        save_linear(&hdr, &LinearImage::new(4, 4)).unwrap();
+        assert!(is_eight_bit_file(&ldr));
+        assert!(!is_eight_bit_file(&deep) && !is_eight_bit_file(&hdr));
+        assert!(!is_eight_bit_file(&dir.path().join("none.png")));
     }
 }

@@ -5,6 +5,15 @@ mod cli;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    // A reader that stops early (`probelight eval S | head`) ends a command quietly, as it ends
+    // `cat`. The capture box itself (`serve`, `sweep`) keeps SIGPIPE ignored and handles the error.
+    let first = std::env::args().nth(1);
+    if !matches!(first.as_deref(), Some("serve" | "sweep")) {
+        // SAFETY: restoring a signal's default disposition at start-up, before any thread exists.
+        unsafe {
+            libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+        }
+    }
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_env("PROBELIGHT_LOG")

@@ -17,8 +17,8 @@ use crate::hw::{Button, Indicator, Press, Signal};
 use crate::probe::{self, ProbeBox};
 use crate::session::relight::{self, ProbeSource, Trained};
 use crate::session::train::{self, TrainOptions};
+use crate::session::SessionError;
 use crate::session::{Manifest, Session};
-use crate::solver::Eta;
 use std::io;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -123,7 +123,7 @@ pub struct Appliance {
     sweep: Option<Sweep>,
     coverage: Coverage,
     rejected: u64,
-    eta: Eta,
+    eta: relight::EtaChoice,
     clock: RealClock,
     events: Vec<String>,
     relit: u32,
@@ -156,7 +156,7 @@ impl Appliance {
             sweep: None,
             coverage: Coverage::default(),
             rejected: 0,
-            eta: Eta::Auto,
+            eta: relight::EtaChoice::Session,
             clock: RealClock::default(),
             events: Vec::new(),
             relit: 0,
@@ -371,7 +371,7 @@ impl Appliance {
     }
 
     fn relight(&mut self, source: ProbeSource, kind: &str) -> Reply {
-        let eta = self.eta;
+        let choice = self.eta;
         let number = self.relit + 1;
         let session = match self.session(None) {
             Ok(s) => s,
@@ -379,12 +379,10 @@ impl Appliance {
         };
         let trained = match Trained::load(session) {
             Ok(t) => t,
+            Err(SessionError::NotTrained { .. }) => {
+                return Reply::err("state", "the session is not trained yet: type `train`")
+            }
             Err(e) => return Reply::err("state", e.to_string()),
-        };
-        // Console `eta auto` is GCV for photos; synthetic probes always take the session's η.
-        let choice = match eta {
-            Eta::Auto => relight::EtaChoice::Auto,
-            Eta::Relative(v) => relight::EtaChoice::Given(v),
         };
         let result = (|| -> Result<(PathBuf, f64), Box<dyn std::error::Error + Send + Sync>> {
             let grid = match &source {
@@ -512,7 +510,7 @@ impl Handler for Appliance {
             }
             Command::RelightLastProbe => self.relight(ProbeSource::Image("last-probe".into()), "last-probe"),
             Command::Eta(v) => {
-                self.eta = v.map_or(Eta::Auto, Eta::Relative);
+                self.eta = v;
                 Reply::ok(format!("eta={}", self.eta))
             }
             Command::Sessions => match std::fs::read_dir(&self.sessions_root) {

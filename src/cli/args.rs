@@ -25,6 +25,7 @@ pub enum Command {
     },
     /// Render a synthetic capture (frames, metadata, ground truth).
     Synth {
+        /// The scene: still-life, cutlery or texture.
         #[arg(long, default_value = "still-life")]
         scene: String,
         #[arg(long, default_value_t = 120)]
@@ -50,16 +51,22 @@ pub enum Command {
     },
     /// Import a folder of photographs as a session.
     Import {
+        /// The folder of frames (PNG, TIFF, JPEG, EXR, HDR, PPM, TGA; sorted by name).
         dir: PathBuf,
-        #[arg(long, value_parser = parse_box, required_unless_present = "probe_dir")]
+        /// Where the ball is in every frame, X,Y,W,H in pixels, a little larger than the ball
+        /// (default for a `probelight synth` recording: the box in its scene.json).
+        #[arg(long, value_parser = parse_box)]
         probe_box: Option<ProbeBox>,
         /// Probe shot in separate pictures, matched to the frames by sorted name.
         #[arg(long, conflicts_with = "probe_box")]
         probe_dir: Option<PathBuf>,
+        /// The session directory to create (it must not exist).
         #[arg(long)]
         session: PathBuf,
+        /// The region to relight, X,Y,W,H in pixels (default: the whole frame, or the recording's).
         #[arg(long, value_parser = parse_box)]
         target_box: Option<ProbeBox>,
+        /// How pixel values map to light: auto (8-bit files are sRGB, deeper ones linear), linear, srgb.
         #[arg(long, default_value = "auto")]
         transfer: Transfer,
     },
@@ -67,8 +74,9 @@ pub enum Command {
     /// and the low-rank target factors, and choose the session's η by leave-one-out.
     Train {
         session: PathBuf,
-        #[arg(long, default_value_t = 64)]
-        rank: usize,
+        /// Most principal components kept per channel (at least 1; at most the captures less one).
+        #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..))]
+        rank: u32,
         /// The ball the calibration starts from and prefers: snooker, gray, chrome or auto.
         #[arg(long, default_value = "auto")]
         ball: BallPreset,
@@ -111,7 +119,7 @@ pub enum Command {
         /// η relative to σ₁², `session` (the leave-one-out η chosen at train time, or recorded
         /// by `probelight eval`), or `auto` (generalised cross-validation per probe photo).
         #[arg(long, default_value = "session")]
-        eta: String,
+        eta: probelight::session::relight::EtaChoice,
         /// Run the negative-pixel second pass with η₂ = FACTOR · η (a finite factor > 0).
         #[arg(long, allow_hyphen_values = true)]
         second_pass: Option<f64>,

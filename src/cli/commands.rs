@@ -15,10 +15,22 @@ use probelight::synth::{self, SynthOptions};
 pub fn dispatch(cmd: Command) -> CliResult {
     match cmd {
         Command::Import { dir, probe_box, probe_dir, session, target_box, transfer } => {
-            let probe = match (probe_box, probe_dir) {
-                (Some(b), _) => ProbeLocation::InFrame(b),
-                (None, Some(d)) => ProbeLocation::Separate(d),
-                (None, None) => return Err("give --probe-box X,Y,W,H or --probe-dir DIR".into()),
+            let recorded = synth::SceneInfo::recorded_in(&dir);
+            let (probe, target_box) = match (probe_box, probe_dir, recorded) {
+                (Some(b), _, _) => (ProbeLocation::InFrame(b), target_box),
+                (None, Some(d), _) => (ProbeLocation::Separate(d), target_box),
+                (None, None, Some(info)) => {
+                    println!(
+                        "using the boxes recorded in {}: --probe-box {} --target-box {}",
+                        dir.join("scene.json").display(),
+                        info.probe_box,
+                        target_box.unwrap_or(info.target_box)
+                    );
+                    (ProbeLocation::InFrame(info.probe_box), Some(target_box.unwrap_or(info.target_box)))
+                }
+                (None, None, None) => {
+                    return Err("give --probe-box X,Y,W,H (where the ball is in the frames) or --probe-dir DIR".into())
+                }
             };
             let bar = progress_bar("import");
             let s = import::import(&dir, &session, &ImportOptions { probe, target_box, transfer }, advance(&bar))?;
@@ -51,7 +63,8 @@ pub fn dispatch(cmd: Command) -> CliResult {
         Command::Train { session, rank, ball, directions } => {
             let s = Session::open(&session)?;
             let calibration = CalibOptions { preset: ball, directions, ..CalibOptions::default() };
-            let report = train::train(&s, &TrainOptions { rank, calibration, ..TrainOptions::default() })?;
+            let report =
+                train::train(&s, &TrainOptions { rank: rank as usize, calibration, ..TrainOptions::default() })?;
             print_calibration(&report.calibration);
             println!(
                 "session η = {:.2e} σ₁² (leave-one-out over the captures, {:.2} s)",
@@ -90,13 +103,19 @@ pub fn dispatch(cmd: Command) -> CliResult {
                 let (direction, spread_deg) = parse_light(&l)?;
                 ProbeSource::Light { direction, spread_deg }
             } else if let Some(p) = envmap {
+                if probelight::image_io::is_eight_bit_file(&p) {
+                    eprintln!(
+                        "warning: {} is an 8-bit picture, not radiance: its bright parts (the sun, lamps) are clipped, so the light it gives is flat",
+                        p.display()
+                    );
+                }
                 ProbeSource::Envmap { path: p, yaw: yaw.to_radians() }
             } else {
                 return Err("give one of --probe-photo, --probe-image, --light or --envmap".into());
             };
             let s = Session::open(&session)?;
             let trained = Trained::load(&s)?;
-            let choice: relight::EtaChoice = eta.parse()?;
+            let choice = eta;
             if let Some(p) = second_pass {
                 if !(p.is_finite() && p > 0.0) {
                     return Err(format!("--second-pass must be a finite factor > 0, got {p}").into());

@@ -38,8 +38,7 @@ pub struct SweepArgs {
 /// Boxes recorded beside a replayed recording (`scene.json` from `probelight synth`).
 fn recorded_boxes(spec: &CameraSpec) -> Option<(ProbeBox, ProbeBox)> {
     let CameraSpec::Replay { dir, .. } = spec else { return None };
-    let info: probelight::synth::SceneInfo =
-        serde_json::from_slice(&std::fs::read(dir.join("scene.json")).ok()?).ok()?;
+    let info = probelight::synth::SceneInfo::recorded_in(dir)?;
     Some((info.probe_box, info.target_box))
 }
 

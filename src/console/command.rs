@@ -26,7 +26,11 @@ pub const COMMANDS: &[Spec] = &[
         usage: "relight light X Y Z [SPREAD_DEG] | relight envmap NAME | relight last-probe",
         help: "relight the target; writes a file into the session",
     },
-    Spec { name: "eta", usage: "eta V|auto", help: "noise level η relative to σ₁², or per-probe GCV" },
+    Spec {
+        name: "eta",
+        usage: "eta session|auto|V",
+        help: "η: the session's leave-one-out choice (default), GCV per probe, or V relative to σ₁²",
+    },
     Spec { name: "sessions", usage: "sessions", help: "list the sessions" },
     Spec { name: "session", usage: "session select|delete NAME", help: "choose or remove a session" },
     Spec { name: "config", usage: "config get KEY | config set KEY VALUE", help: "read or change a setting" },
@@ -35,6 +39,8 @@ pub const COMMANDS: &[Spec] = &[
 
 /// Longest session or file name.
 pub const MAX_NAME: usize = 64;
+
+use crate::session::relight::EtaChoice;
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum SweepCmd {
@@ -55,7 +61,7 @@ pub enum Command {
     RelightLight { direction: [f64; 3], spread_deg: Option<f64> },
     RelightEnvmap(String),
     RelightLastProbe,
-    Eta(Option<f64>),
+    Eta(crate::session::relight::EtaChoice),
     Sessions,
     SessionSelect(String),
     SessionDelete(String),
@@ -183,9 +189,10 @@ pub fn parse(line: &str) -> Result<Command, ParseError> {
         }
         ("relight", ["envmap", name]) => Ok(Command::RelightEnvmap(valid_name(name)?)),
         ("relight", ["last-probe"]) => Ok(Command::RelightLastProbe),
-        ("eta", ["auto"]) => Ok(Command::Eta(None)),
+        ("eta", ["auto"]) => Ok(Command::Eta(EtaChoice::Auto)),
+        ("eta", ["session"]) => Ok(Command::Eta(EtaChoice::Session)),
         ("eta", [v]) => match number(v)? {
-            v if v >= 0.0 => Ok(Command::Eta(Some(v))),
+            v if v >= 0.0 => Ok(Command::Eta(EtaChoice::Given(v))),
             _ => Err(err("range", "η must be ≥ 0")),
         },
         ("session", ["select", name]) => Ok(Command::SessionSelect(valid_name(name)?)),
@@ -220,8 +227,9 @@ mod tests {
             parse("relight light 0 1 1 40"),
             Ok(Command::RelightLight { direction: [0.0, 1.0, 1.0], spread_deg: Some(40.0) })
         );
-        assert_eq!(parse("eta 1e-3"), Ok(Command::Eta(Some(1e-3))));
-        assert_eq!(parse("eta auto"), Ok(Command::Eta(None)));
+        assert_eq!(parse("eta 1e-3"), Ok(Command::Eta(EtaChoice::Given(1e-3))));
+        assert_eq!(parse("eta auto"), Ok(Command::Eta(EtaChoice::Auto)));
+        assert_eq!(parse("eta session"), Ok(Command::Eta(EtaChoice::Session)));
         assert_eq!(parse("train rank 32"), Ok(Command::Train { rank: Some(32) }));
         assert_eq!(parse("session select kitchen-2"), Ok(Command::SessionSelect("kitchen-2".into())));
     }

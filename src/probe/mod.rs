@@ -36,6 +36,8 @@ pub enum ProbeError {
     TooSmall { bx: ProbeBox },
     #[error("cannot parse box `{text}`: expected X,Y,W,H in pixels")]
     BadBox { text: String },
+    #[error("target box {bx} lies outside the {width}x{height} frame or is empty; give X,Y,W,H inside it")]
+    TargetOutside { bx: ProbeBox, width: u32, height: u32 },
 }
 
 /// A rectangle in frame pixels.
@@ -76,6 +78,16 @@ impl ProbeBox {
         }
         if self.w < MIN_BOX_SIDE || self.h < MIN_BOX_SIDE {
             return Err(ProbeError::TooSmall { bx: *self });
+        }
+        Ok(())
+    }
+
+    /// Checks that the box, as the relit region, lies in a `width × height` frame and is not empty.
+    pub fn validate_target(&self, width: u32, height: u32) -> Result<(), ProbeError> {
+        let inside = u64::from(self.x) + u64::from(self.w) <= u64::from(width)
+            && u64::from(self.y) + u64::from(self.h) <= u64::from(height);
+        if !inside || self.w == 0 || self.h == 0 {
+            return Err(ProbeError::TargetOutside { bx: *self, width, height });
         }
         Ok(())
     }

@@ -28,7 +28,7 @@ pub fn write_with(path: &Path, fill: impl FnOnce(&mut BufWriter<File>) -> io::Re
         fs::rename(&tmp, path)?;
         #[cfg(test)]
         fault::check(fault::Op::Rename, None)?;
-        sync_dir(path.parent().unwrap_or(Path::new(".")))
+        sync_dir(parent_dir(path))
     })();
     #[cfg(test)]
     if fault::dead() {
@@ -46,6 +46,11 @@ pub fn write_bytes(path: &Path, bytes: &[u8]) -> io::Result<()> {
     write_with(path, |w| w.write_all(bytes))
 }
 
+/// The directory holding `path`: `.` for a bare file name (whose parent is the empty path).
+pub fn parent_dir(path: &Path) -> &Path {
+    path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."))
+}
+
 /// fsyncs a directory so that renames and new entries in it are durable.
 pub fn sync_dir(dir: &Path) -> io::Result<()> {
     #[cfg(test)]
@@ -56,6 +61,18 @@ pub fn sync_dir(dir: &Path) -> io::Result<()> {
 /// A power cut injected at the n-th durable-write step, for tests: the step fails, a file
 /// being written keeps only part of its bytes (what reached the disk), and every later step
 /// fails too, as in a process that lost its power. Per thread, so tests run side by side.
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_bare_file_name_is_written_in_the_current_directory() {
+        assert_eq!(parent_dir(Path::new("light.csv")), Path::new("."));
+        assert_eq!(parent_dir(Path::new("out/light.csv")), Path::new("out"));
+        assert_eq!(parent_dir(Path::new("/light.csv")), Path::new("/"));
+    }
+}
+
 #[cfg(test)]
 pub(crate) mod fault {
     use std::cell::Cell;

@@ -30,7 +30,7 @@ pub enum ImportError {
     ProbeCount { frames: usize, probes: usize, probe_dir: PathBuf },
     #[error("only {got} captures in {path}; at least {min} are needed")]
     TooFew { path: PathBuf, got: usize, min: usize },
-    #[error("target box: {0}")]
+    #[error("{0}")]
     TargetBox(ProbeError),
     #[error("cannot list {path}: {source}")]
     List { path: PathBuf, source: std::io::Error },
@@ -101,7 +101,7 @@ pub fn import(
             .map_err(|source| ImportError::Probe { path: frames[0].clone(), source })?;
     }
     if let Some(t) = opts.target_box {
-        t.validate(first.width, first.height).map_err(ImportError::TargetBox)?;
+        t.validate_target(first.width, first.height).map_err(ImportError::TargetBox)?;
     }
     let truth = dir.join("truth");
     let manifest = Manifest {

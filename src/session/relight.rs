@@ -17,8 +17,8 @@ use std::path::{Path, PathBuf};
 /// How η is chosen for a relight.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum EtaChoice {
-    /// The session's: leave-one-out over the captures for photos, the synthetic η for lights and
-    /// maps (both chosen at train time).
+    /// The session's leave-one-out η (chosen at train time); lights and maps by the discrepancy
+    /// principle above it.
     Session,
     /// Generalised cross-validation per probe photo; lights and maps use the session's.
     Auto,
@@ -26,14 +26,27 @@ pub enum EtaChoice {
     Given(f64),
 }
 
+impl std::fmt::Display for EtaChoice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            EtaChoice::Session => f.write_str("session"),
+            EtaChoice::Auto => f.write_str("auto"),
+            EtaChoice::Given(v) => write!(f, "{v:e}"),
+        }
+    }
+}
+
 impl std::str::FromStr for EtaChoice {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "session" => Ok(EtaChoice::Session),
-            other => match other.parse::<Eta>()? {
-                Eta::Auto => Ok(EtaChoice::Auto),
-                Eta::Relative(v) => Ok(EtaChoice::Given(v)),
+            other => match other.parse::<Eta>() {
+                Ok(Eta::Auto) => Ok(EtaChoice::Auto),
+                Ok(Eta::Relative(v)) => Ok(EtaChoice::Given(v)),
+                Err(_) => Err(format!(
+                    "η must be `session` (the session's leave-one-out η), `auto` (GCV per probe photo) or a finite number ≥ 0 relative to σ₁², got `{other}`"
+                )),
             },
         }
     }
@@ -412,6 +425,10 @@ pub fn relight_to_file(
     out: &Path,
 ) -> Result<Written, RelightError> {
     let region = trained.meta.region;
+    let ext = out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    if !matches!(ext.as_deref(), Some("png" | "tif" | "tiff" | "ppm" | "exr" | "jpg" | "jpeg")) {
+        return Err(RelightError::Image(ImageIoError::UnknownExtension { path: out.to_owned() }));
+    }
     let preview = preview_path(out);
     let is_png = out.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("png"));
     let wr = |p: &Path, e: std::io::Error| RelightError::Write { path: p.to_owned(), source: e };
@@ -421,8 +438,8 @@ pub fn relight_to_file(
     let prev_tmp = super::atomic::temp_path(&preview);
     let result = (|| -> Result<(), RelightError> {
         let mut main =
-            if is_png { Some(png_stream(&out_tmp, region.w, region.h, png::BitDepth::Sixteen)?) } else { None };
-        let mut prev = png_stream(&prev_tmp, region.w, region.h, png::BitDepth::Eight)?;
+            if is_png { Some(png_stream(&out_tmp, out, region.w, region.h, png::BitDepth::Sixteen)?) } else { None };
+        let mut prev = png_stream(&prev_tmp, &preview, region.w, region.h, png::BitDepth::Eight)?;
         bound = relight_stream(session, trained, solutions, 16, |y, rows| {
             if let Some(stream) = main.as_mut() {
                 let bytes: Vec<u8> = rows.iter().flat_map(|&x| image_io::to_u16(x).to_be_bytes()).collect();
@@ -441,7 +458,12 @@ pub fn relight_to_file(
         }
         finish_png(prev).map_err(|e| wr(&preview, e))?;
         if let Some(img) = full.as_ref() {
-            image_io::save_linear(&out_tmp_with_ext(out), img)?;
+            image_io::save_linear(&out_tmp_with_ext(out), img).map_err(|e| match e {
+                ImageIoError::Write { source, .. } => {
+                    RelightError::Write { path: out.to_owned(), source: std::io::Error::other(source) }
+                }
+                other => RelightError::Image(other),
+            })?;
             std::fs::rename(out_tmp_with_ext(out), out).map_err(|e| wr(out, e))?;
         } else {
             std::fs::rename(&out_tmp, out).map_err(|e| wr(out, e))?;
@@ -466,14 +488,12 @@ fn out_tmp_with_ext(out: &Path) -> PathBuf {
 
 type PngStream = png::StreamWriter<'static, std::io::BufWriter<File>>;
 
-fn png_stream(path: &Path, w: u32, h: u32, depth: png::BitDepth) -> Result<PngStream, RelightError> {
-    let wr = |e: std::io::Error| RelightError::Write { path: path.to_owned(), source: e };
+/// A PNG stream into `path`, whose errors name `shown` (the user's path, not the temporary one).
+fn png_stream(path: &Path, shown: &Path, w: u32, h: u32, depth: png::BitDepth) -> Result<PngStream, RelightError> {
+    let wr = |e: std::io::Error| RelightError::Write { path: shown.to_owned(), source: e };
     let file = File::create(path).map_err(wr)?;
-    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w, h);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(depth);
-    // Deflate dominates a streamed relight (7 s of 7.2 s at 2592x1944 with the default level).
-    enc.set_compression(png::Compression::Fast);
+    let linear = depth == png::BitDepth::Sixteen;
+    let enc = image_io::png_encoder(std::io::BufWriter::new(file), w, h, depth, linear);
     let writer = enc.write_header().map_err(|e| wr(std::io::Error::other(e)))?;
     writer.into_stream_writer().map_err(|e| wr(std::io::Error::other(e)))
 }

@@ -46,6 +46,8 @@ pub enum SynthError {
     UnknownScene { name: String },
     #[error("need at least 3 captures, got {0}")]
     TooFew(usize),
+    #[error("at {width}x{height} the ball is {side} px across, under the {min} px a probe needs; render at least {need_w}x{need_h}")]
+    TooSmall { width: u32, height: u32, side: u32, min: u32, need_w: u32, need_h: u32 },
     #[error(transparent)]
     Image(#[from] ImageIoError),
     #[error("{path}: {source}")]
@@ -90,6 +92,13 @@ pub struct SceneInfo {
     /// How the captures were lit; their true directions are in `lights.lp`.
     #[serde(default)]
     pub rig: rig::LightRig,
+}
+
+impl SceneInfo {
+    /// The scene a recording in `dir` was rendered from (its `scene.json`), if it is one.
+    pub fn recorded_in(dir: &Path) -> Option<SceneInfo> {
+        serde_json::from_slice(&std::fs::read(dir.join("scene.json")).ok()?).ok()
+    }
 }
 
 /// Per-frame metadata, `frame_NNNN.json`.
@@ -230,11 +239,23 @@ pub fn synthesize(
         .ok_or_else(|| SynthError::UnknownScene { name: opts.scene.clone() })?;
     scene.set_probe_material(ball_material(opts.ball));
     let focal_px = (f64::from(opts.height) / 2.0) / (scene.fov / 2.0).tan();
-    std::fs::create_dir_all(out.join("truth")).map_err(io_err(out))?;
     let set = DirectionSet::fibonacci(DIRECTIONS);
     let prepared = Prepared::new(&scene, set.clone());
     let (px, py, pw, ph) = prepared.probe_bounds().expect("every scene has a probe");
     let probe_box = ProbeBox { x: px, y: py, w: pw, h: ph };
+    let side = pw.min(ph);
+    if side < probe::MIN_BOX_SIDE {
+        let scale = |v: u32| (u64::from(v) * u64::from(probe::MIN_BOX_SIDE)).div_ceil(u64::from(side.max(1))) as u32;
+        return Err(SynthError::TooSmall {
+            width: opts.width,
+            height: opts.height,
+            side,
+            min: probe::MIN_BOX_SIDE,
+            need_w: scale(opts.width),
+            need_h: scale(opts.height),
+        });
+    }
+    std::fs::create_dir_all(out.join("truth")).map_err(io_err(out))?;
     let target_box = ProbeBox { x: 0, y: 0, w: px.saturating_sub(4).max(16), h: opts.height };
     let mut rng = Rng::new(opts.seed);
     let ambient = vec![[AMBIENT; 3]; set.len()];

@@ -59,15 +59,16 @@ pub fn lights(rig: LightRig, set: &DirectionSet, n: usize, rng: &mut super::sens
 }
 
 /// `n` directions spread over the cap the dome covers, elevation above the table 10° to 75° and
-/// within 80° of the camera's axis sideways: a golden-angle spiral in the cap's area, so any
-/// `n` covers it evenly.
+/// within 80° of the camera's axis sideways: a Fibonacci lattice on (elevation, azimuth), the
+/// elevation rising with `i`, the azimuth stepping by the golden ratio, so any `n` covers the cap
+/// evenly.
 pub fn dome_directions(n: usize) -> Vec<Vec3> {
-    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    let phi = (5f64.sqrt() - 1.0) / 2.0;
     (0..n)
         .map(|i| {
             let t = (i as f64 + 0.5) / n as f64;
             let elev = (10.0f64 + 65.0 * t).to_radians();
-            let az = (i as f64 * golden).sin() * 80f64.to_radians();
+            let az = ((i as f64 * phi).fract() - 0.5) * 160f64.to_radians();
             normalize([elev.cos() * az.sin(), elev.sin(), elev.cos() * az.cos()])
         })
         .collect()
@@ -94,7 +95,7 @@ mod tests {
             assert!(a[1] > 0.17 && a[1] < 0.97 && a[2] > 0.0, "{a:?}");
             for b in &d[i + 1..] {
                 let cos: f64 = a.iter().zip(b).map(|(x, y)| x * y).sum();
-                assert!(cos < 0.995, "{a:?} and {b:?} nearly coincide");
+                assert!(cos < 0.98, "{a:?} and {b:?} nearly coincide");
             }
         }
     }

@@ -1,0 +1,125 @@
+//! What a new user types: the binary's arguments, outputs and error messages, on the recorded
+//! 16-capture fixture.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn probelight(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_probelight")).args(args).current_dir(dir).output().unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// A trained session of the recorded fixture in `dir/s` (imported with the boxes its scene.json
+/// records, since none are given).
+fn trained(dir: &Path) {
+    let fixture = root().join("tests/fixtures/still-life-16");
+    let out = probelight(dir, &["import", fixture.to_str().unwrap(), "--session", "s"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("using the boxes recorded"), "{out:?}");
+    let out = probelight(dir, &["train", "s", "--rank", "8"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+}
+
+#[test]
+fn outputs_are_what_common_readers_take_and_errors_name_the_users_paths() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    trained(dir);
+    let light = ["relight", "s", "--light", "-0.3,0.7,0.6:20"];
+    // Binary PPM, P6 with a 16-bit maxval.
+    let out = probelight(dir, &[&light[..], &["--out", "x.ppm"]].concat());
+    assert!(out.status.success(), "{}", stderr(&out));
+    let ppm = std::fs::read(dir.join("x.ppm")).unwrap();
+    assert!(ppm.starts_with(b"P6") && String::from_utf8_lossy(&ppm[..20]).contains("65535"), "{:?}", &ppm[..20]);
+    // A linear PNG says it is linear (gAMA 1.0, cHRM); the preview says sRGB.
+    let out = probelight(dir, &[&light[..], &["--out", "x.png"]].concat());
+    assert!(out.status.success(), "{}", stderr(&out));
+    let png = std::fs::read(dir.join("x.png")).unwrap();
+    let gama = png.windows(4).position(|w| w == b"gAMA").expect("a gAMA chunk");
+    assert_eq!(u32::from_be_bytes(png[gama + 4..gama + 8].try_into().unwrap()), 100_000, "gamma 1.0");
+    assert!(png.windows(4).any(|w| w == b"cHRM"));
+    let preview = std::fs::read(dir.join("x.preview.png")).unwrap();
+    assert!(preview.windows(4).any(|w| w == b"sRGB"));
+    // JPEG to share.
+    let out = probelight(dir, &[&light[..], &["--out", "x.jpg"]].concat());
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(&std::fs::read(dir.join("x.jpg")).unwrap()[..2], &[0xFF, 0xD8]);
+    // A directory that does not exist is named as the user gave it, not as a temporary file.
+    let out = probelight(dir, &[&light[..], &["--out", "nodir/y.png"]].concat());
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(err.contains("nodir/y.png") && !err.contains(".tmp"), "{err}");
+    let out = probelight(dir, &[&light[..], &["--out", "y.bmp"]].concat());
+    assert!(stderr(&out).contains("y.bmp") && stderr(&out).contains(".jpg"), "{}", stderr(&out));
+}
+
+#[test]
+fn bad_arguments_are_refused_with_what_to_give() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    // Rank 0 would train rank 1 and overwrite the factors.
+    let out = probelight(dir, &["train", "s", "--rank", "0"]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("--rank"), "{}", stderr(&out));
+    // An unknown η lists what is accepted, `session` first.
+    let out = probelight(dir, &["relight", "s", "--light", "0,1,1", "--eta", "banana", "--out", "x.png"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("`session`") && stderr(&out).contains("`auto`"), "{}", stderr(&out));
+    // A target box outside the frame is called a target box.
+    let fixture = root().join("tests/fixtures/still-life-16");
+    let out = probelight(
+        dir,
+        &[
+            "import",
+            fixture.to_str().unwrap(),
+            "--session",
+            "t",
+            "--probe-box",
+            "71,37,23,23",
+            "--target-box",
+            "50,0,67,72",
+        ],
+    );
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("target box 50,0,67,72"), "{}", stderr(&out));
+    assert!(!dir.join("t").exists(), "a refused import leaves no session");
+    // A folder with no recorded boxes asks for them.
+    std::fs::create_dir(dir.join("photos")).unwrap();
+    let out = probelight(dir, &["import", "photos", "--session", "u"]);
+    assert!(stderr(&out).contains("--probe-box"), "{}", stderr(&out));
+}
+
+#[test]
+fn a_reader_that_stops_early_ends_the_command_quietly() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_probelight"))
+        .args(["synth", "--captures", "3", "--width", "80", "--height", "60", "--out"])
+        .arg(tmp.path().join("cap"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take()); // the reader is gone before anything is printed
+    let out = child.wait_with_output().unwrap();
+    let err = stderr(&out);
+    assert!(!err.contains("panicked") && !err.contains("failed printing"), "{err}");
+    use std::os::unix::process::ExitStatusExt;
+    assert!(out.status.success() || out.status.signal() == Some(libc::SIGPIPE), "{:?}", out.status);
+}
+
+#[test]
+fn a_frame_too_small_for_the_ball_is_refused_with_the_size_that_works() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = probelight(tmp.path(), &["synth", "--captures", "3", "--width", "40", "--height", "30", "--out", "cap"]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = stderr(&out);
+    assert!(err.contains("render at least") && !err.contains("panicked"), "{err}");
+    assert!(!tmp.path().join("cap").exists(), "nothing is written");
+}
