@@ -123,3 +123,28 @@ fn a_frame_too_small_for_the_ball_is_refused_with_the_size_that_works() {
     assert!(err.contains("render at least") && !err.contains("panicked"), "{err}");
     assert!(!tmp.path().join("cap").exists(), "nothing is written");
 }
+
+#[test]
+fn a_capture_repeated_in_a_small_session_scores_finite_and_eta_stays_on_the_grid() {
+    let tmp = tempfile::tempdir().unwrap();
+    let fixture = root().join("tests/fixtures/still-life-16");
+    let frames = tmp.path().join("frames");
+    std::fs::create_dir(&frames).unwrap();
+    for i in 1..=10 {
+        std::fs::copy(fixture.join(format!("frame_{i:04}.ppm")), frames.join(format!("frame_{i:04}.ppm"))).unwrap();
+    }
+    // The same photograph twice: held out, it is reproduced exactly by its twin.
+    std::fs::copy(fixture.join("frame_0003.ppm"), frames.join("frame_0011.ppm")).unwrap();
+    let dir = tmp.path();
+    let out = probelight(dir, &["import", "frames", "--session", "s", "--probe-box", "71,37,23,23", "--target-box", "0,0,67,72"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = probelight(dir, &["train", "s", "--rank", "8"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = probelight(dir, &["eval", "s"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(!text.contains("inf") && !text.contains("NaN"), "{text}");
+    let chosen = text.lines().find(|l| l.contains("(LOO-chosen)")).expect("a chosen η");
+    let eta: f64 = chosen.split("η=").nth(1).unwrap().split_whitespace().next().unwrap().parse().unwrap();
+    assert!((1e-6..=1.0).contains(&eta), "η {eta} outside the grid the table shows: {text}");
+}

@@ -76,13 +76,18 @@ pub const SYNTHETIC_ROW: &str = "probelight synthetic probe (--light / --envmap)
 /// Fixed η values (relative to σ₁²) that the tables sweep.
 pub const ETA_SWEEP: &[f64] = &[1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1];
 
+/// PSNR in dB against peak 1, at most [`PSNR_CAP`]: an exact reproduction (a held-out capture
+/// identical to another) scores the cap, not infinity, so means stay finite.
 pub(crate) fn psnr_of(mse: f64) -> f64 {
-    if mse <= 0.0 {
-        f64::INFINITY
+    if mse > 0.0 {
+        (-10.0 * mse.log10()).min(PSNR_CAP)
     } else {
-        -10.0 * mse.log10()
+        PSNR_CAP
     }
 }
+
+/// The highest PSNR reported, dB (an error of 1e-5 of white, far below 16-bit quantisation).
+pub const PSNR_CAP: f64 = 100.0;
 
 /// Evaluates a trained session.
 pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalReport, EvalError> {
