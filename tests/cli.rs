@@ -136,7 +136,10 @@ fn a_capture_repeated_in_a_small_session_scores_finite_and_eta_stays_on_the_grid
     // The same photograph twice: held out, it is reproduced exactly by its twin.
     std::fs::copy(fixture.join("frame_0003.ppm"), frames.join("frame_0011.ppm")).unwrap();
     let dir = tmp.path();
-    let out = probelight(dir, &["import", "frames", "--session", "s", "--probe-box", "71,37,23,23", "--target-box", "0,0,67,72"]);
+    let out = probelight(
+        dir,
+        &["import", "frames", "--session", "s", "--probe-box", "71,37,23,23", "--target-box", "0,0,67,72"],
+    );
     assert!(out.status.success(), "{}", stderr(&out));
     let out = probelight(dir, &["train", "s", "--rank", "8"]);
     assert!(out.status.success(), "{}", stderr(&out));
@@ -147,4 +150,20 @@ fn a_capture_repeated_in_a_small_session_scores_finite_and_eta_stays_on_the_grid
     let chosen = text.lines().find(|l| l.contains("(LOO-chosen)")).expect("a chosen η");
     let eta: f64 = chosen.split("η=").nth(1).unwrap().split_whitespace().next().unwrap().parse().unwrap();
     assert!((1e-6..=1.0).contains(&eta), "η {eta} outside the grid the table shows: {text}");
+}
+
+#[test]
+fn a_sweep_over_a_recording_takes_its_frame_size_and_ends_done_when_it_runs_out() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    // The sim board's camera is 96x72; this recording is 120x90 and shorter than the board's sweep.
+    let out = probelight(dir, &["synth", "--captures", "4", "--width", "120", "--height", "90", "--out", "cap"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let board = root().join("board/sim.toml");
+    let out =
+        probelight(dir, &["sweep", "--board", board.to_str().unwrap(), "--session", "s", "--camera", "replay:cap"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains("ran out after 4 frames"), "{}", stderr(&out));
+    let s = probelight::session::Session::open(&dir.join("s")).unwrap();
+    assert_eq!((s.manifest.width, s.manifest.height, s.captures.len()), (120, 90, 4));
 }

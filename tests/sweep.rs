@@ -38,18 +38,52 @@ fn new_session(dir: &Path, info: &SceneInfo) -> Session {
     Session::create(dir, m).unwrap()
 }
 
+/// A camera unplugged after `after` frames: the replay, looping, then `Vanished`.
+struct Unplugged {
+    inner: ReplayCamera,
+    after: u64,
+    delivered: u64,
+}
+
+impl Camera for Unplugged {
+    fn start(&mut self, s: &CameraSettings) -> Result<(), CameraError> {
+        self.inner.start(s)
+    }
+    fn next_frame(&mut self, timeout: Duration) -> Result<probelight::camera::Frame, CameraError> {
+        if self.delivered == self.after {
+            return Err(CameraError::Vanished { after: self.delivered });
+        }
+        self.delivered += 1;
+        self.inner.next_frame(timeout)
+    }
+    fn stop(&mut self) -> Result<(), CameraError> {
+        self.inner.stop()
+    }
+    fn describe(&self) -> String {
+        "unplugged replay".into()
+    }
+}
+
 fn sweep_from(
     recording: &Path,
     target: usize,
     session: &mut Session,
 ) -> (probelight::appliance::SweepReport, Vec<Signal>, Vec<u32>) {
+    let camera = ReplayCamera::open(recording, false).unwrap();
+    sweep_with(Box::new(camera), target, session)
+}
+
+fn sweep_with(
+    mut camera: Box<dyn Camera>,
+    target: usize,
+    session: &mut Session,
+) -> (probelight::appliance::SweepReport, Vec<Signal>, Vec<u32>) {
     let info = info();
-    let mut camera = ReplayCamera::open(recording, false).unwrap();
     camera.start(&settings(&info)).unwrap();
     let indicator = SimIndicator::default();
     let mut ind = indicator.clone();
     let mut rig = Rig {
-        camera: &mut camera,
+        camera: camera.as_mut(),
         indicator: &mut ind,
         session,
         lock: ExposureLock::new(settings(&info)),
@@ -86,17 +120,30 @@ fn a_continuous_sweep_stores_every_capture_and_guides_the_light() {
 fn a_camera_that_vanishes_mid_sweep_fails_cleanly_and_keeps_what_was_stored() {
     let tmp = tempfile::tempdir().unwrap();
     let mut session = new_session(&tmp.path().join("s"), &info());
-    let (report, signals, acks) = sweep_from(&fixture(), 40, &mut session);
+    let camera = Unplugged { inner: ReplayCamera::open(&fixture(), true).unwrap(), after: 12, delivered: 0 };
+    let (report, signals, acks) = sweep_with(Box::new(camera), 40, &mut session);
     assert_eq!(report.state, State::Failed);
-    assert_eq!(report.stored, 16);
-    assert_eq!(acks.len(), 16);
+    assert_eq!(report.stored, 12);
+    assert_eq!(acks.len(), 12);
     assert!(
-        matches!(report.error, Some(ApplianceError::Camera(CameraError::Vanished { after: 16 }))),
+        matches!(report.error, Some(ApplianceError::Camera(CameraError::Vanished { after: 12 }))),
         "{:?}",
         report.error
     );
     assert_eq!(signals.last(), Some(&Signal::Error));
-    assert_eq!(Session::open(&session.dir).unwrap().captures.len(), 16);
+    assert_eq!(Session::open(&session.dir).unwrap().captures.len(), 12);
+}
+
+#[test]
+fn a_recording_that_runs_out_ends_the_sweep_done_with_what_it_had() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut session = new_session(&tmp.path().join("s"), &info());
+    let (report, signals, acks) = sweep_from(&fixture(), 40, &mut session);
+    assert_eq!(report.state, State::Done, "{:?}", report.error);
+    assert!(report.error.is_none());
+    assert_eq!((report.stored, report.ran_out), (16, Some(16)));
+    assert_eq!(acks.len(), 16);
+    assert_eq!(signals.last(), Some(&Signal::Done));
 }
 
 #[test]

@@ -4,6 +4,7 @@
 pub mod coverage;
 pub mod notify;
 pub mod serve;
+pub mod setup;
 pub mod sweep;
 
 use crate::camera::lock::ExposureLock;
@@ -89,6 +90,9 @@ pub struct SweepReport {
     pub coverage: Coverage,
     /// Why it failed, if it did (what was stored is kept).
     pub error: Option<ApplianceError>,
+    /// A replayed recording that ran out ended the sweep after this many frames (done, with
+    /// what it had).
+    pub ran_out: Option<u64>,
 }
 
 /// Takes one capture: frames until one passes the lock, then probe, then the store.
@@ -135,6 +139,7 @@ pub fn run_sweep(
     let mut coverage = Coverage::default();
     let mut rejected = 0u64;
     let mut error = None;
+    let mut ran_out = None;
     let mut pending = vec![Event::Start { now_ms: clock.now_ms() }];
     while let Some(event) = pending.pop() {
         let actions = match sweep.handle(event) {
@@ -151,6 +156,11 @@ pub fn run_sweep(
                     Ok(record) => {
                         on_ack(&record);
                         pending.push(Event::Stored { now_ms: clock.now_ms() });
+                    }
+                    Err(ApplianceError::Camera(crate::camera::CameraError::Exhausted { after })) => {
+                        tracing::info!(after, "the recording ran out; the sweep ends with what it has");
+                        ran_out = Some(after);
+                        pending.push(Event::Stop);
                     }
                     Err(e) => {
                         tracing::error!(%e, "capture failed");
@@ -176,5 +186,5 @@ pub fn run_sweep(
             tracing::warn!(%e, "cannot write the coverage map");
         }
     }
-    Ok(SweepReport { state: sweep.state, stored: coverage.captures, rejected, coverage, error })
+    Ok(SweepReport { state: sweep.state, stored: coverage.captures, rejected, coverage, error, ran_out })
 }

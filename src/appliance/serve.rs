@@ -17,8 +17,8 @@ use crate::hw::{Button, Indicator, Press, Signal};
 use crate::probe::{self, ProbeBox};
 use crate::session::relight::{self, ProbeSource, Trained};
 use crate::session::train::{self, TrainOptions};
+use crate::session::Session;
 use crate::session::SessionError;
-use crate::session::{Manifest, Session};
 use std::io;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -191,29 +191,20 @@ impl Appliance {
     fn session(&mut self, probe_box: Option<ProbeBox>) -> Result<&mut Session, Reply> {
         if self.session.is_none() {
             let dir = self.session_dir();
-            let s = if dir.join("manifest.json").exists() {
-                Session::open(&dir).map_err(io_reply)?
-            } else {
-                let recorded = match &self.camera_spec {
-                    CameraSpec::Replay { dir, .. } => std::fs::read(dir.join("scene.json"))
-                        .ok()
-                        .and_then(|b| serde_json::from_slice::<crate::synth::SceneInfo>(&b).ok()),
-                    _ => None,
-                };
-                let bx = probe_box.or(recorded.as_ref().map(|r| r.probe_box)).ok_or_else(|| {
-                    Reply::err("state", "the new session needs a probe box: `probe box X Y W H` or `probe box auto`")
-                })?;
-                let c = &self.board.camera;
-                bx.validate(c.width, c.height).map_err(|e| Reply::err("range", e.to_string()))?;
-                let manifest = Manifest::for_camera(
-                    c.width,
-                    c.height,
-                    bx,
-                    recorded.map(|r| r.target_box),
-                    format!("probelight serve on {}", self.board.name),
-                );
-                Session::create(&dir, manifest).map_err(io_reply)?
-            };
+            let s = super::setup::open_or_create(
+                &dir,
+                &self.board,
+                &self.camera_spec,
+                probe_box,
+                None,
+                format!("probelight serve on {}", self.board.name),
+                "`probe box X Y W H` or `probe box auto`",
+            )
+            .map_err(|e| match e {
+                super::setup::SetupError::Session(e) => io_reply(e),
+                super::setup::SetupError::NoProbeBox { .. } => Reply::err("state", e.to_string()),
+                other => Reply::err("range", other.to_string()),
+            })?;
             self.session = Some(s);
         }
         self.session.as_mut().ok_or_else(|| Reply::err("state", "no session"))
@@ -286,6 +277,10 @@ impl Appliance {
             Ok(record) => {
                 self.events.push(format!("captured {}", record.seq));
                 Event::Stored { now_ms: self.clock.now_ms() }
+            }
+            Err(crate::appliance::ApplianceError::Camera(crate::camera::CameraError::Exhausted { after })) => {
+                self.events.push(format!("note the recording ran out after {after} frames"));
+                Event::Stop
             }
             Err(e) => {
                 self.events.push(format!("error {e}"));

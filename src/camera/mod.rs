@@ -58,8 +58,10 @@ pub enum CameraError {
     NotBuilt { backend: &'static str, feature: &'static str },
     #[error("cannot parse camera `{spec}`: use replay:DIR, v4l:/dev/videoN or libcamera[:ID]")]
     BadSpec { spec: String },
-    #[error("the camera stopped delivering frames after frame {after} (unplugged or out of recorded frames)")]
+    #[error("the camera stopped delivering frames after frame {after} (unplugged?)")]
     Vanished { after: u64 },
+    #[error("the recording ran out after frame {after}")]
+    Exhausted { after: u64 },
     #[error("no frame within {0:?}")]
     Timeout(Duration),
     #[error("{path}: {source}")]

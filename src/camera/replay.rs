@@ -2,7 +2,7 @@
 //!
 //! A recording is a folder of `frame_NNNN.ppm` (or `.png`/`.tif`, 16-bit linear) with optional
 //! `frame_NNNN.json` ([`crate::synth::FrameInfo`] fields: sequence, timestamp_ns, exposure_us,
-//! analogue_gain, colour_gains). Running out of frames is [`CameraError::Vanished`], as a camera
+//! analogue_gain, colour_gains). Running out of frames is [`CameraError::Exhausted`] (a sweep over it ends there, done), not a camera
 //! unplugged mid-sweep would be; `looping` starts over instead (sequence numbers keep growing).
 
 use super::{Camera, CameraError, CameraSettings, Frame, FrameMeta};
@@ -54,6 +54,12 @@ impl ReplayCamera {
         Ok(ReplayCamera { dir: dir.to_owned(), frames, next: 0, delivered: 0, looping, started: false })
     }
 
+    /// The size of the recorded frames (the first one's header); a raw mosaic is demosaicked to
+    /// the same size.
+    pub fn frame_size(&self) -> Option<(u32, u32)> {
+        image::image_dimensions(&self.frames[0]).ok()
+    }
+
     /// Number of recorded frames.
     pub fn len(&self) -> usize {
         self.frames.len()
@@ -101,7 +107,7 @@ impl Camera for ReplayCamera {
         }
         if self.next >= self.frames.len() {
             if !self.looping {
-                return Err(CameraError::Vanished { after: self.delivered });
+                return Err(CameraError::Exhausted { after: self.delivered });
             }
             self.next = 0;
         }

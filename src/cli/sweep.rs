@@ -10,9 +10,9 @@ use probelight::camera::lock::ExposureLock;
 use probelight::camera::{self, CameraSpec};
 use probelight::hw;
 use probelight::probe::ProbeBox;
-use probelight::session::{Manifest, Session};
+use probelight::session::Session;
 use std::io::{BufRead, Write};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Duration;
 
 /// Where the probe box comes from.
@@ -35,48 +35,13 @@ pub struct SweepArgs {
     pub realtime: bool,
 }
 
-/// Boxes recorded beside a replayed recording (`scene.json` from `probelight synth`).
-fn recorded_boxes(spec: &CameraSpec) -> Option<(ProbeBox, ProbeBox)> {
-    let CameraSpec::Replay { dir, .. } = spec else { return None };
-    let info = probelight::synth::SceneInfo::recorded_in(dir)?;
-    Some((info.probe_box, info.target_box))
-}
-
-fn open_or_create(
-    path: &Path,
-    board: &Board,
-    probe_box: Option<ProbeBox>,
-    target_box: Option<ProbeBox>,
-) -> Result<Session, Box<dyn std::error::Error + Send + Sync>> {
-    if path.join("manifest.json").exists() {
-        let s = Session::open(path)?;
-        if let Some(bytes) = s.dropped_tail {
-            eprintln!(
-                "resuming {}: dropped a torn record of {bytes} bytes from an interrupted capture",
-                path.display()
-            );
-        }
-        return Ok(s);
-    }
-    let probe_box = probe_box.ok_or("give --probe-box X,Y,W,H (where the ball is in the frame)")?;
-    probe_box.validate(board.camera.width, board.camera.height)?;
-    let manifest = Manifest::for_camera(
-        board.camera.width,
-        board.camera.height,
-        probe_box,
-        target_box,
-        format!("sweep on board {}", board.name),
-    );
-    Ok(Session::create(path, manifest)?)
-}
-
 pub fn run(a: SweepArgs) -> CliResult {
     let board = Board::load(&a.board)?;
     let spec: CameraSpec = match &a.camera {
         Some(c) => c.parse()?,
         None => board.camera_spec(&a.board)?,
     };
-    let recorded = recorded_boxes(&spec);
+    let recorded = probelight::appliance::setup::recorded_boxes(&spec);
     let profile = board.sensor_profile(&a.board)?;
     let mut cam = camera::open(&spec, &profile)?;
     let settings = board.camera_settings();
@@ -94,7 +59,26 @@ pub fn run(a: SweepArgs) -> CliResult {
             Some(found)
         }
     };
-    let mut session = open_or_create(&a.session, &board, chosen, a.target_box.or(recorded.map(|r| r.1)))?;
+    let mut session = if a.session.join("manifest.json").exists() {
+        let s = Session::open(&a.session)?;
+        if let Some(bytes) = s.dropped_tail {
+            eprintln!(
+                "resuming {}: dropped a torn record of {bytes} bytes from an interrupted capture",
+                a.session.display()
+            );
+        }
+        s
+    } else {
+        probelight::appliance::setup::open_or_create(
+            &a.session,
+            &board,
+            &spec,
+            chosen,
+            a.target_box,
+            format!("sweep on board {}", board.name),
+            "give --probe-box X,Y,W,H or --probe-box auto",
+        )?
+    };
     let probe_box = session.manifest.probe_box.ok_or("the session has no probe box")?;
     let mut indicator = hw::open_indicator(&board.indicator)?;
     let target = a.captures.unwrap_or(board.sweep.captures);
@@ -151,6 +135,12 @@ pub fn run(a: SweepArgs) -> CliResult {
         100.0 * report.coverage.lit_fraction(0.25),
         session.dir.join("coverage.png").display()
     );
+    if let Some(after) = report.ran_out {
+        eprintln!(
+            "the recording ran out after {after} frames: the sweep is done with {} captures",
+            session.captures.len()
+        );
+    }
     match report.error {
         Some(e) => {
             Err(format!("the sweep stopped: {e} ({} captures were stored and kept)", session.captures.len()).into())

@@ -1,0 +1,66 @@
+//! What `sweep` and `serve` both do before the first capture: open the session, or create it
+//! with the right frame size and boxes. A replayed recording has its own frame size and may
+//! carry its boxes (`scene.json` from `probelight synth`); a camera delivers the board's size.
+
+use crate::board::Board;
+use crate::camera::{replay::ReplayCamera, CameraError, CameraSpec};
+use crate::probe::{ProbeBox, ProbeError};
+use crate::session::{Manifest, Session, SessionError};
+use crate::synth::SceneInfo;
+use std::path::Path;
+
+#[derive(Debug, thiserror::Error)]
+pub enum SetupError {
+    #[error(transparent)]
+    Session(#[from] SessionError),
+    #[error(transparent)]
+    Camera(#[from] CameraError),
+    #[error(transparent)]
+    Box(#[from] ProbeError),
+    #[error("the new session needs a probe box (where the ball is in the frame): {how}")]
+    NoProbeBox { how: &'static str },
+    #[error("cannot read the size of the first recorded frame in {dir}")]
+    FrameSize { dir: String },
+}
+
+/// The boxes a replayed recording carries, if it is one from `probelight synth`.
+pub fn recorded_boxes(spec: &CameraSpec) -> Option<(ProbeBox, ProbeBox)> {
+    let CameraSpec::Replay { dir, .. } = spec else { return None };
+    SceneInfo::recorded_in(dir).map(|info| (info.probe_box, info.target_box))
+}
+
+/// The frames' size: the recording's own for a replay, the board's for a camera.
+pub fn frame_size(spec: &CameraSpec, board: &Board) -> Result<(u32, u32), SetupError> {
+    match spec {
+        CameraSpec::Replay { dir, looping } => ReplayCamera::open(dir, *looping)?
+            .frame_size()
+            .ok_or_else(|| SetupError::FrameSize { dir: dir.display().to_string() }),
+        _ => Ok((board.camera.width, board.camera.height)),
+    }
+}
+
+/// Opens the session at `dir`, or creates it: the probe box is `probe_box`, else the
+/// recording's; the target box `target_box`, else the recording's, else the whole frame.
+/// `how` says, in the caller's terms, how to give a probe box.
+pub fn open_or_create(
+    dir: &Path,
+    board: &Board,
+    spec: &CameraSpec,
+    probe_box: Option<ProbeBox>,
+    target_box: Option<ProbeBox>,
+    source: String,
+    how: &'static str,
+) -> Result<Session, SetupError> {
+    if dir.join("manifest.json").exists() {
+        return Ok(Session::open(dir)?);
+    }
+    let recorded = recorded_boxes(spec);
+    let probe_box = probe_box.or(recorded.map(|r| r.0)).ok_or(SetupError::NoProbeBox { how })?;
+    let (width, height) = frame_size(spec, board)?;
+    probe_box.validate(width, height)?;
+    let target_box = target_box.or(recorded.map(|r| r.1));
+    if let Some(t) = target_box {
+        t.validate_target(width, height)?;
+    }
+    Ok(Session::create(dir, Manifest::for_camera(width, height, probe_box, target_box, source))?)
+}
