@@ -167,3 +167,36 @@ fn a_sweep_over_a_recording_takes_its_frame_size_and_ends_done_when_it_runs_out(
     let s = probelight::session::Session::open(&dir.join("s")).unwrap();
     assert_eq!((s.manifest.width, s.manifest.height, s.captures.len()), (120, 90, 4));
 }
+
+#[test]
+fn probe_pictures_are_cropped_to_the_ball_never_squashed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let fixture = root().join("tests/fixtures/still-life-16");
+    let fx = fixture.to_str().unwrap();
+    let run = |args: &[&str]| {
+        let out = probelight(dir, args);
+        assert!(out.status.success(), "{args:?}: {}", stderr(&out));
+    };
+    // The frames themselves as the probe pictures (96x72, not square), with the ball's box.
+    run(&["import", fx, "--session", "inframe", "--probe-box", "71,37,23,23"]);
+    run(&["import", fx, "--session", "boxed", "--probe-dir", fx, "--probe-box", "71,37,23,23"]);
+    run(&["import", fx, "--session", "found", "--probe-dir", fx]);
+    let open = |name: &str| probelight::session::Session::open(&dir.join(name)).unwrap();
+    let (a, b, c) = (open("inframe"), open("boxed"), open("found"));
+    for i in 0..a.captures.len() {
+        // The same box in the same pictures: the same probe, bit for bit.
+        assert_eq!(a.probe(i).unwrap(), b.probe(i).unwrap(), "capture {i}");
+        // Found by the ball finder: close to it (the box found differs by a pixel or two).
+        let (pa, pc) = (a.probe(i).unwrap(), c.probe(i).unwrap());
+        let num: f32 = pa.iter().zip(&pc).map(|(x, y)| (x - y).powi(2)).sum();
+        let den: f32 = pa.iter().map(|x| x * x).sum();
+        assert!((num / den).sqrt() < 0.1, "capture {i}: {}", (num / den).sqrt());
+    }
+    // A box that is not square would squash the ball: refused, with what to give.
+    let out =
+        probelight(dir, &["import", fx, "--session", "squashed", "--probe-dir", fx, "--probe-box", "71,37,23,30"]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("not square"), "{}", stderr(&out));
+    assert!(!dir.join("squashed").exists());
+}

@@ -53,12 +53,13 @@ pub enum Command {
     Import {
         /// The folder of frames (PNG, TIFF, JPEG, EXR, HDR, PPM, TGA; sorted by name).
         dir: PathBuf,
-        /// Where the ball is in every frame, X,Y,W,H in pixels, a little larger than the ball
-        /// (default for a `probelight synth` recording: the box in its scene.json).
+        /// Where the ball is in every frame (or, with --probe-dir, in every probe picture),
+        /// X,Y,S,S in pixels, square, a little larger than the ball (default for a `probelight
+        /// synth` recording: the box in its scene.json; with --probe-dir: found in the pictures).
         #[arg(long, value_parser = parse_box)]
         probe_box: Option<ProbeBox>,
         /// Probe shot in separate pictures, matched to the frames by sorted name.
-        #[arg(long, conflicts_with = "probe_box")]
+        #[arg(long)]
         probe_dir: Option<PathBuf>,
         /// The session directory to create (it must not exist).
         #[arg(long)]

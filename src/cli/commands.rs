@@ -17,8 +17,8 @@ pub fn dispatch(cmd: Command) -> CliResult {
         Command::Import { dir, probe_box, probe_dir, session, target_box, transfer } => {
             let recorded = synth::SceneInfo::recorded_in(&dir);
             let (probe, target_box) = match (probe_box, probe_dir, recorded) {
-                (Some(b), _, _) => (ProbeLocation::InFrame(b), target_box),
-                (None, Some(d), _) => (ProbeLocation::Separate(d), target_box),
+                (b, Some(d), _) => (ProbeLocation::Separate { dir: d, probe_box: b }, target_box),
+                (Some(b), None, _) => (ProbeLocation::InFrame(b), target_box),
                 (None, None, Some(info)) => {
                     println!(
                         "using the boxes recorded in {}: --probe-box {} --target-box {}",

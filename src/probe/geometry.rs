@@ -48,6 +48,15 @@ impl Circle {
         ProbeBox { x: x0, y: y0, w: x1.saturating_sub(x0).max(1), h: y1.saturating_sub(y0).max(1) }
     }
 
+    /// The square of whole pixels nearest the circle's (side `⌈2r⌉`, centred), if it lies in a
+    /// `width × height` frame.
+    pub fn square_box(&self, width: u32, height: u32) -> Option<ProbeBox> {
+        let side = (2.0 * self.r).ceil();
+        let (x, y) = ((self.cx - side / 2.0).round(), (self.cy - side / 2.0).round());
+        let fits = x >= 0.0 && y >= 0.0 && x + side <= f64::from(width) && y + side <= f64::from(height);
+        (self.r > 0.0 && fits).then(|| ProbeBox { x: x as u32, y: y as u32, w: side as u32, h: side as u32 })
+    }
+
     /// Whether the circle's square lies inside a `width × height` frame.
     pub fn inside(&self, width: u32, height: u32) -> bool {
         self.r > 0.0

@@ -34,13 +34,35 @@ pub enum ImportError {
     TargetBox(ProbeError),
     #[error("cannot list {path}: {source}")]
     List { path: PathBuf, source: std::io::Error },
+    #[error("{path}: the probe box {bx} is not square, so the ball would be squashed; give a square box around the ball (--probe-box X,Y,S,S)")]
+    NotSquare { path: PathBuf, bx: ProbeBox },
+    #[error("{path}: no ball found in the probe pictures, and they are {width}x{height}, not square; give the ball's box in them with --probe-box X,Y,S,S")]
+    BallNotFound { path: PathBuf, width: u32, height: u32 },
 }
 
 /// Where the probe of each capture comes from.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ProbeLocation {
     InFrame(ProbeBox),
-    Separate(PathBuf),
+    /// Pictures of the probe in a folder, one per frame by sorted name, the ball in `probe_box`
+    /// of each (found in the pictures when `None`).
+    Separate {
+        dir: PathBuf,
+        probe_box: Option<ProbeBox>,
+    },
+}
+
+/// Probe pictures the ball is looked for in, when no box is given.
+const LOCATE_PICTURES: usize = 8;
+
+/// A ball images as a circle: a box off square by more than this (pixels, or 2 % of its side)
+/// would squash it on the square probe grid.
+fn check_square(bx: ProbeBox, path: &Path) -> Result<(), ImportError> {
+    let (w, h) = (bx.w.max(bx.h), bx.w.min(bx.h));
+    if w - h > 1.max(w / 50) {
+        return Err(ImportError::NotSquare { path: path.to_owned(), bx });
+    }
+    Ok(())
 }
 
 #[derive(Debug, Clone)]
@@ -81,14 +103,18 @@ pub fn import(
         return Err(ImportError::TooFew { path: dir.to_owned(), got: frames.len(), min: MIN_CAPTURES });
     }
     let probes = match &opts.probe {
-        ProbeLocation::Separate(pdir) => {
+        ProbeLocation::Separate { dir: pdir, probe_box } => {
             let p = list_images(pdir)?;
             if p.len() != frames.len() {
                 return Err(ImportError::ProbeCount { frames: frames.len(), probes: p.len(), probe_dir: pdir.clone() });
             }
-            Some(p)
+            let bx = picture_box(&p, *probe_box, opts.transfer)?;
+            Some((p, bx))
         }
-        ProbeLocation::InFrame(_) => None,
+        ProbeLocation::InFrame(bx) => {
+            check_square(*bx, &frames[0])?;
+            None
+        }
     };
     if session_dir.exists()
         && std::fs::read_dir(session_dir).map_err(|e| SessionError::io(session_dir, e))?.next().is_some()
@@ -110,7 +136,7 @@ pub fn import(
         height: first.height,
         probe_box: match opts.probe {
             ProbeLocation::InFrame(b) => Some(b),
-            ProbeLocation::Separate(_) => None,
+            ProbeLocation::Separate { .. } => None,
         },
         target_box: opts.target_box,
         transfer: opts.transfer,
@@ -142,11 +168,11 @@ pub fn import(
                 (ProbeLocation::InFrame(bx), _) => {
                     probe::extract(&img, *bx).map_err(|source| ImportError::Probe { path: path.clone(), source })?
                 }
-                (ProbeLocation::Separate(_), Some(p)) => {
+                (ProbeLocation::Separate { .. }, Some((p, bx))) => {
                     let pimg = image_io::load(&p[i], opts.transfer)?;
-                    probe::extract_whole(&pimg).map_err(|source| ImportError::Probe { path: p[i].clone(), source })?
+                    probe::extract(&pimg, *bx).map_err(|source| ImportError::Probe { path: p[i].clone(), source })?
                 }
-                (ProbeLocation::Separate(_), None) => {
+                (ProbeLocation::Separate { .. }, None) => {
                     unreachable!("probe pictures were listed above")
                 }
             };
@@ -165,6 +191,41 @@ pub fn import(
     }
     std::fs::rename(&staging, session_dir).map_err(|e| SessionError::io(session_dir, e))?;
     Ok(Session::open(session_dir)?)
+}
+
+/// The ball's box in the probe pictures: the one given (checked against the first picture), else
+/// found in the first few, else the whole picture if it is square.
+fn picture_box(pictures: &[PathBuf], given: Option<ProbeBox>, transfer: Transfer) -> Result<ProbeBox, ImportError> {
+    let first = image_io::load(&pictures[0], transfer)?;
+    let bx = match given {
+        Some(b) => b,
+        None => {
+            let some: Vec<crate::image_io::LinearImage> = std::iter::once(Ok(first.clone()))
+                .chain(pictures.iter().skip(1).take(LOCATE_PICTURES - 1).map(|p| image_io::load(p, transfer)))
+                .collect::<Result<_, _>>()?;
+            match probe::locate::locate(&some) {
+                // The finder's box is rough: the ball's outline, fitted over the pictures, gives it.
+                Some(found) => {
+                    let rough = crate::probe::geometry::Circle::inscribed(found);
+                    crate::probe::geometry::fit_outline(&some, &rough)
+                        .and_then(|o| o.circle.square_box(first.width, first.height))
+                        .unwrap_or(found)
+                }
+                None if first.width == first.height => ProbeBox { x: 0, y: 0, w: first.width, h: first.height },
+                None => {
+                    return Err(ImportError::BallNotFound {
+                        path: pictures[0].clone(),
+                        width: first.width,
+                        height: first.height,
+                    })
+                }
+            }
+        }
+    };
+    bx.validate(first.width, first.height)
+        .map_err(|source| ImportError::Probe { path: pictures[0].clone(), source })?;
+    check_square(bx, &pictures[0])?;
+    Ok(bx)
 }
 
 /// The focal length a recording's `scene.json` gives (synthetic recordings carry their camera),
