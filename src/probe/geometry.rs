@@ -54,7 +54,7 @@ impl Circle {
         let side = (2.0 * self.r).ceil();
         let (x, y) = ((self.cx - side / 2.0).round(), (self.cy - side / 2.0).round());
         let fits = x >= 0.0 && y >= 0.0 && x + side <= f64::from(width) && y + side <= f64::from(height);
-        (self.r > 0.0 && fits).then(|| ProbeBox { x: x as u32, y: y as u32, w: side as u32, h: side as u32 })
+        (self.r > 0.0 && fits).then_some(ProbeBox { x: x as u32, y: y as u32, w: side as u32, h: side as u32 })
     }
 
     /// Whether the circle's square lies inside a `width × height` frame.
