@@ -3,27 +3,11 @@
 //! boundary; the replies must not change. The handler answers `ok <parsed command>`, so the
 //! transcript pins down parsing, editing and error replies. A mismatch writes `NAME.actual`.
 
-use probelight::console::command::Command;
-use probelight::console::{Console, Handler, Reply};
+mod common;
+
 use std::path::{Path, PathBuf};
 
-struct Parsed;
-
-impl Handler for Parsed {
-    fn handle(&mut self, cmd: Command) -> Reply {
-        Reply::ok(format!("{cmd:?}"))
-    }
-}
-
-fn run(chunks: &[&[u8]]) -> Vec<u8> {
-    let mut console = Console::default();
-    console.echo = false;
-    let mut out = Vec::new();
-    for c in chunks {
-        console.feed(c, &mut Parsed, &mut out);
-    }
-    out
-}
+use common::console_replies as run;
 
 fn check(name: &str) {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/console-sessions");

@@ -8,8 +8,8 @@
 //! Invariants: nothing panics; the console answers every line with exactly one `ok …` or
 //! `err CODE …` line, whatever the chunking; a reader returns a value or an error.
 
-use probelight::console::command::Command;
-use probelight::console::{Console, Handler, Reply};
+mod common;
+
 use probelight::image_io::{self, LinearImage};
 use probelight::probe::transfer::Transfer;
 use probelight::session::{frame::FrameReader, CaptureMeta, Session};
@@ -83,23 +83,7 @@ fn mutate(seed: &[u8], rng: &mut Rng) -> Vec<u8> {
     v
 }
 
-struct Parsed;
-
-impl Handler for Parsed {
-    fn handle(&mut self, cmd: Command) -> Reply {
-        Reply::ok(format!("{cmd:?}"))
-    }
-}
-
-fn console_out(chunks: &[&[u8]]) -> Vec<u8> {
-    let mut console = Console::default();
-    console.echo = false;
-    let mut out = Vec::new();
-    for c in chunks {
-        console.feed(c, &mut Parsed, &mut out);
-    }
-    out
-}
+use common::console_replies as console_out;
 
 /// Pieces a hostile or confused sender sends.
 const PIECES: &[&[u8]] = &[
