@@ -2,13 +2,13 @@
 
 use super::calib::{self, SessionCalibration};
 use super::factors::{self, FactorMeta};
+pub use super::synthetic::{envmap_grid, solve_on_ball, synthetic_grid};
 use super::{Session, SessionError};
 use crate::image_io::{self, ImageIoError, LinearImage};
 use crate::probe::calibrate::RENDER_DIRECTIONS;
-use crate::probe::{self, ball, directions::DirectionSet, envmap, ProbeError};
+use crate::probe::{self, directions::DirectionSet, ProbeError};
 use crate::solver::factors::{b_len, FactorBasis, Relighter, CHANNELS};
 use crate::solver::map::{self, MapOptions, MapWorkspace};
-use crate::solver::masked;
 use crate::solver::{ChannelPrior, Eta, MapSolution, SolverError};
 use std::fs::File;
 use std::io::{BufReader, Read, Write};
@@ -214,61 +214,6 @@ impl Trained {
     }
 }
 
-/// MAP solutions for a synthetic probe fitted on the rows `keep` of the channel vectors, at
-/// `eta_relative` if given, else by the discrepancy principle at relative error `delta2`, never
-/// below `floor` (see [`Trained::solve_synthetic`]); one η for all channels.
-pub fn solve_on_ball(
-    priors: &[ChannelPrior],
-    mask: &[usize],
-    keep: &[bool],
-    grid: &[f32],
-    eta_relative: Option<f64>,
-    delta2: f64,
-    floor: f64,
-) -> Result<Vec<MapSolution>, RelightError> {
-    let systems: Vec<masked::MaskedSystem> = priors.iter().map(|p| masked::MaskedSystem::new(p, keep)).collect();
-    let probes: Vec<Vec<f64>> = (0..priors.len()).map(|c| probe::channel_vector(grid, mask, c)).collect();
-    let eta = match eta_relative {
-        Some(v) => v,
-        None => masked::discrepancy_eta(&systems, &probes, delta2, floor, 1.0)
-            .map_err(|source| RelightError::Solver { channel: 0, source })?,
-    };
-    systems
-        .iter()
-        .zip(&probes)
-        .enumerate()
-        .map(|(c, (sys, s))| sys.solve(s, eta).map_err(|source| RelightError::Solver { channel: c, source }))
-        .collect()
-}
-
-/// A synthetic probe: the calibrated ball under `radiance` (unit power, on `set`) as the camera
-/// sees it. With `weigh`, the light is weighted by where the sweep lit the ball from (light from
-/// elsewhere is blocked, by the table for one, or was never captured), and what remains is
-/// brought to unit power, the median power the captures' lights brought the ball (by at most
-/// 4×): what an environment map needs, whose light comes from everywhere. A typed light is
-/// rendered as given (weighing a light between a dome's sparse lights would remove it; one the
-/// captures never came near is flagged by [`Trained::outside_span`]). Values are clipped at
-/// sensor white, as the camera clips.
-pub fn synthetic_grid(
-    session: &Session,
-    cal: &SessionCalibration,
-    set: &DirectionSet,
-    radiance: &[[f32; 3]],
-    weigh: bool,
-) -> Vec<f32> {
-    let (covered, kept) = if weigh { cal.ball.covered(set, radiance) } else { (radiance.to_vec(), 1.0) };
-    let gain = (1.0 / kept.max(MIN_KEPT)) as f32;
-    let covered: Vec<[f32; 3]> = covered.iter().map(|r| r.map(|x| x * gain)).collect();
-    let mut grid = ball::render_view(&cal.ball.material(), &cal.view(session), set, &covered);
-    // The camera clips at white, and so did every captured probe: a rendered highlight above it
-    // would lie far outside their span.
-    grid.iter_mut().for_each(|x| *x = x.min(1.0));
-    grid
-}
-
-/// The smallest share of a synthetic light's power that is brought back up to unit power.
-const MIN_KEPT: f64 = 0.25;
-
 /// The probe grid (64 × 64 × 3) for a source. Photos are cropped with the probe box; lights and
 /// maps are rendered with the calibrated ball at unit power,
 /// which is the median captured light's power.
@@ -316,14 +261,6 @@ pub fn probe_grid(session: &Session, trained: &Trained, source: &ProbeSource) ->
             Ok(envmap_grid(session, cal, &map, *yaw))
         }
     }
-}
-
-/// The calibrated ball under an environment map scaled to unit power.
-pub fn envmap_grid(session: &Session, cal: &SessionCalibration, map: &LinearImage, yaw: f64) -> Vec<f32> {
-    let set = DirectionSet::fibonacci(RENDER_DIRECTIONS);
-    let raw = envmap::to_directions(map, &set, yaw, 1.0);
-    let (radiance, _) = envmap::scale_to_power(&raw, &set, 1.0);
-    synthetic_grid(session, cal, &set, &radiance, true)
 }
 
 /// The probe's path beside an output: `out.png` → `out.probe.png`.
