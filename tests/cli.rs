@@ -166,6 +166,10 @@ fn a_sweep_over_a_recording_takes_its_frame_size_and_ends_done_when_it_runs_out(
     assert!(stderr(&out).contains("ran out after 4 frames"), "{}", stderr(&out));
     let s = probelight::session::Session::open(&dir.join("s")).unwrap();
     assert_eq!((s.manifest.width, s.manifest.height, s.captures.len()), (120, 90, 4));
+    // The recording's camera and ground truth come along, as `import` and the demo keep them:
+    // calibration sees the ball in perspective and `eval` scores against the truth.
+    assert!(s.manifest.focal_px.is_some_and(|f| f > 0.0), "{:?}", s.manifest.focal_px);
+    assert!(s.manifest.truth.as_ref().is_some_and(|t| t.join("lights.json").exists()), "{:?}", s.manifest.truth);
 }
 
 #[test]

@@ -193,7 +193,7 @@ impl Appliance {
             let dir = self.session_dir();
             let s = super::setup::open_or_create(
                 &dir,
-                &self.board,
+                (self.board.camera.width, self.board.camera.height),
                 &self.camera_spec,
                 probe_box,
                 None,

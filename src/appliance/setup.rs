@@ -1,8 +1,9 @@
-//! What `sweep` and `serve` both do before the first capture: open the session, or create it
-//! with the right frame size and boxes. A replayed recording has its own frame size and may
-//! carry its boxes (`scene.json` from `probelight synth`); a camera delivers the board's size.
+//! What `sweep`, `serve` and the demo all do before the first capture: open the session, or
+//! create it with the right frame size and boxes. A replayed recording has its own frame size,
+//! and one from `probelight synth` carries its boxes, its camera's focal length and its ground
+//! truth (`scene.json`, `truth/`), which the session keeps so that calibration sees the ball in
+//! perspective and `eval` can score against the truth; a camera delivers the board's size.
 
-use crate::board::Board;
 use crate::camera::{replay::ReplayCamera, CameraError, CameraSpec};
 use crate::probe::{ProbeBox, ProbeError};
 use crate::session::{Manifest, Session, SessionError};
@@ -29,22 +30,23 @@ pub fn recorded_boxes(spec: &CameraSpec) -> Option<(ProbeBox, ProbeBox)> {
     SceneInfo::recorded_in(dir).map(|info| (info.probe_box, info.target_box))
 }
 
-/// The frames' size: the recording's own for a replay, the board's for a camera.
-pub fn frame_size(spec: &CameraSpec, board: &Board) -> Result<(u32, u32), SetupError> {
+/// The frames' size: the recording's own for a replay, `camera` (the board's) otherwise.
+pub fn frame_size(spec: &CameraSpec, camera: (u32, u32)) -> Result<(u32, u32), SetupError> {
     match spec {
         CameraSpec::Replay { dir, looping } => ReplayCamera::open(dir, *looping)?
             .frame_size()
             .ok_or_else(|| SetupError::FrameSize { dir: dir.display().to_string() }),
-        _ => Ok((board.camera.width, board.camera.height)),
+        _ => Ok(camera),
     }
 }
 
 /// Opens the session at `dir`, or creates it: the probe box is `probe_box`, else the
 /// recording's; the target box `target_box`, else the recording's, else the whole frame.
-/// `how` says, in the caller's terms, how to give a probe box.
+/// `camera` is the size a real camera delivers (the board's). `how` says, in the caller's terms,
+/// how to give a probe box.
 pub fn open_or_create(
     dir: &Path,
-    board: &Board,
+    camera: (u32, u32),
     spec: &CameraSpec,
     probe_box: Option<ProbeBox>,
     target_box: Option<ProbeBox>,
@@ -56,11 +58,21 @@ pub fn open_or_create(
     }
     let recorded = recorded_boxes(spec);
     let probe_box = probe_box.or(recorded.map(|r| r.0)).ok_or(SetupError::NoProbeBox { how })?;
-    let (width, height) = frame_size(spec, board)?;
+    let (width, height) = frame_size(spec, camera)?;
     probe_box.validate(width, height)?;
     let target_box = target_box.or(recorded.map(|r| r.1));
     if let Some(t) = target_box {
         t.validate_target(width, height)?;
     }
-    Ok(Session::create(dir, Manifest::for_camera(width, height, probe_box, target_box, source))?)
+    let mut manifest = Manifest::for_camera(width, height, probe_box, target_box, source);
+    if let CameraSpec::Replay { dir: rec, .. } = spec {
+        if let Some(info) = SceneInfo::recorded_in(rec) {
+            manifest.focal_px = info.focal_px;
+            let truth = rec.join("truth");
+            if truth.join("lights.json").exists() {
+                manifest.truth = Some(std::fs::canonicalize(&truth).unwrap_or(truth));
+            }
+        }
+    }
+    Ok(Session::create(dir, manifest)?)
 }

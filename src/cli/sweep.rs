@@ -71,7 +71,7 @@ pub fn run(a: SweepArgs) -> CliResult {
     } else {
         probelight::appliance::setup::open_or_create(
             &a.session,
-            &board,
+            (board.camera.width, board.camera.height),
             &spec,
             chosen,
             a.target_box,

@@ -9,14 +9,14 @@ use crate::appliance::sweep::{Mode, Sweep};
 use crate::appliance::{run_sweep, Rig, SimClock};
 use crate::camera::lock::ExposureLock;
 use crate::camera::replay::ReplayCamera;
-use crate::camera::{Camera, CameraSettings};
+use crate::camera::{Camera, CameraSettings, CameraSpec};
 use crate::hw::sim::SimIndicator;
 use crate::image_io::{self, LinearImage};
 use crate::probe::transfer::Transfer;
 use crate::session::eval::{self, EvalReport};
 use crate::session::relight::{self, ProbeSource, Trained};
 use crate::session::train::{self, TrainOptions};
-use crate::session::{Manifest, Session};
+use crate::session::Session;
 use crate::solver::Eta;
 use crate::synth::{self, SynthOptions};
 use std::fmt::Write as _;
@@ -196,18 +196,16 @@ fn sweep_recording(
     progress: &mut impl FnMut(usize, usize),
 ) -> DemoResult<Session> {
     let info = &out.info;
-    let manifest = Manifest {
-        truth: Some(std::fs::canonicalize(recording.join("truth"))?),
-        focal_px: info.focal_px,
-        ..Manifest::for_camera(
-            info.width,
-            info.height,
-            info.probe_box,
-            Some(info.target_box),
-            format!("demo sweep of {}", recording.display()),
-        )
-    };
-    let mut session = Session::create(session_dir, manifest)?;
+    let spec = CameraSpec::Replay { dir: recording.to_owned(), looping: false };
+    let mut session = crate::appliance::setup::open_or_create(
+        session_dir,
+        (info.width, info.height),
+        &spec,
+        Some(info.probe_box),
+        Some(info.target_box),
+        format!("demo sweep of {}", recording.display()),
+        "the recording's scene.json gives it",
+    )?;
     let settings = CameraSettings {
         width: info.width,
         height: info.height,
