@@ -96,15 +96,29 @@ fn is_eight_bit(color: image::ColorType) -> bool {
     matches!(color, L8 | La8 | Rgb8 | Rgba8)
 }
 
+/// A reader of `bytes` in the format `path`'s name gives, unless the content says otherwise
+/// (TGA has no magic number).
+fn reader_of<'a>(path: &Path, bytes: &'a [u8]) -> Result<image::ImageReader<std::io::Cursor<&'a [u8]>>, ImageIoError> {
+    let mut r = image::ImageReader::new(std::io::Cursor::new(bytes));
+    if let Ok(format) = image::ImageFormat::from_path(path) {
+        r.set_format(format);
+    }
+    r.with_guessed_format().map_err(|source| ImageIoError::Open { path: path.to_owned(), source })
+}
+
 /// Whether `path` holds an 8-bit image (from its header; false if it cannot be read).
 pub fn is_eight_bit_file(path: &Path) -> bool {
     use image::ImageDecoder;
     let Ok(bytes) = std::fs::read(path) else { return false };
-    let mut r = image::ImageReader::new(std::io::Cursor::new(&bytes[..]));
-    if let Ok(format) = image::ImageFormat::from_path(path) {
-        r.set_format(format);
-    }
-    r.with_guessed_format().ok().and_then(|r| r.into_decoder().ok()).is_some_and(|d| is_eight_bit(d.color_type()))
+    reader_of(path, &bytes).ok().and_then(|r| r.into_decoder().ok()).is_some_and(|d| is_eight_bit(d.color_type()))
+}
+
+/// Extensions [`save_linear`] writes.
+pub const WRITABLE: &[&str] = &["png", "tif", "tiff", "ppm", "exr", "jpg", "jpeg"];
+
+/// Whether [`save_linear`] can write `path` (by its extension).
+pub fn writable(path: &Path) -> bool {
+    path.extension().and_then(|e| e.to_str()).is_some_and(|e| WRITABLE.contains(&e.to_ascii_lowercase().as_str()))
 }
 
 /// Loads an image as linear RGB.
@@ -127,14 +141,7 @@ pub fn decode(
     expect: Option<(u32, u32)>,
 ) -> Result<LinearImage, ImageIoError> {
     let read_err = |source| ImageIoError::Read { path: path.to_owned(), source };
-    let reader = || {
-        let mut r = image::ImageReader::new(std::io::Cursor::new(bytes));
-        // The name's format, unless the content says otherwise (TGA has no magic number).
-        if let Ok(format) = image::ImageFormat::from_path(path) {
-            r.set_format(format);
-        }
-        r.with_guessed_format().map_err(|source| ImageIoError::Open { path: path.to_owned(), source })
-    };
+    let reader = || reader_of(path, bytes);
     let (width, height) = reader()?.into_dimensions().map_err(read_err)?;
     if let Some((want_w, want_h)) = expect.filter(|&e| e != (width, height)) {
         return Err(ImageIoError::WrongSize { path: path.to_owned(), width, height, want_w, want_h });
@@ -428,5 +435,18 @@ mod tests {
         assert!(is_eight_bit_file(&ldr));
         assert!(!is_eight_bit_file(&deep) && !is_eight_bit_file(&hdr));
         assert!(!is_eight_bit_file(&dir.path().join("none.png")));
+    }
+
+    #[test]
+    fn every_writable_extension_is_written_and_no_other() {
+        let dir = tempfile::tempdir().unwrap();
+        for ext in WRITABLE {
+            let p = dir.path().join(format!("w.{ext}"));
+            assert!(writable(&p));
+            save_linear(&p, &LinearImage::new(4, 3)).unwrap_or_else(|e| panic!("{ext}: {e}"));
+        }
+        let bmp = dir.path().join("w.bmp");
+        assert!(!writable(&bmp));
+        assert!(matches!(save_linear(&bmp, &LinearImage::new(4, 3)), Err(ImageIoError::UnknownExtension { .. })));
     }
 }

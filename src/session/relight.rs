@@ -362,8 +362,7 @@ pub fn relight_to_file(
     out: &Path,
 ) -> Result<Written, RelightError> {
     let region = trained.meta.region;
-    let ext = out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
-    if !matches!(ext.as_deref(), Some("png" | "tif" | "tiff" | "ppm" | "exr" | "jpg" | "jpeg")) {
+    if !image_io::writable(out) {
         return Err(RelightError::Image(ImageIoError::UnknownExtension { path: out.to_owned() }));
     }
     let preview = preview_path(out);
