@@ -13,6 +13,7 @@ pub mod board;
 pub mod camera;
 pub mod console;
 pub mod demo;
+pub mod figure;
 pub mod hw;
 pub mod image_io;
 pub mod probe;

@@ -73,6 +73,25 @@ fn a_synthetic_sweep_calibrates_its_ball_and_relights_synthetic_lights() {
         "IoU {iou:.3} (rough box {before:.3}, exact box {exact_iou:.3}): {fitted:?}"
     );
     assert!(cal.outline_rms_px.unwrap() < 0.6, "{:?}", cal.outline_rms_px);
+    // The sphere itself, as the cone of rays from the camera: its axis within a quarter pixel of
+    // the true centre's (the contact with the floor, left in, moved it by 0.6 px here).
+    let scene = Scene::named("still-life", 240, 180).unwrap();
+    let (centre, radius) = scene
+        .objects
+        .iter()
+        .find_map(|o| match (o.is_probe, &o.shape) {
+            (true, probelight::synth::scene::Shape::Sphere { centre, radius }) => Some((*centre, *radius)),
+            _ => None,
+        })
+        .unwrap();
+    let to: Vec<f64> = (0..3).map(|k| centre[k] - scene.eye[k]).collect();
+    let dist = to.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let cone = cal.cone.expect("a focal length gives the cone");
+    let cos = (0..3).map(|k| cone.axis[k] * to[k] / dist).sum::<f64>().clamp(-1.0, 1.0);
+    let focal = cal.focal_px.unwrap();
+    let off_px = cos.acos() * focal;
+    assert!(off_px < 0.25, "cone axis {off_px:.2} px off the ball's centre: {cone:?}");
+    assert!(((radius / dist).asin() - cone.alpha).abs() * focal < 0.25, "{cone:?}");
 
     // A black varnished ball: dark diffuse, a sharp lobe, and the model explains the probes.
     let ball = &cal.ball;

@@ -182,7 +182,7 @@ pub fn run_sweep(
     }
     let coverage_path = rig.session.dir.join("coverage.png");
     if coverage.captures > 0 {
-        if let Err(e) = crate::image_io::save_preview(&coverage_path, &coverage.image(), 1.0) {
+        if let Err(e) = crate::image_io::save_preview(&coverage_path, &coverage.figure(), 1.0) {
             tracing::warn!(%e, "cannot write the coverage map");
         }
     }

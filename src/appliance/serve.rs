@@ -415,7 +415,7 @@ impl Appliance {
     fn write_coverage(&mut self) -> Result<PathBuf, Reply> {
         let dir = self.session_dir();
         let path = dir.join("coverage.png");
-        crate::image_io::save_preview(&path, &self.coverage.image(), 1.0).map_err(io_reply)?;
+        crate::image_io::save_preview(&path, &self.coverage.figure(), 1.0).map_err(io_reply)?;
         Ok(path)
     }
 
@@ -427,7 +427,7 @@ impl Appliance {
             self.rejected,
             self.current,
             self.eta,
-            100.0 * self.coverage.lit_fraction(0.25)
+            100.0 * self.coverage.lit_share()
         )
     }
 
@@ -595,7 +595,7 @@ impl Handler for Appliance {
             Command::Coverage => match self.write_coverage() {
                 Ok(_) => Reply::ok(format!(
                     "lit={:.0}% captures={} file=coverage.png",
-                    100.0 * self.coverage.lit_fraction(0.25),
+                    100.0 * self.coverage.lit_share(),
                     self.coverage.captures
                 )),
                 Err(r) => r,

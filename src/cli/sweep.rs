@@ -132,7 +132,7 @@ pub fn run(a: SweepArgs) -> CliResult {
         report.state,
         report.stored,
         report.rejected,
-        100.0 * report.coverage.lit_fraction(0.25),
+        100.0 * report.coverage.lit_share(),
         session.dir.join("coverage.png").display()
     );
     if let Some(after) = report.ran_out {

@@ -10,6 +10,7 @@ use crate::appliance::{run_sweep, Rig, SimClock};
 use crate::camera::lock::ExposureLock;
 use crate::camera::replay::ReplayCamera;
 use crate::camera::{Camera, CameraSettings, CameraSpec};
+use crate::figure;
 use crate::hw::sim::SimIndicator;
 use crate::image_io::{self, LinearImage};
 use crate::probe::transfer::Transfer;
@@ -149,18 +150,19 @@ pub fn run(
             sources.push((format!("{name}-photo"), ProbeSource::Photo(capture.join(&t.frame)), truth));
         }
     }
-    let mut rows: Vec<Vec<LinearImage>> = Vec::new();
+    let mut rows: Vec<contact::Row> = Vec::new();
     let region = trained.meta.region;
-    let first: Vec<LinearImage> = (0..4)
+    let n = session.captures.len();
+    let first: Vec<contact::Tile> = (0..4)
         .map(|i| {
-            let idx = i * (session.captures.len() - 1) / 3;
-            session
-                .frame_reader(idx)
-                .and_then(|mut r| Ok(r.read_all()?))
-                .map(|f| f.crop(region.x, region.y, region.w, region.h))
+            let idx = i * (n - 1) / 3;
+            session.frame_reader(idx).and_then(|mut r| Ok(r.read_all()?)).map(|f| contact::Tile {
+                image: f.crop(region.x, region.y, region.w, region.h),
+                caption: format!("capture {} of {n}", idx + 1),
+            })
         })
         .collect::<Result<_, _>>()?;
-    rows.push(first);
+    rows.push(contact::Row { label: "the sweep: some of the captures".into(), titles: Vec::new(), tiles: first });
     let mut relit = Vec::new();
     for (i, (name, source, truth)) in sources.iter().enumerate() {
         let grid = relight::probe_grid(&session, &trained, source)?;
@@ -169,22 +171,44 @@ pub fn run(
         let path = relit_dir.join(format!("{name}.png"));
         relight::relight_to_file(&session, &trained, &sols, &path)?;
         let img = image_io::load(&path, Transfer::Linear)?;
-        let probe_tile = crate::probe::grid_image(&grid);
-        let mut row = vec![probe_tile, img.clone()];
-        if let Some(t) = truth {
-            let t = image_io::load(t, Transfer::Linear)?;
-            row.push(t.clone());
-            row.push(contact::error_map(&img, &t, 4.0));
+        let probe_tile = contact::Tile { image: crate::probe::grid_image(&grid), caption: "probe".into() };
+        let mut tiles = vec![probe_tile];
+        match truth {
+            Some(t) => {
+                // Scored as `eval` scores it: the truth clipped at sensor white, as the camera clips.
+                let mut t = image_io::load(t, Transfer::Linear)?;
+                t.data.iter_mut().for_each(|x| *x = x.clamp(0.0, 1.0));
+                let psnr = eval::psnr_of(mean_squared(&img, &t));
+                tiles.push(contact::Tile { image: img.clone(), caption: format!("{psnr:.1} dB") });
+                tiles.push(contact::Tile { image: t.clone(), caption: "truth".into() });
+                tiles.push(contact::Tile { image: figure::error_tile(&img, &t, ERROR_SCALE), caption: "error".into() });
+            }
+            None => tiles.push(contact::Tile { image: img.clone(), caption: "relit".into() }),
         }
-        rows.push(row);
+        let titles = if i == 0 {
+            vec!["probe used".into(), "relit, PSNR below".into(), "ground truth".into(), "|relit - truth|".into()]
+        } else {
+            Vec::new()
+        };
+        rows.push(contact::Row { label: name.clone(), titles, tiles });
         relit.push(path);
         progress(i + 1, sources.len());
     }
     let sheet = opts.out.join("contact-sheet.png");
     let tile_h = 160;
     let tile_w = (tile_h as f64 * f64::from(region.w) / f64::from(region.h)).round() as u32;
-    contact::save_sheet(&sheet, &rows, tile_w, tile_h)?;
+    let bar = contact::error_bar(tile_w, ERROR_SCALE);
+    contact::save_sheet(&sheet, &rows, tile_w, tile_h, Some(&bar))?;
     Ok(DemoOutput { contact_sheet: sheet, table, relit, report: eval })
+}
+
+/// The error tiles' full scale, in units of sensor white.
+const ERROR_SCALE: f32 = 0.1;
+
+/// Mean squared difference over all values of two images of one size.
+fn mean_squared(a: &LinearImage, b: &LinearImage) -> f64 {
+    let n = a.data.len().max(1) as f64;
+    a.data.iter().zip(&b.data).map(|(x, y)| f64::from(x - y).powi(2)).sum::<f64>() / n
 }
 
 /// Captures the recording with the replay camera and the sweep state machine (continuous mode,

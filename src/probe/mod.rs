@@ -18,6 +18,7 @@ pub mod geometry;
 pub(crate) mod light_estimate;
 pub mod locate;
 mod nnls;
+pub mod outline;
 pub mod transfer;
 
 use crate::image_io::LinearImage;

@@ -5,7 +5,8 @@
 use super::{atomic, typed_light, Session, SessionError};
 use crate::probe;
 use crate::probe::calibrate::{self, CalibError, CalibOptions, Calibration};
-use crate::probe::geometry::{fit_cone, BallView, CameraModel, Circle, Cone, Outline, Window};
+use crate::probe::geometry::{BallView, CameraModel, Circle, Cone};
+use crate::probe::outline::{sphere_of, Outline, Window};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -115,14 +116,16 @@ pub fn calibrate_session(
 ) -> Result<(SessionCalibration, Vec<Vec<f32>>), CalibrateError> {
     let t0 = Instant::now();
     let outline = refine_outline(session)?;
-    let circle = outline.as_ref().map(|o| o.circle).or_else(|| session.manifest.probe_box.map(Circle::inscribed));
+    let focal_px = session.manifest.focal_px;
+    // The sphere without the arc where the ball meets its support (see `probe::outline`).
+    let sphere = outline.as_ref().map(|o| sphere_of(o, &camera_of(session, focal_px)));
+    let circle = sphere.map(|(c, _)| c).or_else(|| session.manifest.probe_box.map(Circle::inscribed));
+    let cone = sphere.and_then(|(_, cone)| cone);
     // The probes stay as captured, cropped with the session's box: the crop's rim holds some of
     // the scene around the ball, which tells the photos' relighting about the light (cropping
     // to the outline instead cost 1.4 to 3 dB on the recorded fixture). Synthetic probes are
     // rendered through the same crop and solved on the cells the ball fills.
     let grids = (0..session.captures.len()).map(|i| session.probe(i)).collect::<Result<Vec<_>, _>>()?;
-    let focal_px = session.manifest.focal_px;
-    let cone = outline.as_ref().and_then(|o| fit_cone(&o.points, &camera_of(session, focal_px)));
     let view = view_of(session, circle.as_ref(), focal_px, cone.as_ref());
     let ball: Calibration = calibrate::calibrate(&grids, &view, opts)
         .map_err(|source| CalibrateError::Fit { path: session.dir.clone(), source })?;

@@ -207,7 +207,7 @@ fn picture_box(pictures: &[PathBuf], given: Option<ProbeBox>, transfer: Transfer
                 // The finder's box is rough: the ball's outline, fitted over the pictures, gives it.
                 Some(found) => {
                     let rough = crate::probe::geometry::Circle::inscribed(found);
-                    crate::probe::geometry::fit_outline(&some, &rough)
+                    crate::probe::outline::fit_outline(&some, &rough)
                         .and_then(|o| o.circle.square_box(first.width, first.height))
                         .unwrap_or(found)
                 }

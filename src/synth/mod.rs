@@ -501,11 +501,11 @@ mod probe_tests {
             let hit = prepared.sees(i as u32 % 400, i as u32 / 400, 0).is_some();
             p.copy_from_slice(&[if hit { 0.0 } else { 1.0 }; 3]);
         }
-        let outline = crate::probe::geometry::fit_outline(&[lit.clone(), lit.clone(), lit], &rough).unwrap();
+        let outline = crate::probe::outline::fit_outline(&[lit.clone(), lit.clone(), lit], &rough).unwrap();
         let circle = outline.circle;
         let photo = probe::extract_circle(&frame, &circle).unwrap();
         let camera = CameraModel { width: 400, height: 300, focal_px: Some(focal) };
-        let cone = crate::probe::geometry::fit_cone(&outline.points, &camera).unwrap();
+        let cone = crate::probe::outline::fit_cone(&outline.points, &camera).unwrap();
         let view = BallView::with_cone(&circle, &camera, &cone);
         let rendered = render_view(&Material::SNOOKER_BALL, &view, &set, &light);
         let cells = crate::probe::calibrate::fit_cells(&view);
