@@ -1,6 +1,7 @@
 //! The appliance: the sweep state machine ([`sweep`]) and the driver that runs it against a
 //! camera, an indicator and the session store.
 
+pub mod config;
 pub mod coverage;
 pub mod notify;
 pub mod serve;
@@ -9,7 +10,7 @@ pub mod sweep;
 
 use crate::camera::lock::ExposureLock;
 use crate::camera::{Camera, CameraError};
-use crate::hw::{HwError, Indicator};
+use crate::hw::{HwError, Indicator, Signal};
 use crate::probe::{self, ProbeBox, ProbeError};
 use crate::session::{CaptureMeta, CaptureRecord, Session, SessionError};
 use coverage::Coverage;
@@ -127,6 +128,79 @@ pub(crate) fn capture(
     }
 }
 
+/// What carries out a sweep's actions: `run_sweep` here, the console appliance in `serve`.
+pub trait Carrier {
+    fn signal(&mut self, s: Signal) -> Result<(), ApplianceError>;
+    /// Takes one capture and gives the event it ends in: `Stored`, `Stop` when a replayed
+    /// recording ran out, `CaptureFailed`.
+    fn capture(&mut self) -> Event;
+    /// The sweep reached `state` (done, stopped or failed) after `taken` captures.
+    fn finished(&mut self, _state: State, _taken: usize) {}
+}
+
+/// Feeds `event` to the sweep and carries out its actions, feeding back the events they end
+/// in, until none is left. `Err(state)`: the sweep refused `event` itself in `state` (events
+/// fed back that it refuses are dropped).
+pub fn drive(sweep: &mut Sweep, event: Event, carrier: &mut impl Carrier) -> Result<Result<(), State>, ApplianceError> {
+    let mut pending = vec![event];
+    let mut first = true;
+    while let Some(event) = pending.pop() {
+        let actions = match sweep.handle(event) {
+            Outcome::Accepted(a) => a,
+            Outcome::Rejected { state, .. } if first => return Ok(Err(state)),
+            Outcome::Rejected { state, event } => {
+                tracing::debug!(?state, ?event, "event ignored");
+                vec![]
+            }
+        };
+        first = false;
+        for action in actions {
+            match action {
+                Action::Signal(s) => carrier.signal(s)?,
+                Action::Capture => pending.push(carrier.capture()),
+                Action::Finished(state) => carrier.finished(state, sweep.taken),
+            }
+        }
+    }
+    Ok(Ok(()))
+}
+
+/// `run_sweep`'s carrier: the rig, the clock, and what the sweep gathers.
+struct RigCarrier<'r, 'a, A> {
+    rig: &'r mut Rig<'a>,
+    clock: &'r mut dyn Clock,
+    on_ack: A,
+    coverage: Coverage,
+    rejected: u64,
+    error: Option<ApplianceError>,
+    ran_out: Option<u64>,
+}
+
+impl<A: FnMut(&CaptureRecord)> Carrier for RigCarrier<'_, '_, A> {
+    fn signal(&mut self, s: Signal) -> Result<(), ApplianceError> {
+        Ok(self.rig.indicator.signal(s)?)
+    }
+
+    fn capture(&mut self) -> Event {
+        match capture(self.rig, &mut self.rejected, &mut self.coverage) {
+            Ok(record) => {
+                (self.on_ack)(&record);
+                Event::Stored { now_ms: self.clock.now_ms() }
+            }
+            Err(ApplianceError::Camera(CameraError::Exhausted { after })) => {
+                tracing::info!(after, "the recording ran out; the sweep ends with what it has");
+                self.ran_out = Some(after);
+                Event::Stop
+            }
+            Err(e) => {
+                tracing::error!(%e, "capture failed");
+                self.error = Some(e);
+                Event::CaptureFailed
+            }
+        }
+    }
+}
+
 /// Runs a sweep to its end. `input` yields operator events (button, console) when polled; in
 /// step mode `None` from it ends the sweep. `on_ack` is called once a capture is durable.
 pub fn run_sweep(
@@ -134,52 +208,27 @@ pub fn run_sweep(
     sweep: &mut Sweep,
     clock: &mut dyn Clock,
     mut input: impl FnMut() -> Option<Event>,
-    mut on_ack: impl FnMut(&CaptureRecord),
+    on_ack: impl FnMut(&CaptureRecord),
 ) -> Result<SweepReport, ApplianceError> {
-    let mut coverage = Coverage::default();
-    let mut rejected = 0u64;
-    let mut error = None;
-    let mut ran_out = None;
-    let mut pending = vec![Event::Start { now_ms: clock.now_ms() }];
-    while let Some(event) = pending.pop() {
-        let actions = match sweep.handle(event) {
-            Outcome::Accepted(a) => a,
-            Outcome::Rejected { state, event } => {
-                tracing::debug!(?state, ?event, "event ignored");
-                vec![]
-            }
-        };
-        for action in actions {
-            match action {
-                Action::Signal(s) => rig.indicator.signal(s)?,
-                Action::Capture => match capture(rig, &mut rejected, &mut coverage) {
-                    Ok(record) => {
-                        on_ack(&record);
-                        pending.push(Event::Stored { now_ms: clock.now_ms() });
-                    }
-                    Err(ApplianceError::Camera(crate::camera::CameraError::Exhausted { after })) => {
-                        tracing::info!(after, "the recording ran out; the sweep ends with what it has");
-                        ran_out = Some(after);
-                        pending.push(Event::Stop);
-                    }
-                    Err(e) => {
-                        tracing::error!(%e, "capture failed");
-                        error = Some(e);
-                        pending.push(Event::CaptureFailed);
-                    }
-                },
-                Action::Finished(_) => {}
-            }
+    let start = Event::Start { now_ms: clock.now_ms() };
+    let mut c =
+        RigCarrier { rig, clock, on_ack, coverage: Coverage::default(), rejected: 0, error: None, ran_out: None };
+    let mut next = Some(start);
+    while let Some(event) = next.take() {
+        if let Err(state) = drive(sweep, event, &mut c)? {
+            tracing::debug!(?state, "event ignored");
         }
-        if pending.is_empty() && !sweep.finished() {
-            if let Some(due) = sweep.next_due_ms() {
-                clock.sleep_until(due);
-                pending.push(input().unwrap_or(Event::Tick { now_ms: clock.now_ms() }));
-            } else if !sweep.in_flight() {
-                pending.push(input().unwrap_or(Event::Stop));
-            }
+        if sweep.finished() {
+            break;
+        }
+        if let Some(due) = sweep.next_due_ms() {
+            c.clock.sleep_until(due);
+            next = Some(input().unwrap_or(Event::Tick { now_ms: c.clock.now_ms() }));
+        } else if !sweep.in_flight() {
+            next = Some(input().unwrap_or(Event::Stop));
         }
     }
+    let RigCarrier { rig, coverage, rejected, error, ran_out, .. } = c;
     let coverage_path = rig.session.dir.join("coverage.png");
     if coverage.captures > 0 {
         if let Err(e) = crate::image_io::save_preview(&coverage_path, &coverage.figure(), 1.0) {
@@ -187,4 +236,70 @@ pub fn run_sweep(
         }
     }
     Ok(SweepReport { state: sweep.state, stored: coverage.captures, rejected, coverage, error, ran_out })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::sweep::Mode;
+    use super::*;
+
+    /// A carrier that stores every capture, or fails the `fail_at`-th, and records signals.
+    #[derive(Default)]
+    struct Fake {
+        signals: Vec<Signal>,
+        captures: usize,
+        fail_at: Option<usize>,
+        finished: Option<(State, usize)>,
+        broken_light: bool,
+    }
+
+    impl Carrier for Fake {
+        fn signal(&mut self, s: Signal) -> Result<(), ApplianceError> {
+            if self.broken_light {
+                return Err(HwError::Indicator { name: "fake".into(), why: "gone".into() }.into());
+            }
+            self.signals.push(s);
+            Ok(())
+        }
+        fn capture(&mut self) -> Event {
+            self.captures += 1;
+            if self.fail_at == Some(self.captures) {
+                Event::CaptureFailed
+            } else {
+                Event::Stored { now_ms: 0 }
+            }
+        }
+        fn finished(&mut self, state: State, taken: usize) {
+            self.finished = Some((state, taken));
+        }
+    }
+
+    #[test]
+    fn drive_feeds_back_what_the_actions_end_in() {
+        // Step mode: start arms, each trigger captures once and is stored.
+        let mut sweep = Sweep::new(Mode::Step, 2, 0);
+        let mut c = Fake::default();
+        assert_eq!(drive(&mut sweep, Event::Start { now_ms: 0 }, &mut c).unwrap(), Ok(()));
+        assert_eq!(c.captures, 0);
+        drive(&mut sweep, Event::Trigger, &mut c).unwrap().unwrap();
+        assert_eq!((c.captures, sweep.taken), (1, 1));
+        drive(&mut sweep, Event::Trigger, &mut c).unwrap().unwrap();
+        assert_eq!(c.finished, Some((State::Done, 2)), "the second capture completes the sweep");
+        assert!(!c.signals.is_empty());
+        // A finished sweep refuses a trigger, in the state it is in.
+        assert_eq!(drive(&mut sweep, Event::Trigger, &mut c).unwrap(), Err(State::Done));
+        assert_eq!(c.captures, 2);
+    }
+
+    #[test]
+    fn drive_ends_a_sweep_whose_capture_fails_and_passes_on_a_dead_light() {
+        let mut sweep = Sweep::new(Mode::Step, 5, 0);
+        let mut c = Fake { fail_at: Some(1), ..Fake::default() };
+        drive(&mut sweep, Event::Start { now_ms: 0 }, &mut c).unwrap().unwrap();
+        drive(&mut sweep, Event::Trigger, &mut c).unwrap().unwrap();
+        assert_eq!(c.finished, Some((State::Failed, 0)));
+        let mut sweep = Sweep::new(Mode::Step, 5, 0);
+        let mut dead = Fake { broken_light: true, ..Fake::default() };
+        assert!(matches!(drive(&mut sweep, Event::Start { now_ms: 0 }, &mut dead), Err(ApplianceError::Hw(_))));
+    }
 }

@@ -3,19 +3,22 @@
 //! stop is asked for no capture is half done: a capture is either acknowledged (its log record is
 //! on disk) or was never started.
 
+use super::config::Settings;
 use super::coverage::Coverage;
 use super::notify::Notifier;
-use super::sweep::{Action, Event, Mode, Outcome, State, Sweep};
-use super::{capture, Clock, RealClock, Rig};
+use super::sweep::{Event, Mode, State, Sweep};
+use super::{capture, Carrier, Clock, RealClock, Rig};
 use crate::board::{Board, SweepMode};
 use crate::camera::lock::ExposureLock;
 use crate::camera::sensor_profile::SensorProfile;
 use crate::camera::{self, Camera, CameraSpec};
-use crate::console::command::{self, Command, SweepCmd};
-use crate::console::{event, Console, Handler, Reply};
+use crate::console::command::{Command, SweepCmd};
+use crate::console::transport::ConsoleIo;
+use crate::console::{event, Code, Console, Handler, Reply};
 use crate::hw::{Button, Indicator, Press, Signal};
-use crate::probe::{self, ProbeBox};
+use crate::probe::ProbeBox;
 use crate::session::relight::{self, ProbeSource, Trained};
+use crate::session::store::Store;
 use crate::session::train::{self, TrainOptions};
 use crate::session::Session;
 use crate::session::SessionError;
@@ -24,98 +27,12 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-/// Frames looked at by `probe box auto`.
-const LOCATE_FRAMES: usize = 8;
-
-/// Where console bytes come from and go to.
-pub trait ConsoleIo {
-    /// Bytes read within `timeout` (0 on timeout); `None` once the console is closed.
-    fn read(&mut self, buf: &mut [u8], timeout: Duration) -> io::Result<Option<usize>>;
-    fn write(&mut self, bytes: &[u8]) -> io::Result<()>;
-}
-
-/// Standard input and output (development, pipes).
-pub struct StdioConsole {
-    rx: std::sync::mpsc::Receiver<Vec<u8>>,
-}
-
-impl Default for StdioConsole {
-    fn default() -> Self {
-        let (tx, rx) = std::sync::mpsc::channel();
-        std::thread::spawn(move || {
-            use std::io::Read;
-            let mut buf = [0u8; 256];
-            let mut stdin = io::stdin();
-            while let Ok(n) = stdin.read(&mut buf) {
-                if n == 0 || tx.send(buf[..n].to_vec()).is_err() {
-                    break;
-                }
-            }
-        });
-        StdioConsole { rx }
-    }
-}
-
-impl ConsoleIo for StdioConsole {
-    fn read(&mut self, buf: &mut [u8], timeout: Duration) -> io::Result<Option<usize>> {
-        match self.rx.recv_timeout(timeout) {
-            Ok(bytes) => {
-                let n = bytes.len().min(buf.len());
-                buf[..n].copy_from_slice(&bytes[..n]);
-                Ok(Some(n))
-            }
-            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => Ok(Some(0)),
-            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => Ok(None),
-        }
-    }
-    fn write(&mut self, bytes: &[u8]) -> io::Result<()> {
-        use std::io::Write;
-        let mut out = io::stdout();
-        out.write_all(bytes)?;
-        out.flush()
-    }
-}
-
-/// A serial device through the `serialport` crate (a USB gadget port, a UART, a pty in tests).
-pub struct SerialConsole {
-    port: Box<dyn serialport::SerialPort>,
-}
-
-impl SerialConsole {
-    pub fn open(device: &str, baud: u32) -> Result<Self, serialport::Error> {
-        Ok(SerialConsole { port: serialport::new(device, baud).timeout(Duration::from_millis(20)).open()? })
-    }
-}
-
-impl ConsoleIo for SerialConsole {
-    fn read(&mut self, buf: &mut [u8], timeout: Duration) -> io::Result<Option<usize>> {
-        let _ = self.port.set_timeout(timeout);
-        match io::Read::read(&mut self.port, buf) {
-            Ok(n) => Ok(Some(n)),
-            // A signal (the sim button, SIGTERM) interrupts the wait: not an error.
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    io::ErrorKind::TimedOut | io::ErrorKind::WouldBlock | io::ErrorKind::Interrupted
-                ) =>
-            {
-                Ok(Some(0))
-            }
-            Err(e) => Err(e),
-        }
-    }
-    fn write(&mut self, bytes: &[u8]) -> io::Result<()> {
-        io::Write::write_all(&mut self.port, bytes)?;
-        io::Write::flush(&mut self.port)
-    }
-}
-
 /// The appliance's state behind the console and the button.
 pub struct Appliance {
     board: Board,
     camera_spec: CameraSpec,
     profile: SensorProfile,
-    sessions_root: PathBuf,
+    store: Store,
     current: String,
     session: Option<Session>,
     camera: Option<Box<dyn Camera>>,
@@ -131,7 +48,7 @@ pub struct Appliance {
 }
 
 fn io_reply(e: impl std::fmt::Display) -> Reply {
-    Reply::err("io", e.to_string())
+    Reply::err(Code::Io, e.to_string())
 }
 
 impl Appliance {
@@ -143,12 +60,12 @@ impl Appliance {
         indicator: Box<dyn Indicator>,
     ) -> Result<Self, Box<dyn std::error::Error + Send + Sync>> {
         let profile = board.sensor_profile(board_path)?;
-        std::fs::create_dir_all(&sessions_root)?;
+        let store = Store::new(sessions_root)?;
         Ok(Appliance {
             board,
             camera_spec,
             profile,
-            sessions_root,
+            store,
             current: "default".into(),
             session: None,
             camera: None,
@@ -174,17 +91,17 @@ impl Appliance {
     }
 
     fn session_dir(&self) -> PathBuf {
-        self.sessions_root.join(&self.current)
+        self.store.path(&self.current)
     }
 
     fn open_camera(&mut self) -> Result<&mut Box<dyn Camera>, Reply> {
         if self.camera.is_none() {
             let mut cam =
-                camera::open(&self.camera_spec, &self.profile).map_err(|e| Reply::err("camera", e.to_string()))?;
-            cam.start(&self.board.camera_settings()).map_err(|e| Reply::err("camera", e.to_string()))?;
+                camera::open(&self.camera_spec, &self.profile).map_err(|e| Reply::err(Code::Camera, e.to_string()))?;
+            cam.start(&self.board.camera_settings()).map_err(|e| Reply::err(Code::Camera, e.to_string()))?;
             self.camera = Some(cam);
         }
-        self.camera.as_mut().ok_or_else(|| Reply::err("camera", "no camera"))
+        self.camera.as_mut().ok_or_else(|| Reply::err(Code::Camera, "no camera"))
     }
 
     /// The current session, opened or created (a new one needs a probe box).
@@ -202,51 +119,26 @@ impl Appliance {
             )
             .map_err(|e| match e {
                 super::setup::SetupError::Session(e) => io_reply(e),
-                super::setup::SetupError::NoProbeBox { .. } => Reply::err("state", e.to_string()),
-                other => Reply::err("range", other.to_string()),
+                super::setup::SetupError::NoProbeBox { .. } => Reply::err(Code::State, e.to_string()),
+                other => Reply::err(Code::Range, other.to_string()),
             })?;
             self.session = Some(s);
         }
-        self.session.as_mut().ok_or_else(|| Reply::err("state", "no session"))
+        self.session.as_mut().ok_or_else(|| Reply::err(Code::State, "no session"))
     }
 
     /// Feeds the sweep one event and carries out what it asks for.
     fn apply(&mut self, ev: Event) -> Reply {
-        if self.sweep.is_none() {
-            return Reply::err("state", "no sweep; `sweep start`");
+        let Some(mut sweep) = self.sweep.take() else {
+            return Reply::err(Code::State, "no sweep; `sweep start`");
+        };
+        let result = super::drive(&mut sweep, ev, self);
+        self.sweep = Some(sweep);
+        match result {
+            Ok(Ok(())) => Reply::ok(self.status_line()),
+            Ok(Err(state)) => Reply::err(Code::State, format!("not now: the sweep is {state:?}")),
+            Err(e) => io_reply(e),
         }
-        let mut pending = vec![ev];
-        let mut first = true;
-        while let Some(ev) = pending.pop() {
-            let outcome = match self.sweep.as_mut() {
-                Some(s) => s.handle(ev),
-                None => break,
-            };
-            let actions = match outcome {
-                Outcome::Accepted(a) => a,
-                Outcome::Rejected { state, .. } if first => {
-                    return Reply::err("state", format!("not now: the sweep is {state:?}"))
-                }
-                Outcome::Rejected { .. } => vec![],
-            };
-            first = false;
-            for a in actions {
-                match a {
-                    Action::Signal(s) => {
-                        if let Err(e) = self.indicator.signal(s) {
-                            tracing::warn!(%e, "indicator");
-                        }
-                    }
-                    Action::Capture => pending.push(self.capture_one()),
-                    Action::Finished(state) => {
-                        let taken = self.sweep.as_ref().map_or(0, |s| s.taken);
-                        self.events.push(format!("sweep {} {taken}", format!("{state:?}").to_lowercase()));
-                        let _ = self.write_coverage();
-                    }
-                }
-            }
-        }
-        Reply::ok(self.status_line())
     }
 
     fn capture_one(&mut self) -> Event {
@@ -291,7 +183,7 @@ impl Appliance {
 
     fn start_sweep(&mut self, interval_ms: Option<u32>, step: bool, captures: Option<u32>) -> Reply {
         if self.sweeping() {
-            return Reply::err("state", "a sweep is running; `sweep stop` first");
+            return Reply::err(Code::State, "a sweep is running; `sweep stop` first");
         }
         let already = match self.session(None) {
             Ok(s) => s.captures.len(),
@@ -337,7 +229,7 @@ impl Appliance {
 
     fn train(&mut self, rank: Option<u32>) -> Reply {
         if self.sweeping() {
-            return Reply::err("state", "a sweep is running; `sweep stop` first");
+            return Reply::err(Code::State, "a sweep is running; `sweep stop` first");
         }
         let budget = self.board.storage.band_budget_mib << 20;
         let session = match self.session(None) {
@@ -361,7 +253,7 @@ impl Appliance {
                 self.events.push(text.clone());
                 Reply::ok(text)
             }
-            Err(e) => Reply::err("train", e.to_string()),
+            Err(e) => Reply::err(Code::Train, e.to_string()),
         }
     }
 
@@ -375,9 +267,9 @@ impl Appliance {
         let trained = match Trained::load(session) {
             Ok(t) => t,
             Err(SessionError::NotTrained { .. }) => {
-                return Reply::err("state", "the session is not trained yet: type `train`")
+                return Reply::err(Code::State, "the session is not trained yet: type `train`")
             }
-            Err(e) => return Reply::err("state", e.to_string()),
+            Err(e) => return Reply::err(Code::State, e.to_string()),
         };
         let result = (|| -> Result<(PathBuf, f64), Box<dyn std::error::Error + Send + Sync>> {
             let grid = match &source {
@@ -408,7 +300,7 @@ impl Appliance {
                 };
                 Reply::ok(format!("wrote {}{warning}", rel.display()))
             }
-            Err(e) => Reply::err("relight", e.to_string()),
+            Err(e) => Reply::err(Code::Relight, e.to_string()),
         }
     }
 
@@ -443,6 +335,25 @@ impl Appliance {
     }
 }
 
+impl Carrier for Appliance {
+    fn signal(&mut self, s: Signal) -> Result<(), super::ApplianceError> {
+        // The console keeps working when the light does not: warn, go on.
+        if let Err(e) = self.indicator.signal(s) {
+            tracing::warn!(%e, "indicator");
+        }
+        Ok(())
+    }
+
+    fn capture(&mut self) -> Event {
+        self.capture_one()
+    }
+
+    fn finished(&mut self, state: State, taken: usize) {
+        self.events.push(format!("sweep {} {taken}", format!("{state:?}").to_lowercase()));
+        let _ = self.write_coverage();
+    }
+}
+
 impl Handler for Appliance {
     fn handle(&mut self, cmd: Command) -> Reply {
         match cmd {
@@ -456,10 +367,8 @@ impl Handler for Appliance {
             Command::Sweep(SweepCmd::Stop) => self.apply(Event::Stop),
             Command::Capture => self.apply(Event::Trigger),
             Command::ProbeBox(b) => {
-                if self.session.as_ref().is_some_and(|s| !s.captures.is_empty())
-                    || self.session_dir().join("manifest.json").exists()
-                {
-                    return Reply::err("state", "this session already has its probe box; select a new session");
+                if self.session.as_ref().is_some_and(|s| !s.captures.is_empty()) || self.store.exists(&self.current) {
+                    return Reply::err(Code::State, "this session already has its probe box; select a new session");
                 }
                 let bx = match b {
                     Some([x, y, w, h]) => ProbeBox { x, y, w, h },
@@ -469,14 +378,12 @@ impl Handler for Appliance {
                             Ok(c) => c,
                             Err(r) => return r,
                         };
-                        let frames: Result<Vec<_>, _> =
-                            (0..LOCATE_FRAMES).map(|_| cam.next_frame(timeout).map(|f| f.image)).collect();
-                        match frames.map(|f| probe::locate::locate(&f)) {
+                        match super::setup::locate_probe(cam.as_mut(), timeout) {
                             Ok(Some(found)) => found,
                             Ok(None) => {
-                                return Reply::err("probe", "could not find the ball; give `probe box X Y W H`")
+                                return Reply::err(Code::Probe, "could not find the ball; give `probe box X Y W H`")
                             }
-                            Err(e) => return Reply::err("camera", e.to_string()),
+                            Err(e) => return Reply::err(Code::Camera, e.to_string()),
                         }
                     }
                 };
@@ -494,10 +401,10 @@ impl Handler for Appliance {
                 if crate::synth::ENVMAPS.iter().any(|(n, _)| *n == name) {
                     return self.relight(ProbeSource::BuiltinEnvmap { name, yaw: 0.0 }, &kind);
                 }
-                let path = self.sessions_root.join("envmaps").join(format!("{name}.hdr"));
+                let path = self.store.root().join("envmaps").join(format!("{name}.hdr"));
                 if !path.exists() {
                     return Reply::err(
-                        "name",
+                        Code::Name,
                         format!("no environment map `{name}` (built in: venice-sunset, royal-esplanade)"),
                     );
                 }
@@ -508,21 +415,13 @@ impl Handler for Appliance {
                 self.eta = v;
                 Reply::ok(format!("eta={}", self.eta))
             }
-            Command::Sessions => match std::fs::read_dir(&self.sessions_root) {
-                Ok(rd) => {
-                    let mut names: Vec<String> = rd
-                        .filter_map(|e| e.ok())
-                        .filter(|e| e.path().join("manifest.json").exists())
-                        .filter_map(|e| e.file_name().into_string().ok())
-                        .collect();
-                    names.sort();
-                    Reply::ok(names.join(" "))
-                }
+            Command::Sessions => match self.store.list() {
+                Ok(names) => Reply::ok(names.join(" ")),
                 Err(e) => io_reply(e),
             },
             Command::SessionSelect(name) => {
                 if self.sweeping() {
-                    return Reply::err("state", "a sweep is running");
+                    return Reply::err(Code::State, "a sweep is running");
                 }
                 self.current = name;
                 self.session = None;
@@ -532,66 +431,24 @@ impl Handler for Appliance {
             }
             Command::SessionDelete(name) => {
                 if name == self.current && self.sweeping() {
-                    return Reply::err("state", "cannot delete the session being captured");
+                    return Reply::err(Code::State, "cannot delete the session being captured");
                 }
-                let dir = self.sessions_root.join(&name);
-                if !dir.join("manifest.json").exists() {
-                    return Reply::err("name", format!("no session `{name}`"));
+                if !self.store.exists(&name) {
+                    return Reply::err(Code::Name, format!("no session `{name}`"));
                 }
                 if name == self.current {
                     self.session = None;
                     self.sweep = None;
                 }
-                match std::fs::remove_dir_all(&dir) {
+                match self.store.delete(&name) {
                     Ok(()) => Reply::ok(format!("deleted {name}")),
                     Err(e) => io_reply(e),
                 }
             }
-            Command::ConfigGet(key) => match key.as_str() {
-                "sweep.interval_ms" => Reply::ok(self.board.sweep.interval_ms.to_string()),
-                "sweep.captures" => Reply::ok(self.board.sweep.captures.to_string()),
-                "sweep.mode" => Reply::ok(format!("{:?}", self.board.sweep.mode).to_lowercase()),
-                "echo" => Reply::ok(if self.echo { "on" } else { "off" }),
-                other => Reply::err(
-                    "key",
-                    format!(
-                        "unknown key `{}` (sweep.interval_ms sweep.captures sweep.mode echo)",
-                        other.chars().take(32).collect::<String>()
-                    ),
-                ),
-            },
-            Command::ConfigSet(key, value) => match (key.as_str(), value.as_str()) {
-                ("sweep.interval_ms", v) => match command::parse_u32_saturating(v) {
-                    Some(ms) if ms > 0 => {
-                        self.board.sweep.interval_ms = u64::from(ms);
-                        Reply::ok(format!("sweep.interval_ms={ms}"))
-                    }
-                    _ => Reply::err("range", "sweep.interval_ms must be a positive whole number"),
-                },
-                ("sweep.captures", v) => match command::parse_u32_saturating(v) {
-                    Some(n) if n >= 3 => {
-                        self.board.sweep.captures = n as usize;
-                        Reply::ok(format!("sweep.captures={n}"))
-                    }
-                    _ => Reply::err("range", "sweep.captures must be at least 3"),
-                },
-                ("sweep.mode", "continuous") => {
-                    self.board.sweep.mode = SweepMode::Continuous;
-                    Reply::ok("sweep.mode=continuous")
-                }
-                ("sweep.mode", "step") => {
-                    self.board.sweep.mode = SweepMode::Step;
-                    Reply::ok("sweep.mode=step")
-                }
-                ("echo", "on" | "off") => {
-                    self.echo = value == "on";
-                    Reply::ok(format!("echo={value}"))
-                }
-                _ => Reply::err(
-                    "key",
-                    "settable: sweep.interval_ms N, sweep.captures N, sweep.mode continuous|step, echo on|off",
-                ),
-            },
+            Command::ConfigGet(key) => Settings { board: &mut self.board, echo: &mut self.echo }.get(&key),
+            Command::ConfigSet(key, value) => {
+                Settings { board: &mut self.board, echo: &mut self.echo }.set(&key, &value)
+            }
             Command::Coverage => match self.write_coverage() {
                 Ok(_) => Reply::ok(format!(
                     "lit={:.0}% captures={} file=coverage.png",

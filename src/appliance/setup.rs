@@ -4,11 +4,22 @@
 //! truth (`scene.json`, `truth/`), which the session keeps so that calibration sees the ball in
 //! perspective and `eval` can score against the truth; a camera delivers the board's size.
 
-use crate::camera::{replay::ReplayCamera, CameraError, CameraSpec};
+use crate::camera::{replay::ReplayCamera, Camera, CameraError, CameraSpec};
 use crate::probe::{ProbeBox, ProbeError};
 use crate::session::{Manifest, Session, SessionError};
 use crate::synth::SceneInfo;
 use std::path::Path;
+use std::time::Duration;
+
+/// Frames looked at to find the ball (`--probe-box auto`, `probe box auto`).
+pub const LOCATE_FRAMES: usize = 8;
+
+/// The ball found in the camera's next [`LOCATE_FRAMES`] frames (`None`: not found).
+pub fn locate_probe(cam: &mut dyn Camera, frame_timeout: Duration) -> Result<Option<ProbeBox>, CameraError> {
+    let frames =
+        (0..LOCATE_FRAMES).map(|_| cam.next_frame(frame_timeout).map(|f| f.image)).collect::<Result<Vec<_>, _>>()?;
+    Ok(crate::probe::locate::locate(&frames))
+}
 
 #[derive(Debug, thiserror::Error)]
 pub enum SetupError {
@@ -53,7 +64,7 @@ pub fn open_or_create(
     source: String,
     how: &'static str,
 ) -> Result<Session, SetupError> {
-    if dir.join("manifest.json").exists() {
+    if crate::session::store::is_session(dir) {
         return Ok(Session::open(dir)?);
     }
     let recorded = recorded_boxes(spec);

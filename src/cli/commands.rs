@@ -280,7 +280,8 @@ fn serve(
     camera: Option<String>,
 ) -> CliResult {
     use probelight::appliance::notify::Notifier;
-    use probelight::appliance::serve::{self, Appliance, ConsoleIo, SerialConsole, StdioConsole};
+    use probelight::appliance::serve::{self, Appliance};
+    use probelight::console::transport::{ConsoleIo, SerialConsole, StdioConsole};
     use std::sync::atomic::AtomicBool;
     use std::sync::Arc;
     let board = probelight::board::Board::load(board_path)?;

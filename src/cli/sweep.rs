@@ -22,9 +22,6 @@ pub enum BoxChoice {
     Given(ProbeBox),
 }
 
-/// Frames looked at to find the ball (not stored).
-const LOCATE_FRAMES: usize = 8;
-
 pub struct SweepArgs {
     pub board: PathBuf,
     pub session: PathBuf,
@@ -50,16 +47,14 @@ pub fn run(a: SweepArgs) -> CliResult {
         BoxChoice::Given(b) => Some(b),
         BoxChoice::Default => recorded.map(|r| r.0),
         BoxChoice::Auto => {
-            let frames = (0..LOCATE_FRAMES)
-                .map(|_| cam.next_frame(Duration::from_millis(board.camera.frame_timeout_ms)).map(|f| f.image))
-                .collect::<Result<Vec<_>, _>>()?;
-            let found = probelight::probe::locate::locate(&frames)
+            let timeout = Duration::from_millis(board.camera.frame_timeout_ms);
+            let found = probelight::appliance::setup::locate_probe(cam.as_mut(), timeout)?
                 .ok_or("could not find the ball in the first frames: give --probe-box X,Y,W,H")?;
             eprintln!("found the probe at {found} (correct it with --probe-box X,Y,W,H if it is off)");
             Some(found)
         }
     };
-    let mut session = if a.session.join("manifest.json").exists() {
+    let mut session = if probelight::session::store::is_session(&a.session) {
         let s = Session::open(&a.session)?;
         if let Some(bytes) = s.dropped_tail {
             eprintln!(

@@ -40,6 +40,7 @@ pub const COMMANDS: &[Spec] = &[
 /// Longest session or file name.
 pub const MAX_NAME: usize = 64;
 
+use super::Code;
 use crate::session::relight::EtaChoice;
 
 #[derive(Debug, Clone, PartialEq)]
@@ -73,11 +74,11 @@ pub enum Command {
 /// A parse failure: the reply's code and message.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ParseError {
-    pub code: &'static str,
+    pub code: Code,
     pub message: String,
 }
 
-fn err(code: &'static str, message: impl Into<String>) -> ParseError {
+fn err(code: Code, message: impl Into<String>) -> ParseError {
     ParseError { code, message: message.into() }
 }
 
@@ -92,12 +93,12 @@ pub fn parse_u32_saturating(s: &str) -> Option<u32> {
 fn number(s: &str) -> Result<f64, ParseError> {
     match s.parse::<f64>() {
         Ok(v) if v.is_finite() => Ok(v),
-        _ => Err(err("syntax", format!("`{s}` is not a finite number"))),
+        _ => Err(err(Code::Syntax, format!("`{s}` is not a finite number"))),
     }
 }
 
 fn count(s: &str, what: &str) -> Result<u32, ParseError> {
-    parse_u32_saturating(s).ok_or_else(|| err("syntax", format!("{what} must be a whole number, got `{s}`")))
+    parse_u32_saturating(s).ok_or_else(|| err(Code::Syntax, format!("{what} must be a whole number, got `{s}`")))
 }
 
 /// A session or file name: 1–64 of `A-Z a-z 0-9 . _ -`, not starting with a dot.
@@ -110,7 +111,7 @@ pub fn valid_name(s: &str) -> Result<String, ParseError> {
         Ok(s.to_owned())
     } else {
         Err(err(
-            "name",
+            Code::Name,
             format!("`{s}` is not a valid name (1–{MAX_NAME} of A-Z a-z 0-9 . _ -, not starting with a dot)"),
         ))
     }
@@ -120,10 +121,10 @@ pub fn parse(line: &str) -> Result<Command, ParseError> {
     let words: Vec<&str> = line.split_whitespace().collect();
     let usage = |name: &str| {
         let spec = COMMANDS.iter().find(|s| s.name == name).map_or("", |s| s.usage);
-        err("syntax", format!("usage: {spec}"))
+        err(Code::Syntax, format!("usage: {spec}"))
     };
     let Some((&head, rest)) = words.split_first() else {
-        return Err(err("syntax", "empty line; type `help`"));
+        return Err(err(Code::Syntax, "empty line; type `help`"));
     };
     match (head, rest) {
         ("help", []) => Ok(Command::Help(None)),
@@ -156,10 +157,10 @@ pub fn parse(line: &str) -> Result<Command, ParseError> {
                 }
             }
             if step && interval_ms.is_some() {
-                return Err(err("syntax", "choose continuous MS or step, not both"));
+                return Err(err(Code::Syntax, "choose continuous MS or step, not both"));
             }
             if interval_ms == Some(0) {
-                return Err(err("range", "the interval must be at least 1 ms"));
+                return Err(err(Code::Range, "the interval must be at least 1 ms"));
             }
             Ok(Command::Sweep(SweepCmd::Start { interval_ms, step, captures }))
         }
@@ -167,23 +168,23 @@ pub fn parse(line: &str) -> Result<Command, ParseError> {
         ("probe", ["box", x, y, w, h]) => {
             let v = [count(x, "X")?, count(y, "Y")?, count(w, "W")?, count(h, "H")?];
             if v[2] == 0 || v[3] == 0 {
-                return Err(err("range", "the box needs a positive width and height"));
+                return Err(err(Code::Range, "the box needs a positive width and height"));
             }
             Ok(Command::ProbeBox(Some(v)))
         }
         ("train", []) => Ok(Command::Train { rank: None }),
         ("train", ["rank", k]) => match count(k, "the rank")? {
-            0 => Err(err("range", "the rank must be at least 1")),
+            0 => Err(err(Code::Range, "the rank must be at least 1")),
             k => Ok(Command::Train { rank: Some(k) }),
         },
         ("relight", ["light", x, y, z, e @ ..]) if e.len() <= 1 => {
             let direction = [number(x)?, number(y)?, number(z)?];
             if direction.iter().all(|c| *c == 0.0) {
-                return Err(err("range", "the light direction must not be zero"));
+                return Err(err(Code::Range, "the light direction must not be zero"));
             }
             let spread = e.first().map(|e| number(e)).transpose()?;
             if spread.is_some_and(|e| !(0.0..=90.0).contains(&e)) {
-                return Err(err("range", "the spread must be 0 to 90 degrees"));
+                return Err(err(Code::Range, "the spread must be 0 to 90 degrees"));
             }
             Ok(Command::RelightLight { direction, spread_deg: spread })
         }
@@ -193,16 +194,17 @@ pub fn parse(line: &str) -> Result<Command, ParseError> {
         ("eta", ["session"]) => Ok(Command::Eta(EtaChoice::Session)),
         ("eta", [v]) => match number(v)? {
             v if v >= 0.0 => Ok(Command::Eta(EtaChoice::Given(v))),
-            _ => Err(err("range", "η must be ≥ 0")),
+            _ => Err(err(Code::Range, "η must be ≥ 0")),
         },
         ("session", ["select", name]) => Ok(Command::SessionSelect(valid_name(name)?)),
         ("session", ["delete", name]) => Ok(Command::SessionDelete(valid_name(name)?)),
         ("config", ["get", key]) => Ok(Command::ConfigGet((*key).to_owned())),
         ("config", ["set", key, value]) => Ok(Command::ConfigSet((*key).to_owned(), (*value).to_owned())),
         (name, _) if COMMANDS.iter().any(|s| s.name == name) => Err(usage(name)),
-        (name, _) => {
-            Err(err("unknown", format!("unknown command `{}`; type `help`", name.chars().take(32).collect::<String>())))
-        }
+        (name, _) => Err(err(
+            Code::Unknown,
+            format!("unknown command `{}`; type `help`", name.chars().take(32).collect::<String>()),
+        )),
     }
 }
 
@@ -236,17 +238,17 @@ mod tests {
 
     #[test]
     fn bad_lines_get_codes() {
-        assert_eq!(parse("frobnicate").unwrap_err().code, "unknown");
-        assert_eq!(parse("sweep sideways").unwrap_err().code, "syntax");
-        assert_eq!(parse("sweep start continuous 0").unwrap_err().code, "range");
-        assert_eq!(parse("relight light 0 0 0").unwrap_err().code, "range");
-        assert_eq!(parse("eta NaN").unwrap_err().code, "syntax");
-        assert_eq!(parse("eta -1").unwrap_err().code, "range");
-        assert_eq!(parse("").unwrap_err().code, "syntax");
+        assert_eq!(parse("frobnicate").unwrap_err().code.as_str(), "unknown");
+        assert_eq!(parse("sweep sideways").unwrap_err().code.as_str(), "syntax");
+        assert_eq!(parse("sweep start continuous 0").unwrap_err().code.as_str(), "range");
+        assert_eq!(parse("relight light 0 0 0").unwrap_err().code.as_str(), "range");
+        assert_eq!(parse("eta NaN").unwrap_err().code.as_str(), "syntax");
+        assert_eq!(parse("eta -1").unwrap_err().code.as_str(), "range");
+        assert_eq!(parse("").unwrap_err().code.as_str(), "syntax");
         for hostile in ["../etc", "a/b", ".hidden", "x\\y", "", &"n".repeat(65)] {
-            assert_eq!(valid_name(hostile).unwrap_err().code, "name", "{hostile:?}");
+            assert_eq!(valid_name(hostile).unwrap_err().code.as_str(), "name", "{hostile:?}");
         }
-        assert_eq!(parse("session delete ../../etc").unwrap_err().code, "name");
+        assert_eq!(parse("session delete ../../etc").unwrap_err().code.as_str(), "name");
     }
 
     #[test]

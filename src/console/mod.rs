@@ -6,22 +6,75 @@
 
 pub mod command;
 pub mod line;
+pub mod transport;
 
 use command::{Command, ParseError};
 use line::{LineEditor, Step};
+
+/// The code of an `err` reply: the kind of failure, for scripts to branch on. The words are
+/// part of the console's interface (README, recorded transcripts).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Code {
+    /// The line does not parse.
+    Syntax,
+    /// No such command.
+    Unknown,
+    /// The line is longer than the console keeps.
+    TooLong,
+    /// A number or value out of its range.
+    Range,
+    /// No such configuration key.
+    Key,
+    /// No such session or environment map.
+    Name,
+    /// Not now: the sweep or session is in the wrong state.
+    State,
+    Camera,
+    /// The ball was not found.
+    Probe,
+    /// A file could not be read or written.
+    Io,
+    Train,
+    Relight,
+}
+
+impl Code {
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            Code::Syntax => "syntax",
+            Code::Unknown => "unknown",
+            Code::TooLong => "toolong",
+            Code::Range => "range",
+            Code::Key => "key",
+            Code::Name => "name",
+            Code::State => "state",
+            Code::Camera => "camera",
+            Code::Probe => "probe",
+            Code::Io => "io",
+            Code::Train => "train",
+            Code::Relight => "relight",
+        }
+    }
+}
+
+impl std::fmt::Display for Code {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
 
 /// A reply to one line.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Reply {
     Ok(String),
-    Err { code: &'static str, message: String },
+    Err { code: Code, message: String },
 }
 
 impl Reply {
     pub fn ok(text: impl Into<String>) -> Self {
         Reply::Ok(text.into())
     }
-    pub fn err(code: &'static str, message: impl Into<String>) -> Self {
+    pub fn err(code: Code, message: impl Into<String>) -> Self {
         Reply::Err { code, message: message.into() }
     }
 }
@@ -57,7 +110,7 @@ pub fn help(topic: Option<&str>) -> Reply {
         }
         Some(t) => match command::COMMANDS.iter().find(|s| s.name == t) {
             Some(s) => Reply::ok(format!("{} -- {}", s.usage, s.help)),
-            None => Reply::err("unknown", format!("no command `{}`", t.chars().take(32).collect::<String>())),
+            None => Reply::err(Code::Unknown, format!("no command `{}`", t.chars().take(32).collect::<String>())),
         },
     }
 }
@@ -99,7 +152,8 @@ impl Console {
                     if self.echo {
                         out.extend_from_slice(b"\r\n");
                     }
-                    let reply = Reply::err("toolong", format!("line longer than {} bytes, ignored", line::MAX_LINE));
+                    let reply =
+                        Reply::err(Code::TooLong, format!("line longer than {} bytes, ignored", line::MAX_LINE));
                     out.extend_from_slice(format!("{reply}\r\n").as_bytes());
                 }
                 Step::Line => {
@@ -212,7 +266,7 @@ mod tests {
 
     #[test]
     fn replies_are_single_lines() {
-        assert_eq!(Reply::err("io", "a\r\nb").to_string(), "err io a  b");
+        assert_eq!(Reply::err(Code::Io, "a\r\nb").to_string(), "err io a  b");
         assert_eq!(event("captured 3"), b"evt captured 3\r\n");
     }
 }

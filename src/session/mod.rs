@@ -28,6 +28,7 @@ pub mod log;
 #[cfg(test)]
 mod power_cut;
 pub mod relight;
+pub mod store;
 pub mod synthetic;
 pub mod train;
 pub mod typed_light;
@@ -171,7 +172,7 @@ pub struct Session {
     log: log::CaptureLog,
 }
 
-const MANIFEST: &str = "manifest.json";
+pub(crate) const MANIFEST: &str = "manifest.json";
 const LOG: &str = "captures.log";
 
 impl Session {
