@@ -12,6 +12,21 @@ pub fn temp_path(path: &Path) -> PathBuf {
     path.with_file_name(name)
 }
 
+/// A temporary sibling of `path` that keeps its extension (`.tmp.NAME`), for writers that pick
+/// the format by it.
+pub fn temp_keeping_extension(path: &Path) -> PathBuf {
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    path.with_file_name(format!(".tmp.{name}"))
+}
+
+/// Makes a finished temporary file durable and moves it over `path`: fsync it, rename it,
+/// fsync the directory (what [`write_with`] does for a file it writes itself).
+pub fn publish(tmp: &Path, path: &Path) -> io::Result<()> {
+    File::open(tmp)?.sync_all()?;
+    fs::rename(tmp, path)?;
+    sync_dir(parent_dir(path))
+}
+
 /// Writes `path` atomically through `fill`, which gets a buffered writer.
 pub fn write_with(path: &Path, fill: impl FnOnce(&mut BufWriter<File>) -> io::Result<()>) -> io::Result<()> {
     let tmp = temp_path(path);

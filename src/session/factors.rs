@@ -2,21 +2,32 @@
 //!
 //! * `meta.json`: sizes, ranks, checksums, the η chosen for the session (if any);
 //! * `prior.bin`: per channel `S̄`, `σ`, `U_k`, `V_k` as little-endian f64 (magic `PLPRIOR1`);
-//! * `b.i16`: `B` pixel-major `(pixel, channel, j)`, little-endian i16, scales from `V_k`
-//!   (see [`crate::solver::factors`]);
+//! * `b.i16`: `B` as little-endian i16 (scales from `V_k`, see [`crate::solver::factors`]),
+//!   band after band of whole rows; within a row, blocks of 8 pixels, each block laid out
+//!   `(channel, j, lane)` ([`B_LAYOUT`]; a row's last block is padded to 8 lanes);
 //! * `mean.f32`: `Ī` pixel-major `(pixel, channel)`, little-endian f32.
 //!
-//! Training writes a complete `factors.new/` and then swaps it in with renames, so a crash leaves
-//! the old factors or the new ones, never a mix.
+//! This module owns the format: the names, the layout, the checksums. [`FactorWriter`] writes a
+//! complete `factors.new/` band by band and swaps it in with renames, so a crash leaves the old
+//! factors or the new ones, never a mix; [`FactorReader`] streams the bands back and checks the
+//! checksums at the end.
 
 use super::{atomic, SessionError};
 use crate::probe::ProbeBox;
+use crate::solver::factors::{b_len, CHANNELS};
 use crate::solver::ChannelPrior;
 use serde::{Deserialize, Serialize};
-use std::io::{Read, Write};
+use std::fs::File;
+use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
 pub const DIR: &str = "factors";
+/// Where a training writes before the swap.
+const NEW_DIR: &str = "factors.new";
+const META: &str = "meta.json";
+const PRIOR: &str = "prior.bin";
+const B_FILE: &str = "b.i16";
+const MEAN_FILE: &str = "mean.f32";
 /// The layout of `b.i16` this build writes: blocks of 8 pixels of a row, `(channel, j, lane)`.
 pub const B_LAYOUT: &str = "blocks8-c-j-lane";
 const MAGIC: &[u8; 8] = b"PLPRIOR1";
@@ -48,7 +59,7 @@ pub struct FactorMeta {
 }
 
 pub fn meta_path(session: &Path) -> PathBuf {
-    session.join(DIR).join("meta.json")
+    session.join(DIR).join(META)
 }
 
 pub fn load_meta(session: &Path) -> Result<FactorMeta, SessionError> {
@@ -72,7 +83,7 @@ pub fn load_meta(session: &Path) -> Result<FactorMeta, SessionError> {
 }
 
 pub fn save_meta(dir: &Path, meta: &FactorMeta) -> Result<(), SessionError> {
-    let path = dir.join("meta.json");
+    let path = dir.join(META);
     let bytes = serde_json::to_vec_pretty(meta).expect("meta serialises");
     atomic::write_bytes(&path, &bytes).map_err(|e| SessionError::io(&path, e))
 }
@@ -135,7 +146,7 @@ pub fn decode_priors(bytes: &[u8], path: &Path) -> Result<Vec<ChannelPrior>, Ses
 
 /// Loads and checks the priors of a trained session.
 pub fn load_priors(session: &Path, meta: &FactorMeta) -> Result<Vec<ChannelPrior>, SessionError> {
-    let path = session.join(DIR).join("prior.bin");
+    let path = session.join(DIR).join(PRIOR);
     let bytes = std::fs::read(&path).map_err(|e| SessionError::io(&path, e))?;
     if crc32fast::hash(&bytes) != meta.prior_crc {
         return Err(SessionError::BadManifest { path, why: "checksum mismatch: retrain the session".into() });
@@ -144,9 +155,9 @@ pub fn load_priors(session: &Path, meta: &FactorMeta) -> Result<Vec<ChannelPrior
 }
 
 /// A file written through a CRC as it goes.
-pub struct CrcWriter<W: Write> {
-    pub inner: W,
-    pub hasher: crc32fast::Hasher,
+struct CrcWriter<W: Write> {
+    inner: W,
+    hasher: crc32fast::Hasher,
 }
 
 impl<W: Write> Write for CrcWriter<W> {
@@ -160,9 +171,132 @@ impl<W: Write> Write for CrcWriter<W> {
     }
 }
 
+/// Writes the factors of a training: [`FactorWriter::write_band`] for each band in order, then
+/// [`FactorWriter::commit`].
+pub struct FactorWriter {
+    session: PathBuf,
+    b: (PathBuf, CrcWriter<BufWriter<File>>),
+    mean: (PathBuf, CrcWriter<BufWriter<File>>),
+}
+
+impl FactorWriter {
+    /// Starts a fresh `factors.new/` in the session (what an interrupted training left is
+    /// removed).
+    pub fn create(session: &Path) -> Result<Self, SessionError> {
+        let dir = session.join(NEW_DIR);
+        if dir.exists() {
+            std::fs::remove_dir_all(&dir).map_err(|e| SessionError::io(&dir, e))?;
+        }
+        std::fs::create_dir_all(&dir).map_err(|e| SessionError::io(&dir, e))?;
+        let open = |name: &str| -> Result<(PathBuf, CrcWriter<BufWriter<File>>), SessionError> {
+            let p = dir.join(name);
+            let f = File::create(&p).map_err(|e| SessionError::io(&p, e))?;
+            Ok((p, CrcWriter { inner: BufWriter::with_capacity(1 << 20, f), hasher: crc32fast::Hasher::new() }))
+        };
+        Ok(FactorWriter { session: session.to_owned(), b: open(B_FILE)?, mean: open(MEAN_FILE)? })
+    }
+
+    /// Appends one band: its `B` values (in [`B_LAYOUT`]) and its mean image values.
+    pub fn write_band(&mut self, b: &[i16], mean: &[f32]) -> Result<(), SessionError> {
+        let bytes: Vec<u8> = b.iter().flat_map(|v| v.to_le_bytes()).collect();
+        self.b.1.write_all(&bytes).map_err(|e| SessionError::io(&self.b.0, e))?;
+        let bytes: Vec<u8> = mean.iter().flat_map(|v| v.to_le_bytes()).collect();
+        self.mean.1.write_all(&bytes).map_err(|e| SessionError::io(&self.mean.0, e))
+    }
+
+    /// Makes the bands durable, writes the priors and `meta` (with the checksums and the layout
+    /// filled in) and swaps the new factors in. Returns the meta as written.
+    pub fn commit(self, priors: &[ChannelPrior], meta: FactorMeta) -> Result<FactorMeta, SessionError> {
+        let finish = |(p, w): (PathBuf, CrcWriter<BufWriter<File>>)| -> Result<u32, SessionError> {
+            let crc = w.hasher.finalize();
+            let f = w.inner.into_inner().map_err(|e| SessionError::io(&p, e.into_error()))?;
+            f.sync_all().map_err(|e| SessionError::io(&p, e))?;
+            Ok(crc)
+        };
+        let (b_crc, mean_crc) = (finish(self.b)?, finish(self.mean)?);
+        let dir = self.session.join(NEW_DIR);
+        let prior_bytes = encode_priors(priors);
+        let prior_path = dir.join(PRIOR);
+        atomic::write_bytes(&prior_path, &prior_bytes).map_err(|e| SessionError::io(&prior_path, e))?;
+        let meta = FactorMeta {
+            prior_crc: crc32fast::hash(&prior_bytes),
+            b_crc,
+            mean_crc,
+            b_layout: B_LAYOUT.to_owned(),
+            ..meta
+        };
+        save_meta(&dir, &meta)?;
+        swap_in(&self.session)?;
+        Ok(meta)
+    }
+}
+
+/// A trained band that does not check out.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Damaged {
+    pub path: PathBuf,
+    pub why: &'static str,
+}
+
+/// Streams a session's factors back, band by band in the order they were written.
+pub struct FactorReader {
+    b: (PathBuf, BufReader<File>, crc32fast::Hasher),
+    mean: (PathBuf, BufReader<File>, crc32fast::Hasher),
+    width: usize,
+    k: usize,
+    crcs: (u32, u32),
+    bytes: Vec<u8>,
+}
+
+impl FactorReader {
+    pub fn open(session: &Path, meta: &FactorMeta) -> Result<Self, SessionError> {
+        let dir = session.join(DIR);
+        let open = |name: &str| -> Result<(PathBuf, BufReader<File>, crc32fast::Hasher), SessionError> {
+            let p = dir.join(name);
+            let f = File::open(&p).map_err(|e| SessionError::io(&p, e))?;
+            Ok((p, BufReader::with_capacity(1 << 20, f), crc32fast::Hasher::new()))
+        };
+        Ok(FactorReader {
+            b: open(B_FILE)?,
+            mean: open(MEAN_FILE)?,
+            width: meta.region.w as usize,
+            k: meta.k,
+            crcs: (meta.b_crc, meta.mean_crc),
+            bytes: Vec::new(),
+        })
+    }
+
+    /// The next band of `rows` rows into `b` and `mean` (resized to fit).
+    pub fn read_band(&mut self, rows: usize, b: &mut Vec<i16>, mean: &mut Vec<f32>) -> Result<(), Damaged> {
+        let short = |p: &Path| Damaged { path: p.to_owned(), why: "shorter than its header says" };
+        self.bytes.resize(b_len(rows, self.width, self.k) * 2, 0);
+        self.b.1.read_exact(&mut self.bytes).map_err(|_| short(&self.b.0))?;
+        self.b.2.update(&self.bytes);
+        b.clear();
+        b.extend(self.bytes.chunks_exact(2).map(|c| i16::from_le_bytes([c[0], c[1]])));
+        self.bytes.resize(rows * self.width * CHANNELS * 4, 0);
+        self.mean.1.read_exact(&mut self.bytes).map_err(|_| short(&self.mean.0))?;
+        self.mean.2.update(&self.bytes);
+        mean.clear();
+        mean.extend(self.bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])));
+        Ok(())
+    }
+
+    /// After the last band: whether what was read is what training wrote.
+    pub fn finish(self) -> Result<(), Damaged> {
+        if self.b.2.finalize() != self.crcs.0 {
+            return Err(Damaged { path: self.b.0, why: "checksum mismatch" });
+        }
+        if self.mean.2.finalize() != self.crcs.1 {
+            return Err(Damaged { path: self.mean.0, why: "checksum mismatch" });
+        }
+        Ok(())
+    }
+}
+
 /// Swaps `factors.new/` in for `factors/`.
-pub fn commit(session: &Path) -> Result<(), SessionError> {
-    let (new, cur, old) = (session.join("factors.new"), session.join(DIR), session.join("factors.old"));
+fn swap_in(session: &Path) -> Result<(), SessionError> {
+    let (new, cur, old) = (session.join(NEW_DIR), session.join(DIR), session.join("factors.old"));
     let io = |p: &Path, e| SessionError::io(p, e);
     if old.exists() {
         std::fs::remove_dir_all(&old).map_err(|e| io(&old, e))?;
@@ -176,4 +310,90 @@ pub fn commit(session: &Path) -> Result<(), SessionError> {
         std::fs::remove_dir_all(&old).map_err(|e| io(&old, e))?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tiny_prior() -> ChannelPrior {
+        let (n, m) = (3, 2);
+        let v = vec![0.5, -0.25, 0.125];
+        let v_sum = vec![v.iter().sum()];
+        ChannelPrior { n, m, mean: vec![0.1, 0.2], u: vec![0.6, 0.8], sigma: vec![2.0], v, v_sum, total_variance: 5.0 }
+    }
+
+    fn meta(region: ProbeBox, k: usize) -> FactorMeta {
+        FactorMeta {
+            n: 3,
+            k,
+            ranks: vec![k; CHANNELS],
+            m: 2,
+            region,
+            prior_crc: 0,
+            b_crc: 0,
+            mean_crc: 0,
+            sigma1: vec![2.0; CHANNELS],
+            energy: vec![0.8; CHANNELS],
+            b_layout: String::new(),
+            session_eta: Some(1e-3),
+        }
+    }
+
+    #[test]
+    fn the_writer_and_reader_agree_band_by_band_and_catch_damage() {
+        let tmp = tempfile::tempdir().unwrap();
+        let session = tmp.path();
+        // Five pixels a row (a padded block), rank 2, bands of 2 and 1 rows.
+        let (region, k) = (ProbeBox { x: 0, y: 0, w: 5, h: 3 }, 2);
+        let bands: Vec<(Vec<i16>, Vec<f32>)> = [2usize, 1]
+            .iter()
+            .enumerate()
+            .map(|(t, &rows)| {
+                let b = (0..b_len(rows, 5, k)).map(|i| (i as i16).wrapping_mul(37) - 100 * t as i16).collect();
+                let mean = (0..rows * 5 * CHANNELS).map(|i| i as f32 * 0.01 + t as f32).collect();
+                (b, mean)
+            })
+            .collect();
+        let priors = vec![tiny_prior(); CHANNELS];
+        let mut w = FactorWriter::create(session).unwrap();
+        for (b, m) in &bands {
+            w.write_band(b, m).unwrap();
+        }
+        let written = w.commit(&priors, meta(region, k)).unwrap();
+        assert_eq!(written.b_layout, B_LAYOUT);
+        assert!(!session.join(NEW_DIR).exists(), "swapped in");
+        assert_eq!(load_meta(session).unwrap(), written);
+        assert_eq!(load_priors(session, &written).unwrap(), priors);
+
+        type Bands = Vec<(Vec<i16>, Vec<f32>)>;
+        let read_all = |meta: &FactorMeta| -> Result<Bands, Damaged> {
+            let mut r = FactorReader::open(session, meta).unwrap();
+            let mut out = Vec::new();
+            for rows in [2usize, 1] {
+                let (mut b, mut m) = (Vec::new(), Vec::new());
+                r.read_band(rows, &mut b, &mut m)?;
+                out.push((b, m));
+            }
+            r.finish()?;
+            Ok(out)
+        };
+        assert_eq!(read_all(&written).unwrap(), bands);
+
+        // One flipped byte in B: caught by the checksum at the end.
+        let b_path = session.join(DIR).join(B_FILE);
+        let mut bytes = std::fs::read(&b_path).unwrap();
+        bytes[7] ^= 0x40;
+        std::fs::write(&b_path, &bytes).unwrap();
+        let e = read_all(&written).unwrap_err();
+        assert_eq!((e.path, e.why), (b_path.clone(), "checksum mismatch"));
+        // A truncated mean image: caught where it runs out.
+        bytes[7] ^= 0x40;
+        std::fs::write(&b_path, &bytes).unwrap();
+        let mean_path = session.join(DIR).join(MEAN_FILE);
+        let m = std::fs::read(&mean_path).unwrap();
+        std::fs::write(&mean_path, &m[..m.len() - 4]).unwrap();
+        let e = read_all(&written).unwrap_err();
+        assert_eq!((e.path, e.why), (mean_path, "shorter than its header says"));
+    }
 }

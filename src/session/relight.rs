@@ -11,7 +11,7 @@ use crate::solver::factors::{b_len, FactorBasis, Relighter, CHANNELS};
 use crate::solver::map::{self, MapOptions, MapWorkspace};
 use crate::solver::{ChannelPrior, Eta, MapSolution, SolverError};
 use std::fs::File;
-use std::io::{BufReader, Read, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// How η is chosen for a relight.
@@ -288,35 +288,17 @@ pub fn relight_stream(
     let meta = &trained.meta;
     let basis = FactorBasis::new(&trained.priors);
     let relighter = Relighter::new(&basis, solutions);
-    let dir = session.dir.join(factors::DIR);
-    let open = |name: &str| -> Result<(PathBuf, BufReader<File>), RelightError> {
-        let p = dir.join(name);
-        let f = File::open(&p).map_err(|e| SessionError::io(&p, e))?;
-        Ok((p, BufReader::with_capacity(1 << 20, f)))
-    };
-    let ((b_path, mut b_file), (mean_path, mut mean_file)) = (open("b.i16")?, open("mean.f32")?);
+    let mut reader = factors::FactorReader::open(&session.dir, meta)?;
     let (w, h, k) = (meta.region.w as usize, meta.region.h, meta.k);
-    let (mut b_hash, mut mean_hash) = (crc32fast::Hasher::new(), crc32fast::Hasher::new());
-    let mut b_bytes = Vec::new();
-    let mut mean_bytes = Vec::new();
     let mut b = Vec::new();
     let mut mean = Vec::new();
     let mut out = Vec::new();
-    let damaged = |path: &Path, why: &str| RelightError::Factors { path: path.to_owned(), why: why.to_owned() };
+    let damaged = |d: factors::Damaged| RelightError::Factors { path: d.path, why: d.why.to_owned() };
     let mut y = 0;
     while y < h {
         let rows = band_rows.max(1).min(h - y) as usize;
         let vals = rows * w * CHANNELS;
-        b_bytes.resize(b_len(rows, w, k) * 2, 0);
-        mean_bytes.resize(vals * 4, 0);
-        b_file.read_exact(&mut b_bytes).map_err(|_| damaged(&b_path, "shorter than its header says"))?;
-        mean_file.read_exact(&mut mean_bytes).map_err(|_| damaged(&mean_path, "shorter than its header says"))?;
-        b_hash.update(&b_bytes);
-        mean_hash.update(&mean_bytes);
-        b.clear();
-        b.extend(b_bytes.chunks_exact(2).map(|c| i16::from_le_bytes([c[0], c[1]])));
-        mean.clear();
-        mean.extend(mean_bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])));
+        reader.read_band(rows, &mut b, &mut mean).map_err(damaged)?;
         out.resize(vals, 0.0);
         let split = (rows / 2) * w * CHANNELS;
         let (o0, o1) = out.split_at_mut(split);
@@ -330,12 +312,7 @@ pub fn relight_stream(
         sink(y, &out)?;
         y += rows as u32;
     }
-    if b_hash.finalize() != meta.b_crc {
-        return Err(damaged(&b_path, "checksum mismatch"));
-    }
-    if mean_hash.finalize() != meta.mean_crc {
-        return Err(damaged(&mean_path, "checksum mismatch"));
-    }
+    reader.finish().map_err(damaged)?;
     Ok(relighter.error_bound())
 }
 
@@ -370,8 +347,8 @@ pub fn relight_to_file(
     let wr = |p: &Path, e: std::io::Error| RelightError::Write { path: p.to_owned(), source: e };
     let mut full = (!is_png).then(|| LinearImage::new(region.w, region.h));
     let mut bound = [0.0; CHANNELS];
-    let out_tmp = super::atomic::temp_path(out);
-    let prev_tmp = super::atomic::temp_path(&preview);
+    let out_tmp = super::atomic::temp_keeping_extension(out);
+    let prev_tmp = super::atomic::temp_keeping_extension(&preview);
     let result = (|| -> Result<(), RelightError> {
         let mut main =
             if is_png { Some(png_stream(&out_tmp, out, region.w, region.h, png::BitDepth::Sixteen)?) } else { None };
@@ -394,32 +371,23 @@ pub fn relight_to_file(
         }
         finish_png(prev).map_err(|e| wr(&preview, e))?;
         if let Some(img) = full.as_ref() {
-            image_io::save_linear(&out_tmp_with_ext(out), img).map_err(|e| match e {
+            image_io::save_linear(&out_tmp, img).map_err(|e| match e {
                 ImageIoError::Write { source, .. } => {
                     RelightError::Write { path: out.to_owned(), source: std::io::Error::other(source) }
                 }
                 other => RelightError::Image(other),
             })?;
-            std::fs::rename(out_tmp_with_ext(out), out).map_err(|e| wr(out, e))?;
-        } else {
-            std::fs::rename(&out_tmp, out).map_err(|e| wr(out, e))?;
         }
-        std::fs::rename(&prev_tmp, &preview).map_err(|e| wr(&preview, e))?;
+        super::atomic::publish(&out_tmp, out).map_err(|e| wr(out, e))?;
+        super::atomic::publish(&prev_tmp, &preview).map_err(|e| wr(&preview, e))?;
         Ok(())
     })();
     if result.is_err() {
         let _ = std::fs::remove_file(&out_tmp);
         let _ = std::fs::remove_file(&prev_tmp);
-        let _ = std::fs::remove_file(out_tmp_with_ext(out));
     }
     result?;
     Ok(Written { image: out.to_owned(), preview, error_bound: bound })
-}
-
-/// A temporary name that keeps the extension (the image encoders choose by it).
-fn out_tmp_with_ext(out: &Path) -> PathBuf {
-    let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    out.with_file_name(format!(".tmp.{name}"))
 }
 
 type PngStream = png::StreamWriter<'static, std::io::BufWriter<File>>;

@@ -3,13 +3,12 @@
 //! band: `rows × width × 3 × (n + k + 1) × 4` bytes plus the prior, whatever the frame count or size.
 
 use super::calib::{self, CalibrateError, SessionCalibration};
-use super::factors::{self, CrcWriter, FactorMeta};
+use super::factors::{FactorMeta, FactorWriter};
 use super::{Session, SessionError};
 use crate::probe::calibrate::CalibOptions;
 use crate::probe::mask_indices;
 use crate::solver::factors::{b_len, FactorBasis, CHANNELS};
 use crate::solver::{ChannelPrior, PcaMethod, PriorParams, PriorWorkspace, SolverError, MIN_CAPTURES};
-use std::io::{BufWriter, Write};
 use std::time::Instant;
 
 #[derive(Debug, Clone, Copy)]
@@ -98,19 +97,8 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
     let k = basis.k;
     let per_row = region.w as usize * CHANNELS * 4 * (n + k + 2) + region.w as usize * CHANNELS * (2 * k + 8);
     let band_rows = ((opts.band_budget / per_row.max(1)) as u32).clamp(2, region.h.max(2)) & !1;
-    let new_dir = session.dir.join("factors.new");
-    if new_dir.exists() {
-        std::fs::remove_dir_all(&new_dir).map_err(|e| SessionError::io(&new_dir, e))?;
-    }
-    std::fs::create_dir_all(&new_dir).map_err(|e| SessionError::io(&new_dir, e))?;
     let mut readers = (0..n).map(|i| session.frame_reader(i)).collect::<Result<Vec<_>, _>>()?;
-    let b_path = new_dir.join("b.i16");
-    let mean_path = new_dir.join("mean.f32");
-    let open = |p: &std::path::Path| -> Result<CrcWriter<BufWriter<std::fs::File>>, SessionError> {
-        let f = std::fs::File::create(p).map_err(|e| SessionError::io(p, e))?;
-        Ok(CrcWriter { inner: BufWriter::with_capacity(1 << 20, f), hasher: crc32fast::Hasher::new() })
-    };
-    let (mut b_out, mut mean_out) = (open(&b_path)?, open(&mean_path)?);
+    let mut writer = FactorWriter::create(&session.dir)?;
     let half_rows = band_rows / 2;
     let mut halves = [
         basis.band_workspace(half_rows as usize * region.w as usize),
@@ -147,36 +135,22 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
                 basis.build_band(h0, width, b0, m0);
             });
         }
-        let io = |p: &std::path::Path, e| SessionError::io(p, e);
-        let bytes: Vec<u8> = b_band.iter().flat_map(|v| v.to_le_bytes()).collect();
-        b_out.write_all(&bytes).map_err(|e| io(&b_path, e))?;
-        let bytes: Vec<u8> = mean_band.iter().flat_map(|v| v.to_le_bytes()).collect();
-        mean_out.write_all(&bytes).map_err(|e| io(&mean_path, e))?;
+        writer.write_band(&b_band, &mean_band)?;
         y += rows;
     }
-    let finish = |w: CrcWriter<BufWriter<std::fs::File>>, p: &std::path::Path| -> Result<u32, SessionError> {
-        let crc = w.hasher.finalize();
-        let f = w.inner.into_inner().map_err(|e| SessionError::io(p, e.into_error()))?;
-        f.sync_all().map_err(|e| SessionError::io(p, e))?;
-        Ok(crc)
-    };
-    let b_crc = finish(b_out, &b_path)?;
-    let mean_crc = finish(mean_out, &mean_path)?;
-    let prior_bytes = factors::encode_priors(&priors);
-    let prior_path = new_dir.join("prior.bin");
-    super::atomic::write_bytes(&prior_path, &prior_bytes).map_err(|e| SessionError::io(&prior_path, e))?;
     let meta = FactorMeta {
         n,
         k,
         ranks: priors.iter().map(ChannelPrior::rank).collect(),
         m: priors[0].m,
         region,
-        prior_crc: crc32fast::hash(&prior_bytes),
-        b_crc,
-        mean_crc,
+        // Filled in by the writer.
+        prior_crc: 0,
+        b_crc: 0,
+        mean_crc: 0,
         sigma1: priors.iter().map(|p| p.sigma[0]).collect(),
         energy: priors.iter().map(|p| p.sigma.iter().map(|s| s * s).sum::<f64>() / p.total_variance).collect(),
-        b_layout: factors::B_LAYOUT.to_owned(),
+        b_layout: String::new(),
         session_eta: None,
     };
     let factor_seconds = t1.elapsed().as_secs_f64();
@@ -185,8 +159,7 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
     let session_eta = super::eval::session_eta(&priors, &raw);
     drop(grids);
     let meta = FactorMeta { session_eta: Some(session_eta), ..meta };
-    factors::save_meta(&new_dir, &meta)?;
-    factors::commit(&session.dir)?;
+    let meta = writer.commit(&priors, meta)?;
     Ok(TrainReport {
         meta,
         prior_seconds,
