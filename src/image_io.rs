@@ -277,7 +277,7 @@ pub fn save_linear(path: &Path, img: &LinearImage) -> Result<(), ImageIoError> {
         Some("ppm") => {
             let file = std::fs::File::create(path).map_err(io_err)?;
             let mut w = std::io::BufWriter::new(file);
-            crate::session::frame::write_ppm16(&mut w, img).map_err(io_err)?;
+            write_ppm16(&mut w, img, |_, _| {}).map_err(io_err)?;
             std::io::Write::flush(&mut w).map_err(io_err)
         }
         Some("tif" | "tiff") => {
@@ -300,6 +300,27 @@ pub fn save_preview(path: &Path, img: &LinearImage, exposure: f32) -> Result<(),
     let raw: Vec<u8> = img.data.iter().map(|&x| (srgb_encode(x * exposure) * 255.0).round() as u8).collect();
     let buf = image::RgbImage::from_raw(img.width, img.height, raw).expect("buffer length matches dimensions");
     buf.save(path).map_err(|source| ImageIoError::Write { path: path.to_owned(), source })
+}
+
+/// Writes `img` as a 16-bit binary PPM (P6, maxval 65535, big-endian samples), handing each
+/// row to `row_done` (its index, its bytes) as it is written.
+pub fn write_ppm16(
+    w: &mut impl std::io::Write,
+    img: &LinearImage,
+    mut row_done: impl FnMut(u32, &[u8]),
+) -> std::io::Result<()> {
+    write!(w, "P6\n{} {}\n65535\n", img.width, img.height)?;
+    let row_len = img.width as usize * 3;
+    let mut row = vec![0u8; row_len * 2];
+    for y in 0..img.height {
+        let src = &img.data[y as usize * row_len..(y as usize + 1) * row_len];
+        for (dst, &x) in row.chunks_exact_mut(2).zip(src) {
+            dst.copy_from_slice(&to_u16(x).to_be_bytes());
+        }
+        w.write_all(&row)?;
+        row_done(y, &row);
+    }
+    Ok(())
 }
 
 /// Linear [0, 1] to u16, rounding, saturating; NaN becomes 0.

@@ -3,7 +3,7 @@
 //! rows is read with one seek and no decoding. Each band of [`CRC_BAND_ROWS`] rows has a CRC32
 //! (kept in the capture log), checked as the rows stream past.
 
-use crate::image_io::{to_u16, LinearImage};
+use crate::image_io::LinearImage;
 use std::fs::File;
 use std::io::{self, BufRead, BufReader, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
@@ -25,22 +25,14 @@ pub enum FrameError {
 
 /// Writes a frame and returns the CRC of each band of rows.
 pub fn write_ppm16(w: &mut impl Write, img: &LinearImage) -> io::Result<Vec<u32>> {
-    write!(w, "P6\n{} {}\n65535\n", img.width, img.height)?;
     let mut crcs = Vec::new();
     let mut hasher = crc32fast::Hasher::new();
-    let row_len = img.width as usize * 3;
-    let mut row = vec![0u8; row_len * 2];
-    for y in 0..img.height {
-        let src = &img.data[y as usize * row_len..(y as usize + 1) * row_len];
-        for (dst, &x) in row.chunks_exact_mut(2).zip(src) {
-            dst.copy_from_slice(&to_u16(x).to_be_bytes());
-        }
-        w.write_all(&row)?;
-        hasher.update(&row);
+    crate::image_io::write_ppm16(w, img, |y, row| {
+        hasher.update(row);
         if (y + 1) % CRC_BAND_ROWS == 0 || y + 1 == img.height {
             crcs.push(std::mem::take(&mut hasher).finalize());
         }
-    }
+    })?;
     Ok(crcs)
 }
 
