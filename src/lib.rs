@@ -17,6 +17,7 @@ pub mod figure;
 pub mod hw;
 pub mod image_io;
 pub mod probe;
+pub mod rng;
 pub mod session;
 pub mod solver;
 pub mod synth;

@@ -16,20 +16,7 @@ use probelight::session::{frame::FrameReader, CaptureMeta, Session};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
 
-/// xorshift64*: small, seeded, good enough to pick mutations.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n.max(1) as u64) as usize
-    }
-}
+use probelight::rng::Rng;
 
 fn rounds(base: usize) -> usize {
     let k = std::env::var("PROBELIGHT_FUZZ_ITERS").ok().and_then(|v| v.parse::<usize>().ok()).unwrap_or(1);
@@ -51,7 +38,7 @@ fn mutate(seed: &[u8], rng: &mut Rng) -> Vec<u8> {
     let mut v = seed.to_vec();
     for _ in 0..1 + rng.below(4) {
         if v.is_empty() {
-            v.push(rng.next() as u8);
+            v.push(rng.next_u64() as u8);
         }
         match rng.below(5) {
             0 => {
@@ -75,7 +62,7 @@ fn mutate(seed: &[u8], rng: &mut Rng) -> Vec<u8> {
             }
             _ => {
                 let at = rng.below(v.len() + 1);
-                let junk: Vec<u8> = (0..1 + rng.below(16)).map(|_| rng.next() as u8).collect();
+                let junk: Vec<u8> = (0..1 + rng.below(16)).map(|_| rng.next_u64() as u8).collect();
                 v.splice(at..at, junk);
             }
         }
@@ -127,7 +114,7 @@ const PIECES: &[&[u8]] = &[
 
 #[test]
 fn the_console_answers_every_line_once_whatever_it_is_sent() {
-    let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
+    let mut rng = Rng::new(0x9e37_79b9_7f4a_7c15);
     let mut inputs: Vec<Vec<u8>> = regressions("console");
     for _ in 0..rounds(3000) {
         let mut input = Vec::new();
@@ -161,7 +148,7 @@ fn the_console_answers_every_line_once_whatever_it_is_sent() {
 
 #[test]
 fn the_command_parser_refuses_or_accepts_any_line_without_panicking() {
-    let mut rng = Rng(42);
+    let mut rng = Rng::new(42);
     let words: Vec<&str> = "relight light envmap probe box session select delete sweep start stop continuous n train rank eta auto help status config set echo on off 0 1 -1 1e-3 nan inf 1e400 4294967296 x ../ é"
         .split(' ')
         .collect();
@@ -202,7 +189,7 @@ fn image_seeds(dir: &Path) -> Vec<(String, Vec<u8>)> {
 fn damaged_images_are_refused_or_read_never_a_panic() {
     let tmp = tempfile::tempdir().unwrap();
     let seeds = image_seeds(tmp.path());
-    let mut rng = Rng(7);
+    let mut rng = Rng::new(7);
     let mut cases: Vec<(String, Vec<u8>)> = regressions("image").into_iter().map(|b| ("bin".to_owned(), b)).collect();
     for _ in 0..rounds(1500) {
         let (ext, seed) = &seeds[rng.below(seeds.len())];
@@ -246,7 +233,7 @@ fn damaged_sessions_open_or_say_why_never_a_panic() {
     }
     let files = ["manifest.json", "captures.log", "frames/000002.ppm", "probes/000001.ppm"];
     let originals: Vec<Vec<u8>> = files.iter().map(|f| std::fs::read(good.join(f)).unwrap()).collect();
-    let mut rng = Rng(99);
+    let mut rng = Rng::new(99);
     let work = tmp.path().join("work");
     copy_dir(&good, &work);
     for round in 0..rounds(400) {

@@ -1,8 +1,8 @@
 //! The replay camera: recorded frames with their metadata, in sequence order.
 //!
 //! A recording is a folder of `frame_NNNN.ppm` (or `.png`/`.tif`, 16-bit linear) with optional
-//! `frame_NNNN.json` ([`crate::synth::FrameInfo`] fields: sequence, timestamp_ns, exposure_us,
-//! analogue_gain, colour_gains). Running out of frames is [`CameraError::Exhausted`] (a sweep over it ends there, done), not a camera
+//! `frame_NNNN.json` ([`Sidecar`]: sequence, timestamp_ns, exposure_us, analogue_gain,
+//! colour_gains, and for raw mosaics the CFA and levels; every field optional). Running out of frames is [`CameraError::Exhausted`] (a sweep over it ends there, done), not a camera
 //! unplugged mid-sweep would be; `looping` starts over instead (sequence numbers keep growing).
 
 use super::{Camera, CameraError, CameraSettings, Frame, FrameMeta};
@@ -11,17 +11,29 @@ use crate::probe::transfer::Transfer;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-#[derive(serde::Deserialize, Default)]
-struct Sidecar {
-    sequence: Option<u64>,
-    timestamp_ns: Option<u64>,
-    exposure_us: Option<f64>,
-    analogue_gain: Option<f64>,
-    colour_gains: Option<[f64; 2]>,
-    cfa: Option<super::sensor_profile::Cfa>,
-    black_level: Option<f64>,
-    white_level: Option<f64>,
-    bit_depth: Option<u32>,
+/// A recorded frame's metadata, `frame_NNNN.json` (what `probelight synth` writes; a missing
+/// field takes the replay's default).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Sidecar {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sequence: Option<u64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub timestamp_ns: Option<u64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub exposure_us: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub analogue_gain: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub colour_gains: Option<[f64; 2]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bit_depth: Option<u32>,
+    /// For raw mosaics: the CFA pattern and the levels of the codes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cfa: Option<super::sensor_profile::Cfa>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub black_level: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub white_level: Option<f64>,
 }
 
 pub struct ReplayCamera {

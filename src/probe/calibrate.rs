@@ -654,11 +654,8 @@ mod tests {
     }
 
     fn random_directions(count: usize, seed: u64) -> Vec<Vec3> {
-        let mut s = seed;
-        let mut next = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = crate::rng::Rng::new(seed);
+        let mut next = || rng.uniform();
         (0..count)
             .map(|_| {
                 let elev = (5.0 + 70.0 * next()).to_radians();

@@ -59,17 +59,6 @@ pub struct EvalReport {
     pub truth: Vec<LightScores>,
 }
 
-#[derive(serde::Deserialize)]
-struct TruthEntry {
-    name: String,
-    frame: String,
-    target: String,
-    #[serde(default)]
-    envmap: Option<(String, f64)>,
-    #[serde(default)]
-    light: Option<crate::synth::LightSpec>,
-}
-
 /// The method name of the synthetic-probe row of the truth table.
 pub const SYNTHETIC_ROW: &str = "probelight synthetic probe (--light / --envmap), discrepancy η";
 
@@ -95,7 +84,7 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
     let region = trained.meta.region;
     let pixels = region.w as usize * region.h as usize;
     let root = session.manifest.truth.clone();
-    let entries: Vec<TruthEntry> = match &root {
+    let entries: Vec<crate::synth::TruthLight> = match &root {
         Some(dir) => {
             let p = dir.join("lights.json");
             let bytes = std::fs::read(&p).map_err(|e| SessionError::io(&p, e))?;

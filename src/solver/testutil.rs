@@ -1,22 +1,8 @@
 //! Test data and references computed another way than the solver does.
 #![cfg(test)]
 
-/// A tiny deterministic generator (64-bit LCG, top bits), so tests need no RNG crate.
-pub struct Lcg(u64);
-
-impl Lcg {
-    pub fn new(seed: u64) -> Self {
-        Lcg(seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407))
-    }
-    pub fn uniform(&mut self) -> f64 {
-        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-    pub fn normal(&mut self) -> f64 {
-        let (u1, u2) = (self.uniform().max(1e-300), self.uniform());
-        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
-    }
-}
+/// The project's generator ([`crate::rng::Rng`]) under the name the solver tests use.
+pub type Lcg = crate::rng::Rng;
 
 /// n probe vectors of length m (column-major), made of `rank` positive random patterns mixed with
 /// positive weights, plus noise at 1e-6: values around 0..1, singular values spread over decades.

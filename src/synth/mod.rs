@@ -101,24 +101,6 @@ impl SceneInfo {
     }
 }
 
-/// Per-frame metadata, `frame_NNNN.json`.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct FrameInfo {
-    pub sequence: u32,
-    pub timestamp_ns: u64,
-    pub exposure_us: f64,
-    pub analogue_gain: f64,
-    pub colour_gains: [f64; 2],
-    pub bit_depth: u32,
-    /// For raw mosaics: the CFA pattern and the levels of the codes.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub cfa: Option<crate::camera::sensor_profile::Cfa>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub black_level: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub white_level: Option<f64>,
-}
-
 /// One novel light of the ground truth, an entry of `truth/lights.json`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct TruthLight {
@@ -307,14 +289,14 @@ pub fn synthesize(
         } else {
             image_io::save_linear(&out.join(format!("{name}.ppm")), &frame)?;
         }
-        let info = FrameInfo {
-            sequence: i as u32 + 1,
-            timestamp_ns: i as u64 * 250_000_000,
+        let info = crate::camera::replay::Sidecar {
+            sequence: Some(i as u64 + 1),
+            timestamp_ns: Some(i as u64 * 250_000_000),
             // The shutter is locked at 10 ms; `sensor.exposure` scales the light, not the shutter.
-            exposure_us: 10_000.0,
-            analogue_gain: 1.0,
-            colour_gains: [1.0, 1.0],
-            bit_depth: sensor.bits,
+            exposure_us: Some(10_000.0),
+            analogue_gain: Some(1.0),
+            colour_gains: Some([1.0, 1.0]),
+            bit_depth: Some(sensor.bits),
             cfa: opts.bayer.then_some(cfa),
             black_level: opts.bayer.then_some(0.0),
             white_level: opts.bayer.then(|| sensor.white_code()),
