@@ -11,32 +11,20 @@ use crate::solver::{ChannelPrior, Eta, MapSolution, PcaMethod, PriorParams, Prio
 use std::time::Instant;
 
 /// A tiny deterministic generator (SplitMix64).
-struct Mix(u64);
-
-impl Mix {
-    fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
-
 /// n probe vectors of length m per channel (column-major), values in [0, 1].
 pub fn probe_data(m: usize, n: usize, seed: u64) -> Vec<f64> {
-    let mut rng = Mix(seed);
-    let patterns: Vec<Vec<f64>> = (0..40).map(|_| (0..m).map(|_| rng.next()).collect()).collect();
+    let mut rng = crate::rng::Rng::new(seed);
+    let patterns: Vec<Vec<f64>> = (0..40).map(|_| (0..m).map(|_| rng.uniform()).collect()).collect();
     let mut s = vec![0.0; m * n];
     for i in 0..n {
         for (q, p) in patterns.iter().enumerate() {
-            let w = rng.next() / (1.0 + q as f64).powi(2) / 3.0;
+            let w = rng.uniform() / (1.0 + q as f64).powi(2) / 3.0;
             for r in 0..m {
                 s[i * m + r] += w * p[r];
             }
         }
         for r in 0..m {
-            s[i * m + r] += 2e-4 * (rng.next() - 0.5);
+            s[i * m + r] += 2e-4 * (rng.uniform() - 0.5);
         }
     }
     s
@@ -102,20 +90,12 @@ pub fn relight_in_memory(
     let basis = FactorBasis::new(priors);
     assert_eq!(basis.k, k, "priors must have rank k");
     let relighter = Relighter::new(&basis, sols);
-    let mut rng = Mix(9);
-    let b: Vec<i16> = (0..b_len(height, width, k)).map(|_| ((rng.next() - 0.5) * 20000.0) as i16).collect();
-    let mean: Vec<f32> = (0..width * height * CHANNELS).map(|_| rng.next() as f32).collect();
+    let mut rng = crate::rng::Rng::new(9);
+    let b: Vec<i16> = (0..b_len(height, width, k)).map(|_| ((rng.uniform() - 0.5) * 20000.0) as i16).collect();
+    let mean: Vec<f32> = (0..width * height * CHANNELS).map(|_| rng.uniform() as f32).collect();
     let mut out = vec![0.0f32; width * height * CHANNELS];
     let secs = median_seconds(5, || {
-        let half = height / 2;
-        let (o0, o1) = out.split_at_mut(half * width * CHANNELS);
-        let (b0, b1) = b.split_at(b_len(half, width, k));
-        let (m0, m1) = mean.split_at(half * width * CHANNELS);
-        let r = &relighter;
-        std::thread::scope(|s| {
-            s.spawn(move || r.relight_band(b1, m1, o1, width));
-            r.relight_band(b0, m0, o0, width);
-        });
+        relighter.relight_band_par(&b, &mean, &mut out, width);
     });
     std::hint::black_box(&out);
     (secs, b.len() * 2 + mean.len() * 4)

@@ -7,7 +7,7 @@ use super::{Session, SessionError};
 use crate::image_io::{self, ImageIoError, LinearImage};
 use crate::probe::calibrate::RENDER_DIRECTIONS;
 use crate::probe::{self, directions::DirectionSet, ProbeError};
-use crate::solver::factors::{b_len, FactorBasis, Relighter, CHANNELS};
+use crate::solver::factors::{FactorBasis, Relighter, CHANNELS};
 use crate::solver::map::{self, MapOptions, MapWorkspace};
 use crate::solver::{ChannelPrior, Eta, MapSolution, SolverError};
 use std::fs::File;
@@ -289,7 +289,7 @@ pub fn relight_stream(
     let basis = FactorBasis::new(&trained.priors);
     let relighter = Relighter::new(&basis, solutions);
     let mut reader = factors::FactorReader::open(&session.dir, meta)?;
-    let (w, h, k) = (meta.region.w as usize, meta.region.h, meta.k);
+    let (w, h) = (meta.region.w as usize, meta.region.h);
     let mut b = Vec::new();
     let mut mean = Vec::new();
     let mut out = Vec::new();
@@ -300,15 +300,7 @@ pub fn relight_stream(
         let vals = rows * w * CHANNELS;
         reader.read_band(rows, &mut b, &mut mean).map_err(damaged)?;
         out.resize(vals, 0.0);
-        let split = (rows / 2) * w * CHANNELS;
-        let (o0, o1) = out.split_at_mut(split);
-        let (b0, b1) = b.split_at(b_len(rows / 2, w, k));
-        let (m0, m1) = mean.split_at(split);
-        let r = &relighter;
-        std::thread::scope(|s| {
-            s.spawn(move || r.relight_band(b1, m1, o1, w));
-            r.relight_band(b0, m0, o0, w);
-        });
+        relighter.relight_band_par(&b, &mean, &mut out, w);
         sink(y, &out)?;
         y += rows as u32;
     }

@@ -186,6 +186,20 @@ impl Relighter {
         }
         relight_rows(self, b, mean, out, width);
     }
+
+    /// [`Self::relight_band`] on two threads: the band's first `rows / 2` rows here, the rest on
+    /// a second thread (the board has two or more cores; the rows are independent).
+    pub fn relight_band_par(&self, b: &[i16], mean: &[f32], out: &mut [f32], width: usize) {
+        let rows = out.len() / (width * CHANNELS).max(1);
+        let split = (rows / 2) * width * CHANNELS;
+        let (o0, o1) = out.split_at_mut(split);
+        let (b0, b1) = b.split_at(b_len(rows / 2, width, self.k));
+        let (m0, m1) = mean.split_at(split);
+        std::thread::scope(|s| {
+            s.spawn(move || self.relight_band(b1, m1, o1, width));
+            self.relight_band(b0, m0, o0, width);
+        });
+    }
 }
 
 /// The relight loop over whole rows; `inline(always)` so that the AVX2 entry point compiles it
@@ -273,6 +287,10 @@ mod tests {
         for (a, p) in out.iter().zip(&portable) {
             assert!((a - p).abs() <= 1e-5 * (1.0 + p.abs()), "{a} vs {p}");
         }
+        // Split over two threads (1 row and 2 rows), the band is the same to the bit.
+        let mut par = vec![0.0f32; pixels * CHANNELS];
+        relighter.relight_band_par(&b, &mean, &mut par, width);
+        assert_eq!(par, out);
 
         let bound = relighter.error_bound();
         for c in 0..CHANNELS {
