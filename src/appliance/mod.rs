@@ -256,7 +256,7 @@ mod tests {
     impl Carrier for Fake {
         fn signal(&mut self, s: Signal) -> Result<(), ApplianceError> {
             if self.broken_light {
-                return Err(HwError::Indicator { name: "fake".into(), why: "gone".into() }.into());
+                return Err(HwError::Indicator { name: "fake".into(), source: "gone".into() }.into());
             }
             self.signals.push(s);
             Ok(())

@@ -44,7 +44,7 @@ impl LibcameraCamera {
         let thread = std::thread::Builder::new()
             .name("libcamera".into())
             .spawn(move || camera_thread(id, profile, init_tx, cmd_rx, frame_tx))
-            .map_err(|e| CameraError::Device(e.to_string()))?;
+            .map_err(|e| CameraError::Device(e.to_string().into()))?;
         let chosen = match init_rx.recv() {
             Ok(Ok(id)) => id,
             Ok(Err(e)) => {
@@ -155,7 +155,7 @@ fn camera_thread(
     };
     let _ = init.send(Ok(cam.id().to_owned()));
     let Ok(Command::Start(settings, started)) = commands.recv() else { return };
-    let fail = |why: String| CameraError::Device(why);
+    let fail = |why: String| CameraError::Device(why.into());
     let mut active = match cam.acquire() {
         Ok(a) => a,
         Err(e) => {
@@ -174,14 +174,13 @@ fn camera_thread(
         sc.set_size(Size { width: settings.width, height: settings.height });
     }
     if cfgs.validate().is_invalid() {
-        let _ = started.send(Err(CameraError::Settings(format!(
-            "{}x{} is not a valid configuration",
-            settings.width, settings.height
-        ))));
+        let _ = started.send(Err(CameraError::Settings(
+            format!("{}x{} is not a valid configuration", settings.width, settings.height).into(),
+        )));
         return;
     }
     if let Err(e) = active.configure(&mut cfgs) {
-        let _ = started.send(Err(CameraError::Settings(e.to_string())));
+        let _ = started.send(Err(CameraError::Settings(e.into())));
         return;
     }
     let Some(sc) = cfgs.get(0) else { return };
@@ -283,7 +282,7 @@ fn camera_thread(
         });
         let result = decoded
             .map(|image| Frame { image, meta })
-            .ok_or_else(|| CameraError::Device(format!("cannot decode pixel format {:08x}", format.fourcc())));
+            .ok_or_else(|| CameraError::Device(format!("cannot decode pixel format {:08x}", format.fourcc()).into()));
         delivered += 1;
         if frames.send(result).is_err() {
             break;

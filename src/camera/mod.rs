@@ -66,12 +66,12 @@ pub enum CameraError {
     Timeout(Duration),
     #[error("{path}: {source}")]
     Io { path: PathBuf, source: std::io::Error },
-    #[error("frame {path}: {why}")]
-    Frame { path: PathBuf, why: String },
+    #[error("frame {path}: {source}")]
+    Frame { path: PathBuf, source: crate::hw::BoxError },
     #[error("the camera refused the settings: {0}")]
-    Settings(String),
+    Settings(#[source] crate::hw::BoxError),
     #[error("camera device error: {0}")]
-    Device(String),
+    Device(#[source] crate::hw::BoxError),
     #[error("camera not started")]
     NotStarted,
 }

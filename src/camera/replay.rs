@@ -89,8 +89,9 @@ fn raw_frame(
     sidecar: &Sidecar,
     cfa: super::sensor_profile::Cfa,
 ) -> Result<crate::image_io::LinearImage, CameraError> {
-    let bad = |why: String| CameraError::Frame { path: path.to_owned(), why };
-    let img = image::open(path).map_err(|e| bad(e.to_string()))?.into_luma16();
+    let bad = |why: String| CameraError::Frame { path: path.to_owned(), source: why.into() };
+    let img =
+        image::open(path).map_err(|e| CameraError::Frame { path: path.to_owned(), source: e.into() })?.into_luma16();
     let bits = sidecar.bit_depth.unwrap_or(16).clamp(1, 16);
     let profile = super::sensor_profile::SensorProfile {
         name: "recording".into(),
@@ -127,13 +128,13 @@ impl Camera for ReplayCamera {
         self.next += 1;
         let sidecar: Sidecar = match std::fs::read(path.with_extension("json")) {
             Ok(bytes) => serde_json::from_slice(&bytes)
-                .map_err(|e| CameraError::Frame { path: path.with_extension("json"), why: e.to_string() })?,
+                .map_err(|e| CameraError::Frame { path: path.with_extension("json"), source: e.into() })?,
             Err(_) => Sidecar::default(),
         };
         let image = match sidecar.cfa {
             Some(cfa) => raw_frame(path, &sidecar, cfa)?,
             None => image_io::load(path, Transfer::Linear)
-                .map_err(|e| CameraError::Frame { path: path.clone(), why: e.to_string() })?,
+                .map_err(|e| CameraError::Frame { path: path.clone(), source: e.into() })?,
         };
         self.delivered += 1;
         let meta = FrameMeta {
@@ -153,5 +154,25 @@ impl Camera for ReplayCamera {
 
     fn describe(&self) -> String {
         format!("replay of {} frames from {}", self.frames.len(), self.dir.display())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_damaged_sidecar_is_an_error_that_keeps_its_cause() {
+        let tmp = tempfile::tempdir().unwrap();
+        let img = crate::image_io::LinearImage::new(8, 6);
+        crate::image_io::save_linear(&tmp.path().join("frame_0001.ppm"), &img).unwrap();
+        std::fs::write(tmp.path().join("frame_0001.json"), b"{\"sequence\": ").unwrap();
+        let mut cam = ReplayCamera::open(tmp.path(), false).unwrap();
+        cam.started = true;
+        let err = cam.next_frame(Duration::from_millis(10)).unwrap_err();
+        assert!(matches!(err, CameraError::Frame { .. }), "{err}");
+        assert!(err.to_string().contains("frame_0001.json"), "{err}");
+        let cause = std::error::Error::source(&err).expect("the JSON error is kept as the source");
+        assert!(cause.downcast_ref::<serde_json::Error>().is_some(), "{cause}");
     }
 }

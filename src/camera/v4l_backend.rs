@@ -95,7 +95,7 @@ impl V4lCamera {
     fn set(&self, id: u32, value: i64) -> Result<(), CameraError> {
         self.device
             .set_control(Control { id, value: Value::Integer(value) })
-            .map_err(|e| CameraError::Settings(format!("control {id:#x} = {value}: {e}")))
+            .map_err(|e| CameraError::Settings(format!("control {id:#x} = {value}: {e}").into()))
     }
 
     fn read(&self, id: u32) -> Option<i64> {
@@ -109,23 +109,26 @@ impl V4lCamera {
 
 impl Camera for V4lCamera {
     fn start(&mut self, settings: &CameraSettings) -> Result<(), CameraError> {
-        let available = self.device.enum_formats().map_err(|e| CameraError::Device(e.to_string()))?;
+        let available = self.device.enum_formats().map_err(|e| CameraError::Device(e.into()))?;
         let pick = available
             .iter()
             .find_map(|d| bayer(&d.fourcc.repr).map(|b| (d.fourcc, Encoding::Bayer(b.0, b.1, b.2))))
             .or_else(|| available.iter().find(|d| &d.fourcc.repr == b"YUYV").map(|d| (d.fourcc, Encoding::Yuyv)))
             .or_else(|| available.iter().find(|d| &d.fourcc.repr == b"MJPG").map(|d| (d.fourcc, Encoding::Mjpeg)))
             .ok_or_else(|| CameraError::Settings("the camera offers no raw Bayer, YUYV or MJPEG format".into()))?;
-        let mut fmt = self.device.format().map_err(|e| CameraError::Device(e.to_string()))?;
+        let mut fmt = self.device.format().map_err(|e| CameraError::Device(e.into()))?;
         fmt.width = settings.width;
         fmt.height = settings.height;
         fmt.fourcc = FourCC::new(&pick.0.repr);
-        let got = self.device.set_format(&fmt).map_err(|e| CameraError::Settings(e.to_string()))?;
+        let got = self.device.set_format(&fmt).map_err(|e| CameraError::Settings(e.into()))?;
         if (got.width, got.height) != (settings.width, settings.height) {
-            return Err(CameraError::Settings(format!(
-                "asked for {}x{}, the camera gives {}x{}",
-                settings.width, settings.height, got.width, got.height
-            )));
+            return Err(CameraError::Settings(
+                format!(
+                    "asked for {}x{}, the camera gives {}x{}",
+                    settings.width, settings.height, got.width, got.height
+                )
+                .into(),
+            ));
         }
         self.set(CID_EXPOSURE_AUTO, EXPOSURE_MANUAL)?;
         self.set(CID_EXPOSURE_ABSOLUTE, (settings.exposure_us / 100.0).round() as i64)?;
@@ -135,7 +138,7 @@ impl Camera for V4lCamera {
         let _ = self.set(CID_RED_BALANCE, (settings.colour_gains[0] * 256.0).round() as i64);
         let _ = self.set(CID_BLUE_BALANCE, (settings.colour_gains[1] * 256.0).round() as i64);
         let mut stream = v4l::io::mmap::Stream::with_buffers(&self.device, Type::VideoCapture, 4)
-            .map_err(|e| CameraError::Device(format!("cannot map buffers: {e}")))?;
+            .map_err(|e| CameraError::Device(format!("cannot map buffers: {e}").into()))?;
         stream.set_timeout(Duration::from_secs(2));
         self.stream = Some(stream);
         self.format = Some((got, pick.1));
@@ -165,7 +168,9 @@ impl Camera for V4lCamera {
             }
             Encoding::Yuyv => decode::yuyv(data, fmt.width, fmt.height)
                 .ok_or_else(|| CameraError::Device("short YUYV frame".into()))?,
-            Encoding::Mjpeg => decode::mjpeg(data).map_err(|e| CameraError::Device(format!("bad MJPEG frame: {e}")))?,
+            Encoding::Mjpeg => {
+                decode::mjpeg(data).map_err(|e| CameraError::Device(format!("bad MJPEG frame: {e}").into()))?
+            }
         };
         let sequence = u64::from(md.sequence);
         let timestamp_ns = (md.timestamp.sec as u64) * 1_000_000_000 + (md.timestamp.usec as u64) * 1000;

@@ -26,7 +26,7 @@ pub struct GpioButton {
 
 impl GpioButton {
     pub fn open(pin: u8, debounce: Duration, long_press: Duration) -> Result<Self, HwError> {
-        let err = |e| HwError::Button { name: format!("gpio{pin}"), why: gpio_err(pin, e) };
+        let err = |e| HwError::Button { name: format!("gpio{pin}"), source: gpio_err(pin, e).into() };
         let mut input = Gpio::new().and_then(|g| g.get(pin)).map_err(err)?.into_input_pullup();
         let (tx, rx) = mpsc::channel();
         let mut pressed_at: Option<Duration> = None;
@@ -61,7 +61,7 @@ impl GpioIndicator {
     pub fn open(pin: u8) -> Result<Self, HwError> {
         let led = Gpio::new()
             .and_then(|g| g.get(pin))
-            .map_err(|e| HwError::Indicator { name: format!("gpio{pin}"), why: gpio_err(pin, e) })?
+            .map_err(|e| HwError::Indicator { name: format!("gpio{pin}"), source: gpio_err(pin, e).into() })?
             .into_output_low();
         Ok(GpioIndicator { pin, led })
     }
@@ -85,6 +85,7 @@ impl Indicator for GpioIndicator {
             Signal::Done => blink(&mut self.led, 0.5, 0.1),
             Signal::Error => blink(&mut self.led, 4.0, 0.5),
         };
-        result.map_err(|e| HwError::Indicator { name: format!("gpio{}", self.pin), why: gpio_err(self.pin, e) })
+        result
+            .map_err(|e| HwError::Indicator { name: format!("gpio{}", self.pin), source: gpio_err(self.pin, e).into() })
     }
 }

@@ -33,12 +33,15 @@ pub enum Signal {
     Idle,
 }
 
+/// The cause under a hardware error: the backend's own error, or a message where it has none.
+pub type BoxError = Box<dyn std::error::Error + Send + Sync>;
+
 #[derive(Debug, thiserror::Error)]
 pub enum HwError {
-    #[error("indicator {name}: {why}")]
-    Indicator { name: String, why: String },
-    #[error("button {name}: {why}")]
-    Button { name: String, why: String },
+    #[error("indicator {name}: {source}")]
+    Indicator { name: String, source: BoxError },
+    #[error("button {name}: {source}")]
+    Button { name: String, source: BoxError },
     #[error("the {backend} backend is not built in; rebuild with `--features {feature}`")]
     NotBuilt { backend: &'static str, feature: &'static str },
 }

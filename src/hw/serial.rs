@@ -17,7 +17,10 @@ impl SerialIndicator {
     pub fn open(device: &Path, baud: u32, lines: BTreeMap<Signal, String>) -> Result<Self, HwError> {
         let name = device.display().to_string();
         let port = serialport::new(name.clone(), baud).timeout(Duration::from_millis(200)).open().map_err(|e| {
-            HwError::Indicator { name: name.clone(), why: format!("{e} (is the service user in the `dialout` group?)") }
+            HwError::Indicator {
+                name: name.clone(),
+                source: format!("{e} (is the service user in the `dialout` group?)").into(),
+            }
         })?;
         Ok(SerialIndicator { name, port, lines })
     }
@@ -31,7 +34,7 @@ impl Indicator for SerialIndicator {
         self.port
             .write_all(&bytes)
             .and_then(|_| self.port.flush())
-            .map_err(|e| HwError::Indicator { name: self.name.clone(), why: e.to_string() })
+            .map_err(|e| HwError::Indicator { name: self.name.clone(), source: e.into() })
     }
 }
 

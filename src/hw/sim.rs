@@ -19,7 +19,10 @@ impl SimIndicator {
 
 impl Indicator for SimIndicator {
     fn signal(&mut self, s: Signal) -> Result<(), HwError> {
-        self.log.lock().map_err(|_| HwError::Indicator { name: "sim".into(), why: "record poisoned".into() })?.push(s);
+        self.log
+            .lock()
+            .map_err(|_| HwError::Indicator { name: "sim".into(), source: "record poisoned".into() })?
+            .push(s);
         tracing::debug!(?s, "indicator");
         Ok(())
     }
@@ -55,7 +58,7 @@ impl SignalButton {
     pub fn install() -> Result<Self, HwError> {
         let short = Arc::new(std::sync::atomic::AtomicUsize::new(0));
         let long = Arc::new(std::sync::atomic::AtomicUsize::new(0));
-        let err = |e: std::io::Error| HwError::Button { name: "sim".into(), why: e.to_string() };
+        let err = |e: std::io::Error| HwError::Button { name: "sim".into(), source: e.into() };
         signal_hook::flag::register_usize(signal_hook::consts::SIGUSR1, short.clone(), 1).map_err(err)?;
         signal_hook::flag::register_usize(signal_hook::consts::SIGUSR2, long.clone(), 1).map_err(err)?;
         Ok(SignalButton { short, long })
