@@ -1,13 +1,12 @@
 //! What `sweep`, `serve` and the demo all do before the first capture: open the session, or
 //! create it with the right frame size and boxes. A replayed recording has its own frame size,
 //! and one from `probelight synth` carries its boxes, its camera's focal length and its ground
-//! truth (`scene.json`, `truth/`), which the session keeps so that calibration sees the ball in
-//! perspective and `eval` can score against the truth; a camera delivers the board's size.
+//! truth ([`crate::camera::Hints`]), which the session keeps so that calibration sees the ball
+//! in perspective and `eval` can score against the truth; a camera delivers the board's size.
 
 use crate::camera::{replay::ReplayCamera, Camera, CameraError, CameraSpec};
 use crate::probe::{ProbeBox, ProbeError};
 use crate::session::{Manifest, Session, SessionError};
-use crate::synth::SceneInfo;
 use std::path::Path;
 use std::time::Duration;
 
@@ -33,12 +32,6 @@ pub enum SetupError {
     NoProbeBox { how: &'static str },
     #[error("cannot read the size of the first recorded frame in {dir}")]
     FrameSize { dir: String },
-}
-
-/// The boxes a replayed recording carries, if it is one from `probelight synth`.
-pub fn recorded_boxes(spec: &CameraSpec) -> Option<(ProbeBox, ProbeBox)> {
-    let CameraSpec::Replay { dir, .. } = spec else { return None };
-    SceneInfo::recorded_in(dir).map(|info| (info.probe_box, info.target_box))
 }
 
 /// The frames' size: the recording's own for a replay, `camera` (the board's) otherwise.
@@ -67,23 +60,16 @@ pub fn open_or_create(
     if crate::session::store::is_session(dir) {
         return Ok(Session::open(dir)?);
     }
-    let recorded = recorded_boxes(spec);
-    let probe_box = probe_box.or(recorded.map(|r| r.0)).ok_or(SetupError::NoProbeBox { how })?;
+    let hints = spec.hints();
+    let probe_box = probe_box.or(hints.probe_box).ok_or(SetupError::NoProbeBox { how })?;
     let (width, height) = frame_size(spec, camera)?;
     probe_box.validate(width, height)?;
-    let target_box = target_box.or(recorded.map(|r| r.1));
+    let target_box = target_box.or(hints.target_box);
     if let Some(t) = target_box {
         t.validate_target(width, height)?;
     }
     let mut manifest = Manifest::for_camera(width, height, probe_box, target_box, source);
-    if let CameraSpec::Replay { dir: rec, .. } = spec {
-        if let Some(info) = SceneInfo::recorded_in(rec) {
-            manifest.focal_px = info.focal_px;
-            let truth = rec.join("truth");
-            if truth.join("lights.json").exists() {
-                manifest.truth = Some(std::fs::canonicalize(&truth).unwrap_or(truth));
-            }
-        }
-    }
+    manifest.focal_px = hints.focal_px;
+    manifest.truth = hints.truth;
     Ok(Session::create(dir, manifest)?)
 }

@@ -96,6 +96,31 @@ pub enum CameraSpec {
     Libcamera { id: Option<String> },
 }
 
+/// What a camera spec says before the first frame. A recording from `probelight synth` carries
+/// (in its `scene.json`) the boxes, the camera's focal length and its ground truth; a live
+/// camera carries none of these.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Hints {
+    pub probe_box: Option<crate::probe::ProbeBox>,
+    pub target_box: Option<crate::probe::ProbeBox>,
+    /// Focal length in pixels (principal point at the frame centre).
+    pub focal_px: Option<f64>,
+    /// The recording's ground truth (`truth/`, holding `lights.json`).
+    pub truth: Option<PathBuf>,
+    /// The frames are a recording, not the sensor's: a sweep over them may run on a simulated
+    /// clock.
+    pub recorded: bool,
+}
+
+impl CameraSpec {
+    pub fn hints(&self) -> Hints {
+        match self {
+            CameraSpec::Replay { dir, .. } => replay::hints(dir),
+            _ => Hints::default(),
+        }
+    }
+}
+
 impl std::str::FromStr for CameraSpec {
     type Err = CameraError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {

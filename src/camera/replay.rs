@@ -36,6 +36,30 @@ pub struct Sidecar {
     pub white_level: Option<f64>,
 }
 
+/// The part of a recording's `scene.json` a camera user needs (the rest describes the render).
+#[derive(serde::Deserialize)]
+struct RecordedScene {
+    probe_box: crate::probe::ProbeBox,
+    target_box: crate::probe::ProbeBox,
+    #[serde(default)]
+    focal_px: Option<f64>,
+}
+
+/// What the recording in `dir` carries (see [`super::Hints`]).
+pub fn hints(dir: &Path) -> super::Hints {
+    let scene: Option<RecordedScene> =
+        std::fs::read(dir.join("scene.json")).ok().and_then(|b| serde_json::from_slice(&b).ok());
+    let truth = dir.join("truth");
+    super::Hints {
+        probe_box: scene.as_ref().map(|s| s.probe_box),
+        target_box: scene.as_ref().map(|s| s.target_box),
+        focal_px: scene.as_ref().and_then(|s| s.focal_px),
+        truth: (scene.is_some() && truth.join("lights.json").exists())
+            .then(|| std::fs::canonicalize(&truth).unwrap_or(truth)),
+        recorded: true,
+    }
+}
+
 pub struct ReplayCamera {
     dir: PathBuf,
     frames: Vec<PathBuf>,
@@ -174,5 +198,39 @@ mod tests {
         assert!(err.to_string().contains("frame_0001.json"), "{err}");
         let cause = std::error::Error::source(&err).expect("the JSON error is kept as the source");
         assert!(cause.downcast_ref::<serde_json::Error>().is_some(), "{cause}");
+    }
+}
+
+#[cfg(test)]
+mod hint_tests {
+    use crate::camera::{CameraSpec, Hints};
+    use crate::probe::ProbeBox;
+
+    #[test]
+    fn a_recording_tells_its_boxes_focal_length_and_truth_and_a_live_camera_nothing() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path();
+        // A folder of frames alone: recorded, nothing more known.
+        let plain = CameraSpec::Replay { dir: dir.to_owned(), looping: false }.hints();
+        assert_eq!(plain, Hints { recorded: true, ..Hints::default() });
+        // With the scene `probelight synth` writes (extra fields are the renderer's own).
+        std::fs::write(
+            dir.join("scene.json"),
+            br#"{"scene":"x","probe_box":{"x":1,"y":2,"w":30,"h":30},"target_box":{"x":0,"y":0,"w":40,"h":50},"focal_px":490.5,"seed":3}"#,
+        )
+        .unwrap();
+        std::fs::create_dir_all(dir.join("truth")).unwrap();
+        std::fs::write(dir.join("truth/lights.json"), b"[]").unwrap();
+        let h = CameraSpec::Replay { dir: dir.to_owned(), looping: false }.hints();
+        assert_eq!(h.probe_box, Some(ProbeBox { x: 1, y: 2, w: 30, h: 30 }));
+        assert_eq!(h.target_box, Some(ProbeBox { x: 0, y: 0, w: 40, h: 50 }));
+        assert_eq!(h.focal_px, Some(490.5));
+        assert_eq!(h.truth, Some(std::fs::canonicalize(dir.join("truth")).unwrap()));
+        assert!(h.recorded);
+        // A damaged scene is no scene: the frames still replay, with nothing assumed.
+        std::fs::write(dir.join("scene.json"), b"{\"probe_box\": 3").unwrap();
+        let damaged = CameraSpec::Replay { dir: dir.to_owned(), looping: false }.hints();
+        assert_eq!(damaged, Hints { recorded: true, ..Hints::default() });
+        assert_eq!(CameraSpec::V4l { device: "/dev/video0".into() }.hints(), Hints::default());
     }
 }

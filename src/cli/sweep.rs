@@ -38,14 +38,14 @@ pub fn run(a: SweepArgs) -> CliResult {
         Some(c) => c.parse()?,
         None => board.camera_spec(&a.board)?,
     };
-    let recorded = probelight::appliance::setup::recorded_boxes(&spec);
+    let hints = spec.hints();
     let profile = board.sensor_profile(&a.board)?;
     let mut cam = camera::open(&spec, &profile)?;
     let settings = board.camera_settings();
     cam.start(&settings)?;
     let chosen = match a.probe_box {
         BoxChoice::Given(b) => Some(b),
-        BoxChoice::Default => recorded.map(|r| r.0),
+        BoxChoice::Default => hints.probe_box,
         BoxChoice::Auto => {
             let timeout = Duration::from_millis(board.camera.frame_timeout_ms);
             let found = probelight::appliance::setup::locate_probe(cam.as_mut(), timeout)?
@@ -99,9 +99,8 @@ pub fn run(a: SweepArgs) -> CliResult {
         max_rejected: board.camera.max_rejected,
         frame_timeout: Duration::from_millis(board.camera.frame_timeout_ms),
     };
-    let replay = matches!(spec, CameraSpec::Replay { .. });
     let mut clock: Box<dyn Clock> =
-        if replay && !a.realtime { Box::new(SimClock::default()) } else { Box::new(RealClock::default()) };
+        if hints.recorded && !a.realtime { Box::new(SimClock::default()) } else { Box::new(RealClock::default()) };
     // Step mode: each line on stdin is a trigger; `stop` or end of input ends the sweep.
     let stdin = std::io::stdin();
     let mut lines = stdin.lock().lines();
