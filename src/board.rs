@@ -25,6 +25,10 @@ pub struct CameraSection {
     pub max_rejected: u32,
     #[serde(default = "default_frame_timeout_ms")]
     pub frame_timeout_ms: u64,
+    /// Capture with a camera that has no exposure control (see
+    /// [`CameraSettings::allow_unlocked`]).
+    #[serde(default)]
+    pub allow_unlocked_exposure: bool,
 }
 
 fn default_max_rejected() -> u32 {
@@ -186,6 +190,7 @@ impl Board {
             exposure_us: c.exposure_us,
             analogue_gain: c.analogue_gain,
             colour_gains: c.colour_gains,
+            allow_unlocked: c.allow_unlocked_exposure,
         }
     }
 

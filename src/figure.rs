@@ -5,8 +5,8 @@
 //! linear values as sRGB. Colours meant to be seen as given (the colour map, the label grey)
 //! are therefore decoded from sRGB here, so the file shows exactly the colour map's values.
 
-use crate::image_io::LinearImage;
-use crate::probe::transfer::srgb_decode;
+use crate::base::transfer::srgb_decode;
+use crate::base::LinearImage;
 use font8x8::UnicodeFonts;
 
 /// Glyph cell in font pixels.
@@ -116,7 +116,7 @@ pub fn colour_bar(w: u32, h: u32, full_scale: f32, caption: &str, background: [f
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::probe::transfer::srgb_encode;
+    use crate::base::transfer::srgb_encode;
 
     #[test]
     fn text_is_drawn_in_its_colour_and_clipped() {

@@ -14,7 +14,8 @@
 //! * a JPEG whose entropy-coded data ends before its end-of-image marker is truncated (the
 //!   decoder would fill the missing rows with grey), an error naming the file.
 
-use crate::probe::transfer::{srgb8_table, srgb_encode, Transfer};
+use crate::base::transfer::{srgb8_table, srgb_encode, Transfer};
+use crate::base::LinearImage;
 use std::path::{Path, PathBuf};
 
 /// Largest image accepted, in pixels (a 12k × 10k frame), whatever the budget.
@@ -53,41 +54,6 @@ pub enum ImageIoError {
     Write { path: PathBuf, source: image::ImageError },
     #[error("cannot write {path}: unknown extension (use .png, .tif, .tiff, .ppm, .exr, or .jpg for an 8-bit sRGB copy to share)")]
     UnknownExtension { path: PathBuf },
-}
-
-/// A linear RGB image, interleaved, row-major.
-#[derive(Debug, Clone, PartialEq)]
-pub struct LinearImage {
-    pub width: u32,
-    pub height: u32,
-    pub data: Vec<f32>,
-}
-
-impl LinearImage {
-    pub fn new(width: u32, height: u32) -> Self {
-        LinearImage { width, height, data: vec![0.0; width as usize * height as usize * 3] }
-    }
-
-    pub fn pixel(&self, x: u32, y: u32) -> [f32; 3] {
-        let i = (y as usize * self.width as usize + x as usize) * 3;
-        [self.data[i], self.data[i + 1], self.data[i + 2]]
-    }
-
-    pub fn set(&mut self, x: u32, y: u32, rgb: [f32; 3]) {
-        let i = (y as usize * self.width as usize + x as usize) * 3;
-        self.data[i..i + 3].copy_from_slice(&rgb);
-    }
-
-    /// Copy of the rectangle (x, y, w, h), which must lie inside.
-    pub fn crop(&self, x: u32, y: u32, w: u32, h: u32) -> LinearImage {
-        let mut out = LinearImage::new(w, h);
-        for row in 0..h {
-            let src = ((y + row) as usize * self.width as usize + x as usize) * 3;
-            let dst = row as usize * w as usize * 3;
-            out.data[dst..dst + w as usize * 3].copy_from_slice(&self.data[src..src + w as usize * 3]);
-        }
-        out
-    }
 }
 
 /// Bit depth class of a decoded image, which decides the transfer under `Auto`.
@@ -186,7 +152,7 @@ pub fn decode(
         let rgb = img.to_rgb32f();
         let mut v = rgb.into_raw();
         if srgb {
-            v.iter_mut().for_each(|x| *x = crate::probe::transfer::srgb_decode(*x));
+            v.iter_mut().for_each(|x| *x = crate::base::transfer::srgb_decode(*x));
         }
         v
     };
@@ -362,7 +328,7 @@ mod tests {
         let p = dir.path().join("g.png");
         image::RgbImage::from_pixel(2, 2, image::Rgb([128, 128, 128])).save(&p).unwrap();
         let auto = load(&p, Transfer::Auto).unwrap();
-        assert!((auto.data[0] - crate::probe::transfer::srgb_decode(128.0 / 255.0)).abs() < 1e-6);
+        assert!((auto.data[0] - crate::base::transfer::srgb_decode(128.0 / 255.0)).abs() < 1e-6);
         let lin = load(&p, Transfer::Linear).unwrap();
         assert!((lin.data[0] - 128.0 / 255.0).abs() < 1e-6);
     }

@@ -8,6 +8,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod appliance;
+pub mod base;
 pub mod bench;
 pub mod board;
 pub mod camera;

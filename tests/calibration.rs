@@ -1,9 +1,9 @@
 //! Probe calibration on a synthetic sweep: the refined outline, the `.lp` export, synthetic
 //! probes relit with the calibrated ball against the ground truth.
 
+use probelight::base::transfer::Transfer;
 use probelight::probe::calibrate::{BallPreset, CalibOptions};
 use probelight::probe::geometry::Circle;
-use probelight::probe::transfer::Transfer;
 use probelight::session::calib;
 use probelight::session::import::{self, ImportOptions, ProbeLocation};
 use probelight::session::relight::{self, EtaChoice, ProbeSource, Trained};
@@ -51,12 +51,12 @@ fn a_synthetic_sweep_calibrates_its_ball_and_relights_synthetic_lights() {
     let out = synth::synthesize(&opts, &cap, |_, _| {}).unwrap();
     // A rough box, as the ball finder gives one: off by a few pixels and too small.
     let exact = out.info.probe_box;
-    let rough =
-        probelight::probe::ProbeBox { x: exact.x + 3, y: exact.y.saturating_sub(2), w: exact.w - 5, h: exact.h - 5 };
+    let rough = probelight::base::Rect { x: exact.x + 3, y: exact.y.saturating_sub(2), w: exact.w - 5, h: exact.h - 5 };
     let imp = ImportOptions {
         probe: ProbeLocation::InFrame(rough),
         target_box: Some(out.info.target_box),
         transfer: Transfer::Linear,
+        focal_px: probelight::camera::replay::hints(&cap).focal_px,
     };
     let session = import::import(&cap, &tmp.path().join("s"), &imp, |_, _| {}).unwrap();
     assert!(session.manifest.focal_px.is_some(), "the recording's focal length reaches the manifest");
@@ -158,7 +158,7 @@ fn a_synthetic_sweep_calibrates_its_ball_and_relights_synthetic_lights() {
         let mut old = probelight::probe::ball::render_ball(
             &probelight::probe::brdf::Material::SNOOKER_BALL,
             &set,
-            &set.disc_light(spec.direction, spec.spread_deg.to_radians(), [1.0; 3], 1.0),
+            &set.disc_light(spec.direction.into(), spec.spread_deg.to_radians(), [1.0; 3], 1.0),
         );
         let mean: f64 = trained.priors.iter().map(|p| p.mean.iter().sum::<f64>()).sum();
         let have: f64 = old.iter().map(|&x| f64::from(x)).sum();
@@ -212,6 +212,7 @@ fn a_dome_of_known_lights_is_found_and_relit_by_direction() {
         probe: ProbeLocation::InFrame(out.info.probe_box),
         target_box: Some(out.info.target_box),
         transfer: Transfer::Linear,
+        focal_px: probelight::camera::replay::hints(&cap).focal_px,
     };
     let dir = tmp.path().join("s");
     import::import(&cap, &dir, &imp, |_, _| {}).unwrap();

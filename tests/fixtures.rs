@@ -1,8 +1,8 @@
 //! Recorded fixtures: the synthetic sweep in `tests/fixtures/still-life-16` and the damaged
 //! images in `tests/bad-inputs` (see tests/fixtures/README.md).
 
+use probelight::base::transfer::Transfer;
 use probelight::image_io;
-use probelight::probe::transfer::Transfer;
 use probelight::session::eval;
 use probelight::session::import::{self, ImportOptions, ProbeLocation};
 use probelight::session::relight::Trained;
@@ -56,6 +56,7 @@ fn the_recorded_sweep_relights_better_than_the_baselines() {
         probe: ProbeLocation::InFrame(info.probe_box),
         target_box: Some(info.target_box),
         transfer: Transfer::Linear,
+        focal_px: probelight::camera::replay::hints(&fixture()).focal_px,
     };
     let session = import::import(&fixture(), &tmp.path().join("s"), &opts, |_, _| {}).unwrap();
     assert_eq!(session.manifest.truth.as_deref().map(|p| p.ends_with("truth")), Some(true));

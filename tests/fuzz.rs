@@ -10,8 +10,9 @@
 
 mod common;
 
-use probelight::image_io::{self, LinearImage};
-use probelight::probe::transfer::Transfer;
+use probelight::base::transfer::Transfer;
+use probelight::base::LinearImage;
+use probelight::image_io;
 use probelight::session::{frame::FrameReader, CaptureMeta, Session};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
@@ -217,17 +218,18 @@ fn damaged_sessions_open_or_say_why_never_a_panic() {
         format_version: probelight::session::FORMAT_VERSION,
         width: 16,
         height: 12,
-        probe_box: Some(probelight::probe::ProbeBox { x: 0, y: 0, w: 8, h: 8 }),
+        probe_box: Some(probelight::base::Rect { x: 0, y: 0, w: 8, h: 8 }),
         target_box: None,
         transfer: Transfer::Linear,
         source: "fuzz".into(),
         truth: None,
         focal_px: None,
+        exposure_unlocked: false,
     };
     let mut s = Session::create(&good, manifest).unwrap();
     let mut frame = LinearImage::new(16, 12);
     frame.data.iter_mut().enumerate().for_each(|(i, x)| *x = (i % 9) as f32 / 8.0);
-    let probe = vec![0.25f32; probelight::solver::fixed::PROBE_LEN];
+    let probe = vec![0.25f32; probelight::base::PROBE_LEN];
     for _ in 0..3 {
         s.add_capture(&frame, &probe, CaptureMeta::default()).unwrap();
     }

@@ -1,8 +1,9 @@
 //! End to end through the library: a tiny synthetic sweep is imported, trained, relit and scored;
 //! bad inputs give errors that name the file and leave no session behind.
 
-use probelight::image_io::{self, LinearImage};
-use probelight::probe::transfer::Transfer;
+use probelight::base::transfer::Transfer;
+use probelight::base::LinearImage;
+use probelight::image_io;
 use probelight::session::eval;
 use probelight::session::import::{self, ImportError, ImportOptions, ProbeLocation};
 use probelight::session::relight::{self, ProbeSource, Trained};
@@ -31,6 +32,7 @@ fn import_opts(out: &synth::SynthOutput) -> ImportOptions {
         probe: ProbeLocation::InFrame(out.info.probe_box),
         target_box: Some(out.info.target_box),
         transfer: Transfer::Linear,
+        focal_px: out.info.focal_px,
     }
 }
 
@@ -86,7 +88,7 @@ fn synthetic_lights_and_envmaps_render_with_the_calibrated_ball() {
     train::train(&session, &TrainOptions { calibration, ..TrainOptions::default() }).unwrap();
     let trained = Trained::load(&session).unwrap();
     let env = tmp.path().join("venice.hdr");
-    std::fs::write(&env, synth::ENVMAPS[0].1).unwrap();
+    std::fs::write(&env, probelight::probe::envmap::BUILTIN[0].1).unwrap();
     let mask: std::collections::HashSet<usize> = probelight::probe::mask_indices().into_iter().collect();
     let mut energies = Vec::new();
     for source in [
@@ -143,7 +145,7 @@ fn bad_inputs_are_named_and_leave_nothing_behind() {
     // A probe box outside the frame.
     std::fs::write(&frame, &bytes).unwrap();
     let mut outside = opts.clone();
-    outside.probe = ProbeLocation::InFrame(probelight::probe::ProbeBox { x: 110, y: 0, w: 40, h: 40 });
+    outside.probe = ProbeLocation::InFrame(probelight::base::Rect { x: 110, y: 0, w: 40, h: 40 });
     let err = import::import(&cap, &target, &outside, |_, _| {}).unwrap_err().to_string();
     assert!(err.contains("outside"), "{err}");
 

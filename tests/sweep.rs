@@ -3,13 +3,13 @@
 use probelight::appliance::sweep::{Event, Mode, State, Sweep};
 use probelight::appliance::ApplianceError;
 use probelight::appliance::{run_sweep, Rig, SimClock};
+use probelight::base::transfer::Transfer;
 use probelight::camera::lock::ExposureLock;
 use probelight::camera::replay::ReplayCamera;
 use probelight::camera::Camera;
 use probelight::camera::{CameraError, CameraSettings};
 use probelight::hw::sim::SimIndicator;
 use probelight::hw::Signal;
-use probelight::probe::transfer::Transfer;
 use probelight::session::{Manifest, Session};
 use probelight::synth::SceneInfo;
 use std::path::{Path, PathBuf};
@@ -30,6 +30,7 @@ fn settings(info: &SceneInfo) -> CameraSettings {
         exposure_us: 10_000.0,
         analogue_gain: 1.0,
         colour_gains: [1.0, 1.0],
+        allow_unlocked: false,
     }
 }
 
@@ -209,7 +210,7 @@ fn the_probe_is_found_automatically_in_the_first_frames() {
     let flat: Vec<_> = frames
         .iter()
         .enumerate()
-        .map(|(i, f)| image_io::LinearImage { data: vec![0.2 + 0.05 * i as f32; f.data.len()], ..f.clone() })
+        .map(|(i, f)| probelight::base::LinearImage { data: vec![0.2 + 0.05 * i as f32; f.data.len()], ..f.clone() })
         .collect();
     assert_eq!(locate(&flat), None);
 }

@@ -15,9 +15,11 @@ pub const KEYS: &[Key] = &[
     Key { name: "sweep.captures", values: "N" },
     Key { name: "sweep.mode", values: "continuous|step" },
     Key { name: "echo", values: "on|off" },
+    Key { name: "camera.allow_unlocked_exposure", values: "on|off" },
 ];
 
-/// The settings the keys reach: the board's sweep and the console's echo.
+/// The settings the keys reach: the board's sweep, whether a camera without an exposure
+/// control may be used (taken when the camera is next opened), and the console's echo.
 pub struct Settings<'a> {
     pub board: &'a mut Board,
     pub echo: &'a mut bool,
@@ -30,6 +32,9 @@ impl Settings<'_> {
             "sweep.captures" => Reply::ok(self.board.sweep.captures.to_string()),
             "sweep.mode" => Reply::ok(format!("{:?}", self.board.sweep.mode).to_lowercase()),
             "echo" => Reply::ok(if *self.echo { "on" } else { "off" }),
+            "camera.allow_unlocked_exposure" => {
+                Reply::ok(if self.board.camera.allow_unlocked_exposure { "on" } else { "off" })
+            }
             other => Reply::err(
                 Code::Key,
                 format!(
@@ -69,6 +74,10 @@ impl Settings<'_> {
                 *self.echo = value == "on";
                 Reply::ok(format!("echo={value}"))
             }
+            ("camera.allow_unlocked_exposure", "on" | "off") => {
+                self.board.camera.allow_unlocked_exposure = value == "on";
+                Reply::ok(format!("camera.allow_unlocked_exposure={value}"))
+            }
             _ => Reply::err(
                 Code::Key,
                 format!(
@@ -96,7 +105,12 @@ mod tests {
         }
         assert!(matches!(s.get("nope"), Reply::Err { code: Code::Key, .. }));
         let Reply::Err { message, .. } = s.set("nope", "1") else { panic!() };
-        assert_eq!(message, "settable: sweep.interval_ms N, sweep.captures N, sweep.mode continuous|step, echo on|off");
+        assert_eq!(
+            message,
+            "settable: sweep.interval_ms N, sweep.captures N, sweep.mode continuous|step, echo on|off, camera.allow_unlocked_exposure on|off"
+        );
+        assert!(matches!(s.set("camera.allow_unlocked_exposure", "on"), Reply::Ok(_)));
+        assert!(s.board.camera_settings().allow_unlocked, "the next camera opened may be unlocked");
         assert!(matches!(s.set("sweep.captures", "2"), Reply::Err { code: Code::Range, .. }));
     }
 }

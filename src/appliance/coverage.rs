@@ -1,10 +1,10 @@
 //! Live coverage: which parts of the probe the sweep has lit so far, as the per-pixel maximum of
 //! the probe grids over the captures, so the operator sees where light is still missing.
 
+use crate::base::LinearImage;
+use crate::base::{PROBE_LEN, PROBE_RES};
 use crate::figure::{draw_text, fill, line_height};
-use crate::image_io::LinearImage;
 use crate::probe::{in_mask, mask_indices};
-use crate::solver::fixed::{PROBE_LEN, PROBE_RES};
 
 /// A probe pixel counts as lit once its brightest capture reached this share of the brightest
 /// pixel of all (what `coverage` on the console and the sweep's summary report).

@@ -1,17 +1,20 @@
 //! The appliance: the sweep state machine ([`sweep`]) and the driver that runs it against a
 //! camera, an indicator and the session store.
 
+mod app;
 pub mod config;
 pub mod coverage;
 pub mod notify;
 pub mod serve;
+pub use app::Appliance;
 pub mod setup;
 pub mod sweep;
 
+use crate::base::Rect;
 use crate::camera::lock::ExposureLock;
 use crate::camera::{Camera, CameraError};
 use crate::hw::{HwError, Indicator, Signal};
-use crate::probe::{self, ProbeBox, ProbeError};
+use crate::probe::{self, ProbeError};
 use crate::session::{CaptureMeta, CaptureRecord, Session, SessionError};
 use coverage::Coverage;
 use std::time::{Duration, Instant};
@@ -76,7 +79,7 @@ pub struct Rig<'a> {
     pub indicator: &'a mut dyn Indicator,
     pub session: &'a mut Session,
     pub lock: ExposureLock,
-    pub probe_box: ProbeBox,
+    pub probe_box: Rect,
     pub max_rejected: u32,
     pub frame_timeout: Duration,
 }

@@ -4,8 +4,9 @@
 //! truth ([`crate::camera::Hints`]), which the session keeps so that calibration sees the ball
 //! in perspective and `eval` can score against the truth; a camera delivers the board's size.
 
+use crate::base::Rect;
 use crate::camera::{replay::ReplayCamera, Camera, CameraError, CameraSpec};
-use crate::probe::{ProbeBox, ProbeError};
+use crate::probe::{self, ProbeError};
 use crate::session::{Manifest, Session, SessionError};
 use std::path::Path;
 use std::time::Duration;
@@ -14,7 +15,7 @@ use std::time::Duration;
 pub const LOCATE_FRAMES: usize = 8;
 
 /// The ball found in the camera's next [`LOCATE_FRAMES`] frames (`None`: not found).
-pub fn locate_probe(cam: &mut dyn Camera, frame_timeout: Duration) -> Result<Option<ProbeBox>, CameraError> {
+pub fn locate_probe(cam: &mut dyn Camera, frame_timeout: Duration) -> Result<Option<Rect>, CameraError> {
     let frames =
         (0..LOCATE_FRAMES).map(|_| cam.next_frame(frame_timeout).map(|f| f.image)).collect::<Result<Vec<_>, _>>()?;
     Ok(crate::probe::locate::locate(&frames))
@@ -52,8 +53,8 @@ pub fn open_or_create(
     dir: &Path,
     camera: (u32, u32),
     spec: &CameraSpec,
-    probe_box: Option<ProbeBox>,
-    target_box: Option<ProbeBox>,
+    probe_box: Option<Rect>,
+    target_box: Option<Rect>,
     source: String,
     how: &'static str,
 ) -> Result<Session, SetupError> {
@@ -63,13 +64,22 @@ pub fn open_or_create(
     let hints = spec.hints();
     let probe_box = probe_box.or(hints.probe_box).ok_or(SetupError::NoProbeBox { how })?;
     let (width, height) = frame_size(spec, camera)?;
-    probe_box.validate(width, height)?;
+    probe::check_probe_box(probe_box, width, height)?;
     let target_box = target_box.or(hints.target_box);
     if let Some(t) = target_box {
-        t.validate_target(width, height)?;
+        probe::check_target_box(t, width, height)?;
     }
     let mut manifest = Manifest::for_camera(width, height, probe_box, target_box, source);
     manifest.focal_px = hints.focal_px;
     manifest.truth = hints.truth;
     Ok(Session::create(dir, manifest)?)
+}
+/// Records in the session that `camera` (started) cannot lock its exposure, if so; returns
+/// whether it is unlocked.
+pub fn note_exposure(session: &mut Session, camera: &dyn Camera) -> Result<bool, SessionError> {
+    if camera.exposure_locked() {
+        return Ok(false);
+    }
+    session.mark_exposure_unlocked()?;
+    Ok(true)
 }

@@ -6,8 +6,8 @@
 //! * YUYV 4:2:2 (BT.601, limited range) and MJPEG: decoded to sRGB-encoded RGB, then linearised.
 
 use super::sensor_profile::SensorProfile;
-use crate::image_io::LinearImage;
-use crate::probe::transfer::srgb8_table;
+use crate::base::transfer::srgb8_table;
+use crate::base::LinearImage;
 
 /// Demosaics a raw frame given as codes, row-major.
 pub fn demosaic(raw: &[u16], width: u32, height: u32, profile: &SensorProfile, gains: [f64; 2]) -> LinearImage {
@@ -48,17 +48,36 @@ pub fn demosaic(raw: &[u16], width: u32, height: u32, profile: &SensorProfile, g
     out
 }
 
+/// The sensor's colour matrix (camera RGB to linear sRGB primaries) applied to `rgb`, negative
+/// results clipped to 0.
 fn apply_matrix(profile: &SensorProfile, rgb: [f32; 3]) -> [f32; 3] {
     match profile.colour_matrix {
         None => rgb,
         Some(m) => {
-            let mut o = [0.0f32; 3];
-            for r in 0..3 {
-                o[r] = (0..3).map(|c| m[r][c] as f32 * rgb[c]).sum::<f32>().max(0.0);
-            }
-            o
+            let m = nalgebra::Matrix3::from_fn(|r, c| m[r][c] as f32);
+            (m * nalgebra::Vector3::from(rgb)).map(|v| v.max(0.0)).into()
         }
     }
+}
+
+/// Packed 24-bit RGB (`bgr`: bytes in B, G, R order), sRGB-encoded, rows `stride` bytes apart, to
+/// linear RGB.
+pub fn rgb24(buf: &[u8], width: u32, height: u32, stride: usize, bgr: bool) -> Option<LinearImage> {
+    let row = width as usize * 3;
+    if height == 0 || stride < row || buf.len() < stride * (height as usize - 1) + row {
+        return None;
+    }
+    let table = srgb8_table();
+    let mut out = LinearImage::new(width, height);
+    for y in 0..height as usize {
+        let src = &buf[y * stride..y * stride + row];
+        let dst = &mut out.data[y * row..(y + 1) * row];
+        for (d, s) in dst.chunks_exact_mut(3).zip(src.chunks_exact(3)) {
+            let (r, g, b) = if bgr { (s[2], s[1], s[0]) } else { (s[0], s[1], s[2]) };
+            d.copy_from_slice(&[table[r as usize], table[g as usize], table[b as usize]]);
+        }
+    }
+    Some(out)
 }
 
 /// YUYV 4:2:2, BT.601 limited range, to linear RGB.
@@ -134,20 +153,56 @@ mod tests {
     }
 
     #[test]
+    fn the_colour_matrix_maps_rows_to_outputs_and_clips_below_zero() {
+        let mut p = SensorProfile {
+            name: "t".into(),
+            bits: 12,
+            black_level: 0.0,
+            white_level: 4095.0,
+            cfa: Cfa::Rggb,
+            colour_matrix: None,
+        };
+        assert_eq!(apply_matrix(&p, [0.1, 0.2, 0.3]), [0.1, 0.2, 0.3]);
+        // Row r gives output channel r: out = (2 R − B, G, B − R).
+        p.colour_matrix = Some([[2.0, 0.0, -1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 1.0]]);
+        let out = apply_matrix(&p, [0.4, 0.2, 0.1]);
+        let want = [0.7, 0.2, 0.0];
+        for c in 0..3 {
+            assert!((out[c] - want[c]).abs() < 1e-6, "{out:?}");
+        }
+    }
+
+    #[test]
+    fn rgb24_decodes_both_byte_orders_and_skips_row_padding() {
+        // 2 × 2, rows padded to 8 bytes: red, green / blue, white.
+        let rows = [[255u8, 0, 0, 0, 255, 0, 9, 9], [0, 0, 255, 255, 255, 255, 9, 9]];
+        let buf: Vec<u8> = rows.concat();
+        let img = rgb24(&buf, 2, 2, 8, false).unwrap();
+        assert_eq!(img.pixel(0, 0), [1.0, 0.0, 0.0]);
+        assert_eq!(img.pixel(1, 0), [0.0, 1.0, 0.0]);
+        assert_eq!(img.pixel(0, 1), [0.0, 0.0, 1.0]);
+        assert_eq!(img.pixel(1, 1), [1.0, 1.0, 1.0]);
+        let swapped = rgb24(&buf, 2, 2, 8, true).unwrap();
+        assert_eq!(swapped.pixel(0, 0), [0.0, 0.0, 1.0]);
+        assert!(rgb24(&buf[..13], 2, 2, 8, false).is_none());
+        assert!(rgb24(&buf, 2, 2, 5, false).is_none());
+    }
+
+    #[test]
     fn yuyv_grey_and_mjpeg_decode() {
         // Y = 126 (mid grey in limited range), no chroma.
         let buf = [126u8, 128, 126, 128].repeat(8);
         let img = yuyv(&buf, 4, 4).unwrap();
         let p = img.pixel(1, 2);
         assert!((p[0] - p[1]).abs() < 1e-6 && (p[1] - p[2]).abs() < 1e-6);
-        assert!((p[0] - crate::probe::transfer::srgb_decode(128.0 / 255.0)).abs() < 0.01);
+        assert!((p[0] - crate::base::transfer::srgb_decode(128.0 / 255.0)).abs() < 0.01);
         assert!(yuyv(&buf[..10], 4, 4).is_none());
         let mut jpeg = Vec::new();
         image::RgbImage::from_pixel(8, 8, image::Rgb([200, 200, 200]))
             .write_to(&mut std::io::Cursor::new(&mut jpeg), image::ImageFormat::Jpeg)
             .unwrap();
         let j = mjpeg(&jpeg).unwrap();
-        assert!((j.pixel(3, 3)[0] - crate::probe::transfer::srgb_decode(200.0 / 255.0)).abs() < 0.02);
+        assert!((j.pixel(3, 3)[0] - crate::base::transfer::srgb_decode(200.0 / 255.0)).abs() < 0.02);
         assert!(mjpeg(&jpeg[..20]).is_err());
     }
 }

@@ -4,6 +4,11 @@
 //! and hands decoded frames over a channel. The sweep asks for the raw stream where the sensor
 //! offers one and sets AeEnable off, a fixed ExposureTime and AnalogueGain, AwbEnable off and fixed
 //! ColourGains in every request; each completed request's metadata reports what the sensor did.
+//!
+//! libcamera 0.3's Rust binding cannot list a camera's controls, so whether the exposure can be
+//! locked is read from the first completed request: a pipeline that controls exposure reports
+//! `ExposureTime` in its metadata. One that does not (the kernel's `vimc`) is refused with
+//! [`CameraError::NoExposureControl`] unless the settings allow an unlocked exposure.
 
 use super::decode::{self, RawPacking};
 use super::sensor_profile::{Cfa, SensorProfile};
@@ -20,7 +25,8 @@ use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender, SyncSender};
 use std::time::Duration;
 
 enum Command {
-    Start(CameraSettings, SyncSender<Result<(), CameraError>>),
+    /// Start streaming; the reply says whether the exposure is locked.
+    Start(CameraSettings, SyncSender<Result<bool, CameraError>>),
     Stop,
 }
 
@@ -29,10 +35,14 @@ pub struct LibcameraCamera {
     frames: Receiver<Result<Frame, CameraError>>,
     id: String,
     started: bool,
+    locked: bool,
     /// The thread that owns the camera manager; joined on drop so that libcamera is torn down
     /// before the process can exit (exiting during its teardown crashes).
     thread: Option<std::thread::JoinHandle<()>>,
 }
+
+/// How long the first frame may take after streaming starts.
+const FIRST_FRAME: Duration = Duration::from_secs(5);
 
 const HINT: &str = "libcamera lists no cameras: check the ribbon cable, `camera_auto_detect=1` (or the sensor's dtoverlay) in /boot/firmware/config.txt, and that the service user is in the `video` group";
 
@@ -57,7 +67,14 @@ impl LibcameraCamera {
                 return Err(CameraError::Device("the libcamera thread ended".into()));
             }
         };
-        Ok(LibcameraCamera { commands: cmd_tx, frames: frame_rx, id: chosen, started: false, thread: Some(thread) })
+        Ok(LibcameraCamera {
+            commands: cmd_tx,
+            frames: frame_rx,
+            id: chosen,
+            started: false,
+            locked: true,
+            thread: Some(thread),
+        })
     }
 }
 
@@ -65,7 +82,7 @@ impl Camera for LibcameraCamera {
     fn start(&mut self, settings: &CameraSettings) -> Result<(), CameraError> {
         let (tx, rx) = mpsc::sync_channel(1);
         self.commands.send(Command::Start(*settings, tx)).map_err(|_| CameraError::Vanished { after: 0 })?;
-        rx.recv().map_err(|_| CameraError::Vanished { after: 0 })??;
+        self.locked = rx.recv().map_err(|_| CameraError::Vanished { after: 0 })??;
         self.started = true;
         Ok(())
     }
@@ -89,6 +106,10 @@ impl Camera for LibcameraCamera {
 
     fn describe(&self) -> String {
         format!("libcamera {}", self.id)
+    }
+
+    fn exposure_locked(&self) -> bool {
+        self.locked
     }
 }
 
@@ -234,14 +255,36 @@ fn camera_thread(
             return;
         }
     }
-    let _ = started.send(Ok(()));
+    // The first completed request tells whether the pipeline controls exposure.
+    let mut first = match done_rx.recv_timeout(FIRST_FRAME) {
+        Ok(r) => Some(r),
+        Err(_) => {
+            let _ = started.send(Err(CameraError::Timeout(FIRST_FRAME)));
+            let _ = active.stop();
+            return;
+        }
+    };
+    let reports_exposure = first.as_ref().is_some_and(|r| r.metadata().get::<controls::ExposureTime>().is_ok());
+    if !reports_exposure && !settings.allow_unlocked {
+        let _ = started.send(Err(CameraError::NoExposureControl {
+            camera: format!("libcamera {}", cam.id()),
+            control: "ExposureTime",
+        }));
+        let _ = active.stop();
+        return;
+    }
+    let _ = started.send(Ok(reports_exposure));
     let bayer = bayer_format(format.fourcc(), format.modifier());
     let mut delivered = 0u64;
     loop {
         if let Ok(Command::Stop) = commands.try_recv() {
             break;
         }
-        let mut req = match done_rx.recv_timeout(Duration::from_millis(200)) {
+        let next = match first.take() {
+            Some(r) => Ok(r),
+            None => done_rx.recv_timeout(Duration::from_millis(200)),
+        };
+        let mut req = match next {
             Ok(r) => r,
             Err(RecvTimeoutError::Timeout) => continue,
             Err(RecvTimeoutError::Disconnected) => {
@@ -277,6 +320,13 @@ fn camera_thread(
                 }
                 None if format.fourcc() == u32::from_le_bytes(*b"YUYV") => decode::yuyv(data, size.width, size.height),
                 None if format.fourcc() == u32::from_le_bytes(*b"MJPG") => decode::mjpeg(data).ok(),
+                // DRM's BGR888 is R, G, B in memory; RGB888 is B, G, R.
+                None if format.fourcc() == u32::from_le_bytes(*b"BG24") => {
+                    decode::rgb24(data, size.width, size.height, stride, false)
+                }
+                None if format.fourcc() == u32::from_le_bytes(*b"RG24") => {
+                    decode::rgb24(data, size.width, size.height, stride, true)
+                }
                 None => None,
             }
         });

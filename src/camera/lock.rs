@@ -63,6 +63,7 @@ mod tests {
             exposure_us: 10_000.0,
             analogue_gain: 2.0,
             colour_gains: [1.8, 1.4],
+            allow_unlocked: false,
         })
     }
 

@@ -18,7 +18,7 @@ pub mod sensor_profile;
 #[cfg(feature = "v4l")]
 mod v4l_backend;
 
-use crate::image_io::LinearImage;
+use crate::base::LinearImage;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -31,6 +31,11 @@ pub struct CameraSettings {
     pub analogue_gain: f64,
     /// Red and blue white-balance gains (green is 1).
     pub colour_gains: [f64; 2],
+    /// Capture even when the camera has no exposure control to lock (its brightness may then
+    /// drift over the sweep); the session is recorded as unlocked. Off by default: such a
+    /// camera is refused with [`CameraError::NoExposureControl`].
+    #[serde(default)]
+    pub allow_unlocked: bool,
 }
 
 /// What the sensor reported for a frame (`None`: the backend cannot tell).
@@ -56,7 +61,7 @@ pub enum CameraError {
     NoCamera { backend: &'static str, hint: String },
     #[error("the {backend} backend is not built in; rebuild with `--features {feature}`")]
     NotBuilt { backend: &'static str, feature: &'static str },
-    #[error("cannot parse camera `{spec}`: use replay:DIR, v4l:/dev/videoN or libcamera[:ID]")]
+    #[error("cannot parse camera `{spec}`: use replay:DIR, v4l:/dev/videoN[@FOURCC] or libcamera[:ID]")]
     BadSpec { spec: String },
     #[error("the camera stopped delivering frames after frame {after} (unplugged?)")]
     Vanished { after: u64 },
@@ -68,6 +73,10 @@ pub enum CameraError {
     Io { path: PathBuf, source: std::io::Error },
     #[error("frame {path}: {source}")]
     Frame { path: PathBuf, source: crate::hw::BoxError },
+    #[error(
+        "{camera} has no {control} control, so its exposure cannot be locked and the captures' brightness may drift; to capture anyway set `allow_unlocked_exposure = true` under [camera] in the board profile (or pass --allow-unlocked-exposure); the session is then recorded as unlocked"
+    )]
+    NoExposureControl { camera: String, control: &'static str },
     #[error("the camera refused the settings: {0}")]
     Settings(#[source] crate::hw::BoxError),
     #[error("camera device error: {0}")]
@@ -86,14 +95,29 @@ pub trait Camera: Send {
     fn stop(&mut self) -> Result<(), CameraError>;
     /// A line for status output.
     fn describe(&self) -> String;
+    /// Whether the exposure is locked while streaming (false: started with
+    /// [`CameraSettings::allow_unlocked`] on a camera without an exposure control).
+    fn exposure_locked(&self) -> bool {
+        true
+    }
 }
 
 /// Which backend, as given by `--camera` or the board profile.
 #[derive(Debug, Clone, PartialEq)]
 pub enum CameraSpec {
-    Replay { dir: PathBuf, looping: bool },
-    V4l { device: PathBuf },
-    Libcamera { id: Option<String> },
+    Replay {
+        dir: PathBuf,
+        looping: bool,
+    },
+    /// A V4L2 device, with the pixel format to ask for (a FourCC such as `YUYV`, `RGB3`,
+    /// `BA81`); without one, raw Bayer is preferred, then YUYV, 24-bit RGB and MJPEG.
+    V4l {
+        device: PathBuf,
+        format: Option<[u8; 4]>,
+    },
+    Libcamera {
+        id: Option<String>,
+    },
 }
 
 /// What a camera spec says before the first frame. A recording from `probelight synth` carries
@@ -101,8 +125,8 @@ pub enum CameraSpec {
 /// camera carries none of these.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Hints {
-    pub probe_box: Option<crate::probe::ProbeBox>,
-    pub target_box: Option<crate::probe::ProbeBox>,
+    pub probe_box: Option<crate::base::Rect>,
+    pub target_box: Option<crate::base::Rect>,
     /// Focal length in pixels (principal point at the frame centre).
     pub focal_px: Option<f64>,
     /// The recording's ground truth (`truth/`, holding `lights.json`).
@@ -129,8 +153,20 @@ impl std::str::FromStr for CameraSpec {
         match (kind, rest) {
             ("replay", Some(dir)) if !dir.is_empty() => Ok(CameraSpec::Replay { dir: dir.into(), looping: false }),
             ("replay-loop", Some(dir)) if !dir.is_empty() => Ok(CameraSpec::Replay { dir: dir.into(), looping: true }),
-            ("v4l", Some(dev)) if !dev.is_empty() => Ok(CameraSpec::V4l { device: dev.into() }),
-            ("v4l", None) => Ok(CameraSpec::V4l { device: "/dev/video0".into() }),
+            ("v4l", Some(rest)) if !rest.is_empty() => {
+                let (dev, format) = match rest.rsplit_once('@') {
+                    Some((dev, f)) => {
+                        let f: [u8; 4] = format!("{f:<4}").into_bytes().try_into().map_err(|_| bad())?;
+                        (dev, Some(f))
+                    }
+                    None => (rest, None),
+                };
+                if dev.is_empty() {
+                    return Err(bad());
+                }
+                Ok(CameraSpec::V4l { device: dev.into(), format })
+            }
+            ("v4l", None) => Ok(CameraSpec::V4l { device: "/dev/video0".into(), format: None }),
             ("libcamera", id) => Ok(CameraSpec::Libcamera { id: id.filter(|i| !i.is_empty()).map(str::to_owned) }),
             _ => Err(bad()),
         }
@@ -142,7 +178,9 @@ pub fn open(spec: &CameraSpec, profile: &sensor_profile::SensorProfile) -> Resul
     match spec {
         CameraSpec::Replay { dir, looping } => Ok(Box::new(replay::ReplayCamera::open(dir, *looping)?)),
         #[cfg(feature = "v4l")]
-        CameraSpec::V4l { device } => Ok(Box::new(v4l_backend::V4lCamera::open(device, profile.clone())?)),
+        CameraSpec::V4l { device, format } => {
+            Ok(Box::new(v4l_backend::V4lCamera::open(device, profile.clone(), *format)?))
+        }
         #[cfg(not(feature = "v4l"))]
         CameraSpec::V4l { .. } => {
             let _ = profile;
@@ -164,7 +202,22 @@ mod tests {
     #[test]
     fn specs_parse() {
         assert_eq!("replay:/x".parse::<CameraSpec>().unwrap(), CameraSpec::Replay { dir: "/x".into(), looping: false });
-        assert_eq!("v4l".parse::<CameraSpec>().unwrap(), CameraSpec::V4l { device: "/dev/video0".into() });
+        assert_eq!(
+            "v4l".parse::<CameraSpec>().unwrap(),
+            CameraSpec::V4l { device: "/dev/video0".into(), format: None }
+        );
+        assert_eq!(
+            "v4l:/dev/video3@YUYV".parse::<CameraSpec>().unwrap(),
+            CameraSpec::V4l { device: "/dev/video3".into(), format: Some(*b"YUYV") }
+        );
+        // A short FourCC is padded with spaces, as V4L2 spells `Y10 `.
+        assert_eq!(
+            "v4l:/dev/video0@Y10".parse::<CameraSpec>().unwrap(),
+            CameraSpec::V4l { device: "/dev/video0".into(), format: Some(*b"Y10 ") }
+        );
+        for bad in ["v4l:@YUYV", "v4l:/dev/video0@TOOLONG"] {
+            assert!(bad.parse::<CameraSpec>().is_err(), "{bad}");
+        }
         assert_eq!("libcamera".parse::<CameraSpec>().unwrap(), CameraSpec::Libcamera { id: None });
         assert!("replay:".parse::<CameraSpec>().is_err());
         assert!("webcam".parse::<CameraSpec>().is_err());
@@ -208,7 +261,7 @@ mod tests {
     #[test]
     fn v4l_without_a_device_says_no_camera_found() {
         let r = open(
-            &CameraSpec::V4l { device: "/dev/video-probelight-none".into() },
+            &CameraSpec::V4l { device: "/dev/video-probelight-none".into(), format: None },
             &sensor_profile::SensorProfile::generic(),
         );
         match r {

@@ -6,8 +6,8 @@
 //! unplugged mid-sweep would be; `looping` starts over instead (sequence numbers keep growing).
 
 use super::{Camera, CameraError, CameraSettings, Frame, FrameMeta};
+use crate::base::transfer::Transfer;
 use crate::image_io;
-use crate::probe::transfer::Transfer;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -39,8 +39,8 @@ pub struct Sidecar {
 /// The part of a recording's `scene.json` a camera user needs (the rest describes the render).
 #[derive(serde::Deserialize)]
 struct RecordedScene {
-    probe_box: crate::probe::ProbeBox,
-    target_box: crate::probe::ProbeBox,
+    probe_box: crate::base::Rect,
+    target_box: crate::base::Rect,
     #[serde(default)]
     focal_px: Option<f64>,
 }
@@ -112,7 +112,7 @@ fn raw_frame(
     path: &Path,
     sidecar: &Sidecar,
     cfa: super::sensor_profile::Cfa,
-) -> Result<crate::image_io::LinearImage, CameraError> {
+) -> Result<crate::base::LinearImage, CameraError> {
     let bad = |why: String| CameraError::Frame { path: path.to_owned(), source: why.into() };
     let img =
         image::open(path).map_err(|e| CameraError::Frame { path: path.to_owned(), source: e.into() })?.into_luma16();
@@ -188,7 +188,7 @@ mod tests {
     #[test]
     fn a_damaged_sidecar_is_an_error_that_keeps_its_cause() {
         let tmp = tempfile::tempdir().unwrap();
-        let img = crate::image_io::LinearImage::new(8, 6);
+        let img = crate::base::LinearImage::new(8, 6);
         crate::image_io::save_linear(&tmp.path().join("frame_0001.ppm"), &img).unwrap();
         std::fs::write(tmp.path().join("frame_0001.json"), b"{\"sequence\": ").unwrap();
         let mut cam = ReplayCamera::open(tmp.path(), false).unwrap();
@@ -203,8 +203,8 @@ mod tests {
 
 #[cfg(test)]
 mod hint_tests {
+    use crate::base::Rect;
     use crate::camera::{CameraSpec, Hints};
-    use crate::probe::ProbeBox;
 
     #[test]
     fn a_recording_tells_its_boxes_focal_length_and_truth_and_a_live_camera_nothing() {
@@ -222,8 +222,8 @@ mod hint_tests {
         std::fs::create_dir_all(dir.join("truth")).unwrap();
         std::fs::write(dir.join("truth/lights.json"), b"[]").unwrap();
         let h = CameraSpec::Replay { dir: dir.to_owned(), looping: false }.hints();
-        assert_eq!(h.probe_box, Some(ProbeBox { x: 1, y: 2, w: 30, h: 30 }));
-        assert_eq!(h.target_box, Some(ProbeBox { x: 0, y: 0, w: 40, h: 50 }));
+        assert_eq!(h.probe_box, Some(Rect { x: 1, y: 2, w: 30, h: 30 }));
+        assert_eq!(h.target_box, Some(Rect { x: 0, y: 0, w: 40, h: 50 }));
         assert_eq!(h.focal_px, Some(490.5));
         assert_eq!(h.truth, Some(std::fs::canonicalize(dir.join("truth")).unwrap()));
         assert!(h.recorded);
@@ -231,6 +231,6 @@ mod hint_tests {
         std::fs::write(dir.join("scene.json"), b"{\"probe_box\": 3").unwrap();
         let damaged = CameraSpec::Replay { dir: dir.to_owned(), looping: false }.hints();
         assert_eq!(damaged, Hints { recorded: true, ..Hints::default() });
-        assert_eq!(CameraSpec::V4l { device: "/dev/video0".into() }.hints(), Hints::default());
+        assert_eq!(CameraSpec::V4l { device: "/dev/video0".into(), format: None }.hints(), Hints::default());
     }
 }

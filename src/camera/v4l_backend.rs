@@ -1,9 +1,15 @@
 //! V4L2 / UVC cameras through the `v4l` crate.
 //!
 //! Format negotiation prefers raw Bayer (demosaiced with the sensor profile), then YUYV, then
-//! MJPEG, at the requested size. Exposure and white balance are set manually through V4L2
+//! 24-bit RGB, then MJPEG, at the requested size (or the format the camera spec names,
+//! `v4l:/dev/videoN@FOURCC`). Exposure and white balance are set manually through V4L2
 //! controls; UVC reports no per-frame exposure, so after every frame the controls are read back
 //! and reported as the frame's metadata, which the exposure lock then checks.
+//!
+//! A camera without an exposure control (`V4L2_CID_EXPOSURE_ABSOLUTE`; the kernel's `vivid`
+//! has none) cannot hold its brightness over a sweep: it is refused
+//! ([`CameraError::NoExposureControl`]) unless the settings allow an unlocked exposure. Gain
+//! (with auto gain off) and white balance are set where the camera has them and read back.
 
 use super::decode::{self, RawPacking};
 use super::sensor_profile::{Cfa, SensorProfile};
@@ -22,14 +28,36 @@ const CID_EXPOSURE_ABSOLUTE: u32 = 0x009a_0902; // units of 100 µs
 const CID_AUTO_WHITE_BALANCE: u32 = 0x0098_090c;
 const CID_RED_BALANCE: u32 = 0x0098_090e;
 const CID_BLUE_BALANCE: u32 = 0x0098_090f;
+const CID_AUTOGAIN: u32 = 0x0098_0912;
 const CID_GAIN: u32 = 0x0098_0913;
 const EXPOSURE_MANUAL: i64 = 1;
+
+/// V4L2 gain codes per unit of analogue gain (drivers differ; 16 is the common fixed-point
+/// choice, and 1.0 stays inside vivid's and most UVC cameras' 0–255 range).
+const GAIN_UNIT: f64 = 16.0;
+
+fn gain_code(gain: f64) -> i64 {
+    (gain * GAIN_UNIT).round() as i64
+}
 
 #[derive(Clone, Copy)]
 enum Encoding {
     Bayer(RawPacking, u32, Cfa),
     Yuyv,
+    /// Packed 24-bit RGB; `true` for B, G, R byte order.
+    Rgb24(bool),
     Mjpeg,
+}
+
+/// How a FourCC is decoded, if it can be.
+fn encoding(fourcc: &[u8; 4]) -> Option<Encoding> {
+    match fourcc {
+        b"YUYV" => Some(Encoding::Yuyv),
+        b"RGB3" => Some(Encoding::Rgb24(false)),
+        b"BGR3" => Some(Encoding::Rgb24(true)),
+        b"MJPG" => Some(Encoding::Mjpeg),
+        other => bayer(other).map(|(p, b, c)| Encoding::Bayer(p, b, c)),
+    }
 }
 
 pub struct V4lCamera {
@@ -39,21 +67,29 @@ pub struct V4lCamera {
     stream: Option<v4l::io::mmap::Stream<'static>>,
     format: Option<(v4l::Format, Encoding)>,
     settings: Option<CameraSettings>,
+    /// The FourCC the spec asks for, if any.
+    want: Option<[u8; 4]>,
+    /// Started without an exposure control (allowed by the settings).
+    unlocked: bool,
+    /// Gain was set (so it is read back into each frame's metadata).
+    gain_set: bool,
     delivered: u64,
 }
 
 fn bayer(fourcc: &[u8; 4]) -> Option<(RawPacking, u32, Cfa)> {
-    // 8-bit: RGGB BGGR GRBG GBRG; 10/12/16-bit in 16-bit containers: RG10 BG12 …; packed: pRAA …
+    // 8-bit: RGGB BA81 (BGGR) GRBG GBRG; 10/12-bit in 16-bit containers: RG10 BG10 BA10 (GRBG)
+    // GB10 …; 16-bit: RG16 BYR2 (BGGR) GR16 GB16; MIPI-packed: pRAA …
     let cfa_of = |s: &[u8]| match s {
         b"RG" => Some(Cfa::Rggb),
         b"BG" => Some(Cfa::Bggr),
-        b"GR" => Some(Cfa::Grbg),
+        b"GR" | b"BA" => Some(Cfa::Grbg),
         b"GB" => Some(Cfa::Gbrg),
         _ => None,
     };
     match fourcc {
         b"RGGB" => Some((RawPacking::Eight, 8, Cfa::Rggb)),
-        b"BGGR" => Some((RawPacking::Eight, 8, Cfa::Bggr)),
+        b"BGGR" | b"BA81" => Some((RawPacking::Eight, 8, Cfa::Bggr)),
+        b"BYR2" => Some((RawPacking::Sixteen, 16, Cfa::Bggr)),
         b"GRBG" => Some((RawPacking::Eight, 8, Cfa::Grbg)),
         b"GBRG" => Some((RawPacking::Eight, 8, Cfa::Gbrg)),
         [a, b, b'1', b'0'] => cfa_of(&[*a, *b]).map(|c| (RawPacking::Sixteen, 10, c)),
@@ -67,7 +103,7 @@ fn bayer(fourcc: &[u8; 4]) -> Option<(RawPacking, u32, Cfa)> {
 }
 
 impl V4lCamera {
-    pub fn open(path: &Path, profile: SensorProfile) -> Result<Self, CameraError> {
+    pub fn open(path: &Path, profile: SensorProfile, want: Option<[u8; 4]>) -> Result<Self, CameraError> {
         if !path.exists() {
             return Err(CameraError::NoCamera {
                 backend: "v4l",
@@ -88,6 +124,9 @@ impl V4lCamera {
             stream: None,
             format: None,
             settings: None,
+            want,
+            unlocked: false,
+            gain_set: false,
             delivered: 0,
         })
     }
@@ -110,33 +149,97 @@ impl V4lCamera {
 impl Camera for V4lCamera {
     fn start(&mut self, settings: &CameraSettings) -> Result<(), CameraError> {
         let available = self.device.enum_formats().map_err(|e| CameraError::Device(e.into()))?;
-        let pick = available
-            .iter()
-            .find_map(|d| bayer(&d.fourcc.repr).map(|b| (d.fourcc, Encoding::Bayer(b.0, b.1, b.2))))
-            .or_else(|| available.iter().find(|d| &d.fourcc.repr == b"YUYV").map(|d| (d.fourcc, Encoding::Yuyv)))
-            .or_else(|| available.iter().find(|d| &d.fourcc.repr == b"MJPG").map(|d| (d.fourcc, Encoding::Mjpeg)))
-            .ok_or_else(|| CameraError::Settings("the camera offers no raw Bayer, YUYV or MJPEG format".into()))?;
+        let offered = |f: &[u8; 4]| available.iter().any(|d| &d.fourcc.repr == f);
+        let pick = match self.want {
+            Some(want) => {
+                let enc = encoding(&want).ok_or_else(|| {
+                    CameraError::Settings(format!("cannot decode {}", String::from_utf8_lossy(&want)).into())
+                })?;
+                if !offered(&want) {
+                    let names: Vec<String> = available.iter().map(|d| d.fourcc.to_string()).collect();
+                    return Err(CameraError::Settings(
+                        format!(
+                            "{} is not offered; the camera offers {}",
+                            String::from_utf8_lossy(&want),
+                            names.join(" ")
+                        )
+                        .into(),
+                    ));
+                }
+                (want, enc)
+            }
+            None => available
+                .iter()
+                .find_map(|d| bayer(&d.fourcc.repr).map(|b| (d.fourcc.repr, Encoding::Bayer(b.0, b.1, b.2))))
+                .or_else(|| {
+                    [*b"YUYV", *b"RGB3", *b"BGR3", *b"MJPG"]
+                        .into_iter()
+                        .find(|f| offered(f))
+                        .and_then(|f| encoding(&f).map(|e| (f, e)))
+                })
+                .ok_or_else(|| {
+                    CameraError::Settings("the camera offers no raw Bayer, YUYV, 24-bit RGB or MJPEG format".into())
+                })?,
+        };
         let mut fmt = self.device.format().map_err(|e| CameraError::Device(e.into()))?;
         fmt.width = settings.width;
         fmt.height = settings.height;
-        fmt.fourcc = FourCC::new(&pick.0.repr);
+        fmt.fourcc = FourCC::new(&pick.0);
         let got = self.device.set_format(&fmt).map_err(|e| CameraError::Settings(e.into()))?;
         if (got.width, got.height) != (settings.width, settings.height) {
+            let sizes: Vec<String> = self
+                .device
+                .enum_framesizes(FourCC::new(&pick.0))
+                .unwrap_or_default()
+                .into_iter()
+                .flat_map(|f| f.size.to_discrete())
+                .map(|d| format!("{}x{}", d.width, d.height))
+                .collect();
             return Err(CameraError::Settings(
                 format!(
-                    "asked for {}x{}, the camera gives {}x{}",
-                    settings.width, settings.height, got.width, got.height
+                    "asked for {}x{}, the camera gives {}x{} in {} (it offers {}); set width and height under [camera] in the board profile",
+                    settings.width,
+                    settings.height,
+                    got.width,
+                    got.height,
+                    String::from_utf8_lossy(&pick.0),
+                    if sizes.is_empty() { "no discrete sizes".to_owned() } else { sizes.join(" ") }
                 )
                 .into(),
             ));
         }
-        self.set(CID_EXPOSURE_AUTO, EXPOSURE_MANUAL)?;
-        self.set(CID_EXPOSURE_ABSOLUTE, (settings.exposure_us / 100.0).round() as i64)?;
-        // Gain and white balance are optional on UVC; a camera without them keeps its fixed values.
-        let _ = self.set(CID_GAIN, (settings.analogue_gain * 16.0).round() as i64);
-        let _ = self.set(CID_AUTO_WHITE_BALANCE, 0);
-        let _ = self.set(CID_RED_BALANCE, (settings.colour_gains[0] * 256.0).round() as i64);
-        let _ = self.set(CID_BLUE_BALANCE, (settings.colour_gains[1] * 256.0).round() as i64);
+        let controls: Vec<u32> = self.device.query_controls().unwrap_or_default().iter().map(|c| c.id).collect();
+        let has = |id: u32| controls.contains(&id);
+        self.unlocked = false;
+        if has(CID_EXPOSURE_ABSOLUTE) {
+            if has(CID_EXPOSURE_AUTO) {
+                self.set(CID_EXPOSURE_AUTO, EXPOSURE_MANUAL)?;
+            }
+            self.set(CID_EXPOSURE_ABSOLUTE, (settings.exposure_us / 100.0).round() as i64)?;
+        } else if settings.allow_unlocked {
+            tracing::warn!(camera = %self.describe(), "no exposure control: capturing with an unlocked exposure");
+            self.unlocked = true;
+        } else {
+            return Err(CameraError::NoExposureControl {
+                camera: self.describe(),
+                control: "exposure_time_absolute (V4L2_CID_EXPOSURE_ABSOLUTE)",
+            });
+        }
+        // Gain and white balance are optional; a camera without them keeps its fixed values.
+        if has(CID_AUTOGAIN) {
+            self.set(CID_AUTOGAIN, 0)?;
+        }
+        self.gain_set = has(CID_GAIN);
+        if self.gain_set {
+            self.set(CID_GAIN, gain_code(settings.analogue_gain))?;
+        }
+        if has(CID_AUTO_WHITE_BALANCE) {
+            self.set(CID_AUTO_WHITE_BALANCE, 0)?;
+        }
+        if has(CID_RED_BALANCE) && has(CID_BLUE_BALANCE) {
+            self.set(CID_RED_BALANCE, (settings.colour_gains[0] * 256.0).round() as i64)?;
+            self.set(CID_BLUE_BALANCE, (settings.colour_gains[1] * 256.0).round() as i64)?;
+        }
         let mut stream = v4l::io::mmap::Stream::with_buffers(&self.device, Type::VideoCapture, 4)
             .map_err(|e| CameraError::Device(format!("cannot map buffers: {e}").into()))?;
         stream.set_timeout(Duration::from_secs(2));
@@ -168,6 +271,8 @@ impl Camera for V4lCamera {
             }
             Encoding::Yuyv => decode::yuyv(data, fmt.width, fmt.height)
                 .ok_or_else(|| CameraError::Device("short YUYV frame".into()))?,
+            Encoding::Rgb24(bgr) => decode::rgb24(data, fmt.width, fmt.height, fmt.stride as usize, bgr)
+                .ok_or_else(|| CameraError::Device("short RGB frame".into()))?,
             Encoding::Mjpeg => {
                 decode::mjpeg(data).map_err(|e| CameraError::Device(format!("bad MJPEG frame: {e}").into()))?
             }
@@ -182,7 +287,7 @@ impl Camera for V4lCamera {
             timestamp_ns,
             // A camera back in auto exposure reports an exposure the lock will refuse.
             exposure_us: if auto.is_some_and(|a| a != EXPOSURE_MANUAL) { Some(f64::NAN) } else { exposure },
-            analogue_gain: None,
+            analogue_gain: if self.gain_set { self.read(CID_GAIN).map(|g| g as f64 / GAIN_UNIT) } else { None },
             colour_gains: None,
         };
         Ok(Frame { image, meta })
@@ -195,5 +300,9 @@ impl Camera for V4lCamera {
 
     fn describe(&self) -> String {
         format!("V4L2 camera {}", self.path.display())
+    }
+
+    fn exposure_locked(&self) -> bool {
+        !self.unlocked
     }
 }

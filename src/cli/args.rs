@@ -1,8 +1,8 @@
 //! Argument definitions (names and flags as DESIGN.md gives them).
 
 use clap::{Parser, Subcommand};
+use probelight::base::{Rect, Transfer};
 use probelight::probe::calibrate::BallPreset;
-use probelight::probe::{transfer::Transfer, ProbeBox};
 use probelight::solver::Eta;
 use std::path::PathBuf;
 
@@ -57,7 +57,7 @@ pub enum Command {
         /// X,Y,S,S in pixels, square, a little larger than the ball (default for a `probelight
         /// synth` recording: the box in its scene.json; with --probe-dir: found in the pictures).
         #[arg(long, value_parser = parse_box)]
-        probe_box: Option<ProbeBox>,
+        probe_box: Option<Rect>,
         /// Probe shot in separate pictures, matched to the frames by sorted name.
         #[arg(long)]
         probe_dir: Option<PathBuf>,
@@ -66,7 +66,7 @@ pub enum Command {
         session: PathBuf,
         /// The region to relight, X,Y,W,H in pixels (default: the whole frame, or the recording's).
         #[arg(long, value_parser = parse_box)]
-        target_box: Option<ProbeBox>,
+        target_box: Option<Rect>,
         /// How pixel values map to light: auto (8-bit files are sRGB, deeper ones linear), linear, srgb.
         #[arg(long, default_value = "auto")]
         transfer: Transfer,
@@ -167,13 +167,17 @@ pub enum Command {
         #[arg(long)]
         probe_box: Option<String>,
         #[arg(long, value_parser = parse_box)]
-        target_box: Option<ProbeBox>,
+        target_box: Option<Rect>,
         /// Captures in the sweep (default: the board's).
         #[arg(long)]
         captures: Option<usize>,
         /// Pace continuous captures by the wall clock even when replaying.
         #[arg(long)]
         realtime: bool,
+        /// Capture with a camera that has no exposure control (the session is recorded as
+        /// unlocked); the board's `allow_unlocked_exposure` does the same.
+        #[arg(long)]
+        allow_unlocked_exposure: bool,
     },
     /// The appliance: button, console, indicator, camera and store, until SIGTERM.
     Serve {
@@ -202,8 +206,8 @@ pub enum Command {
     },
 }
 
-fn parse_box(s: &str) -> Result<ProbeBox, String> {
-    s.parse::<ProbeBox>().map_err(|e| e.to_string())
+fn parse_box(s: &str) -> Result<Rect, String> {
+    s.parse::<Rect>().map_err(|e| e.to_string())
 }
 
 /// Parses `X,Y,Z[:SPREAD]` (spread in degrees, 0 to 90).

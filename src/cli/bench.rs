@@ -3,13 +3,13 @@
 //! one phase's allocations do not count against another's.
 
 use super::CliResult;
+use probelight::base::LinearImage;
+use probelight::base::Rect;
+use probelight::base::PROBE_LEN;
 use probelight::bench;
-use probelight::image_io::LinearImage;
-use probelight::probe::ProbeBox;
 use probelight::session::relight::{self, ProbeSource, Trained};
 use probelight::session::train::{self, TrainOptions};
 use probelight::session::{CaptureMeta, Manifest, Session};
-use probelight::solver::fixed::PROBE_LEN;
 use probelight::solver::MapOptions;
 use std::path::Path;
 use std::time::Instant;
@@ -53,8 +53,7 @@ pub fn phase(name: &str, dir: &Path, captures: usize, width: u32, height: u32) -
             if session_dir.exists() {
                 std::fs::remove_dir_all(&session_dir)?;
             }
-            let manifest =
-                Manifest::for_camera(width, height, ProbeBox { x: 0, y: 0, w: 64, h: 64 }, None, "bench".into());
+            let manifest = Manifest::for_camera(width, height, Rect { x: 0, y: 0, w: 64, h: 64 }, None, "bench".into());
             let mut s = Session::create(&session_dir, manifest)?;
             let mask = probelight::probe::mask_indices();
             let data = bench::probe_data(mask.len(), captures, 3);

@@ -15,25 +15,30 @@ use probelight::synth::{self, SynthOptions};
 pub fn dispatch(cmd: Command) -> CliResult {
     match cmd {
         Command::Import { dir, probe_box, probe_dir, session, target_box, transfer } => {
-            let recorded = synth::SceneInfo::recorded_in(&dir);
+            let hints = probelight::camera::replay::hints(&dir);
+            let recorded = hints.probe_box.zip(hints.target_box);
             let (probe, target_box) = match (probe_box, probe_dir, recorded) {
                 (b, Some(d), _) => (ProbeLocation::Separate { dir: d, probe_box: b }, target_box),
                 (Some(b), None, _) => (ProbeLocation::InFrame(b), target_box),
-                (None, None, Some(info)) => {
+                (None, None, Some((recorded_probe, recorded_target))) => {
+                    let target = target_box.unwrap_or(recorded_target);
                     println!(
-                        "using the boxes recorded in {}: --probe-box {} --target-box {}",
-                        dir.join("scene.json").display(),
-                        info.probe_box,
-                        target_box.unwrap_or(info.target_box)
+                        "using the boxes recorded with {}: --probe-box {recorded_probe} --target-box {target}",
+                        dir.display()
                     );
-                    (ProbeLocation::InFrame(info.probe_box), Some(target_box.unwrap_or(info.target_box)))
+                    (ProbeLocation::InFrame(recorded_probe), Some(target))
                 }
                 (None, None, None) => {
                     return Err("give --probe-box X,Y,W,H (where the ball is in the frames) or --probe-dir DIR".into())
                 }
             };
             let bar = progress_bar("import");
-            let s = import::import(&dir, &session, &ImportOptions { probe, target_box, transfer }, advance(&bar))?;
+            let s = import::import(
+                &dir,
+                &session,
+                &ImportOptions { probe, target_box, transfer, focal_px: hints.focal_px },
+                advance(&bar),
+            )?;
             bar.finish_and_clear();
             println!(
                 "imported {} captures of {}x{} into {}",
@@ -122,31 +127,34 @@ pub fn dispatch(cmd: Command) -> CliResult {
                 }
             }
             let grid = relight::probe_grid(&s, &trained, &source)?;
-            let (sols, which) = relight::solve_source(&s, &trained, &source, &grid, choice, second_pass)?;
-            let written = relight::relight_to_file(&s, &trained, &sols, &out)?;
-            let probe = relight::write_probe(&out, &grid)?;
+            let relit = relight::relight_grid(&s, &trained, &source, &grid, choice, second_pass, &out)?;
             if let Some(csv) = coefficients {
-                relight::write_coefficients(&csv, &s, &trained, &sols)?;
+                relight::write_coefficients(&csv, &s, &trained, &relit.solutions)?;
             }
-            let etas: Vec<String> = sols.iter().map(|s| format!("{:.3e}", s.eta_relative)).collect();
             println!(
-                "wrote {}, {} and the probe used, {} (η/σ₁² per channel {} by {which}, storage error ≤ {:.1e})",
-                written.image.display(),
-                written.preview.display(),
-                probe.display(),
-                etas.join("/"),
-                written.error_bound.iter().cloned().fold(0.0, f64::max)
+                "wrote {}, {} and the probe used, {} (η/σ₁² per channel {} by {}, storage error ≤ {:.1e})",
+                relit.written.image.display(),
+                relit.written.preview.display(),
+                relit.probe.display(),
+                relit.etas(),
+                relit.eta_by,
+                relit.written.error_bound.iter().cloned().fold(0.0, f64::max)
             );
-            let outside = trained.outside_span(&grid);
-            if outside > relight::OUTSIDE_SPAN_WARNING {
-                eprintln!(
-                    "warning: {:.0} % of this probe lies outside what the captures span: the light asked for was never captured, expect a poor relight",
-                    100.0 * outside
-                );
+            if let Some(w) = relit.warning() {
+                eprintln!("warning: {w}");
             }
             Ok(())
         }
-        Command::Sweep { board, session, camera, probe_box, target_box, captures, realtime } => {
+        Command::Sweep {
+            board,
+            session,
+            camera,
+            probe_box,
+            target_box,
+            captures,
+            realtime,
+            allow_unlocked_exposure,
+        } => {
             let probe_box = match probe_box.as_deref() {
                 None => super::sweep::BoxChoice::Default,
                 Some("auto") => super::sweep::BoxChoice::Auto,
@@ -160,6 +168,7 @@ pub fn dispatch(cmd: Command) -> CliResult {
                 target_box,
                 captures,
                 realtime,
+                allow_unlocked_exposure,
             })
         }
         Command::Serve { board, console, sessions, camera } => serve(&board, console, sessions, camera),
@@ -280,7 +289,7 @@ fn serve(
     camera: Option<String>,
 ) -> CliResult {
     use probelight::appliance::notify::Notifier;
-    use probelight::appliance::serve::{self, Appliance};
+    use probelight::appliance::{serve, Appliance};
     use probelight::console::transport::{ConsoleIo, SerialConsole, StdioConsole};
     use std::sync::atomic::AtomicBool;
     use std::sync::Arc;

@@ -5,11 +5,11 @@
 use super::CliResult;
 use probelight::appliance::sweep::{Event, Mode, Sweep};
 use probelight::appliance::{run_sweep, Clock, RealClock, Rig, SimClock};
+use probelight::base::Rect;
 use probelight::board::{Board, SweepMode};
 use probelight::camera::lock::ExposureLock;
 use probelight::camera::{self, CameraSpec};
 use probelight::hw;
-use probelight::probe::ProbeBox;
 use probelight::session::Session;
 use std::io::{BufRead, Write};
 use std::path::PathBuf;
@@ -19,7 +19,7 @@ use std::time::Duration;
 pub enum BoxChoice {
     Default,
     Auto,
-    Given(ProbeBox),
+    Given(Rect),
 }
 
 pub struct SweepArgs {
@@ -27,9 +27,10 @@ pub struct SweepArgs {
     pub session: PathBuf,
     pub camera: Option<String>,
     pub probe_box: BoxChoice,
-    pub target_box: Option<ProbeBox>,
+    pub target_box: Option<Rect>,
     pub captures: Option<usize>,
     pub realtime: bool,
+    pub allow_unlocked_exposure: bool,
 }
 
 pub fn run(a: SweepArgs) -> CliResult {
@@ -41,7 +42,8 @@ pub fn run(a: SweepArgs) -> CliResult {
     let hints = spec.hints();
     let profile = board.sensor_profile(&a.board)?;
     let mut cam = camera::open(&spec, &profile)?;
-    let settings = board.camera_settings();
+    let mut settings = board.camera_settings();
+    settings.allow_unlocked |= a.allow_unlocked_exposure;
     cam.start(&settings)?;
     let chosen = match a.probe_box {
         BoxChoice::Given(b) => Some(b),
@@ -74,6 +76,9 @@ pub fn run(a: SweepArgs) -> CliResult {
             "give --probe-box X,Y,W,H or --probe-box auto",
         )?
     };
+    if probelight::appliance::setup::note_exposure(&mut session, cam.as_ref())? {
+        eprintln!("warning: {} cannot lock its exposure; the session is recorded as unlocked", cam.describe());
+    }
     let probe_box = session.manifest.probe_box.ok_or("the session has no probe box")?;
     let mut indicator = hw::open_indicator(&board.indicator)?;
     let target = a.captures.unwrap_or(board.sweep.captures);

@@ -57,7 +57,7 @@ pub enum Command {
     Status,
     Sweep(SweepCmd),
     Capture,
-    ProbeBox(Option<[u32; 4]>),
+    Rect(Option<[u32; 4]>),
     Train { rank: Option<u32> },
     RelightLight { direction: [f64; 3], spread_deg: Option<f64> },
     RelightEnvmap(String),
@@ -164,13 +164,13 @@ pub fn parse(line: &str) -> Result<Command, ParseError> {
             }
             Ok(Command::Sweep(SweepCmd::Start { interval_ms, step, captures }))
         }
-        ("probe", ["box", "auto"]) => Ok(Command::ProbeBox(None)),
+        ("probe", ["box", "auto"]) => Ok(Command::Rect(None)),
         ("probe", ["box", x, y, w, h]) => {
             let v = [count(x, "X")?, count(y, "Y")?, count(w, "W")?, count(h, "H")?];
             if v[2] == 0 || v[3] == 0 {
                 return Err(err(Code::Range, "the box needs a positive width and height"));
             }
-            Ok(Command::ProbeBox(Some(v)))
+            Ok(Command::Rect(Some(v)))
         }
         ("train", []) => Ok(Command::Train { rank: None }),
         ("train", ["rank", k]) => match count(k, "the rank")? {
@@ -223,8 +223,8 @@ mod tests {
             parse("sweep start step"),
             Ok(Command::Sweep(SweepCmd::Start { interval_ms: None, step: true, captures: None }))
         );
-        assert_eq!(parse("probe box 1 2 30 40"), Ok(Command::ProbeBox(Some([1, 2, 30, 40]))));
-        assert_eq!(parse("probe box auto"), Ok(Command::ProbeBox(None)));
+        assert_eq!(parse("probe box 1 2 30 40"), Ok(Command::Rect(Some([1, 2, 30, 40]))));
+        assert_eq!(parse("probe box auto"), Ok(Command::Rect(None)));
         assert_eq!(
             parse("relight light 0 1 1 40"),
             Ok(Command::RelightLight { direction: [0.0, 1.0, 1.0], spread_deg: Some(40.0) })

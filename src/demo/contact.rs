@@ -1,8 +1,9 @@
 //! The contact sheet: labelled rows of equally sized tiles, each with a caption, written as an
 //! 8-bit sRGB PNG (see [`crate::figure`] for the labels and the error colour map).
 
+use crate::base::LinearImage;
 use crate::figure::{self, draw_text, fill, line_height, text_width};
-use crate::image_io::{self, ImageIoError, LinearImage};
+use crate::image_io::{self, ImageIoError};
 use std::path::Path;
 
 /// One tile and the line written under it.

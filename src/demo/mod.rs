@@ -7,13 +7,14 @@ pub mod contact;
 
 use crate::appliance::sweep::{Mode, Sweep};
 use crate::appliance::{run_sweep, Rig, SimClock};
+use crate::base::transfer::Transfer;
+use crate::base::LinearImage;
 use crate::camera::lock::ExposureLock;
 use crate::camera::replay::ReplayCamera;
 use crate::camera::{Camera, CameraSettings, CameraSpec};
 use crate::figure;
 use crate::hw::sim::SimIndicator;
-use crate::image_io::{self, LinearImage};
-use crate::probe::transfer::Transfer;
+use crate::image_io;
 use crate::session::eval::{self, EvalReport};
 use crate::session::relight::{self, ProbeSource, Trained};
 use crate::session::train::{self, TrainOptions};
@@ -141,7 +142,7 @@ pub fn run(
             ));
         }
     }
-    for (name, bytes) in synth::ENVMAPS {
+    for (name, bytes) in crate::probe::envmap::BUILTIN {
         let path = env_dir.join(format!("{name}.hdr"));
         std::fs::write(&path, bytes)?;
         let truth = out.truth.iter().find(|t| t.name == *name).map(|t| capture.join(&t.target));
@@ -236,6 +237,7 @@ fn sweep_recording(
         exposure_us: 10_000.0,
         analogue_gain: 1.0,
         colour_gains: [1.0, 1.0],
+        allow_unlocked: false,
     };
     let mut camera = ReplayCamera::open(recording, false)?;
     camera.start(&settings)?;

@@ -8,11 +8,11 @@
 //! The ball is seen orthographically along −Z (the grid's pixel (x, y) has the normal
 //! `(u, w, √(1 − u² − w²))` with `u, w ∈ [−1, 1]`), and a ball has no cast shadows on itself.
 
-use super::brdf::{dot, reflect, Material, Vec3};
+use super::brdf::{reflect, Material, Vec3};
 use super::directions::DirectionSet;
 use super::geometry::BallView;
 use super::in_mask;
-use crate::solver::fixed::{PROBE_LEN, PROBE_RES};
+use crate::base::{PROBE_LEN, PROBE_RES};
 
 /// Indices of the directions with any radiance, so that sparse lights cost little.
 pub fn active(radiance: &[[f32; 3]]) -> Vec<usize> {
@@ -29,7 +29,7 @@ pub fn shade(
     active: &[usize],
     mut visible: impl FnMut(usize) -> bool,
 ) -> [f64; 3] {
-    let cos_v = dot(n, v);
+    let cos_v = n.dot(&v);
     if cos_v <= 0.0 {
         return [0.0; 3];
     }
@@ -41,7 +41,7 @@ pub fn shade(
     let mut out = [0.0; 3];
     for &k in active {
         let d = set.dirs[k];
-        let cos_l = dot(n, d);
+        let cos_l = n.dot(&d);
         if cos_l <= 0.0 || !visible(k) {
             continue;
         }
@@ -111,7 +111,7 @@ mod tests {
     #[test]
     fn a_light_behind_the_viewer_makes_a_highlight_at_the_centre() {
         let set = DirectionSet::fibonacci(4096);
-        let rad = set.lobe_light([0.0, 0.0, 1.0], 200.0, [1.0; 3], 1.0);
+        let rad = set.lobe_light(Vec3::z(), 200.0, [1.0; 3], 1.0);
         let grid = render_ball(&Material::SNOOKER_BALL, &set, &rad);
         let at = |x: usize, y: usize| grid[(y * PROBE_RES + x) * 3];
         assert!(at(32, 32) > 10.0 * at(50, 32), "centre {} vs side {}", at(32, 32), at(50, 32));

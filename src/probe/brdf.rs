@@ -10,25 +10,11 @@
 //! dielectric of refractive index `ior` (0.04 at normal incidence for 1.5), or, for metals, Schlick's
 //! approximation around a coloured `F0`.
 
-pub type Vec3 = [f64; 3];
+pub use crate::base::Vec3;
 
-pub fn dot(a: Vec3, b: Vec3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-pub fn normalize(a: Vec3) -> Vec3 {
-    let l = dot(a, a).sqrt();
-    if l > 0.0 {
-        [a[0] / l, a[1] / l, a[2] / l]
-    } else {
-        a
-    }
-}
-
-/// Mirror direction of `v` about `n` (both unit, pointing away from the surface).
+/// Mirror direction of `v` about `n` (both unit, pointing away from the surface): `2(n·v)n − v`.
 pub fn reflect(v: Vec3, n: Vec3) -> Vec3 {
-    let c = 2.0 * dot(n, v);
-    [c * n[0] - v[0], c * n[1] - v[1], c * n[2] - v[2]]
+    2.0 * n.dot(&v) * n - v
 }
 
 /// Unpolarised Fresnel reflectance of a dielectric for the cosine of the incidence angle.
@@ -91,7 +77,7 @@ impl Material {
 
     /// Normalised lobe value `(e+1)/(2π) max(r·l, 0)^e`.
     pub fn lobe(&self, r: Vec3, l: Vec3) -> f64 {
-        let c = dot(r, l);
+        let c = r.dot(&l);
         if c <= 0.0 {
             0.0
         } else {
@@ -122,7 +108,7 @@ mod tests {
             let theta = (i as f64 + 0.5) / nt as f64 * std::f64::consts::FRAC_PI_2;
             let d_omega =
                 theta.sin() * (std::f64::consts::FRAC_PI_2 / nt as f64) * (2.0 * std::f64::consts::PI / np as f64);
-            sum += np as f64 * m.lobe([0.0, 0.0, 1.0], [theta.sin(), 0.0, theta.cos()]) * d_omega;
+            sum += np as f64 * m.lobe(Vec3::z(), Vec3::new(theta.sin(), 0.0, theta.cos())) * d_omega;
         }
         assert!((sum - 1.0).abs() < 1e-4, "∫ lobe = {sum}");
     }

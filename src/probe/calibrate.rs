@@ -30,13 +30,13 @@
 //! the weighted mean and RMS angle within 25° of it), its colour (per-channel gains of the fitted
 //! probe), and how much of the probe the model explains.
 
-use super::brdf::{dot, fresnel_dielectric, reflect, Material, Specular, Vec3};
+use super::brdf::{fresnel_dielectric, reflect, Material, Specular, Vec3};
 use super::directions::DirectionSet;
 use super::geometry::BallView;
 use super::light_estimate::{coverage, dominant, median_of, neighbourhoods};
 use super::mask_indices;
 use super::nnls::{fista, frob_dot, golden, nnls2, product};
-use crate::solver::fixed::PROBE_LEN;
+use crate::base::PROBE_LEN;
 use faer::Mat;
 use serde::{Deserialize, Serialize};
 
@@ -296,7 +296,7 @@ pub const FIT_RADIUS: f64 = 29.5;
 
 /// The mask cells the fit uses: inside [`FIT_RADIUS`], every sample on the ball.
 pub fn fit_cells(view: &BallView) -> Vec<usize> {
-    let c = crate::solver::fixed::PROBE_RES as f64 / 2.0;
+    let c = crate::base::PROBE_RES as f64 / 2.0;
     mask_indices()
         .into_iter()
         .filter(|&cell| {
@@ -311,7 +311,7 @@ fn diffuse_matrix(px: &Pixels, set: &DirectionSet) -> Mat<f32> {
     let w = set.solid_angle / std::f64::consts::PI;
     Mat::from_fn(px.samples.len(), set.len(), |p, k| {
         let d = set.dirs[k];
-        (w * px.samples[p].iter().map(|(n, _, sw)| sw * dot(*n, d).max(0.0)).sum::<f64>()) as f32
+        (w * px.samples[p].iter().map(|(n, _, sw)| sw * (*n).dot(&d).max(0.0)).sum::<f64>()) as f32
     })
 }
 
@@ -323,15 +323,15 @@ fn lobe_matrix(px: &Pixels, set: &DirectionSet, exponent: f64, ior: f64) -> Mat<
     let mut g = Mat::<f32>::zeros(px.samples.len(), set.len());
     for (p, samples) in px.samples.iter().enumerate() {
         for &(n, v, sw) in samples {
-            let cos_v = dot(n, v);
+            let cos_v = n.dot(&v);
             if cos_v <= 0.0 {
                 continue;
             }
             let r = reflect(v, n);
             let f = fresnel_dielectric(cos_v, ior) * norm * sw;
             for (k, &d) in set.dirs.iter().enumerate() {
-                let c = dot(r, d);
-                if c > c_min && dot(n, d) > 0.0 {
+                let c = r.dot(&d);
+                if c > c_min && n.dot(&d) > 0.0 {
                     g[(p, k)] += (f * (e * c.ln()).exp()) as f32;
                 }
             }
@@ -646,7 +646,6 @@ fn normalise(params: &mut Params, l: &mut Mat<f32>, solid_angle: f64) {
 mod tests {
     use super::*;
     use crate::probe::ball::render_view;
-    use crate::probe::brdf::normalize;
 
     /// A smooth cap of light of angular radius `radius` around `centre`, unit power.
     fn cap(set: &DirectionSet, centre: Vec3, radius: f64) -> Vec<[f32; 3]> {
@@ -660,7 +659,7 @@ mod tests {
             .map(|_| {
                 let elev = (5.0 + 70.0 * next()).to_radians();
                 let az = (-90.0 + 180.0 * next()).to_radians();
-                [elev.cos() * az.sin(), elev.sin(), elev.cos() * az.cos()]
+                Vec3::new(elev.cos() * az.sin(), elev.sin(), elev.cos() * az.cos())
             })
             .collect()
     }
@@ -697,7 +696,7 @@ mod tests {
         assert!(cal.explained > 0.98, "{}", cal.summary());
         // Compact lights: each capture's direction within 5° of the truth.
         for (est, d) in cal.lights.iter().zip(&dirs) {
-            let angle = dot(est.direction, normalize(*d)).clamp(-1.0, 1.0).acos().to_degrees();
+            let angle = est.direction.dot(&(*d).normalize()).clamp(-1.0, 1.0).acos().to_degrees();
             assert!(angle < 5.0, "direction off by {angle:.1}°: {est:?} vs {d:?}");
         }
     }

@@ -8,7 +8,7 @@
 //! (variances of the two near-Gaussian lobes add), which keeps sharp highlights smooth rather than
 //! aliased.
 
-use super::brdf::{dot, normalize, Vec3};
+use crate::base::Vec3;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct DirectionSet {
@@ -27,7 +27,7 @@ impl DirectionSet {
                 let y = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
                 let r = (1.0 - y * y).max(0.0).sqrt();
                 let phi = golden * i as f64;
-                [r * phi.cos(), y, r * phi.sin()]
+                Vec3::new(r * phi.cos(), y, r * phi.sin())
             })
             .collect();
         let solid_angle = 4.0 * std::f64::consts::PI / n as f64;
@@ -53,7 +53,7 @@ impl DirectionSet {
     pub fn nearest(&self, d: Vec3) -> usize {
         let mut best = (0, f64::NEG_INFINITY);
         for (i, &x) in self.dirs.iter().enumerate() {
-            let c = dot(x, d);
+            let c = x.dot(&d);
             if c > best.1 {
                 best = (i, c);
             }
@@ -71,13 +71,13 @@ impl DirectionSet {
     /// the spacing is widened to it, so a point light interpolates between its nearest directions
     /// instead of snapping to one.
     pub fn disc_light(&self, towards: Vec3, radius: f64, colour: [f64; 3], power: f64) -> Vec<[f32; 3]> {
-        let c = normalize(towards);
+        let c = towards.normalize();
         let r = radius.max(self.spacing());
         let w: Vec<f64> = self
             .dirs
             .iter()
             .map(|&d| {
-                let t = dot(d, c).clamp(-1.0, 1.0).acos() / r;
+                let t = d.dot(&c).clamp(-1.0, 1.0).acos() / r;
                 if t < 1.0 {
                     (1.0 - t * t).powi(2)
                 } else {
@@ -92,9 +92,9 @@ impl DirectionSet {
     /// A light lobe around `towards` of exponent `exponent`, carrying irradiance `power · colour` at
     /// normal incidence, as radiance on the set (normalised so the sampled lobe keeps its power).
     pub fn lobe_light(&self, towards: Vec3, exponent: f64, colour: [f64; 3], power: f64) -> Vec<[f32; 3]> {
-        let c = normalize(towards);
+        let c = towards.normalize();
         let e = exponent.max(0.0);
-        let weights: Vec<f64> = self.dirs.iter().map(|&d| dot(d, c).max(0.0).powf(e)).collect();
+        let weights: Vec<f64> = self.dirs.iter().map(|&d| d.dot(&c).max(0.0).powf(e)).collect();
         let total: f64 = weights.iter().sum::<f64>() * self.solid_angle;
         let mut out = vec![[0.0f32; 3]; self.len()];
         if total <= 0.0 {
@@ -119,7 +119,7 @@ mod tests {
         let set = DirectionSet::fibonacci(2048);
         let mut mean = [0.0; 3];
         for d in &set.dirs {
-            assert!((dot(*d, *d) - 1.0).abs() < 1e-12);
+            assert!((d.norm_squared() - 1.0).abs() < 1e-12);
             for c in 0..3 {
                 mean[c] += d[c] / 2048.0;
             }
@@ -127,25 +127,20 @@ mod tests {
         assert!(mean.iter().all(|m| m.abs() < 1e-3), "{mean:?}");
         // Solid angles add up to the sphere, and the nearest direction is close.
         assert!((set.solid_angle * 2048.0 - 4.0 * std::f64::consts::PI).abs() < 1e-9);
-        let probe = normalize([0.3, 0.5, -0.8]);
-        assert!(dot(set.dirs[set.nearest(probe)], probe) > (0.1f64).cos());
+        let probe = Vec3::new(0.3, 0.5, -0.8).normalize();
+        assert!((set.dirs[set.nearest(probe)]).dot(&probe) > (0.1f64).cos());
     }
 
     #[test]
     fn a_disc_keeps_its_power_and_centre_however_small() {
         let set = DirectionSet::fibonacci(2048);
         for radius in [0.0, 0.02, 0.3] {
-            let towards = normalize([0.3, 0.6, 0.7]);
+            let towards = Vec3::new(0.3, 0.6, 0.7).normalize();
             let l = set.disc_light(towards, radius, [1.0, 1.0, 1.0], 1.5);
             let total: f64 = l.iter().map(|x| f64::from(x[0])).sum::<f64>() * set.solid_angle;
             assert!((total - 1.5).abs() < 1e-5, "{total}");
-            let mut mean = [0.0; 3];
-            for (x, d) in l.iter().zip(&set.dirs) {
-                for c in 0..3 {
-                    mean[c] += f64::from(x[0]) * d[c];
-                }
-            }
-            let angle = dot(normalize(mean), towards).min(1.0).acos().to_degrees();
+            let mean: Vec3 = l.iter().zip(&set.dirs).map(|(x, d)| f64::from(x[0]) * d).sum();
+            let angle = mean.normalize().dot(&towards).min(1.0).acos().to_degrees();
             assert!(angle < 1.0, "radius {radius}: centre off by {angle}°");
         }
     }
@@ -153,7 +148,7 @@ mod tests {
     #[test]
     fn lobe_light_keeps_its_power() {
         let set = DirectionSet::fibonacci(1024);
-        let l = set.lobe_light([0.0, 1.0, 0.0], 30.0, [1.0, 0.5, 0.25], 2.0);
+        let l = set.lobe_light(Vec3::y(), 30.0, [1.0, 0.5, 0.25], 2.0);
         let total: f64 = l.iter().map(|x| f64::from(x[1])).sum::<f64>() * set.solid_angle;
         assert!((total - 1.0).abs() < 1e-5);
     }

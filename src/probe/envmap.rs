@@ -7,15 +7,43 @@
 //! To put a map on a [`DirectionSet`], each map pixel's radiance, weighted by its solid angle
 //! `sin θ Δθ Δφ`, goes to its nearest direction; each direction's radiance is the weighted mean.
 
-use super::brdf::Vec3;
 use super::directions::DirectionSet;
-use crate::image_io::LinearImage;
+use crate::base::LinearImage;
+use crate::base::Vec3;
+
+/// The two CC0 environment maps built in (Poly Haven, see data/envmaps/SOURCE.md): name and
+/// Radiance HDR bytes.
+pub const BUILTIN: &[(&str, &[u8])] = &[
+    ("venice-sunset", include_bytes!("../../data/envmaps/venice_sunset_1k.hdr")),
+    ("royal-esplanade", include_bytes!("../../data/envmaps/royal_esplanade_1k.hdr")),
+];
+
+/// A built-in map that does not decode (a damaged build).
+#[derive(Debug, thiserror::Error)]
+#[error("decoding the built-in environment map {name}: {source}")]
+pub struct BuiltinError {
+    pub name: String,
+    pub source: image::ImageError,
+}
+
+/// Decodes a built-in map (`name`, `bytes` from [`BUILTIN`]).
+pub fn decode_builtin(name: &str, bytes: &[u8]) -> Result<LinearImage, BuiltinError> {
+    let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Hdr)
+        .map_err(|source| BuiltinError { name: name.to_owned(), source })?
+        .to_rgb32f();
+    Ok(LinearImage { width: img.width(), height: img.height(), data: img.into_raw() })
+}
+
+/// The built-in map called `name`, decoded, or `None` for a name not built in.
+pub fn builtin(name: &str) -> Option<Result<LinearImage, BuiltinError>> {
+    BUILTIN.iter().find(|(n, _)| *n == name).map(|(n, bytes)| decode_builtin(n, bytes))
+}
 
 /// Direction of map coordinates (u, v), turned by `yaw` radians about +Y.
 pub fn direction(u: f64, v: f64, yaw: f64) -> Vec3 {
     let phi = 2.0 * std::f64::consts::PI * (u - 0.5) + yaw;
     let theta = std::f64::consts::PI * v;
-    [theta.sin() * phi.sin(), theta.cos(), -theta.sin() * phi.cos()]
+    Vec3::new(theta.sin() * phi.sin(), theta.cos(), -theta.sin() * phi.cos())
 }
 
 /// Area-downsamples a map by an integer factor (so the projection below stays cheap).
@@ -151,7 +179,7 @@ impl NearestGrid {
         }
         let mut best = (cand[0], f64::NEG_INFINITY);
         for &k in cand {
-            let c = super::brdf::dot(set.dirs[k], d);
+            let c = set.dirs[k].dot(&d);
             if c > best.1 {
                 best = (k, c);
             }
@@ -184,7 +212,7 @@ mod tests {
         for i in 0..3000 {
             let d = direction((i as f64 * 0.618).fract(), (i as f64 * 0.377).fract(), 0.0);
             let (a, b) = (grid.nearest(&set, d), set.nearest(d));
-            let (ca, cb) = (super::super::brdf::dot(set.dirs[a], d), super::super::brdf::dot(set.dirs[b], d));
+            let (ca, cb) = (set.dirs[a].dot(&d), set.dirs[b].dot(&d));
             assert!((ca - cb).abs() < 1e-12, "direction {d:?}: grid {a} brute {b}");
         }
     }

@@ -13,9 +13,9 @@
 //!   so `n = t d − C`, `v = −d`. Without a focal length the view is orthographic along −Z:
 //!   `n = (u, w, √(1 − u² − w²))`, `v = +Z`. Samples whose ray misses the ball carry no normal.
 
-use super::brdf::{dot, normalize, Vec3};
-use super::ProbeBox;
-use crate::solver::fixed::PROBE_RES;
+use crate::base::Rect;
+use crate::base::Vec3;
+use crate::base::PROBE_RES;
 
 /// Sample points per grid cell along each axis (the probe grid is an area average).
 pub const SUB: usize = 2;
@@ -30,27 +30,27 @@ pub struct Circle {
 
 impl Circle {
     /// The circle inscribed in a box.
-    pub fn inscribed(b: ProbeBox) -> Self {
+    pub fn inscribed(b: Rect) -> Self {
         let side = f64::from(b.w.min(b.h));
         Circle { cx: f64::from(b.x) + f64::from(b.w) / 2.0, cy: f64::from(b.y) + f64::from(b.h) / 2.0, r: side / 2.0 }
     }
 
     /// The integer box that holds the circle (rounded outwards), clipped to the frame.
-    pub fn bounding_box(&self, width: u32, height: u32) -> ProbeBox {
+    pub fn bounding_box(&self, width: u32, height: u32) -> Rect {
         let x0 = (self.cx - self.r).floor().max(0.0) as u32;
         let y0 = (self.cy - self.r).floor().max(0.0) as u32;
         let x1 = ((self.cx + self.r).ceil() as u32).min(width);
         let y1 = ((self.cy + self.r).ceil() as u32).min(height);
-        ProbeBox { x: x0, y: y0, w: x1.saturating_sub(x0).max(1), h: y1.saturating_sub(y0).max(1) }
+        Rect { x: x0, y: y0, w: x1.saturating_sub(x0).max(1), h: y1.saturating_sub(y0).max(1) }
     }
 
     /// The square of whole pixels nearest the circle's (side `⌈2r⌉`, centred), if it lies in a
     /// `width × height` frame.
-    pub fn square_box(&self, width: u32, height: u32) -> Option<ProbeBox> {
+    pub fn square_box(&self, width: u32, height: u32) -> Option<Rect> {
         let side = (2.0 * self.r).ceil();
         let (x, y) = ((self.cx - side / 2.0).round(), (self.cy - side / 2.0).round());
         let fits = x >= 0.0 && y >= 0.0 && x + side <= f64::from(width) && y + side <= f64::from(height);
-        (self.r > 0.0 && fits).then_some(ProbeBox { x: x as u32, y: y as u32, w: side as u32, h: side as u32 })
+        (self.r > 0.0 && fits).then_some(Rect { x: x as u32, y: y as u32, w: side as u32, h: side as u32 })
     }
 
     /// Whether the circle's square lies inside a `width × height` frame.
@@ -82,7 +82,7 @@ pub struct CameraModel {
 impl CameraModel {
     /// The unit ray through frame point (x, y) (continuous pixel coordinates).
     pub(crate) fn ray(&self, f: f64, x: f64, y: f64) -> Vec3 {
-        normalize([x - f64::from(self.width) / 2.0, f64::from(self.height) / 2.0 - y, -f])
+        Vec3::new(x - f64::from(self.width) / 2.0, f64::from(self.height) / 2.0 - y, -f).normalize()
     }
 }
 
@@ -133,7 +133,7 @@ impl BallView {
             if let Some(cone) = cone {
                 let dist = 1.0 / cone.alpha.sin().max(1e-9);
                 let c = cone.axis;
-                return (f, [c[0] * dist, c[1] * dist, c[2] * dist], dist);
+                return (f, c * dist, dist);
             }
             // An off-axis sphere images as an ellipse elongated along the radial direction, with
             // its centre pushed outwards: the sphere's centre is on the bisector of the rays to
@@ -146,31 +146,31 @@ impl BallView {
                 |t: f64, ux: f64, uy: f64| camera.ray(f, circle.cx + t * circle.r * ux, circle.cy + t * circle.r * uy);
             let (d1, d2) = (at(-1.0, rx, ry), at(1.0, rx, ry));
             let (d3, d4) = (at(-1.0, -ry, rx), at(1.0, -ry, rx));
-            let c = normalize([d1[0] + d2[0], d1[1] + d2[1], d1[2] + d2[2]]);
-            let half = |a: Vec3, b: Vec3| dot(a, b).clamp(-1.0, 1.0).acos() / 2.0;
+            let c = (d1 + d2).normalize();
+            let half = |a: Vec3, b: Vec3| a.dot(&b).clamp(-1.0, 1.0).acos() / 2.0;
             let alpha = (half(d1, d2) + half(d3, d4)) / 2.0;
             let dist = 1.0 / alpha.sin().max(1e-9);
-            (f, [c[0] * dist, c[1] * dist, c[2] * dist], dist)
+            (f, c * dist, dist)
         });
         let sample = |x: f64, y: f64| match sphere {
             Some((f, centre, dist)) => {
                 let d = camera.ray(f, x, y);
-                let b = dot(d, centre);
+                let b = d.dot(&centre);
                 let disc = b * b - (dist * dist - 1.0);
                 (disc >= 0.0).then(|| {
                     let t = b - disc.sqrt();
-                    let n = normalize([t * d[0] - centre[0], t * d[1] - centre[1], t * d[2] - centre[2]]);
-                    Sample { n, v: [-d[0], -d[1], -d[2]] }
+                    let n = (t * d - centre).normalize();
+                    Sample { n, v: -d }
                 })
             }
             None => {
                 let u = (x - circle.cx) / circle.r;
                 let w = (circle.cy - y) / circle.r;
                 let z2 = 1.0 - u * u - w * w;
-                (z2 >= 0.0).then(|| Sample { n: [u, w, z2.sqrt()], v: [0.0, 0.0, 1.0] })
+                (z2 >= 0.0).then(|| Sample { n: Vec3::new(u, w, z2.sqrt()), v: Vec3::new(0.0, 0.0, 1.0) })
             }
         };
-        let axis = sphere.map_or([0.0, 0.0, 1.0], |(_, c, _)| normalize([-c[0], -c[1], -c[2]]));
+        let axis = sphere.map_or(Vec3::z(), |(_, c, _)| -c.normalize());
         let (x0, y0, side) = (crop.cx - crop.r, crop.cy - crop.r, 2.0 * crop.r);
         let cols = super::area_weights(x0, side, camera.width);
         let rows = super::area_weights(y0, side, camera.height);
@@ -211,13 +211,15 @@ impl BallView {
                         let w = (c - (gy as f64 + (sy as f64 + 0.5) / SUB as f64) * step) / c;
                         let z2 = 1.0 - u * u - w * w;
                         cell.push((samples.len() as u32, 1.0 / (SUB * SUB) as f32));
-                        samples.push((z2 >= 0.0).then(|| Sample { n: [u, w, z2.sqrt()], v: [0.0, 0.0, 1.0] }));
+                        samples.push(
+                            (z2 >= 0.0).then(|| Sample { n: Vec3::new(u, w, z2.sqrt()), v: Vec3::new(0.0, 0.0, 1.0) }),
+                        );
                     }
                 }
                 cells.push(cell);
             }
         }
-        BallView { samples, cells, axis: [0.0, 0.0, 1.0] }
+        BallView { samples, cells, axis: Vec3::new(0.0, 0.0, 1.0) }
     }
 
     /// The samples of grid cell `cell` (y · 64 + x) and their weights.
@@ -245,7 +247,7 @@ mod tests {
         let ortho = BallView::new(&Circle { cx: 500.0, cy: 400.0, r: 30.0 }, &CameraModel { focal_px: None, ..cam });
         for (a, b) in far.samples.iter().zip(&ortho.samples) {
             if let (Some(a), Some(b)) = (a, b) {
-                assert!(dot(a.n, b.n) > 0.999, "{a:?} {b:?}");
+                assert!(a.n.dot(&b.n) > 0.999, "{a:?} {b:?}");
             }
         }
         // Every cell's weights sum to one, as the crop's do.
@@ -258,9 +260,9 @@ mod tests {
         let side = BallView::new(&Circle { cx: 900.0, cy: 400.0, r: 30.0 }, &cam);
         assert!(side.axis[0] < -0.4, "{:?}", side.axis);
         let centre = *side.cell(32 * PROBE_RES + 32).next().unwrap().0.unwrap();
-        assert!(dot(centre.n, centre.v) > 0.99);
+        assert!(centre.n.dot(&centre.v) > 0.99);
         for s in side.samples.iter().flatten() {
-            assert!((dot(s.n, s.n) - 1.0).abs() < 1e-9 && dot(s.n, s.v) >= -1e-9);
+            assert!((s.n.dot(&s.n) - 1.0).abs() < 1e-9 && s.n.dot(&s.v) >= -1e-9);
         }
     }
 }

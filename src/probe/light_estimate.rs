@@ -1,8 +1,8 @@
 //! What the calibration's fitted lights say about each capture and about the sweep: the
 //! dominant direction and spread of a light, and which directions the sweep lit the ball from.
 
-use super::brdf::{dot, normalize, Vec3};
 use super::directions::DirectionSet;
+use crate::base::Vec3;
 use faer::Mat;
 
 /// Which directions the sweep lit: `c_k = max_i L_ik / P_i` (each capture's radiance relative
@@ -31,7 +31,7 @@ pub(crate) fn median_of(v: &[f64]) -> f64 {
 /// For each direction, the directions within `radius` of it.
 pub(crate) fn neighbourhoods(set: &DirectionSet, radius: f64) -> Vec<Vec<usize>> {
     let c = radius.cos();
-    (0..set.len()).map(|k| (0..set.len()).filter(|&j| dot(set.dirs[k], set.dirs[j]) >= c).collect()).collect()
+    (0..set.len()).map(|k| (0..set.len()).filter(|&j| set.dirs[k].dot(&set.dirs[j]) >= c).collect()).collect()
 }
 
 /// The densest 10° cap of a light, then its weighted mean direction and RMS angle within 25°.
@@ -46,21 +46,19 @@ pub(crate) fn dominant(set: &DirectionSet, l: &[f32], neighbours: &[Vec<usize>])
     let mut dir = set.dirs[best.0];
     let cap = 25f64.to_radians().cos();
     for _ in 0..3 {
-        let mut acc = [0.0; 3];
+        let mut acc = Vec3::zeros();
         for (k, &d) in set.dirs.iter().enumerate() {
-            if dot(d, dir) >= cap {
-                for c in 0..3 {
-                    acc[c] += f64::from(l[k]) * d[c];
-                }
+            if d.dot(&dir) >= cap {
+                acc += f64::from(l[k]) * d;
             }
         }
-        if dot(acc, acc) > 0.0 {
-            dir = normalize(acc);
+        if acc.norm_squared() > 0.0 {
+            dir = acc.normalize();
         }
     }
     let (mut w, mut th2) = (0.0, 0.0);
     for (k, &d) in set.dirs.iter().enumerate() {
-        let c = dot(d, dir);
+        let c = d.dot(&dir);
         if c >= cap {
             let a = c.clamp(-1.0, 1.0).acos();
             w += f64::from(l[k]);

@@ -10,8 +10,8 @@
 //! must be dark inside (below a quarter of the median), flicker (peak ≥ 1.5 × its mean), and
 //! stand out (contrast ≥ 0.3); otherwise the answer is `None`, never a guess.
 
-use super::ProbeBox;
-use crate::image_io::LinearImage;
+use crate::base::LinearImage;
+use crate::base::Rect;
 
 /// Summed-area table of a w × h image, (w + 1) × (h + 1).
 struct Integral {
@@ -39,7 +39,7 @@ impl Integral {
     }
 }
 
-pub fn locate(frames: &[LinearImage]) -> Option<ProbeBox> {
+pub fn locate(frames: &[LinearImage]) -> Option<Rect> {
     let first = frames.first()?;
     let (w, h) = (first.width as usize, first.height as usize);
     if frames.len() < 3 || frames.iter().any(|f| (f.width as usize, f.height as usize) != (w, h)) {
@@ -100,11 +100,11 @@ pub fn locate(frames: &[LinearImage]) -> Option<ProbeBox> {
         return None;
     }
     let (x, y, side) = ((cx - r) * f, (cy - r) * f, (2 * r) * f);
-    Some(ProbeBox { x: x as u32, y: y as u32, w: side.min(w - x) as u32, h: side.min(h - y) as u32 })
+    Some(Rect { x: x as u32, y: y as u32, w: side.min(w - x) as u32, h: side.min(h - y) as u32 })
 }
 
 /// Intersection over union of two boxes.
-pub fn iou(a: ProbeBox, b: ProbeBox) -> f64 {
+pub fn iou(a: Rect, b: Rect) -> f64 {
     let ix = (a.x + a.w).min(b.x + b.w).saturating_sub(a.x.max(b.x));
     let iy = (a.y + a.h).min(b.y + b.h).saturating_sub(a.y.max(b.y));
     let inter = f64::from(ix) * f64::from(iy);

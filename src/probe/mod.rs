@@ -1,7 +1,7 @@
 //! Probe images: from a frame or a picture to the solver's probe vectors, and synthetic probes.
 //!
 //! A probe is the ball's bounding box resampled by area averaging to a 64 × 64 grid
-//! ([`crate::solver::fixed::PROBE_RES`]) and masked to the inscribed disc (pixel centres within
+//! ([`crate::base::PROBE_RES`]) and masked to the inscribed disc (pixel centres within
 //! [`MASK_RADIUS`] grid units of the centre; the outermost ring mixes ball and background and is
 //! dropped). Values are linear radiance relative to sensor white.
 //!
@@ -19,10 +19,9 @@ pub(crate) mod light_estimate;
 pub mod locate;
 mod nnls;
 pub mod outline;
-pub mod transfer;
 
-use crate::image_io::LinearImage;
-use crate::solver::fixed::{PROBE_LEN, PROBE_RES};
+use crate::base::{BadRect, LinearImage, Rect};
+use crate::base::{PROBE_LEN, PROBE_RES};
 
 /// Radius of the probe mask in grid units (the grid is 64 wide, so the full disc is 32).
 pub const MASK_RADIUS: f64 = 31.0;
@@ -32,66 +31,32 @@ pub const MIN_BOX_SIDE: u32 = 16;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ProbeError {
     #[error("probe box {bx} lies outside the {width}x{height} frame; give X,Y,W,H inside it")]
-    OutsideFrame { bx: ProbeBox, width: u32, height: u32 },
+    OutsideFrame { bx: Rect, width: u32, height: u32 },
     #[error("probe box {bx} is smaller than {MIN_BOX_SIDE}x{MIN_BOX_SIDE} pixels; frame the ball larger")]
-    TooSmall { bx: ProbeBox },
-    #[error("cannot parse box `{text}`: expected X,Y,W,H in pixels")]
-    BadBox { text: String },
+    TooSmall { bx: Rect },
+    #[error(transparent)]
+    BadBox(#[from] BadRect),
     #[error("target box {bx} lies outside the {width}x{height} frame or is empty; give X,Y,W,H inside it")]
-    TargetOutside { bx: ProbeBox, width: u32, height: u32 },
+    TargetOutside { bx: Rect, width: u32, height: u32 },
 }
 
-/// A rectangle in frame pixels.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub struct ProbeBox {
-    pub x: u32,
-    pub y: u32,
-    pub w: u32,
-    pub h: u32,
+/// Checks that `bx`, as the probe box, lies in a `width × height` frame and is large enough.
+pub fn check_probe_box(bx: Rect, width: u32, height: u32) -> Result<(), ProbeError> {
+    if !bx.inside(width, height) {
+        return Err(ProbeError::OutsideFrame { bx, width, height });
+    }
+    if bx.w < MIN_BOX_SIDE || bx.h < MIN_BOX_SIDE {
+        return Err(ProbeError::TooSmall { bx });
+    }
+    Ok(())
 }
 
-impl std::fmt::Display for ProbeBox {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{},{},{},{}", self.x, self.y, self.w, self.h)
+/// Checks that `bx`, as the relit region, lies in a `width × height` frame and is not empty.
+pub fn check_target_box(bx: Rect, width: u32, height: u32) -> Result<(), ProbeError> {
+    if !bx.inside(width, height) || bx.w == 0 || bx.h == 0 {
+        return Err(ProbeError::TargetOutside { bx, width, height });
     }
-}
-
-impl std::str::FromStr for ProbeBox {
-    type Err = ProbeError;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let bad = || ProbeError::BadBox { text: s.to_owned() };
-        let parts: Vec<u32> =
-            s.split(',').map(|p| p.trim().parse::<u32>()).collect::<Result<_, _>>().map_err(|_| bad())?;
-        match parts[..] {
-            [x, y, w, h] if w > 0 && h > 0 => Ok(ProbeBox { x, y, w, h }),
-            _ => Err(bad()),
-        }
-    }
-}
-
-impl ProbeBox {
-    /// Checks that the box lies in a `width × height` frame and is large enough.
-    pub fn validate(&self, width: u32, height: u32) -> Result<(), ProbeError> {
-        let inside = u64::from(self.x) + u64::from(self.w) <= u64::from(width)
-            && u64::from(self.y) + u64::from(self.h) <= u64::from(height);
-        if !inside {
-            return Err(ProbeError::OutsideFrame { bx: *self, width, height });
-        }
-        if self.w < MIN_BOX_SIDE || self.h < MIN_BOX_SIDE {
-            return Err(ProbeError::TooSmall { bx: *self });
-        }
-        Ok(())
-    }
-
-    /// Checks that the box, as the relit region, lies in a `width × height` frame and is not empty.
-    pub fn validate_target(&self, width: u32, height: u32) -> Result<(), ProbeError> {
-        let inside = u64::from(self.x) + u64::from(self.w) <= u64::from(width)
-            && u64::from(self.y) + u64::from(self.h) <= u64::from(height);
-        if !inside || self.w == 0 || self.h == 0 {
-            return Err(ProbeError::TargetOutside { bx: *self, width, height });
-        }
-        Ok(())
-    }
+    Ok(())
 }
 
 /// Whether grid pixel (x, y) lies in the probe mask.
@@ -107,8 +72,8 @@ pub fn mask_indices() -> Vec<usize> {
 }
 
 /// Area-resamples the box of `frame` to the 64 × 64 × 3 grid and zeroes what lies outside the mask.
-pub fn extract(frame: &LinearImage, bx: ProbeBox) -> Result<Vec<f32>, ProbeError> {
-    bx.validate(frame.width, frame.height)?;
+pub fn extract(frame: &LinearImage, bx: Rect) -> Result<Vec<f32>, ProbeError> {
+    check_probe_box(bx, frame.width, frame.height)?;
     Ok(resample(
         frame,
         &area_weights(f64::from(bx.x), f64::from(bx.w), frame.width),
@@ -156,7 +121,7 @@ fn resample(frame: &LinearImage, cols: &[Vec<(u32, f64)>], rows: &[Vec<(u32, f64
 
 /// Extracts a probe from an image of the probe alone: its whole extent is the ball's bounding box.
 pub fn extract_whole(img: &LinearImage) -> Result<Vec<f32>, ProbeError> {
-    extract(img, ProbeBox { x: 0, y: 0, w: img.width, h: img.height })
+    extract(img, Rect { x: 0, y: 0, w: img.width, h: img.height })
 }
 
 /// For each of the 64 output cells of the span `[start, start + len)` (continuous pixel
@@ -203,7 +168,7 @@ mod tests {
                 frame.set(x, y, [0.25, x as f32 / 130.0, 0.5]);
             }
         }
-        let bx = ProbeBox { x: 10, y: 5, w: 100, h: 100 };
+        let bx = Rect { x: 10, y: 5, w: 100, h: 100 };
         let grid = extract(&frame, bx).unwrap();
         let mask = mask_indices();
         for &i in &mask {
@@ -224,21 +189,21 @@ mod tests {
     #[test]
     fn boxes_are_validated_and_parsed() {
         let frame = LinearImage::new(100, 80);
-        let out = ProbeBox { x: 90, y: 0, w: 20, h: 20 };
+        let out = Rect { x: 90, y: 0, w: 20, h: 20 };
         assert_eq!(extract(&frame, out), Err(ProbeError::OutsideFrame { bx: out, width: 100, height: 80 }));
-        let small = ProbeBox { x: 0, y: 0, w: 8, h: 8 };
+        let small = Rect { x: 0, y: 0, w: 8, h: 8 };
         assert_eq!(extract(&frame, small), Err(ProbeError::TooSmall { bx: small }));
-        assert_eq!("1,2,30,40".parse::<ProbeBox>(), Ok(ProbeBox { x: 1, y: 2, w: 30, h: 40 }));
-        assert!("1,2,30".parse::<ProbeBox>().is_err());
-        assert!("1,2,0,4".parse::<ProbeBox>().is_err());
-        assert!("a,b,c,d".parse::<ProbeBox>().is_err());
+        assert_eq!("1,2,30,40".parse::<Rect>(), Ok(Rect { x: 1, y: 2, w: 30, h: 40 }));
+        assert!("1,2,30".parse::<Rect>().is_err());
+        assert!("1,2,0,4".parse::<Rect>().is_err());
+        assert!("a,b,c,d".parse::<Rect>().is_err());
     }
 
     #[test]
     fn a_circle_on_whole_pixels_crops_like_its_box() {
         let mut frame = LinearImage::new(90, 70);
         frame.data.iter_mut().enumerate().for_each(|(i, x)| *x = ((i * 37) % 101) as f32 / 100.0);
-        let bx = ProbeBox { x: 7, y: 3, w: 64, h: 64 };
+        let bx = Rect { x: 7, y: 3, w: 64, h: 64 };
         let a = extract(&frame, bx).unwrap();
         let b = extract_circle(&frame, &geometry::Circle::inscribed(bx)).unwrap();
         assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-6));

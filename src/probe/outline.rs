@@ -16,9 +16,9 @@
 //!   with a focal length, the circle for an orthographic view): against a circle, an ellipse's
 //!   ends would look like contacts.
 
-use super::brdf::{dot, normalize};
 use super::geometry::{CameraModel, Circle, Cone};
-use crate::image_io::LinearImage;
+use crate::base::{LinearImage, Vec3};
+use nalgebra::Matrix3;
 
 /// How far (pixels, mean over a 90° arc) an arc of the outline must lie outside the model fitted
 /// to the rest to be taken for the ball's contact with its support and dropped.
@@ -44,7 +44,7 @@ pub fn sphere_of(outline: &Outline, camera: &CameraModel) -> (Circle, Option<Con
 /// How far (pixels at the ball) the ray through `p` passes outside the cone.
 fn cone_outside(cone: &Cone, camera: &CameraModel, f: f64, &(x, y): &(f64, f64)) -> f64 {
     let d = camera.ray(f, x, y);
-    let angle = dot(d, cone.axis).clamp(-1.0, 1.0).acos();
+    let angle = d.dot(&cone.axis).clamp(-1.0, 1.0).acos();
     (angle - cone.alpha) * f
 }
 
@@ -132,45 +132,27 @@ fn kasa(points: &[(f64, f64)]) -> Option<Circle> {
         points.iter().map(|p| p.0).sum::<f64>() / points.len() as f64,
         points.iter().map(|p| p.1).sum::<f64>() / points.len() as f64,
     );
-    let mut a = [[0.0f64; 3]; 3];
-    let mut b = [0.0f64; 3];
+    let (mut a, mut b) = (Matrix3::zeros(), Vec3::zeros());
     for &(x, y) in points {
         let (x, y) = (x - mx, y - my);
-        let row = [x, y, 1.0];
-        let rhs = -(x * x + y * y);
-        for i in 0..3 {
-            for j in 0..3 {
-                a[i][j] += row[i] * row[j];
-            }
-            b[i] += row[i] * rhs;
-        }
+        let row = Vec3::new(x, y, 1.0);
+        a += row * row.transpose();
+        b += row * -(x * x + y * y);
     }
-    let s = solve3(a, b)?;
+    let s = solve3(&a, &b)?;
     let (cx, cy) = (-s[0] / 2.0, -s[1] / 2.0);
     let r2 = cx * cx + cy * cy - s[2];
     (r2 > 0.0).then(|| Circle { cx: cx + mx, cy: cy + my, r: r2.sqrt() })
 }
 
-/// Solves a 3 × 3 system by Cramer's rule; `None` when singular.
-fn solve3(a: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
-    let det = |m: [[f64; 3]; 3]| {
-        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-    };
-    let d = det(a);
-    let scale = a.iter().flatten().map(|x| x.abs()).fold(0.0, f64::max).powi(3);
-    if d.abs() <= 1e-14 * scale || !d.is_finite() {
+/// Solves the 3 × 3 normal equations `a x = b`; `None` when `a` is singular to working
+/// precision (`|det a| ≤ 1e-14 · max|a_ij|³`).
+fn solve3(a: &Matrix3<f64>, b: &Vec3) -> Option<Vec3> {
+    let d = a.determinant();
+    if d.abs() <= 1e-14 * a.amax().powi(3) || !d.is_finite() {
         return None;
     }
-    let mut out = [0.0; 3];
-    for (k, o) in out.iter_mut().enumerate() {
-        let mut m = a;
-        for i in 0..3 {
-            m[i][k] = b[i];
-        }
-        *o = det(m) / d;
-    }
-    Some(out)
+    a.lu().solve(b)
 }
 
 /// Edge points of a statistic image around `c`: along each ray, the sub-pixel radius of the
@@ -266,20 +248,15 @@ pub fn fit_cone(points: &[(f64, f64)], camera: &CameraModel) -> Option<Cone> {
     if points.len() < 12 {
         return None;
     }
-    let mut a = [[0.0f64; 3]; 3];
-    let mut b = [0.0f64; 3];
+    let (mut a, mut b) = (Matrix3::zeros(), Vec3::zeros());
     for &(x, y) in points {
         let d = camera.ray(f, x, y);
-        for i in 0..3 {
-            for j in 0..3 {
-                a[i][j] += d[i] * d[j];
-            }
-            b[i] += d[i];
-        }
+        a += d * d.transpose();
+        b += d;
     }
-    let w = solve3(a, b)?;
-    let len = dot(w, w).sqrt();
-    (len > 1.0).then(|| Cone { axis: normalize(w), alpha: (1.0 / len).acos() })
+    let w = solve3(&a, &b)?;
+    let len = w.norm();
+    (len > 1.0).then(|| Cone { axis: w.normalize(), alpha: (1.0 / len).acos() })
 }
 
 /// Statistics of the frames in a window: per-pixel mean and standard deviation of luminance.
@@ -380,7 +357,7 @@ pub fn fit_outline(frames: &[LinearImage], rough: &Circle) -> Option<Outline> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::probe::brdf::Vec3;
+    use crate::base::Vec3;
 
     fn disc_frames(c: Circle, w: u32, h: u32, count: usize) -> Vec<LinearImage> {
         // A dark disc on a bright, varying background, anti-aliased by 4 × 4 supersampling.
@@ -423,15 +400,12 @@ mod tests {
     /// of focal length 500 px.
     fn cone_points(axis: Vec3, alpha: f64, count: usize) -> Vec<(f64, f64)> {
         // An orthonormal frame (u, v) around the axis, by cross products.
-        let cross =
-            |a: Vec3, b: Vec3| [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
-        let u = normalize(cross(axis, [0.0, 1.0, 0.0]));
-        let v = cross(axis, u);
+        let u = axis.cross(&Vec3::y()).normalize();
+        let v = axis.cross(&u);
         (0..count)
             .map(|i| {
                 let t = i as f64 / count as f64 * std::f64::consts::TAU;
-                let d: Vec3 =
-                    [0, 1, 2].map(|k| alpha.cos() * axis[k] + alpha.sin() * (t.cos() * u[k] + t.sin() * v[k]));
+                let d: Vec3 = alpha.cos() * axis + alpha.sin() * (t.cos() * u + t.sin() * v);
                 // Back to pixels: x − W/2 = f d_x / (−d_z), H/2 − y = f d_y / (−d_z).
                 (320.0 + 500.0 * d[0] / -d[2], 240.0 - 500.0 * d[1] / -d[2])
             })
@@ -443,11 +417,11 @@ mod tests {
     #[test]
     fn the_cone_through_a_spheres_outline_is_the_sphere() {
         // Edge rays of a sphere seen off axis: the cone fit gives back its centre and radius.
-        let axis = normalize([0.35, -0.2, -1.0]);
+        let axis = Vec3::new(0.35, -0.2, -1.0).normalize();
         let alpha = 0.08f64;
         let points = cone_points(axis, alpha, 90);
         let cone = fit_cone(&points, &CAM).unwrap();
-        assert!(dot(cone.axis, axis) > 1.0 - 1e-10, "{cone:?}");
+        assert!(cone.axis.dot(&axis) > 1.0 - 1e-10, "{cone:?}");
         assert!((cone.alpha - alpha).abs() < 1e-9, "{cone:?}");
         assert_eq!(fit_cone(&points, &CameraModel { focal_px: None, ..CAM }), None);
     }
@@ -475,7 +449,7 @@ mod tests {
     fn the_arc_where_the_ball_meets_its_support_is_left_out_of_the_sphere() {
         // Far off axis the outline is an ellipse whose long axis ends lie 2 px outside any
         // circle: the exact cone model keeps every point of a clean outline.
-        let axis = normalize([0.5, -0.3, -1.0]);
+        let axis = Vec3::new(0.5, -0.3, -1.0).normalize();
         let alpha = 0.1f64;
         let clean = cone_points(axis, alpha, 180);
         let outline = |points: Vec<(f64, f64)>| {
@@ -484,11 +458,11 @@ mod tests {
         };
         let (_, cone) = sphere_of(&outline(clean.clone()), &CAM);
         let cone = cone.unwrap();
-        assert!(dot(cone.axis, axis) > 1.0 - 1e-10 && (cone.alpha - alpha).abs() < 1e-9, "{cone:?}");
+        assert!(cone.axis.dot(&axis) > 1.0 - 1e-10 && (cone.alpha - alpha).abs() < 1e-9, "{cone:?}");
         // With the bottom 80° pushed out by 1.5 px the plain fit moves by about a pixel; the
         // sphere without the contact arc stays within a twentieth of one.
         let pushed = with_contact(&clean, 1.5);
-        let angle_px = |c: &Cone| dot(c.axis, axis).clamp(-1.0, 1.0).acos() * 500.0;
+        let angle_px = |c: &Cone| c.axis.dot(&axis).clamp(-1.0, 1.0).acos() * 500.0;
         let plain = fit_cone(&pushed, &CAM).unwrap();
         assert!(angle_px(&plain) > 0.4, "the contact moves the plain fit by {} px", angle_px(&plain));
         let (_, cone) = sphere_of(&outline(pushed), &CAM);

@@ -36,7 +36,7 @@ pub struct SessionCalibration {
     #[serde(default)]
     pub cone: Option<Cone>,
     /// The box the session was captured with, for comparison.
-    pub captured_box: Option<probe::ProbeBox>,
+    pub captured_box: Option<crate::base::Rect>,
     pub focal_px: Option<f64>,
     pub ball: Calibration,
     /// `δ²`, how far the probe of a typed light lies from the captured one ([`typed_light`]).

@@ -12,13 +12,14 @@
 
 use super::relight::{self, ProbeSource, Trained};
 use super::{Session, SessionError};
+use crate::base::Transfer;
 use crate::image_io::{self, ImageIoError};
-use crate::probe::{self, transfer::Transfer};
+use crate::probe;
 use crate::solver::factors::CHANNELS;
+use crate::solver::gram::{self, GramAccumulator};
 use crate::solver::loo;
 use crate::solver::map::MapOptions;
 use crate::solver::{Eta, SolverError};
-use faer::{linalg::matmul::matmul, Accum, Mat, Par};
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, thiserror::Error)]
@@ -84,7 +85,7 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
     let region = trained.meta.region;
     let pixels = region.w as usize * region.h as usize;
     let root = session.manifest.truth.clone();
-    let entries: Vec<crate::synth::TruthLight> = match &root {
+    let entries: Vec<super::truth::TruthLight> = match &root {
         Some(dir) => {
             let p = dir.join("lights.json");
             let bytes = std::fs::read(&p).map_err(|e| SessionError::io(&p, e))?;
@@ -111,7 +112,7 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
         .collect::<Result<Vec<_>, EvalError>>()?;
 
     // One pass: R_c = TᵀT and b_{c,l} = Tᵀ I_l.
-    let mut gram = vec![Mat::<f64>::zeros(n, n); CHANNELS];
+    let mut gram = GramAccumulator::new(n);
     let mut rhs = vec![vec![vec![0.0f64; n]; truths.len()]; CHANNELS];
     let mut readers = (0..n).map(|i| session.frame_reader(i)).collect::<Result<Vec<_>, _>>()?;
     let band_rows = (((8usize << 20) / (region.w as usize * n * 8).max(1)) as u32).clamp(1, region.h);
@@ -120,34 +121,33 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
     while y < region.h {
         let rows = band_rows.min(region.h - y);
         let p = rows as usize * region.w as usize;
-        let mut x = vec![Mat::<f64>::zeros(p, n); CHANNELS];
+        gram.begin_band(p);
         for (i, r) in readers.iter_mut().enumerate() {
             let band = &mut buf[..p * CHANNELS];
             r.read_rows(region.y + y, region.y + y + rows, region.x, region.w, band).map_err(SessionError::from)?;
             for (px, rgb) in band.chunks_exact(CHANNELS).enumerate() {
-                for c in 0..CHANNELS {
-                    x[c][(px, i)] = f64::from(rgb[c]);
-                }
+                gram.set(px, i, rgb);
             }
         }
+        gram.end_band();
+        let start = y as usize * region.w as usize;
         for c in 0..CHANNELS {
-            matmul(gram[c].as_mut(), Accum::Add, x[c].transpose(), x[c].as_ref(), 1.0, Par::Seq);
             for (l, t) in truths.iter().enumerate() {
-                let start = y as usize * region.w as usize;
                 for i in 0..n {
-                    rhs[c][l][i] +=
-                        (0..p).map(|px| x[c][(px, i)] * f64::from(t.data[(start + px) * CHANNELS + c])).sum::<f64>();
+                    rhs[c][l][i] += (0..p)
+                        .map(|px| gram.sample(c, px, i) * f64::from(t.data[(start + px) * CHANNELS + c]))
+                        .sum::<f64>();
                 }
             }
         }
         y += rows;
     }
-    let raw: Vec<Vec<f64>> = gram.iter().map(|g| (0..n * n).map(|ij| g[(ij / n, ij % n)]).collect()).collect();
+    let raw = gram.into_rows();
     let centred: Vec<Vec<f64>> = raw.iter().map(|r| loo::centre_gram(r, n)).collect();
     let values = (pixels * CHANNELS) as f64;
 
     // Leave-one-out over the captures.
-    let grid = session_eta_grid();
+    let grid = loo::session_grid();
     let chans: Vec<(&crate::solver::ChannelPrior, &[f64])> =
         trained.priors.iter().zip(&centred).map(|(p, g)| (p, g.as_slice())).collect();
     let loo_eta = match eta {
@@ -230,7 +230,7 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
                 trained,
                 &ProbeSource::Light { direction: spec.direction, spread_deg: spec.spread_deg },
             )?),
-            (None, Some((name, _)), Some(_)) if crate::synth::ENVMAPS.iter().any(|(n, _)| n == name) => Some(
+            (None, Some((name, _)), Some(_)) if crate::probe::envmap::BUILTIN.iter().any(|(n, _)| n == name) => Some(
                 relight::probe_grid(session, trained, &ProbeSource::BuiltinEnvmap { name: name.clone(), yaw: 0.0 })?,
             ),
             _ => None,
@@ -247,7 +247,7 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
         let one_hot: Vec<f64> = (0..n).map(|i| if i == q { 1.0 } else { 0.0 }).collect();
         scores.push(single("nearest capture".into(), err(&vec![one_hot; CHANNELS])));
         scores.push(single("mean image".into(), err(&vec![vec![1.0 / nf; n]; CHANNELS])));
-        let oracle: Vec<Vec<f64>> = (0..CHANNELS).map(|c| ridge_solve(&raw[c], &rhs[c][l], n)).collect();
+        let oracle: Vec<Vec<f64>> = (0..CHANNELS).map(|c| gram::least_squares(&raw[c], &rhs[c][l], n)).collect();
         scores.push(single("oracle (least squares on the truth)".into(), err(&oracle)));
         truth_rows.push(LightScores { light: e.name.clone(), scores });
     }
@@ -259,7 +259,7 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
 pub fn target_gram(session: &Session, n: usize, stride: u32) -> Result<Vec<Vec<f64>>, SessionError> {
     let region = session.manifest.region();
     let stride = stride.max(1);
-    let mut gram = vec![Mat::<f64>::zeros(n, n); CHANNELS];
+    let mut gram = GramAccumulator::new(n);
     let mut readers = (0..n).map(|i| session.frame_reader(i)).collect::<Result<Vec<_>, _>>()?;
     let cols: Vec<usize> = (0..region.w as usize).step_by(stride as usize).collect();
     let band_rows = 16 * stride;
@@ -268,32 +268,21 @@ pub fn target_gram(session: &Session, n: usize, stride: u32) -> Result<Vec<Vec<f
     while y < region.h {
         let rows = band_rows.min(region.h - y);
         let picked: Vec<usize> = (0..rows as usize).step_by(stride as usize).collect();
-        let p = picked.len() * cols.len();
-        let mut x = vec![Mat::<f64>::zeros(p, n); CHANNELS];
+        gram.begin_band(picked.len() * cols.len());
         for (i, r) in readers.iter_mut().enumerate() {
             let band = &mut buf[..rows as usize * region.w as usize * CHANNELS];
             r.read_rows(region.y + y, region.y + y + rows, region.x, region.w, band)?;
             for (a, &ry) in picked.iter().enumerate() {
                 for (b, &cx) in cols.iter().enumerate() {
                     let at = (ry * region.w as usize + cx) * CHANNELS;
-                    for c in 0..CHANNELS {
-                        x[c][(a * cols.len() + b, i)] = f64::from(band[at + c]);
-                    }
+                    gram.set(a * cols.len() + b, i, &band[at..at + CHANNELS]);
                 }
             }
         }
-        for c in 0..CHANNELS {
-            matmul(gram[c].as_mut(), Accum::Add, x[c].transpose(), x[c].as_ref(), 1.0, Par::Seq);
-        }
+        gram.end_band();
         y += rows;
     }
-    Ok(gram.iter().map(|g| (0..n * n).map(|ij| g[(ij / n, ij % n)]).collect()).collect())
-}
-
-/// The η grid the session's leave-one-out choice searches (relative to σ₁²): the pseudo-inverse
-/// corner below 1e-6 is left out, as it only wins when a capture is repeated.
-pub fn session_eta_grid() -> Vec<f64> {
-    loo::log_grid(1e-6, 1.0, 25)
+    Ok(gram.into_rows())
 }
 
 /// The strided target Gram of at most about `max_pixels` pixels (see [`target_gram`]).
@@ -302,16 +291,6 @@ pub fn strided_gram(session: &Session, n: usize, max_pixels: usize) -> Result<Ve
     let pixels = region.w as f64 * region.h as f64;
     let stride = (pixels / max_pixels.max(1) as f64).sqrt().ceil().max(1.0) as u32;
     target_gram(session, n, stride)
-}
-
-/// The η (relative to σ₁²) that minimises the closed-form leave-one-out error over the captures,
-/// from the uncentred target Gram `raw` (per channel).
-pub fn session_eta(priors: &[crate::solver::ChannelPrior], raw: &[Vec<f64>]) -> f64 {
-    let n = priors[0].n;
-    let centred: Vec<Vec<f64>> = raw.iter().map(|r| loo::centre_gram(r, n)).collect();
-    let chans: Vec<(&crate::solver::ChannelPrior, &[f64])> =
-        priors.iter().zip(&centred).map(|(p, g)| (p, g.as_slice())).collect();
-    loo::choose_eta(&chans, &session_eta_grid()).0
 }
 
 /// Records the leave-one-out η in the session's factors, for `relight --eta session`.
@@ -335,36 +314,4 @@ fn nearest_probe(grids: &[Vec<f32>], skip: usize, probe: Option<&Vec<f32>>) -> u
         }
     }
     best.0
-}
-
-/// Least squares `min ‖Tλ − I‖²` from `R = TᵀT` and `b = TᵀI`, by Cholesky with a ridge of
-/// 1e-10 · trace(R)/n to keep it definite when captures are collinear.
-fn ridge_solve(r: &[f64], b: &[f64], n: usize) -> Vec<f64> {
-    let eps = 1e-10 * (0..n).map(|i| r[i * n + i]).sum::<f64>() / n as f64;
-    let a = Mat::from_fn(n, n, |i, j| r[i * n + j] + if i == j { eps } else { 0.0 });
-    let mut l = Mat::<f64>::zeros(n, n);
-    for j in 0..n {
-        let mut d = a[(j, j)];
-        for k in 0..j {
-            d -= l[(j, k)] * l[(j, k)];
-        }
-        let d = d.max(eps).sqrt();
-        l[(j, j)] = d;
-        for i in j + 1..n {
-            let mut s = a[(i, j)];
-            for k in 0..j {
-                s -= l[(i, k)] * l[(j, k)];
-            }
-            l[(i, j)] = s / d;
-        }
-    }
-    let mut y = vec![0.0; n];
-    for i in 0..n {
-        y[i] = (b[i] - (0..i).map(|k| l[(i, k)] * y[k]).sum::<f64>()) / l[(i, i)];
-    }
-    let mut x = vec![0.0; n];
-    for i in (0..n).rev() {
-        x[i] = (y[i] - (i + 1..n).map(|k| l[(k, i)] * x[k]).sum::<f64>()) / l[(i, i)];
-    }
-    x
 }

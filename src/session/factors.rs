@@ -13,7 +13,7 @@
 //! checksums at the end.
 
 use super::{atomic, SessionError};
-use crate::probe::ProbeBox;
+use crate::base::Rect;
 use crate::solver::factors::{b_len, CHANNELS};
 use crate::solver::ChannelPrior;
 use serde::{Deserialize, Serialize};
@@ -42,7 +42,7 @@ pub struct FactorMeta {
     /// Probe length per channel (masked pixels).
     pub m: usize,
     /// The relit region of the frame.
-    pub region: ProbeBox,
+    pub region: Rect,
     pub prior_crc: u32,
     pub b_crc: u32,
     pub mean_crc: u32,
@@ -323,7 +323,7 @@ mod tests {
         ChannelPrior { n, m, mean: vec![0.1, 0.2], u: vec![0.6, 0.8], sigma: vec![2.0], v, v_sum, total_variance: 5.0 }
     }
 
-    fn meta(region: ProbeBox, k: usize) -> FactorMeta {
+    fn meta(region: Rect, k: usize) -> FactorMeta {
         FactorMeta {
             n: 3,
             k,
@@ -345,7 +345,7 @@ mod tests {
         let tmp = tempfile::tempdir().unwrap();
         let session = tmp.path();
         // Five pixels a row (a padded block), rank 2, bands of 2 and 1 rows.
-        let (region, k) = (ProbeBox { x: 0, y: 0, w: 5, h: 3 }, 2);
+        let (region, k) = (Rect { x: 0, y: 0, w: 5, h: 3 }, 2);
         let bands: Vec<(Vec<i16>, Vec<f32>)> = [2usize, 1]
             .iter()
             .enumerate()

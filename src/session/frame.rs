@@ -3,7 +3,7 @@
 //! rows is read with one seek and no decoding. Each band of [`CRC_BAND_ROWS`] rows has a CRC32
 //! (kept in the capture log), checked as the rows stream past.
 
-use crate::image_io::LinearImage;
+use crate::base::LinearImage;
 use std::fs::File;
 use std::io::{self, BufRead, BufReader, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
@@ -194,7 +194,7 @@ mod tests {
         assert_eq!(crcs.len(), 3);
         std::fs::write(&path, &bytes).unwrap();
         // The image crate (an ordinary tool) reads it too.
-        let other = crate::image_io::load(&path, crate::probe::transfer::Transfer::Auto).unwrap();
+        let other = crate::image_io::load(&path, crate::base::transfer::Transfer::Auto).unwrap();
         assert_eq!(other.width, 37);
         let mut r = FrameReader::open(&path, crcs.clone()).unwrap();
         let mut all = Vec::new();

@@ -6,8 +6,9 @@
 //! so a failed import leaves nothing behind.
 
 use super::{CaptureMeta, Manifest, Session, SessionError, FORMAT_VERSION};
+use crate::base::{Rect, Transfer};
 use crate::image_io::{self, ImageIoError};
-use crate::probe::{self, transfer::Transfer, ProbeBox, ProbeError};
+use crate::probe::{self, ProbeError};
 use crate::solver::MIN_CAPTURES;
 use std::path::{Path, PathBuf};
 
@@ -35,7 +36,7 @@ pub enum ImportError {
     #[error("cannot list {path}: {source}")]
     List { path: PathBuf, source: std::io::Error },
     #[error("{path}: the probe box {bx} is not square, so the ball would be squashed; give a square box around the ball (--probe-box X,Y,S,S)")]
-    NotSquare { path: PathBuf, bx: ProbeBox },
+    NotSquare { path: PathBuf, bx: Rect },
     #[error("{path}: no ball found in the probe pictures, and they are {width}x{height}, not square; give the ball's box in them with --probe-box X,Y,S,S")]
     BallNotFound { path: PathBuf, width: u32, height: u32 },
 }
@@ -43,12 +44,12 @@ pub enum ImportError {
 /// Where the probe of each capture comes from.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ProbeLocation {
-    InFrame(ProbeBox),
+    InFrame(Rect),
     /// Pictures of the probe in a folder, one per frame by sorted name, the ball in `probe_box`
     /// of each (found in the pictures when `None`).
     Separate {
         dir: PathBuf,
-        probe_box: Option<ProbeBox>,
+        probe_box: Option<Rect>,
     },
 }
 
@@ -57,7 +58,7 @@ const LOCATE_PICTURES: usize = 8;
 
 /// A ball images as a circle: a box off square by more than this (pixels, or 2 % of its side)
 /// would squash it on the square probe grid.
-fn check_square(bx: ProbeBox, path: &Path) -> Result<(), ImportError> {
+fn check_square(bx: Rect, path: &Path) -> Result<(), ImportError> {
     let (w, h) = (bx.w.max(bx.h), bx.w.min(bx.h));
     if w - h > 1.max(w / 50) {
         return Err(ImportError::NotSquare { path: path.to_owned(), bx });
@@ -68,8 +69,11 @@ fn check_square(bx: ProbeBox, path: &Path) -> Result<(), ImportError> {
 #[derive(Debug, Clone)]
 pub struct ImportOptions {
     pub probe: ProbeLocation,
-    pub target_box: Option<ProbeBox>,
+    pub target_box: Option<Rect>,
     pub transfer: Transfer,
+    /// The camera's focal length in pixels, when known (a synthetic recording's hints carry
+    /// it: [`crate::camera::Hints`]); calibration then sees the ball in perspective.
+    pub focal_px: Option<f64>,
 }
 
 /// Images in a folder, sorted by file name.
@@ -123,11 +127,11 @@ pub fn import(
     }
     let first = image_io::load(&frames[0], opts.transfer)?;
     if let ProbeLocation::InFrame(bx) = opts.probe {
-        bx.validate(first.width, first.height)
+        probe::check_probe_box(bx, first.width, first.height)
             .map_err(|source| ImportError::Probe { path: frames[0].clone(), source })?;
     }
     if let Some(t) = opts.target_box {
-        t.validate_target(first.width, first.height).map_err(ImportError::TargetBox)?;
+        probe::check_target_box(t, first.width, first.height).map_err(ImportError::TargetBox)?;
     }
     let truth = dir.join("truth");
     let manifest = Manifest {
@@ -142,7 +146,8 @@ pub fn import(
         transfer: opts.transfer,
         source: dir.display().to_string(),
         truth: truth.join("lights.json").exists().then(|| std::fs::canonicalize(&truth).unwrap_or(truth)),
-        focal_px: scene_focal_px(dir),
+        focal_px: opts.focal_px.filter(|f| f.is_finite() && *f > 0.0),
+        exposure_unlocked: false,
     };
     let mut staging = session_dir.as_os_str().to_owned();
     staging.push(".importing");
@@ -195,12 +200,12 @@ pub fn import(
 
 /// The ball's box in the probe pictures: the one given (checked against the first picture), else
 /// found in the first few, else the whole picture if it is square.
-fn picture_box(pictures: &[PathBuf], given: Option<ProbeBox>, transfer: Transfer) -> Result<ProbeBox, ImportError> {
+fn picture_box(pictures: &[PathBuf], given: Option<Rect>, transfer: Transfer) -> Result<Rect, ImportError> {
     let first = image_io::load(&pictures[0], transfer)?;
     let bx = match given {
         Some(b) => b,
         None => {
-            let some: Vec<crate::image_io::LinearImage> = std::iter::once(Ok(first.clone()))
+            let some: Vec<crate::base::LinearImage> = std::iter::once(Ok(first.clone()))
                 .chain(pictures.iter().skip(1).take(LOCATE_PICTURES - 1).map(|p| image_io::load(p, transfer)))
                 .collect::<Result<_, _>>()?;
             match probe::locate::locate(&some) {
@@ -211,7 +216,7 @@ fn picture_box(pictures: &[PathBuf], given: Option<ProbeBox>, transfer: Transfer
                         .and_then(|o| o.circle.square_box(first.width, first.height))
                         .unwrap_or(found)
                 }
-                None if first.width == first.height => ProbeBox { x: 0, y: 0, w: first.width, h: first.height },
+                None if first.width == first.height => Rect { x: 0, y: 0, w: first.width, h: first.height },
                 None => {
                     return Err(ImportError::BallNotFound {
                         path: pictures[0].clone(),
@@ -222,16 +227,8 @@ fn picture_box(pictures: &[PathBuf], given: Option<ProbeBox>, transfer: Transfer
             }
         }
     };
-    bx.validate(first.width, first.height)
+    probe::check_probe_box(bx, first.width, first.height)
         .map_err(|source| ImportError::Probe { path: pictures[0].clone(), source })?;
     check_square(bx, &pictures[0])?;
     Ok(bx)
-}
-
-/// The focal length a recording's `scene.json` gives (synthetic recordings carry their camera),
-/// if any.
-fn scene_focal_px(dir: &Path) -> Option<f64> {
-    let bytes = std::fs::read(dir.join("scene.json")).ok()?;
-    let value: serde_json::Value = serde_json::from_slice(&bytes).ok()?;
-    value.get("focal_px")?.as_f64().filter(|f| f.is_finite() && *f > 0.0)
 }

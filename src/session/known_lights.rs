@@ -22,7 +22,7 @@ use super::calib::SessionCalibration;
 use super::relight::{self, Trained};
 use super::train::{train_priors, TrainError};
 use super::{Session, SessionError};
-use crate::probe::brdf::{normalize, Vec3};
+use crate::base::Vec3;
 use crate::probe::calibrate::{self, CalibOptions, RENDER_DIRECTIONS};
 use crate::probe::directions::DirectionSet;
 use crate::solver::factors::CHANNELS;
@@ -62,15 +62,15 @@ pub fn parse_lp(text: &str, path: &Path) -> Result<Vec<(String, Vec3)>, KnownLig
             [name, x, y, z] => (*name, [*x, *y, *z]),
             _ => return Err(bad(format!("line {}: want `filename x y z`, got `{}`", no + 1, line.trim()))),
         };
-        let mut d = [0.0; 3];
+        let mut d = Vec3::zeros();
         for (v, s) in d.iter_mut().zip(xyz) {
             *v = s.parse().map_err(|_| bad(format!("line {}: `{s}` is not a number", no + 1)))?;
         }
-        let len = d.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let len = d.norm();
         if !(len.is_finite() && len > 0.0) {
-            return Err(bad(format!("line {}: the direction {d:?} has no length", no + 1)));
+            return Err(bad(format!("line {}: the direction {:?} has no length", no + 1, d.as_slice())));
         }
-        out.push((name.to_owned(), normalize(d)));
+        out.push((name.to_owned(), d.normalize()));
     }
     if out.len() != count {
         return Err(bad(format!("says {count} lights but lists {}", out.len())));
@@ -250,9 +250,8 @@ pub fn evaluate(
         let rest_dirs: Vec<Vec3> = rest.iter().map(|&i| dirs[i]).collect();
         let ptm = ptm_weights(&rest_dirs, dirs[j]).unwrap_or_else(|| vec![1.0 / rest.len() as f64; rest.len()]);
         psnr[2].push(score(&vec![ptm; CHANNELS]));
-        let dot = |a: Vec3, b: Vec3| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
         let near = (0..rest.len())
-            .max_by(|&a, &b| dot(rest_dirs[a], dirs[j]).total_cmp(&dot(rest_dirs[b], dirs[j])))
+            .max_by(|&a, &b| rest_dirs[a].dot(&dirs[j]).total_cmp(&rest_dirs[b].dot(&dirs[j])))
             .unwrap_or(0);
         let one_hot: Vec<f64> = (0..rest.len()).map(|i| if i == near { 1.0 } else { 0.0 }).collect();
         psnr[3].push(score(&vec![one_hot; CHANNELS]));
@@ -270,7 +269,7 @@ mod tests {
         // Images that are a biquadratic in (l_u, l_v): PTM's prediction is the biquadratic's value.
         let dirs = crate::synth::rig::dome_directions(11);
         let f = |d: Vec3| 0.3 + 0.5 * d[0] - 0.2 * d[1] + 0.7 * d[0] * d[0] + 0.1 * d[0] * d[1] - 0.4 * d[1] * d[1];
-        let at = normalize([0.2, 0.6, 0.7]);
+        let at = Vec3::new(0.2, 0.6, 0.7).normalize();
         let w = ptm_weights(&dirs, at).unwrap();
         let got: f64 = w.iter().zip(&dirs).map(|(w, &d)| w * f(d)).sum();
         assert!((got - f(at)).abs() < 1e-9, "{got} vs {}", f(at));
@@ -285,7 +284,7 @@ mod tests {
         let p = Path::new("x.lp");
         let ok = parse_lp("2\n# comment\nframe_0001.ppm 0 0 2\n\nsub/frame_0002.ppm 0.6 0 0.8\n", p).unwrap();
         assert_eq!(ok.len(), 2);
-        assert_eq!(ok[0], ("frame_0001.ppm".to_owned(), [0.0, 0.0, 1.0]));
+        assert_eq!(ok[0], ("frame_0001.ppm".to_owned(), Vec3::z()));
         assert_eq!(base_name(&ok[1].0), "frame_0002.ppm");
         for (text, want) in [
             ("", "empty"),

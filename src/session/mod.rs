@@ -31,11 +31,13 @@ pub mod relight;
 pub mod store;
 pub mod synthetic;
 pub mod train;
+pub mod truth;
 pub mod typed_light;
 
-use crate::image_io::LinearImage;
-use crate::probe::{transfer::Transfer, ProbeBox};
-use crate::solver::fixed::{ProbeVector, PROBE_LEN, PROBE_RES};
+use crate::base::LinearImage;
+use crate::base::{Rect, Transfer};
+use crate::base::{PROBE_LEN, PROBE_RES};
+use crate::solver::fixed::ProbeVector;
 use frame::{FrameError, FrameReader};
 use serde::{Deserialize, Serialize};
 use std::io;
@@ -94,9 +96,9 @@ pub struct Manifest {
     pub width: u32,
     pub height: u32,
     /// Where the probe sits in each frame; `None` when the probe was shot in separate pictures.
-    pub probe_box: Option<ProbeBox>,
+    pub probe_box: Option<Rect>,
     /// The region that is relit; `None` is the whole frame.
-    pub target_box: Option<ProbeBox>,
+    pub target_box: Option<Rect>,
     pub transfer: Transfer,
     /// Free text: where the captures came from.
     pub source: String,
@@ -107,18 +109,16 @@ pub struct Manifest {
     /// if known: synthetic probes then see the ball from where the camera does.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub focal_px: Option<f64>,
+    /// Some captures were taken by a camera whose exposure could not be locked (their
+    /// brightness may differ by more than the light does).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub exposure_unlocked: bool,
 }
 
 impl Manifest {
     /// A session filled by a camera: linear frames of `width × height` with the probe at
     /// `probe_box`, no ground truth.
-    pub fn for_camera(
-        width: u32,
-        height: u32,
-        probe_box: ProbeBox,
-        target_box: Option<ProbeBox>,
-        source: String,
-    ) -> Self {
+    pub fn for_camera(width: u32, height: u32, probe_box: Rect, target_box: Option<Rect>, source: String) -> Self {
         Manifest {
             format_version: FORMAT_VERSION,
             width,
@@ -129,12 +129,13 @@ impl Manifest {
             source,
             truth: None,
             focal_px: None,
+            exposure_unlocked: false,
         }
     }
 
     /// The relit region (target box or whole frame).
-    pub fn region(&self) -> ProbeBox {
-        self.target_box.unwrap_or(ProbeBox { x: 0, y: 0, w: self.width, h: self.height })
+    pub fn region(&self) -> Rect {
+        self.target_box.unwrap_or(Rect { x: 0, y: 0, w: self.width, h: self.height })
     }
 }
 
@@ -291,6 +292,16 @@ impl Session {
         Ok(r.read_all()?.data)
     }
 
+    /// Records that captures from now on come from a camera without an exposure lock
+    /// (rewrites the manifest once).
+    pub fn mark_exposure_unlocked(&mut self) -> Result<(), SessionError> {
+        if self.manifest.exposure_unlocked {
+            return Ok(());
+        }
+        self.manifest.exposure_unlocked = true;
+        self.save_manifest()
+    }
+
     /// Rewrites the manifest (atomically).
     pub fn save_manifest(&self) -> Result<(), SessionError> {
         write_manifest(&self.dir, &self.manifest)
@@ -348,12 +359,13 @@ pub(crate) mod tests {
             format_version: FORMAT_VERSION,
             width: w,
             height: h,
-            probe_box: Some(ProbeBox { x: 0, y: 0, w: 16, h: 16 }),
+            probe_box: Some(Rect { x: 0, y: 0, w: 16, h: 16 }),
             target_box: None,
             transfer: Transfer::Linear,
             source: "test".into(),
             truth: None,
             focal_px: None,
+            exposure_unlocked: false,
         }
     }
 
@@ -377,6 +389,22 @@ pub(crate) mod tests {
         assert_eq!(p, want);
         let f = s.frame_reader(0).unwrap().read_all().unwrap();
         assert!((f.data[5] - frame.data[5]).abs() < 1e-4);
+    }
+
+    #[test]
+    fn an_unlocked_exposure_is_recorded_once_and_old_manifests_read_as_locked() {
+        let dir = tempfile::tempdir().unwrap();
+        let sdir = dir.path().join("s");
+        let mut s = Session::create(&sdir, manifest(20, 18)).unwrap();
+        let text = std::fs::read_to_string(sdir.join(MANIFEST)).unwrap();
+        assert!(!text.contains("exposure_unlocked"), "a locked session's manifest stays as before: {text}");
+        assert!(!Session::open(&sdir).unwrap().manifest.exposure_unlocked);
+        s.mark_exposure_unlocked().unwrap();
+        s.mark_exposure_unlocked().unwrap();
+        let reopened = Session::open(&sdir).unwrap();
+        assert!(reopened.manifest.exposure_unlocked);
+        let text = std::fs::read_to_string(sdir.join(MANIFEST)).unwrap();
+        assert!(text.contains("\"exposure_unlocked\": true"), "{text}");
     }
 
     #[test]

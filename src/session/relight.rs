@@ -4,7 +4,8 @@ use super::calib::{self, SessionCalibration};
 use super::factors::{self, FactorMeta};
 pub use super::synthetic::{envmap_grid, solve_on_ball, synthetic_grid};
 use super::{Session, SessionError};
-use crate::image_io::{self, ImageIoError, LinearImage};
+use crate::base::LinearImage;
+use crate::image_io::{self, ImageIoError};
 use crate::probe::calibrate::RENDER_DIRECTIONS;
 use crate::probe::{self, directions::DirectionSet, ProbeError};
 use crate::solver::factors::{FactorBasis, Relighter, CHANNELS};
@@ -88,6 +89,53 @@ pub fn solve_source(
 /// warns that the light was never captured.
 pub const OUTSIDE_SPAN_WARNING: f64 = 0.5;
 
+/// One relight carried out: what `relight` on the command line and on the console both print.
+#[derive(Debug, Clone)]
+pub struct Relit {
+    pub written: Written,
+    /// The probe actually used, beside the output (`NAME.probe.png`).
+    pub probe: PathBuf,
+    pub solutions: Vec<MapSolution>,
+    /// How η was chosen ("the session's leave-one-out", "GCV", ...).
+    pub eta_by: &'static str,
+    /// Share of the probe outside what the captures span ([`Trained::outside_span`]).
+    pub outside: f64,
+}
+
+impl Relit {
+    /// The warning to show when the probe lies mostly outside the captured span.
+    pub fn warning(&self) -> Option<String> {
+        (self.outside > OUTSIDE_SPAN_WARNING).then(|| {
+            format!(
+                "{:.0} % of this probe lies outside what the captures span: the light asked for was never captured, expect a poor relight",
+                100.0 * self.outside
+            )
+        })
+    }
+
+    /// η per channel, relative to σ₁², as `a/b/c`.
+    pub fn etas(&self) -> String {
+        self.solutions.iter().map(|s| format!("{:.3e}", s.eta_relative)).collect::<Vec<_>>().join("/")
+    }
+}
+
+/// Relights the session for the probe `grid` (made from `source` by [`probe_grid`], or a stored
+/// capture's probe) into `out`, and writes the probe used beside it.
+pub fn relight_grid(
+    session: &Session,
+    trained: &Trained,
+    source: &ProbeSource,
+    grid: &[f32],
+    choice: EtaChoice,
+    second_pass: Option<f64>,
+    out: &Path,
+) -> Result<Relit, RelightError> {
+    let (solutions, eta_by) = solve_source(session, trained, source, grid, choice, second_pass)?;
+    let written = relight_to_file(session, trained, &solutions, out)?;
+    let probe = write_probe(out, grid)?;
+    Ok(Relit { written, probe, solutions, eta_by, outside: trained.outside_span(grid) })
+}
+
 /// Where the novel illumination comes from.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ProbeSource {
@@ -100,7 +148,7 @@ pub enum ProbeSource {
     Light { direction: [f64; 3], spread_deg: f64 },
     /// An equirectangular HDR map, turned by `yaw` radians.
     Envmap { path: PathBuf, yaw: f64 },
-    /// One of the maps built in ([`crate::synth::ENVMAPS`]), decoded from memory.
+    /// One of the maps built in ([`crate::probe::envmap::BUILTIN`]), decoded from memory.
     BuiltinEnvmap { name: String, yaw: f64 },
 }
 
@@ -243,21 +291,19 @@ pub fn probe_grid(session: &Session, trained: &Trained, source: &ProbeSource) ->
             }
             let cal = calibrated()?;
             let set = DirectionSet::fibonacci(RENDER_DIRECTIONS);
-            let radiance = set.disc_light(*direction, spread_deg.to_radians(), [1.0; 3], 1.0);
+            let radiance = set.disc_light(crate::base::Vec3::from(*direction), spread_deg.to_radians(), [1.0; 3], 1.0);
             Ok(synthetic_grid(session, cal, &set, &radiance, false))
         }
         ProbeSource::Envmap { path, yaw } => {
-            let map = image_io::load(path, crate::probe::transfer::Transfer::Linear)?;
+            let map = image_io::load(path, crate::base::transfer::Transfer::Linear)?;
             let cal = calibrated()?;
             Ok(envmap_grid(session, cal, &map, *yaw))
         }
         ProbeSource::BuiltinEnvmap { name, yaw } => {
             let cal = calibrated()?;
-            let (n, bytes) = crate::synth::ENVMAPS
-                .iter()
-                .find(|(n, _)| n == name)
-                .ok_or_else(|| RelightError::UnknownEnvmap { name: name.clone() })?;
-            let map = crate::synth::embedded_envmap(n, bytes).map_err(|e| RelightError::Builtin(e.to_string()))?;
+            let map = probe::envmap::builtin(name)
+                .ok_or_else(|| RelightError::UnknownEnvmap { name: name.clone() })?
+                .map_err(|e| RelightError::Builtin(e.to_string()))?;
             Ok(envmap_grid(session, cal, &map, *yaw))
         }
     }
@@ -355,7 +401,7 @@ pub fn relight_to_file(
                 img.data[start..start + rows.len()].copy_from_slice(rows);
             }
             let bytes: Vec<u8> =
-                rows.iter().map(|&x| (crate::probe::transfer::srgb_encode(x) * 255.0).round() as u8).collect();
+                rows.iter().map(|&x| (crate::base::transfer::srgb_encode(x) * 255.0).round() as u8).collect();
             prev.write_all(&bytes).map_err(|e| wr(&preview, e))
         })?;
         if let Some(stream) = main {

@@ -76,7 +76,7 @@ impl Store {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::probe::ProbeBox;
+    use crate::base::Rect;
     use crate::session::Manifest;
 
     #[test]
@@ -84,7 +84,7 @@ mod tests {
         let tmp = tempfile::tempdir().unwrap();
         let store = Store::new(tmp.path().join("sessions")).unwrap();
         assert_eq!(store.list().unwrap(), Vec::<String>::new());
-        let bx = ProbeBox { x: 10, y: 10, w: 32, h: 32 };
+        let bx = Rect { x: 10, y: 10, w: 32, h: 32 };
         for name in ["b", "a"] {
             Session::create(&store.path(name), Manifest::for_camera(64, 64, bx, None, "test".into())).unwrap();
         }

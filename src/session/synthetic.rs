@@ -5,7 +5,7 @@
 use super::calib::SessionCalibration;
 use super::relight::RelightError;
 use super::Session;
-use crate::image_io::LinearImage;
+use crate::base::LinearImage;
 use crate::probe::calibrate::RENDER_DIRECTIONS;
 use crate::probe::{self, ball, directions::DirectionSet, envmap};
 use crate::solver::masked;

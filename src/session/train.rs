@@ -5,6 +5,7 @@
 use super::calib::{self, CalibrateError, SessionCalibration};
 use super::factors::{FactorMeta, FactorWriter};
 use super::{Session, SessionError};
+use crate::base::bands;
 use crate::probe::calibrate::CalibOptions;
 use crate::probe::mask_indices;
 use crate::solver::factors::{b_len, FactorBasis, CHANNELS};
@@ -108,7 +109,7 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
     let mut y = 0;
     while y < region.h {
         let rows = band_rows.min(region.h - y);
-        let split = rows.div_ceil(2);
+        let split = bands::first_half(rows as usize) as u32;
         let pixels = [split as usize * region.w as usize, (rows - split) as usize * region.w as usize];
         for (h, p) in halves.iter_mut().zip(pixels) {
             if h.pixels() != p {
@@ -129,11 +130,7 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
             let (b0, b1) = b_band.split_at_mut(b_len(split as usize, width, k));
             let (m0, m1) = mean_band.split_at_mut(pixels[0] * CHANNELS);
             let [h0, h1] = &mut halves;
-            let basis = &basis;
-            std::thread::scope(|s| {
-                s.spawn(move || basis.build_band(h1, width, b1, m1));
-                basis.build_band(h0, width, b0, m0);
-            });
+            bands::on_two_threads(((h0, b0, m0), (h1, b1, m1)), |(h, b, m)| basis.build_band(h, width, b, m));
         }
         writer.write_band(&b_band, &mean_band)?;
         y += rows;
@@ -156,7 +153,7 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
     let factor_seconds = t1.elapsed().as_secs_f64();
     let t2 = Instant::now();
     let raw = super::eval::strided_gram(session, n, opts.eta_pixels)?;
-    let session_eta = super::eval::session_eta(&priors, &raw);
+    let session_eta = crate::solver::loo::session_eta(&priors, &raw);
     drop(grids);
     let meta = FactorMeta { session_eta: Some(session_eta), ..meta };
     let meta = writer.commit(&priors, meta)?;

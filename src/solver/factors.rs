@@ -16,6 +16,7 @@
 //! rounding; `Ī` is kept in f32.
 
 use super::{ChannelPrior, MapSolution};
+use crate::base::bands;
 use faer::{linalg::matmul::matmul, Accum, MatMut, MatRef, Par};
 
 /// Colour channels of targets and probes.
@@ -187,18 +188,15 @@ impl Relighter {
         relight_rows(self, b, mean, out, width);
     }
 
-    /// [`Self::relight_band`] on two threads: the band's first `rows / 2` rows here, the rest on
-    /// a second thread (the board has two or more cores; the rows are independent).
+    /// [`Self::relight_band`] on two threads ([`bands::on_two_threads`]): the band's first
+    /// `⌈rows / 2⌉` rows here, the rest on a second thread (the rows are independent).
     pub fn relight_band_par(&self, b: &[i16], mean: &[f32], out: &mut [f32], width: usize) {
         let rows = out.len() / (width * CHANNELS).max(1);
-        let split = (rows / 2) * width * CHANNELS;
-        let (o0, o1) = out.split_at_mut(split);
-        let (b0, b1) = b.split_at(b_len(rows / 2, width, self.k));
-        let (m0, m1) = mean.split_at(split);
-        std::thread::scope(|s| {
-            s.spawn(move || self.relight_band(b1, m1, o1, width));
-            self.relight_band(b0, m0, o0, width);
-        });
+        let first = bands::first_half(rows);
+        let (o0, o1) = out.split_at_mut(first * width * CHANNELS);
+        let (b0, b1) = b.split_at(b_len(first, width, self.k));
+        let (m0, m1) = mean.split_at(first * width * CHANNELS);
+        bands::on_two_threads(((b0, m0, o0), (b1, m1, o1)), |(b, m, o)| self.relight_band(b, m, o, width));
     }
 }
 

@@ -11,10 +11,7 @@
 
 use std::fmt;
 
-/// Side of the resampled probe grid.
-pub const PROBE_RES: usize = 64;
-/// Number of values in a probe vector: 64 × 64 × 3.
-pub const PROBE_LEN: usize = PROBE_RES * PROBE_RES * 3;
+use crate::base::{PROBE_LEN, PROBE_RES};
 /// Full scale of the Q format.
 pub const Q_ONE: f64 = 65535.0;
 /// Largest round-trip error for values in `[0, 1]`.

@@ -86,6 +86,21 @@ pub fn log_grid(lo: f64, hi: f64, count: usize) -> Vec<f64> {
     (0..count).map(|i| (a + (b - a) * i as f64 / (count.max(2) - 1) as f64).exp()).collect()
 }
 
+/// The η grid the session's leave-one-out choice searches (relative to σ₁²): the pseudo-inverse
+/// corner below 1e-6 is left out, as it only wins when a capture is repeated.
+pub fn session_grid() -> Vec<f64> {
+    log_grid(1e-6, 1.0, 25)
+}
+
+/// The η (relative to σ₁²) that minimises the closed-form leave-one-out error over the captures,
+/// from the uncentred target Gram `raw` (per channel).
+pub fn session_eta(priors: &[ChannelPrior], raw: &[Vec<f64>]) -> f64 {
+    let n = priors[0].n;
+    let centred: Vec<Vec<f64>> = raw.iter().map(|r| centre_gram(r, n)).collect();
+    let chans: Vec<(&ChannelPrior, &[f64])> = priors.iter().zip(&centred).map(|(p, g)| (p, g.as_slice())).collect();
+    choose_eta(&chans, &session_grid()).0
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -22,6 +22,7 @@ mod avx2;
 pub mod factors;
 pub mod fixed;
 pub mod gcv;
+pub mod gram;
 pub mod loo;
 pub mod map;
 pub mod masked;

@@ -17,12 +17,15 @@ pub mod rig;
 pub mod scene;
 pub mod sensor;
 
-use crate::image_io::{self, ImageIoError, LinearImage};
-use crate::probe::brdf::Vec3;
+use crate::base::LinearImage;
+use crate::base::Rect;
+use crate::base::Vec3;
+use crate::image_io::{self, ImageIoError};
 use crate::probe::brdf::{Material, Specular};
 use crate::probe::calibrate::BallPreset;
 use crate::probe::directions::DirectionSet;
-use crate::probe::{self, envmap, ProbeBox};
+use crate::probe::{self, envmap};
+use crate::session::truth::{LightSpec, TruthLight};
 use render::Prepared;
 use scene::Scene;
 use sensor::{Rng, Sensor};
@@ -34,11 +37,7 @@ pub const DIRECTIONS: usize = 2048;
 /// Ambient radiance relative to the patch irradiance.
 pub const AMBIENT: f32 = 0.01;
 
-/// The two CC0 environment maps (Poly Haven, see data/envmaps/SOURCE.md), embedded.
-pub const ENVMAPS: &[(&str, &[u8])] = &[
-    ("venice-sunset", include_bytes!("../../data/envmaps/venice_sunset_1k.hdr")),
-    ("royal-esplanade", include_bytes!("../../data/envmaps/royal_esplanade_1k.hdr")),
-];
+use crate::probe::envmap::BUILTIN as ENVMAPS;
 
 #[derive(Debug, thiserror::Error)]
 pub enum SynthError {
@@ -52,8 +51,8 @@ pub enum SynthError {
     Image(#[from] ImageIoError),
     #[error("{path}: {source}")]
     Io { path: PathBuf, source: std::io::Error },
-    #[error("decoding the embedded environment map {name}: {source}")]
-    Envmap { name: String, source: image::ImageError },
+    #[error(transparent)]
+    Envmap(#[from] crate::probe::envmap::BuiltinError),
 }
 
 #[derive(Debug, Clone)]
@@ -79,8 +78,8 @@ pub struct SceneInfo {
     pub width: u32,
     pub height: u32,
     pub captures: usize,
-    pub probe_box: ProbeBox,
-    pub target_box: ProbeBox,
+    pub probe_box: Rect,
+    pub target_box: Rect,
     pub sensor: Sensor,
     pub seed: u64,
     /// The camera's focal length in pixels (principal point at the frame centre).
@@ -99,33 +98,6 @@ impl SceneInfo {
     pub fn recorded_in(dir: &Path) -> Option<SceneInfo> {
         serde_json::from_slice(&std::fs::read(dir.join("scene.json")).ok()?).ok()
     }
-}
-
-/// One novel light of the ground truth, an entry of `truth/lights.json`.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct TruthLight {
-    pub name: String,
-    /// The frame as the camera sees it (noise, clipping): use with `--probe-photo`.
-    pub frame: String,
-    /// Noise-free linear target region at the capture exposure (EXR).
-    pub target: String,
-    /// Noise-free probe grid (64 × 64, 16-bit PNG, linear): use with `--probe-image`.
-    pub probe: String,
-    /// For environment maps: the embedded map's name and the gain applied (novel lights are
-    /// scaled so the ball receives the median power the sweep's lights brought it).
-    #[serde(default)]
-    pub envmap: Option<(String, f64)>,
-    /// For distant lights: what `relight --light` is given for it.
-    #[serde(default)]
-    pub light: Option<LightSpec>,
-}
-
-/// A distant light as `relight --light X,Y,Z:SPREAD` gives it.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct LightSpec {
-    pub direction: Vec3,
-    /// Angular radius in degrees (0: as small as the direction set resolves).
-    pub spread_deg: f64,
 }
 
 /// Power `Σ_k L_k Δω` of each sweep light (a patch of power 1 plus the ambient light).
@@ -165,19 +137,11 @@ pub fn patch(set: &DirectionSet, centre: Vec3, radius: f64, colour: [f64; 3], po
 pub(crate) fn wall_direction(rng: &mut Rng) -> Vec3 {
     let elev = (-5.0 + 90.0 * rng.uniform()).to_radians();
     let az = (-100.0 + 200.0 * rng.uniform()).to_radians();
-    [elev.cos() * az.sin(), elev.sin(), elev.cos() * az.cos()]
+    Vec3::new(elev.cos() * az.sin(), elev.sin(), elev.cos() * az.cos())
 }
 
 fn add(a: &[[f32; 3]], b: &[[f32; 3]]) -> Vec<[f32; 3]> {
     a.iter().zip(b).map(|(x, y)| [x[0] + y[0], x[1] + y[1], x[2] + y[2]]).collect()
-}
-
-/// Loads an embedded environment map.
-pub fn embedded_envmap(name: &str, bytes: &[u8]) -> Result<LinearImage, SynthError> {
-    let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Hdr)
-        .map_err(|source| SynthError::Envmap { name: name.to_owned(), source })?
-        .to_rgb32f();
-    Ok(LinearImage { width: img.width(), height: img.height(), data: img.into_raw() })
 }
 
 /// A novel light: name, radiance, the environment map it came from (name, gain), its light spec.
@@ -224,7 +188,7 @@ pub fn synthesize(
     let set = DirectionSet::fibonacci(DIRECTIONS);
     let prepared = Prepared::new(&scene, set.clone());
     let (px, py, pw, ph) = prepared.probe_bounds().expect("every scene has a probe");
-    let probe_box = ProbeBox { x: px, y: py, w: pw, h: ph };
+    let probe_box = Rect { x: px, y: py, w: pw, h: ph };
     let side = pw.min(ph);
     if side < probe::MIN_BOX_SIDE {
         let scale = |v: u32| (u64::from(v) * u64::from(probe::MIN_BOX_SIDE)).div_ceil(u64::from(side.max(1))) as u32;
@@ -238,7 +202,7 @@ pub fn synthesize(
         });
     }
     std::fs::create_dir_all(out.join("truth")).map_err(io_err(out))?;
-    let target_box = ProbeBox { x: 0, y: 0, w: px.saturating_sub(4).max(16), h: opts.height };
+    let target_box = Rect { x: 0, y: 0, w: px.saturating_sub(4).max(16), h: opts.height };
     let mut rng = Rng::new(opts.seed);
     let ambient = vec![[AMBIENT; 3]; set.len()];
     let rigged = rig::lights(opts.rig, &set, opts.captures, &mut rng);
@@ -320,12 +284,12 @@ pub fn synthesize(
         None,
         None,
     ));
-    let red = patch(&set, [-0.7, 0.5, 0.5], 25f64.to_radians(), [1.0, 0.25, 0.1], 0.7);
-    let blue = patch(&set, [0.7, 0.4, 0.6], 25f64.to_radians(), [0.1, 0.3, 1.0], 0.7);
+    let red = patch(&set, Vec3::new(-0.7, 0.5, 0.5), 25f64.to_radians(), [1.0, 0.25, 0.1], 0.7);
+    let blue = patch(&set, Vec3::new(0.7, 0.4, 0.6), 25f64.to_radians(), [0.1, 0.3, 1.0], 0.7);
     novel.push(("two-colours".into(), add(&add(&red, &blue), &ambient), None, None));
     novel.push((
         "narrow".into(),
-        add(&patch(&set, [0.3, 0.8, 0.5], 8f64.to_radians(), [1.0; 3], 1.0), &ambient),
+        add(&patch(&set, Vec3::new(0.3, 0.8, 0.5), 8f64.to_radians(), [1.0; 3], 1.0), &ambient),
         None,
         None,
     ));
@@ -334,11 +298,12 @@ pub fn synthesize(
         ("light-upper-left", LightSpec { direction: [-0.5, 0.7, 0.5], spread_deg: 0.0 }),
         ("light-right-20deg", LightSpec { direction: [0.8, 0.35, 0.5], spread_deg: 20.0 }),
     ] {
-        let (l, _) = at_capture_power(set.disc_light(spec.direction, spec.spread_deg.to_radians(), [1.0; 3], 1.0));
+        let (l, _) =
+            at_capture_power(set.disc_light(spec.direction.into(), spec.spread_deg.to_radians(), [1.0; 3], 1.0));
         novel.push((name.into(), l, None, Some(spec)));
     }
     for (name, bytes) in ENVMAPS {
-        let map = embedded_envmap(name, bytes)?;
+        let map = crate::probe::envmap::decode_builtin(name, bytes)?;
         let raw = envmap::to_directions(&map, &set, 0.0, 1.0);
         let (scaled, gain) = at_capture_power(raw);
         novel.push((name.to_string(), scaled, Some((name.to_string(), gain)), None));
@@ -400,8 +365,8 @@ mod tests {
     #[test]
     fn rendering_is_linear_in_the_light() {
         let (_, p) = small_scene();
-        let a = patch(&p.set, [0.2, 0.6, 0.7], 0.6, [1.0, 0.5, 0.2], 1.0);
-        let b = patch(&p.set, [-0.5, 0.3, 0.8], 0.4, [0.2, 0.4, 1.0], 2.0);
+        let a = patch(&p.set, Vec3::new(0.2, 0.6, 0.7), 0.6, [1.0, 0.5, 0.2], 1.0);
+        let b = patch(&p.set, Vec3::new(-0.5, 0.3, 0.8), 0.4, [0.2, 0.4, 1.0], 2.0);
         let (ra, rb, rab) = (p.render(&a), p.render(&b), p.render(&add(&a, &b)));
         for i in 0..rab.data.len() {
             let want = ra.data[i] + rb.data[i];
@@ -415,7 +380,7 @@ mod tests {
         // A lone white diffuse sphere under uniform radiance 1: outgoing radiance = albedo.
         let mut scene = Scene::named("still-life", 40, 30).unwrap();
         scene.objects = vec![scene::Object {
-            shape: scene::Shape::Sphere { centre: [0.0, 0.42, 0.0], radius: 0.6 },
+            shape: scene::Shape::Sphere { centre: Vec3::new(0.0, 0.42, 0.0), radius: 0.6 },
             material: crate::probe::brdf::Material {
                 diffuse: [0.8, 0.8, 0.8],
                 specular: crate::probe::brdf::Specular::None,
@@ -434,14 +399,14 @@ mod tests {
     fn a_blocker_casts_a_shadow() {
         // The floor right under the red sphere cannot see straight up; the open floor can.
         let (scene, p) = small_scene();
-        let up = p.set.nearest([0.0, 1.0, 0.0]);
+        let up = p.set.nearest(Vec3::y());
         let mut shadowed = 0;
         let mut lit = 0;
         for y in 0..p.height {
             for x in 0..p.width {
                 let d = scene.ray(x, y);
                 if let Some((i, t)) = scene.intersect(scene.eye, d) {
-                    let pt = [scene.eye[0] + t * d[0], scene.eye[1] + t * d[1], scene.eye[2] + t * d[2]];
+                    let pt = scene.eye + t * d;
                     if i == 0 && (pt[0] + 0.6).abs() < 0.1 && (pt[2] + 0.25).abs() < 0.1 {
                         assert_eq!(p.sees(x, y, up), Some(false), "floor under the sphere at {pt:?}");
                         shadowed += 1;
@@ -475,9 +440,9 @@ mod probe_tests {
         let focal = 150.0 / (scene.fov / 2.0).tan();
         let (x, y, w, h) = prepared.probe_bounds().unwrap();
         // The exact outline from the pixels, by the same fit the sessions use.
-        let light = set.disc_light([0.8, 0.35, 0.5], 20f64.to_radians(), [1.0; 3], 1.0);
+        let light = set.disc_light(Vec3::new(0.8, 0.35, 0.5), 20f64.to_radians(), [1.0; 3], 1.0);
         let frame = prepared.render(&light);
-        let rough = Circle::inscribed(ProbeBox { x, y, w, h });
+        let rough = Circle::inscribed(Rect { x, y, w, h });
         let mut lit = LinearImage::new(400, 300);
         for (i, p) in lit.data.chunks_exact_mut(3).enumerate() {
             let hit = prepared.sees(i as u32 % 400, i as u32 / 400, 0).is_some();

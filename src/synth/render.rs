@@ -6,9 +6,9 @@
 //! exactly linear in `L`, so `render(L1 + L2) = render(L1) + render(L2)`.
 
 use super::scene::{albedo, normal, Scene};
-use crate::image_io::LinearImage;
+use crate::base::LinearImage;
 use crate::probe::ball::{active, shade};
-use crate::probe::brdf::{dot, Material, Vec3};
+use crate::probe::brdf::{Material, Vec3};
 use crate::probe::directions::DirectionSet;
 
 struct PixelHit {
@@ -39,16 +39,16 @@ impl Prepared {
                     let d = scene.ray(x, y);
                     let (i, t) = scene.intersect(scene.eye, d)?;
                     let o = &scene.objects[i];
-                    let p = [scene.eye[0] + t * d[0], scene.eye[1] + t * d[1], scene.eye[2] + t * d[2]];
+                    let p = scene.eye + t * d;
                     let n = normal(&o.shape, p);
                     let mut visible = vec![0u64; words];
                     for (k, &dir) in set.dirs.iter().enumerate() {
-                        if dot(n, dir) > 0.0 && !scene.occluded(p, dir, i) {
+                        if n.dot(&dir) > 0.0 && !scene.occluded(p, dir, i) {
                             visible[k / 64] |= 1 << (k % 64);
                         }
                     }
                     let material = Material { diffuse: albedo(o, p, n), ..o.material };
-                    Some(PixelHit { material, n, v: [-d[0], -d[1], -d[2]], visible, is_probe: o.is_probe })
+                    Some(PixelHit { material, n, v: -d, visible, is_probe: o.is_probe })
                 })
                 .collect()
         };

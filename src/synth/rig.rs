@@ -4,7 +4,7 @@
 //! checked against them.
 
 use super::{patch, wall_direction, AMBIENT};
-use crate::probe::brdf::{normalize, Vec3};
+use crate::base::Vec3;
 use crate::probe::directions::DirectionSet;
 use serde::{Deserialize, Serialize};
 
@@ -69,7 +69,7 @@ pub fn dome_directions(n: usize) -> Vec<Vec3> {
             let t = (i as f64 + 0.5) / n as f64;
             let elev = (10.0f64 + 65.0 * t).to_radians();
             let az = ((i as f64 * phi).fract() - 0.5) * 160f64.to_radians();
-            normalize([elev.cos() * az.sin(), elev.sin(), elev.cos() * az.cos()])
+            Vec3::new(elev.cos() * az.sin(), elev.sin(), elev.cos() * az.cos()).normalize()
         })
         .collect()
 }
@@ -102,7 +102,7 @@ mod tests {
 
     #[test]
     fn the_lp_file_lists_each_capture() {
-        let text = lp_text(&["a.ppm".into(), "b.ppm".into()], &[[0.0, 1.0, 0.0], [0.6, 0.0, 0.8]]);
+        let text = lp_text(&["a.ppm".into(), "b.ppm".into()], &[Vec3::y(), Vec3::new(0.6, 0.0, 0.8)]);
         assert_eq!(text, "2\na.ppm 0.000000 1.000000 0.000000\nb.ppm 0.600000 0.000000 0.800000\n");
     }
 }

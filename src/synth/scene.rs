@@ -1,7 +1,7 @@
 //! Scenes: spheres and planes seen by a fixed pinhole camera looking along −Z (world = camera
 //! axes, +Y up), with the probe ball beside the target objects.
 
-use crate::probe::brdf::{dot, normalize, Material, Specular, Vec3};
+use crate::probe::brdf::{Material, Specular, Vec3};
 
 /// Albedo pattern on a surface.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -71,10 +71,11 @@ fn sphere(c: Vec3, r: f64, m: Material) -> Object {
 impl Scene {
     /// A built-in scene by name.
     pub fn named(name: &str, width: u32, height: u32) -> Option<Scene> {
-        let floor = |m: Material| object(Shape::Plane { normal: [0.0, 1.0, 0.0], offset: 0.0 }, m);
-        let backdrop = object(Shape::Plane { normal: [0.0, 0.0, 1.0], offset: -1.3 }, diffuse([0.75, 0.75, 0.72]));
+        let floor = |m: Material| object(Shape::Plane { normal: Vec3::new(0.0, 1.0, 0.0), offset: 0.0 }, m);
+        let backdrop =
+            object(Shape::Plane { normal: Vec3::new(0.0, 0.0, 1.0), offset: -1.3 }, diffuse([0.75, 0.75, 0.72]));
         let probe = Object {
-            shape: Shape::Sphere { centre: [0.62, 0.2, 0.45], radius: 0.2 },
+            shape: Shape::Sphere { centre: Vec3::new(0.62, 0.2, 0.45), radius: 0.2 },
             material: Material::SNOOKER_BALL,
             texture: Texture::Plain,
             is_probe: true,
@@ -84,9 +85,9 @@ impl Scene {
                 "still-life",
                 vec![
                     floor(diffuse([0.45, 0.42, 0.38])),
-                    sphere([-0.6, 0.26, -0.25], 0.26, diffuse([0.7, 0.12, 0.08])),
+                    sphere(Vec3::new(-0.6, 0.26, -0.25), 0.26, diffuse([0.7, 0.12, 0.08])),
                     sphere(
-                        [-0.05, 0.22, 0.05],
+                        Vec3::new(-0.05, 0.22, 0.05),
                         0.22,
                         Material {
                             diffuse: [0.08, 0.18, 0.55],
@@ -95,7 +96,7 @@ impl Scene {
                         },
                     ),
                     sphere(
-                        [0.25, 0.17, -0.45],
+                        Vec3::new(0.25, 0.17, -0.45),
                         0.17,
                         Material {
                             diffuse: [0.0; 3],
@@ -103,7 +104,7 @@ impl Scene {
                             exponent: 200.0,
                         },
                     ),
-                    sphere([-0.3, 0.08, 0.3], 0.08, diffuse([0.85, 0.85, 0.8])),
+                    sphere(Vec3::new(-0.3, 0.08, 0.3), 0.08, diffuse([0.85, 0.85, 0.8])),
                 ],
             ),
             "cutlery" => {
@@ -115,23 +116,23 @@ impl Scene {
                 let mut v = vec![floor(diffuse([0.25, 0.16, 0.1]))];
                 for i in 0..7 {
                     let x = -0.85 + 0.18 * i as f64;
-                    v.push(sphere([x, 0.07, -0.1 + 0.05 * (i % 2) as f64], 0.07, chrome));
+                    v.push(sphere(Vec3::new(x, 0.07, -0.1 + 0.05 * (i % 2) as f64), 0.07, chrome));
                 }
-                v.push(sphere([-0.3, 0.2, -0.5], 0.2, chrome));
+                v.push(sphere(Vec3::new(-0.3, 0.2, -0.5), 0.2, chrome));
                 (("cutlery"), v)
             }
             "texture" => {
                 let mut f = floor(diffuse([0.8, 0.8, 0.75]));
                 f.texture = Texture::Checker { period: 0.04, other: [0.1, 0.1, 0.12] };
-                let mut s = sphere([-0.35, 0.3, -0.2], 0.3, diffuse([0.85, 0.7, 0.2]));
+                let mut s = sphere(Vec3::new(-0.35, 0.3, -0.2), 0.3, diffuse([0.85, 0.7, 0.2]));
                 s.texture = Texture::Stripes { count: 24.0, other: [0.1, 0.25, 0.6] };
-                ("texture", vec![f, s, sphere([0.2, 0.12, 0.1], 0.12, diffuse([0.2, 0.6, 0.25]))])
+                ("texture", vec![f, s, sphere(Vec3::new(0.2, 0.12, 0.1), 0.12, diffuse([0.2, 0.6, 0.25]))])
             }
             _ => return None,
         };
         objects.push(backdrop);
         objects.push(probe);
-        Some(Scene { name, width, height, eye: [0.0, 0.42, 2.6], fov: 34f64.to_radians(), objects })
+        Some(Scene { name, width, height, eye: Vec3::new(0.0, 0.42, 2.6), fov: 34f64.to_radians(), objects })
     }
 
     /// Replaces the probe ball's material.
@@ -144,7 +145,7 @@ impl Scene {
         let f = (f64::from(self.height) / 2.0) / (self.fov / 2.0).tan();
         let u = f64::from(x) + 0.5 - f64::from(self.width) / 2.0;
         let v = f64::from(self.height) / 2.0 - (f64::from(y) + 0.5);
-        normalize([u, v, -f])
+        Vec3::new(u, v, -f).normalize()
     }
 
     /// Nearest hit along `origin + t d`, t > EPS: (object index, t).
@@ -169,9 +170,9 @@ impl Scene {
 fn hit(shape: &Shape, o: Vec3, d: Vec3) -> Option<f64> {
     match *shape {
         Shape::Sphere { centre, radius } => {
-            let oc = [o[0] - centre[0], o[1] - centre[1], o[2] - centre[2]];
-            let b = dot(oc, d);
-            let c = dot(oc, oc) - radius * radius;
+            let oc = o - centre;
+            let b = oc.dot(&d);
+            let c = oc.dot(&oc) - radius * radius;
             let disc = b * b - c;
             if disc < 0.0 {
                 return None;
@@ -180,11 +181,11 @@ fn hit(shape: &Shape, o: Vec3, d: Vec3) -> Option<f64> {
             [-b - s, -b + s].into_iter().find(|&t| t > EPS)
         }
         Shape::Plane { normal, offset } => {
-            let den = dot(normal, d);
+            let den = normal.dot(&d);
             if den.abs() < 1e-12 {
                 return None;
             }
-            let t = (offset - dot(normal, o)) / den;
+            let t = (offset - normal.dot(&o)) / den;
             (t > EPS).then_some(t)
         }
     }
@@ -193,7 +194,7 @@ fn hit(shape: &Shape, o: Vec3, d: Vec3) -> Option<f64> {
 /// Unit normal of `shape` at `p`.
 pub fn normal(shape: &Shape, p: Vec3) -> Vec3 {
     match *shape {
-        Shape::Sphere { centre, .. } => normalize([p[0] - centre[0], p[1] - centre[1], p[2] - centre[2]]),
+        Shape::Sphere { centre, .. } => (p - centre).normalize(),
         Shape::Plane { normal, .. } => normal,
     }
 }

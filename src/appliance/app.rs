@@ -1,0 +1,419 @@
+//! The appliance's application layer: one session store, the current session, the camera, the
+//! indicator, the sweep and its coverage, and the operations the console offers on them (sweep,
+//! capture, probe box, train, relight, sessions). [`super::serve`] is the console loop over it;
+//! captures go through the one sweep driver ([`super::drive`]) like `probelight sweep`'s.
+
+use super::coverage::Coverage;
+use super::sweep::{Event, Mode, State, Sweep};
+use super::{capture, Carrier, Clock, RealClock, Rig};
+use crate::base::Rect;
+use crate::board::{Board, SweepMode};
+use crate::camera::lock::ExposureLock;
+use crate::camera::sensor_profile::SensorProfile;
+use crate::camera::{self, Camera, CameraSpec};
+use crate::console::{Code, Reply};
+use crate::hw::{Indicator, Press, Signal};
+use crate::session::relight::{self, ProbeSource, Trained};
+use crate::session::store::Store;
+use crate::session::train::{self, TrainOptions};
+use crate::session::Session;
+use crate::session::SessionError;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// The appliance's state behind the console and the button.
+pub struct Appliance {
+    pub(super) board: Board,
+    camera_spec: CameraSpec,
+    profile: SensorProfile,
+    pub(super) store: Store,
+    current: String,
+    session: Option<Session>,
+    camera: Option<Box<dyn Camera>>,
+    indicator: Box<dyn Indicator>,
+    sweep: Option<Sweep>,
+    pub(super) coverage: Coverage,
+    rejected: u64,
+    pub(super) eta: relight::EtaChoice,
+    pub(super) clock: RealClock,
+    events: Vec<String>,
+    relit: u32,
+    pub echo: bool,
+}
+
+pub(super) fn io_reply(e: impl std::fmt::Display) -> Reply {
+    Reply::err(Code::Io, e.to_string())
+}
+
+impl Appliance {
+    pub fn new(
+        board: Board,
+        board_path: &Path,
+        sessions_root: PathBuf,
+        camera_spec: CameraSpec,
+        indicator: Box<dyn Indicator>,
+    ) -> Result<Self, Box<dyn std::error::Error + Send + Sync>> {
+        let profile = board.sensor_profile(board_path)?;
+        let store = Store::new(sessions_root)?;
+        Ok(Appliance {
+            board,
+            camera_spec,
+            profile,
+            store,
+            current: "default".into(),
+            session: None,
+            camera: None,
+            indicator,
+            sweep: None,
+            coverage: Coverage::default(),
+            rejected: 0,
+            eta: relight::EtaChoice::Session,
+            clock: RealClock::default(),
+            events: Vec::new(),
+            relit: 0,
+            echo: true,
+        })
+    }
+
+    /// Event lines waiting to be written.
+    pub fn take_events(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.events)
+    }
+
+    fn sweeping(&self) -> bool {
+        self.sweep.as_ref().is_some_and(|s| !s.finished())
+    }
+
+    fn session_dir(&self) -> PathBuf {
+        self.store.path(&self.current)
+    }
+
+    fn open_camera(&mut self) -> Result<&mut Box<dyn Camera>, Reply> {
+        if self.camera.is_none() {
+            let mut cam =
+                camera::open(&self.camera_spec, &self.profile).map_err(|e| Reply::err(Code::Camera, e.to_string()))?;
+            cam.start(&self.board.camera_settings()).map_err(|e| Reply::err(Code::Camera, e.to_string()))?;
+            self.camera = Some(cam);
+        }
+        self.camera.as_mut().ok_or_else(|| Reply::err(Code::Camera, "no camera"))
+    }
+
+    /// The current session, opened or created (a new one needs a probe box).
+    fn session(&mut self, probe_box: Option<Rect>) -> Result<&mut Session, Reply> {
+        if self.session.is_none() {
+            let dir = self.session_dir();
+            let s = super::setup::open_or_create(
+                &dir,
+                (self.board.camera.width, self.board.camera.height),
+                &self.camera_spec,
+                probe_box,
+                None,
+                format!("probelight serve on {}", self.board.name),
+                "`probe box X Y W H` or `probe box auto`",
+            )
+            .map_err(|e| match e {
+                super::setup::SetupError::Session(e) => io_reply(e),
+                super::setup::SetupError::NoProbeBox { .. } => Reply::err(Code::State, e.to_string()),
+                other => Reply::err(Code::Range, other.to_string()),
+            })?;
+            self.session = Some(s);
+        }
+        self.session.as_mut().ok_or_else(|| Reply::err(Code::State, "no session"))
+    }
+
+    /// Feeds the sweep one event and carries out what it asks for.
+    pub(super) fn apply(&mut self, ev: Event) -> Reply {
+        let Some(mut sweep) = self.sweep.take() else {
+            return Reply::err(Code::State, "no sweep; `sweep start`");
+        };
+        let result = super::drive(&mut sweep, ev, self);
+        self.sweep = Some(sweep);
+        match result {
+            Ok(Ok(())) => Reply::ok(self.status_line()),
+            Ok(Err(state)) => Reply::err(Code::State, format!("not now: the sweep is {state:?}")),
+            Err(e) => io_reply(e),
+        }
+    }
+
+    fn capture_one(&mut self) -> Event {
+        let probe_box = match self.session(None) {
+            Ok(s) => s.manifest.probe_box,
+            Err(r) => {
+                self.events.push(format!("error {r}"));
+                return Event::CaptureFailed;
+            }
+        };
+        if self.open_camera().is_err() || probe_box.is_none() {
+            self.events.push("error camera unavailable".into());
+            return Event::CaptureFailed;
+        }
+        let (Some(cam), Some(session), Some(bx)) = (self.camera.as_mut(), self.session.as_mut(), probe_box) else {
+            return Event::CaptureFailed;
+        };
+        let mut rig = Rig {
+            camera: cam.as_mut(),
+            indicator: self.indicator.as_mut(),
+            session,
+            lock: ExposureLock::new(self.board.camera_settings()),
+            probe_box: bx,
+            max_rejected: self.board.camera.max_rejected,
+            frame_timeout: Duration::from_millis(self.board.camera.frame_timeout_ms),
+        };
+        match capture(&mut rig, &mut self.rejected, &mut self.coverage) {
+            Ok(record) => {
+                self.events.push(format!("captured {}", record.seq));
+                Event::Stored { now_ms: self.clock.now_ms() }
+            }
+            Err(crate::appliance::ApplianceError::Camera(crate::camera::CameraError::Exhausted { after })) => {
+                self.events.push(format!("note the recording ran out after {after} frames"));
+                Event::Stop
+            }
+            Err(e) => {
+                self.events.push(format!("error {e}"));
+                Event::CaptureFailed
+            }
+        }
+    }
+
+    pub(super) fn start_sweep(&mut self, interval_ms: Option<u32>, step: bool, captures: Option<u32>) -> Reply {
+        if self.sweeping() {
+            return Reply::err(Code::State, "a sweep is running; `sweep stop` first");
+        }
+        let already = match self.session(None) {
+            Ok(s) => s.captures.len(),
+            Err(r) => return r,
+        };
+        if let Err(r) = self.open_camera() {
+            return r;
+        }
+        if let (Some(session), Some(cam)) = (self.session.as_mut(), self.camera.as_ref()) {
+            match super::setup::note_exposure(session, cam.as_ref()) {
+                Ok(true) => self
+                    .events
+                    .push(format!("warning {} cannot lock its exposure; session recorded as unlocked", cam.describe())),
+                Ok(false) => {}
+                Err(e) => return io_reply(e),
+            }
+        }
+        let mode = if step || (interval_ms.is_none() && self.board.sweep.mode == SweepMode::Step) {
+            Mode::Step
+        } else {
+            Mode::Continuous { interval_ms: interval_ms.map_or(self.board.sweep.interval_ms, u64::from) }
+        };
+        let target = captures.map_or(self.board.sweep.captures, |n| n as usize);
+        self.sweep = Some(Sweep::new(mode, already + target, already));
+        self.rejected = 0;
+        self.apply(Event::Start { now_ms: self.clock.now_ms() })
+    }
+
+    /// Continuous sweeps: a capture when one is due.
+    pub fn tick(&mut self) {
+        let due = self.sweep.as_ref().and_then(Sweep::next_due_ms);
+        if due.is_some_and(|d| self.clock.now_ms() >= d) {
+            let now = self.clock.now_ms();
+            let _ = self.apply(Event::Tick { now_ms: now });
+        }
+    }
+
+    /// Short press: start a sweep, or take a capture in step mode. Long press: stop and train.
+    pub fn on_press(&mut self, press: Press) {
+        let reply = match (press, self.sweeping()) {
+            (Press::Short, false) => self.start_sweep(None, false, None),
+            (Press::Short, true) => self.apply(Event::Trigger),
+            (Press::Long, running) => {
+                if running {
+                    let _ = self.apply(Event::Stop);
+                }
+                self.train(None)
+            }
+        };
+        self.events.push(format!("button {press:?} {reply}").to_lowercase());
+    }
+
+    pub(super) fn train(&mut self, rank: Option<u32>) -> Reply {
+        if self.sweeping() {
+            return Reply::err(Code::State, "a sweep is running; `sweep stop` first");
+        }
+        let budget = self.board.storage.band_budget_mib << 20;
+        let session = match self.session(None) {
+            Ok(s) => s,
+            Err(r) => return r,
+        };
+        let opts =
+            TrainOptions { rank: rank.map_or(64, |r| r as usize), band_budget: budget, ..TrainOptions::default() };
+        match train::train(session, &opts) {
+            Ok(r) => {
+                let b = &r.calibration.ball;
+                let text = format!(
+                    "trained n={} k={} in {:.1} s; ball {} exponent {:.0} explains {:.1}%",
+                    r.meta.n,
+                    r.meta.k,
+                    r.calibration.seconds + r.prior_seconds + r.factor_seconds + r.eta_seconds,
+                    b.preset,
+                    b.exponent,
+                    100.0 * b.explained
+                );
+                self.events.push(text.clone());
+                Reply::ok(text)
+            }
+            Err(e) => Reply::err(Code::Train, e.to_string()),
+        }
+    }
+
+    pub(super) fn relight(&mut self, source: ProbeSource, kind: &str) -> Reply {
+        let choice = self.eta;
+        let number = self.relit + 1;
+        let session = match self.session(None) {
+            Ok(s) => s,
+            Err(r) => return r,
+        };
+        let trained = match Trained::load(session) {
+            Ok(t) => t,
+            Err(SessionError::NotTrained { .. }) => {
+                return Reply::err(Code::State, "the session is not trained yet: type `train`")
+            }
+            Err(e) => return Reply::err(Code::State, e.to_string()),
+        };
+        let result = (|| -> Result<(PathBuf, relight::Relit), Box<dyn std::error::Error + Send + Sync>> {
+            let grid = match &source {
+                ProbeSource::Image(p) if p.as_os_str() == "last-probe" => {
+                    let last = session.captures.len().checked_sub(1).ok_or("the session has no captures")?;
+                    session.probe(last)?
+                }
+                other => relight::probe_grid(session, &trained, other)?,
+            };
+            let dir = session.dir.join("relit");
+            std::fs::create_dir_all(&dir)?;
+            let name = format!("{kind}-{number}.png");
+            let relit = relight::relight_grid(session, &trained, &source, &grid, choice, None, &dir.join(&name))?;
+            Ok((PathBuf::from("relit").join(name), relit))
+        })();
+        match result {
+            Ok((rel, relit)) => {
+                self.relit += 1;
+                let warning = relit.warning().map_or(String::new(), |w| format!(" (warning: {w})"));
+                Reply::ok(format!("wrote {}{warning}", rel.display()))
+            }
+            Err(e) => Reply::err(Code::Relight, e.to_string()),
+        }
+    }
+
+    /// `probe box [X Y W H]`: the new session's probe box, given or found in a frame.
+    pub(super) fn set_probe_box(&mut self, b: Option<[u32; 4]>) -> Reply {
+        if self.session.as_ref().is_some_and(|s| !s.captures.is_empty()) || self.store.exists(&self.current) {
+            return Reply::err(Code::State, "this session already has its probe box; select a new session");
+        }
+        let bx = match b {
+            Some([x, y, w, h]) => Rect { x, y, w, h },
+            None => {
+                let timeout = Duration::from_millis(self.board.camera.frame_timeout_ms);
+                let cam = match self.open_camera() {
+                    Ok(c) => c,
+                    Err(r) => return r,
+                };
+                match super::setup::locate_probe(cam.as_mut(), timeout) {
+                    Ok(Some(found)) => found,
+                    Ok(None) => return Reply::err(Code::Probe, "could not find the ball; give `probe box X Y W H`"),
+                    Err(e) => return Reply::err(Code::Camera, e.to_string()),
+                }
+            }
+        };
+        match self.session(Some(bx)) {
+            Ok(_) => Reply::ok(format!("probe box {bx}")),
+            Err(r) => r,
+        }
+    }
+
+    /// `session NAME`: the session the next sweep, train and relight use.
+    pub(super) fn select(&mut self, name: String) -> Reply {
+        if self.sweeping() {
+            return Reply::err(Code::State, "a sweep is running");
+        }
+        self.current = name;
+        self.session = None;
+        self.sweep = None;
+        self.coverage = Coverage::default();
+        Reply::ok(format!("session={}", self.current))
+    }
+
+    /// `session delete NAME`.
+    pub(super) fn delete(&mut self, name: String) -> Reply {
+        if name == self.current && self.sweeping() {
+            return Reply::err(Code::State, "cannot delete the session being captured");
+        }
+        if !self.store.exists(&name) {
+            return Reply::err(Code::Name, format!("no session `{name}`"));
+        }
+        if name == self.current {
+            self.session = None;
+            self.sweep = None;
+        }
+        match self.store.delete(&name) {
+            Ok(()) => Reply::ok(format!("deleted {name}")),
+            Err(e) => io_reply(e),
+        }
+    }
+
+    pub(super) fn write_coverage(&mut self) -> Result<PathBuf, Reply> {
+        let dir = self.session_dir();
+        let path = dir.join("coverage.png");
+        crate::image_io::save_preview(&path, &self.coverage.figure(), 1.0).map_err(io_reply)?;
+        Ok(path)
+    }
+
+    pub(super) fn status_line(&self) -> String {
+        let (state, taken, target) = self.sweep.as_ref().map_or((State::Idle, 0, 0), |s| (s.state, s.taken, s.target));
+        format!(
+            "state={} captures={taken}/{target} rejected={} session={} eta={} lit={:.0}%",
+            format!("{state:?}").to_lowercase(),
+            self.rejected,
+            self.current,
+            self.eta,
+            100.0 * self.coverage.lit_share()
+        )
+    }
+
+    /// Ends a running sweep and releases the camera (SIGTERM, end of input).
+    pub fn shutdown(&mut self) {
+        if self.sweeping() {
+            let _ = self.apply(Event::Stop);
+        }
+        if let Some(mut c) = self.camera.take() {
+            let _ = c.stop();
+        }
+        let _ = self.indicator.signal(Signal::Idle);
+    }
+}
+
+impl Carrier for Appliance {
+    fn signal(&mut self, s: Signal) -> Result<(), super::ApplianceError> {
+        // The console keeps working when the light does not: warn, go on.
+        if let Err(e) = self.indicator.signal(s) {
+            tracing::warn!(%e, "indicator");
+        }
+        Ok(())
+    }
+
+    fn capture(&mut self) -> Event {
+        self.capture_one()
+    }
+
+    fn finished(&mut self, state: State, taken: usize) {
+        self.events.push(format!("sweep {} {taken}", format!("{state:?}").to_lowercase()));
+        let _ = self.write_coverage();
+    }
+}
+
+/// The probe source for `relight envmap NAME`: a built-in map, or `NAME.hdr` in the store's
+/// `envmaps/` directory.
+pub(super) fn envmap_source(store: &Store, name: String) -> Result<ProbeSource, Reply> {
+    if crate::probe::envmap::BUILTIN.iter().any(|(n, _)| *n == name) {
+        return Ok(ProbeSource::BuiltinEnvmap { name, yaw: 0.0 });
+    }
+    let path = store.root().join("envmaps").join(format!("{name}.hdr"));
+    if !path.exists() {
+        let built_in: Vec<&str> = crate::probe::envmap::BUILTIN.iter().map(|(n, _)| *n).collect();
+        return Err(Reply::err(Code::Name, format!("no environment map `{name}` (built in: {})", built_in.join(", "))));
+    }
+    Ok(ProbeSource::Envmap { path, yaw: 0.0 })
+}
