@@ -87,6 +87,30 @@ fn default_baud() -> u32 {
     115_200
 }
 
+/// The page on the box (`probelight serve`'s web server).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WebSection {
+    /// ADDR:PORT to listen on; ADDR may be a network interface's name (`usb0`, the USB gadget
+    /// link). Empty: no page.
+    #[serde(default = "default_listen")]
+    pub listen: Vec<String>,
+    /// The token actions need; without one, a new token is made at each start and shown on
+    /// the console.
+    #[serde(default)]
+    pub token: Option<String>,
+}
+
+fn default_listen() -> Vec<String> {
+    vec!["127.0.0.1:8080".into(), "usb0:8080".into()]
+}
+
+impl Default for WebSection {
+    fn default() -> Self {
+        WebSection { listen: default_listen(), token: None }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Board {
@@ -97,6 +121,8 @@ pub struct Board {
     pub button: ButtonSpec,
     pub console: ConsoleSection,
     pub storage: StorageSection,
+    #[serde(default)]
+    pub web: WebSection,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -163,6 +189,13 @@ impl Board {
         }
         if self.console.device != "stdin" && !self.console.device.starts_with("/dev/") {
             return invalid("console.device", "must be `stdin` or a device path such as /dev/ttyGS0");
+        }
+        if let Some(t) = &self.web.token {
+            let ok =
+                (16..=128).contains(&t.len()) && t.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_');
+            if !ok {
+                return invalid("web.token", "must be 16 to 128 characters of letters, digits, `-` or `_`");
+            }
         }
         if self.storage.band_budget_mib == 0 {
             return invalid("storage.band_budget_mib", "must be positive");

@@ -22,3 +22,4 @@ pub mod rng;
 pub mod session;
 pub mod solver;
 pub mod synth;
+pub mod web;

@@ -183,3 +183,54 @@ fn a_torn_log_tail_is_dropped_and_the_session_still_trains() {
     let err = train::train(&session, &TrainOptions::default()).unwrap_err().to_string();
     assert!(err.contains("checksum") && err.contains("000003.ppm"), "{err}");
 }
+
+#[test]
+fn a_preview_relight_is_the_box_downsampled_full_relight() {
+    use probelight::session::preview::Preview;
+    let tmp = tempfile::tempdir().unwrap();
+    let cap = tmp.path().join("cap");
+    let out = tiny_capture(&cap, 16);
+    let session = import::import(&cap, &tmp.path().join("s"), &import_opts(&out), |_, _| {}).unwrap();
+    train::train(&session, &TrainOptions { rank: 8, ..TrainOptions::default() }).unwrap();
+    let trained = Trained::load(&session).unwrap();
+    let grid = session.probe(3).unwrap();
+    let sols = trained.solve(&grid, &MapOptions::default()).unwrap();
+    let region = trained.meta.region;
+    let (w, h) = (region.w as usize, region.h as usize);
+    let mut full = vec![0f32; w * h * 3];
+    relight::relight_stream(&session, &trained, &sols, 7, |y, rows| {
+        let start = y as usize * w * 3;
+        full[start..start + rows.len()].copy_from_slice(rows);
+        Ok(())
+    })
+    .unwrap();
+    // 3 divides neither side of every target box; 7 leaves partial blocks on both.
+    for f in [1u32, 3, 7] {
+        let preview = Preview::load(&session, &trained, f).unwrap();
+        let fu = f as usize;
+        assert_eq!((preview.width as usize, preview.height as usize), (w.div_ceil(fu), h.div_ceil(fu)));
+        let img = preview.relight(&sols);
+        let bound = preview.error_bound(&sols);
+        let mut worst = 0f64;
+        for py in 0..h.div_ceil(fu) {
+            for px in 0..w.div_ceil(fu) {
+                for c in 0..3 {
+                    let (mut sum, mut count) = (0f64, 0f64);
+                    for y in py * fu..((py + 1) * fu).min(h) {
+                        for x in px * fu..((px + 1) * fu).min(w) {
+                            sum += f64::from(full[(y * w + x) * 3 + c]);
+                            count += 1.0;
+                        }
+                    }
+                    let got = f64::from(img.data[(py * preview.width as usize + px) * 3 + c]);
+                    let err = (got - sum / count).abs();
+                    assert!(err <= bound[c] + 1e-5, "factor {f} pixel {px},{py} c{c}: off by {err} > {}", bound[c]);
+                    worst = worst.max(err);
+                }
+            }
+        }
+        if f == 1 {
+            assert!(worst < 1e-5, "at factor 1 the preview is the relight itself, off by {worst}");
+        }
+    }
+}

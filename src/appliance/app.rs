@@ -31,6 +31,8 @@ pub struct Appliance {
     session: Option<Session>,
     camera: Option<Box<dyn Camera>>,
     indicator: Box<dyn Indicator>,
+    /// The last signal given to the indicator.
+    shown: Signal,
     sweep: Option<Sweep>,
     pub(super) coverage: Coverage,
     rejected: u64,
@@ -64,6 +66,7 @@ impl Appliance {
             session: None,
             camera: None,
             indicator,
+            shown: Signal::Idle,
             sweep: None,
             coverage: Coverage::default(),
             rejected: 0,
@@ -73,6 +76,12 @@ impl Appliance {
             relit: 0,
             echo: true,
         })
+    }
+
+    /// Queues an event line for the console (written after `ready`, when queued before the
+    /// loop starts).
+    pub fn announce(&mut self, line: String) {
+        self.events.push(line);
     }
 
     /// Event lines waiting to be written.
@@ -373,6 +382,27 @@ impl Appliance {
         )
     }
 
+    /// What [`super::live::Live`] publishes.
+    pub fn view(&self) -> super::live::View {
+        let (state, taken, target) = self.sweep.as_ref().map_or((State::Idle, 0, 0), |s| (s.state, s.taken, s.target));
+        super::live::View {
+            status: self.status_line(),
+            state: format!("{state:?}").to_lowercase(),
+            taken,
+            target,
+            rejected: self.rejected,
+            session: self.current.clone(),
+            stored: self.session.as_ref().map_or(0, |s| s.captures.len()),
+            lit_share: self.coverage.lit_share(),
+            indicator: self.shown,
+        }
+    }
+
+    /// The session store's root.
+    pub fn store(&self) -> &Store {
+        &self.store
+    }
+
     /// Ends a running sweep and releases the camera (SIGTERM, end of input).
     pub fn shutdown(&mut self) {
         if self.sweeping() {
@@ -382,12 +412,14 @@ impl Appliance {
             let _ = c.stop();
         }
         let _ = self.indicator.signal(Signal::Idle);
+        self.shown = Signal::Idle;
     }
 }
 
 impl Carrier for Appliance {
     fn signal(&mut self, s: Signal) -> Result<(), super::ApplianceError> {
         // The console keeps working when the light does not: warn, go on.
+        self.shown = s;
         if let Err(e) = self.indicator.signal(s) {
             tracing::warn!(%e, "indicator");
         }

@@ -4,6 +4,7 @@
 mod app;
 pub mod config;
 pub mod coverage;
+pub mod live;
 pub mod notify;
 pub mod serve;
 pub use app::Appliance;

@@ -5,6 +5,7 @@
 
 use super::app::{envmap_source, io_reply, Appliance};
 use super::config::Settings;
+use super::live::Live;
 use super::notify::Notifier;
 use super::sweep::Event;
 use super::Clock;
@@ -72,6 +73,7 @@ pub fn run(
     button: &mut dyn Button,
     notifier: &mut Notifier,
     stop: &AtomicBool,
+    mut live: Option<&mut Live>,
 ) -> io::Result<()> {
     let mut console = Console::default();
     let mut buf = [0u8; 256];
@@ -88,9 +90,16 @@ pub fn run(
             Ok(None) => {}
             Err(e) => tracing::warn!(%e, "button"),
         }
+        if let Some(l) = live.as_deref_mut() {
+            l.run_jobs(app);
+        }
         app.tick();
-        for e in app.take_events() {
-            out.extend(event(&e));
+        let events = app.take_events();
+        for e in &events {
+            out.extend(event(e));
+        }
+        if let Some(l) = live.as_deref_mut() {
+            l.publish(app, &events);
         }
         if !out.is_empty() {
             io.write(&out)?;

@@ -94,12 +94,27 @@ pub enum Command {
         #[arg(long, default_value_t = probelight::probe::calibrate::DIRECTIONS)]
         directions: usize,
     },
-    /// Export what the calibration learnt.
+    /// Export what the calibration learnt (`--lp`), or a virtual dome for RTI tools (`--dome`).
     Export {
         session: PathBuf,
         /// A RelightLab / RTIBuilder light-position file: N, then `filename x y z` per capture.
+        #[arg(long, required_unless_present = "dome")]
+        lp: Option<PathBuf>,
+        /// Relight the target under N distant lights spread over the hemisphere facing the
+        /// camera and write the images plus `dome.lp` into --out (for RelightLab / RTIBuilder
+        /// to fit PTM, HSH or RBF).
+        #[arg(long, requires = "out", value_parser = clap::value_parser!(u32).range(1..=1024))]
+        dome: Option<u32>,
+        /// The dome's folder (created; must be empty if it exists).
         #[arg(long)]
-        lp: PathBuf,
+        out: Option<PathBuf>,
+    },
+    /// A page to look at a session and relight it by dragging the light (read-only).
+    View {
+        session: PathBuf,
+        /// Where to listen, ADDR:PORT (an interface name such as usb0 works as ADDR).
+        #[arg(long, default_value = "127.0.0.1:8080")]
+        listen: Vec<String>,
     },
     /// Relight the target for a novel probe.
     Relight {
@@ -192,6 +207,10 @@ pub enum Command {
         /// Overrides the board's camera: replay:DIR, replay-loop:DIR, v4l:/dev/videoN, libcamera[:ID].
         #[arg(long)]
         camera: Option<String>,
+        /// Overrides the board's web page addresses, ADDR:PORT (repeat for several; an interface
+        /// name such as usb0 works as ADDR; `none` for no page).
+        #[arg(long)]
+        listen: Vec<String>,
     },
     /// Leave-one-out table over the captures (and fidelity against ground truth, if known).
     Eval {

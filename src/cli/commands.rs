@@ -50,23 +50,41 @@ pub fn dispatch(cmd: Command) -> CliResult {
             Ok(())
         }
         Command::Calibrate { session, ball, directions } => {
-            let s = Session::open(&session)?;
+            let s = Session::open_read_only(&session)?;
             let opts = CalibOptions { preset: ball, directions, ..CalibOptions::default() };
             let (cal, _) = calib::calibrate_session(&s, &opts)?;
             print_calibration(&cal);
             println!("(retrain with `probelight train` so the prior uses the refined probe crop)");
             Ok(())
         }
-        Command::Export { session, lp } => {
-            let s = Session::open(&session)?;
-            let cal = calib::load(&s)?
-                .ok_or_else(|| format!("{} has no calibration: run `probelight calibrate` first", session.display()))?;
-            calib::write_lp(&s, &cal, &lp)?;
-            println!("wrote {} ({} captures)", lp.display(), cal.ball.lights.len());
+        Command::Export { session, lp, dome, out } => {
+            let s = Session::open_read_only(&session)?;
+            if let Some(lp) = lp {
+                let cal = calib::load(&s)?.ok_or_else(|| {
+                    format!("{} has no calibration: run `probelight calibrate` first", session.display())
+                })?;
+                calib::write_lp(&s, &cal, &lp)?;
+                println!("wrote {} ({} captures)", lp.display(), cal.ball.lights.len());
+            }
+            if let (Some(n), Some(out)) = (dome, out) {
+                let trained = Trained::load(&s)?;
+                let bar = progress_bar("dome");
+                let d = probelight::session::dome::export(&s, &trained, n as usize, &out, advance(&bar))?;
+                bar.finish_and_clear();
+                println!(
+                    "wrote {} images and {} (directions in camera space: x right, y up, z towards the camera)",
+                    d.images.len(),
+                    d.lp.display()
+                );
+                if let Some(w) = relight::span_warning(d.worst_outside) {
+                    eprintln!("warning: the lowest dome lights: {w}");
+                }
+            }
             Ok(())
         }
+        Command::View { session, listen } => super::web::view(&session, &listen),
         Command::Train { session, rank, ball, directions } => {
-            let s = Session::open(&session)?;
+            let s = Session::open_read_only(&session)?;
             let calibration = CalibOptions { preset: ball, directions, ..CalibOptions::default() };
             let report =
                 train::train(&s, &TrainOptions { rank: rank as usize, calibration, ..TrainOptions::default() })?;
@@ -118,7 +136,7 @@ pub fn dispatch(cmd: Command) -> CliResult {
             } else {
                 return Err("give one of --probe-photo, --probe-image, --light or --envmap".into());
             };
-            let s = Session::open(&session)?;
+            let s = Session::open_read_only(&session)?;
             let trained = Trained::load(&s)?;
             let choice = eta;
             if let Some(p) = second_pass {
@@ -171,7 +189,7 @@ pub fn dispatch(cmd: Command) -> CliResult {
                 allow_unlocked_exposure,
             })
         }
-        Command::Serve { board, console, sessions, camera } => serve(&board, console, sessions, camera),
+        Command::Serve { board, console, sessions, camera, listen } => serve(&board, console, sessions, camera, listen),
         Command::Bench { store, captures, width, height } => {
             super::bench::compute()?;
             match store {
@@ -198,7 +216,7 @@ pub fn dispatch(cmd: Command) -> CliResult {
             Ok(())
         }
         Command::Eval { session, eta, lp } => {
-            let s = Session::open(&session)?;
+            let s = Session::open_read_only(&session)?;
             let trained = Trained::load(&s)?;
             if let Some(path) = lp {
                 let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
@@ -287,6 +305,7 @@ fn serve(
     console: Option<String>,
     sessions: Option<std::path::PathBuf>,
     camera: Option<String>,
+    listen: Vec<String>,
 ) -> CliResult {
     use probelight::appliance::notify::Notifier;
     use probelight::appliance::{serve, Appliance};
@@ -315,8 +334,19 @@ fn serve(
                 .map_err(|e| format!("console {device}: {e} (is the service user in the `dialout` group?)"))?,
         )
     };
-    let mut app = Appliance::new(board, board_path, sessions, spec, indicator)?;
+    let listen = match &listen[..] {
+        [] => board.web.listen.clone(),
+        [none] if none == "none" => Vec::new(),
+        given => given.to_vec(),
+    };
+    let token = board.web.token.clone();
+    let mut app = Appliance::new(board, board_path, sessions.clone(), spec, indicator)?;
+    let (mut live, page) = super::web::start_for_serve(&mut app, &sessions, &listen, token)?;
     let mut notifier = Notifier::from_env();
-    serve::run(&mut app, io.as_mut(), button.as_mut(), &mut notifier, &stop)?;
+    let result = serve::run(&mut app, io.as_mut(), button.as_mut(), &mut notifier, &stop, live.as_mut());
+    if let Some(p) = page {
+        p.shutdown();
+    }
+    result?;
     Ok(())
 }

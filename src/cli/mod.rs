@@ -4,6 +4,7 @@ mod args;
 mod bench;
 mod commands;
 mod sweep;
+mod web;
 
 use clap::Parser;
 

@@ -56,6 +56,37 @@ fn decode_line<T: DeserializeOwned>(line: &[u8]) -> Result<T, String> {
     serde_json::from_slice(json).map_err(|e| format!("bad record: {e}"))
 }
 
+/// The records in a log's bytes and where the last good one ends.
+fn scan<T: DeserializeOwned>(bytes: &[u8], path: &Path) -> Result<(Opened<T>, usize), LogError> {
+    let mut records = Vec::new();
+    let mut good_end = 0usize;
+    let mut dropped_tail = None;
+    let mut start = 0usize;
+    let mut line_no = 0usize;
+    while start < bytes.len() {
+        line_no += 1;
+        let end = bytes[start..].iter().position(|&b| b == b'\n').map(|p| start + p);
+        let is_last = end.is_none_or(|e| e + 1 >= bytes.len());
+        let line = &bytes[start..end.unwrap_or(bytes.len())];
+        match (end, decode_line::<T>(line)) {
+            (Some(e), Ok(r)) => {
+                records.push(r);
+                good_end = e + 1;
+                start = e + 1;
+            }
+            (_, Err(_)) | (None, Ok(_)) if is_last => {
+                dropped_tail = Some(bytes.len() - start);
+                break;
+            }
+            (_, Err(why)) => {
+                return Err(LogError::Corrupt { path: path.to_owned(), line: line_no, why });
+            }
+            (None, Ok(_)) => unreachable!("a line without newline is the last"),
+        }
+    }
+    Ok((Opened { records, dropped_tail }, good_end))
+}
+
 impl CaptureLog {
     /// Opens (creating if absent) and reads every record, dropping a torn tail.
     pub fn open<T: DeserializeOwned>(path: &Path) -> Result<(Self, Opened<T>), LogError> {
@@ -63,38 +94,24 @@ impl CaptureLog {
         let mut file = OpenOptions::new().read(true).append(true).create(true).open(path).map_err(io_err)?;
         let mut bytes = Vec::new();
         file.read_to_end(&mut bytes).map_err(io_err)?;
-        let mut records = Vec::new();
-        let mut good_end = 0usize;
-        let mut dropped_tail = None;
-        let mut start = 0usize;
-        let mut line_no = 0usize;
-        while start < bytes.len() {
-            line_no += 1;
-            let end = bytes[start..].iter().position(|&b| b == b'\n').map(|p| start + p);
-            let is_last = end.is_none_or(|e| e + 1 >= bytes.len());
-            let line = &bytes[start..end.unwrap_or(bytes.len())];
-            match (end, decode_line::<T>(line)) {
-                (Some(e), Ok(r)) => {
-                    records.push(r);
-                    good_end = e + 1;
-                    start = e + 1;
-                }
-                (_, Err(_)) | (None, Ok(_)) if is_last => {
-                    dropped_tail = Some(bytes.len() - start);
-                    break;
-                }
-                (_, Err(why)) => {
-                    return Err(LogError::Corrupt { path: path.to_owned(), line: line_no, why });
-                }
-                (None, Ok(_)) => unreachable!("a line without newline is the last"),
-            }
-        }
-        if dropped_tail.is_some() {
+        let (opened, good_end) = scan(&bytes, path)?;
+        if opened.dropped_tail.is_some() {
             file.set_len(good_end as u64).map_err(io_err)?;
             file.sync_all().map_err(io_err)?;
         }
         file.seek(SeekFrom::End(0)).map_err(io_err)?;
-        Ok((CaptureLog { path: path.to_owned(), file }, Opened { records, dropped_tail }))
+        Ok((CaptureLog { path: path.to_owned(), file }, opened))
+    }
+
+    /// Reads every record without writing anything: a torn tail is reported but stays on disk
+    /// (it may be a record another process is appending right now). A missing log is empty.
+    pub fn read<T: DeserializeOwned>(path: &Path) -> Result<Opened<T>, LogError> {
+        let bytes = match std::fs::read(path) {
+            Ok(b) => b,
+            Err(e) if e.kind() == io::ErrorKind::NotFound => Vec::new(),
+            Err(source) => return Err(LogError::Io { path: path.to_owned(), source }),
+        };
+        Ok(scan(&bytes, path)?.0)
     }
 
     /// Appends a record and makes it durable before returning.
@@ -127,6 +144,28 @@ mod tests {
     struct R {
         seq: u32,
         name: String,
+    }
+
+    #[test]
+    fn reading_leaves_a_torn_tail_on_disk_for_the_writer_to_finish() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("log");
+        assert!(CaptureLog::read::<R>(&path).unwrap().records.is_empty(), "a missing log is empty");
+        assert!(!path.exists(), "reading creates nothing");
+        let (mut log, _) = CaptureLog::open::<R>(&path).unwrap();
+        log.append(&R { seq: 1, name: "a".into() }).unwrap();
+        let line = encode_line(&R { seq: 2, name: "b".into() });
+        let half = line.len() / 2;
+        // A record half appended (by the appliance, say) while a reader looks.
+        log.file.write_all(&line[..half]).unwrap();
+        let before = std::fs::read(&path).unwrap();
+        let seen = CaptureLog::read::<R>(&path).unwrap();
+        assert_eq!(seen.records.len(), 1);
+        assert_eq!(seen.dropped_tail, Some(half));
+        assert_eq!(std::fs::read(&path).unwrap(), before, "the reader truncated nothing");
+        log.file.write_all(&line[half..]).unwrap();
+        let done = CaptureLog::read::<R>(&path).unwrap();
+        assert_eq!(done.records, vec![R { seq: 1, name: "a".into() }, R { seq: 2, name: "b".into() }]);
     }
 
     #[test]

@@ -17,6 +17,7 @@
 
 pub mod atomic;
 pub mod calib;
+pub mod dome;
 pub mod eval;
 
 pub mod factors;
@@ -27,6 +28,7 @@ pub mod known_lights;
 pub mod log;
 #[cfg(test)]
 mod power_cut;
+pub mod preview;
 pub mod relight;
 pub mod store;
 pub mod synthetic;
@@ -54,6 +56,8 @@ pub enum SessionError {
         "{path}: the disk is full; free space or choose another --session location (nothing acknowledged was lost)"
     )]
     DiskFull { path: PathBuf },
+    #[error("session {path} was opened read-only; captures are stored by the process that opened it to write")]
+    ReadOnly { path: PathBuf },
     #[error("{path} is not a probelight session (no manifest.json)")]
     NotASession { path: PathBuf },
     #[error("{path} already exists and is not empty; choose a new --session directory")]
@@ -170,11 +174,30 @@ pub struct Session {
     pub captures: Vec<CaptureRecord>,
     /// Bytes of a torn log tail dropped on open.
     pub dropped_tail: Option<usize>,
-    log: log::CaptureLog,
+    /// `None` when opened read-only ([`Session::open_read_only`]).
+    log: Option<log::CaptureLog>,
 }
 
 pub(crate) const MANIFEST: &str = "manifest.json";
 const LOG: &str = "captures.log";
+
+/// Reads and checks a session's manifest.
+fn read_manifest(dir: &Path) -> Result<Manifest, SessionError> {
+    let mpath = dir.join(MANIFEST);
+    if !mpath.exists() {
+        return Err(SessionError::NotASession { path: dir.to_owned() });
+    }
+    let bytes = std::fs::read(&mpath).map_err(|e| SessionError::io(&mpath, e))?;
+    let value: serde_json::Value = serde_json::from_slice(&bytes)
+        .map_err(|e| SessionError::BadManifest { path: mpath.clone(), why: e.to_string() })?;
+    let found = value.get("format_version").and_then(|v| v.as_u64()).unwrap_or(0) as u32;
+    if found > FORMAT_VERSION {
+        return Err(SessionError::NewerFormat { path: dir.to_owned(), found });
+    }
+    let manifest: Manifest = serde_json::from_value(value)
+        .map_err(|e| SessionError::BadManifest { path: mpath.clone(), why: e.to_string() })?;
+    Ok(manifest)
+}
 
 impl Session {
     /// Creates a new session directory (which must not exist, or be empty, or hold only what
@@ -213,24 +236,33 @@ impl Session {
 
     /// Opens a session, dropping a torn log tail.
     pub fn open(dir: &Path) -> Result<Self, SessionError> {
-        let mpath = dir.join(MANIFEST);
-        if !mpath.exists() {
-            return Err(SessionError::NotASession { path: dir.to_owned() });
-        }
-        let bytes = std::fs::read(&mpath).map_err(|e| SessionError::io(&mpath, e))?;
-        let value: serde_json::Value = serde_json::from_slice(&bytes)
-            .map_err(|e| SessionError::BadManifest { path: mpath.clone(), why: e.to_string() })?;
-        let found = value.get("format_version").and_then(|v| v.as_u64()).unwrap_or(0) as u32;
-        if found > FORMAT_VERSION {
-            return Err(SessionError::NewerFormat { path: dir.to_owned(), found });
-        }
-        let manifest: Manifest = serde_json::from_value(value)
-            .map_err(|e| SessionError::BadManifest { path: mpath.clone(), why: e.to_string() })?;
+        let manifest = read_manifest(dir)?;
         let (log, opened) = log::CaptureLog::open::<CaptureRecord>(&dir.join(LOG))?;
         if let Some(bytes) = opened.dropped_tail {
             tracing::warn!(session = %dir.display(), bytes, "dropped a torn capture record (an interrupted write)");
         }
-        Ok(Session { dir: dir.to_owned(), manifest, captures: opened.records, dropped_tail: opened.dropped_tail, log })
+        Ok(Session {
+            dir: dir.to_owned(),
+            manifest,
+            captures: opened.records,
+            dropped_tail: opened.dropped_tail,
+            log: Some(log),
+        })
+    }
+
+    /// Opens a session to read while another process may be capturing into it (the web page,
+    /// `relight` beside `serve`): nothing is written, a torn tail is skipped but left on disk,
+    /// and [`Session::add_capture`] refuses.
+    pub fn open_read_only(dir: &Path) -> Result<Self, SessionError> {
+        let manifest = read_manifest(dir)?;
+        let opened = log::CaptureLog::read::<CaptureRecord>(&dir.join(LOG))?;
+        Ok(Session {
+            dir: dir.to_owned(),
+            manifest,
+            captures: opened.records,
+            dropped_tail: opened.dropped_tail,
+            log: None,
+        })
     }
 
     /// Stores a capture: frame, probe, then the log record. Returns once it is durable.
@@ -268,7 +300,8 @@ impl Session {
             meta,
         };
         let lpath = self.dir.join(LOG);
-        self.log.append(&record).map_err(|e| match e {
+        let log = self.log.as_mut().ok_or_else(|| SessionError::ReadOnly { path: self.dir.clone() })?;
+        log.append(&record).map_err(|e| match e {
             log::LogError::Io { source, .. } => SessionError::io(&lpath, source),
             other => SessionError::Log(other),
         })?;

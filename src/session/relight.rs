@@ -105,18 +105,29 @@ pub struct Relit {
 impl Relit {
     /// The warning to show when the probe lies mostly outside the captured span.
     pub fn warning(&self) -> Option<String> {
-        (self.outside > OUTSIDE_SPAN_WARNING).then(|| {
-            format!(
-                "{:.0} % of this probe lies outside what the captures span: the light asked for was never captured, expect a poor relight",
-                100.0 * self.outside
-            )
-        })
+        span_warning(self.outside)
     }
 
     /// η per channel, relative to σ₁², as `a/b/c`.
     pub fn etas(&self) -> String {
-        self.solutions.iter().map(|s| format!("{:.3e}", s.eta_relative)).collect::<Vec<_>>().join("/")
+        etas(&self.solutions)
     }
+}
+
+/// The warning for a probe whose share `outside` lies outside the captured span, if over
+/// [`OUTSIDE_SPAN_WARNING`].
+pub fn span_warning(outside: f64) -> Option<String> {
+    (outside > OUTSIDE_SPAN_WARNING).then(|| {
+        format!(
+            "{:.0} % of this probe lies outside what the captures span: the light asked for was never captured, expect a poor relight",
+            100.0 * outside
+        )
+    })
+}
+
+/// η per channel, relative to σ₁², as `a/b/c`.
+pub fn etas(solutions: &[MapSolution]) -> String {
+    solutions.iter().map(|s| format!("{:.3e}", s.eta_relative)).collect::<Vec<_>>().join("/")
 }
 
 /// Relights the session for the probe `grid` (made from `source` by [`probe_grid`], or a stored

@@ -36,7 +36,7 @@ pub fn b_len(rows: usize, width: usize, k: usize) -> usize {
 
 /// Position of `B[pixel (row, col), c, j]` in a band.
 #[inline]
-fn b_index(row: usize, col: usize, width: usize, c: usize, j: usize, k: usize) -> usize {
+pub fn b_index(row: usize, col: usize, width: usize, c: usize, j: usize, k: usize) -> usize {
     let block = row * blocks_per_row(width) + col / LANES;
     ((block * CHANNELS + c) * k + j) * LANES + col % LANES
 }

@@ -1,0 +1,112 @@
+//! A trained session's factors box-averaged to a preview size and held in memory, so that a
+//! relight is one pass over RAM (the web page's drag-the-light view) instead of a stream from
+//! the card.
+//!
+//! Relighting is linear in the factors: `R[p, c] = w_c Ī[p, c] + Σ_j B[p, c, j] e_cj`. The mean
+//! of `R` over an `f × f` block of pixels `P` is therefore the same formula over the block means
+//! `B̄[P, c, j] = (1/|P|) Σ_{p∈P} B[p, c, j]` and `Ī[P, c]`: averaging the factors once gives
+//! exactly the box-downsampled relight, for every λ. `B̄` is stored as i16 in the factors'
+//! block layout (rounding adds at most the half unit that storing `B` already costs, so the
+//! relighter's error bound doubles at most), and relit by [`Relighter::relight_band_par`].
+
+use super::factors::FactorReader;
+use super::relight::{RelightError, Trained};
+use super::Session;
+use crate::base::LinearImage;
+use crate::solver::factors::{b_index, b_len, FactorBasis, Relighter, CHANNELS};
+use crate::solver::MapSolution;
+
+/// Factors averaged over `factor × factor` pixel blocks.
+pub struct Preview {
+    pub width: u32,
+    pub height: u32,
+    /// Side of the pixel blocks averaged (1: full resolution).
+    pub factor: u32,
+    basis: FactorBasis,
+    k: usize,
+    b: Vec<i16>,
+    mean: Vec<f32>,
+}
+
+/// The block side that brings `width × height` within `max_side` on both sides.
+pub fn factor_for(width: u32, height: u32, max_side: u32) -> u32 {
+    let longest = width.max(height).max(1);
+    longest.div_ceil(max_side.max(1)).max(1)
+}
+
+impl Preview {
+    /// Reads the session's factors once (checksums checked) and averages them over blocks of
+    /// `factor` pixels a side; a partial last block averages the pixels it has.
+    pub fn load(session: &Session, trained: &Trained, factor: u32) -> Result<Self, RelightError> {
+        let meta = &trained.meta;
+        let f = factor.max(1) as usize;
+        let (w, h) = (meta.region.w as usize, meta.region.h as usize);
+        let (pw, ph) = (w.div_ceil(f), h.div_ceil(f));
+        let k = meta.k;
+        let damaged = |d: super::factors::Damaged| RelightError::Factors { path: d.path, why: d.why.to_owned() };
+        let mut reader = FactorReader::open(&session.dir, meta)?;
+        let mut out_b = vec![0i16; b_len(ph, pw, k)];
+        let mut out_mean = vec![0f32; ph * pw * CHANNELS];
+        let (mut b, mut mean) = (Vec::new(), Vec::new());
+        // Sums over one preview row's blocks: (preview pixel, c, j) and (preview pixel, c).
+        let mut sum_b = vec![0f32; pw * CHANNELS * k];
+        let mut sum_m = vec![0f32; pw * CHANNELS];
+        for py in 0..ph {
+            let rows = f.min(h - py * f);
+            reader.read_band(rows, &mut b, &mut mean).map_err(damaged)?;
+            sum_b.iter_mut().for_each(|x| *x = 0.0);
+            sum_m.iter_mut().for_each(|x| *x = 0.0);
+            for r in 0..rows {
+                for x in 0..w {
+                    let px = x / f;
+                    for c in 0..CHANNELS {
+                        sum_m[px * CHANNELS + c] += mean[(r * w + x) * CHANNELS + c];
+                        for j in 0..k {
+                            sum_b[(px * CHANNELS + c) * k + j] += f32::from(b[b_index(r, x, w, c, j, k)]);
+                        }
+                    }
+                }
+            }
+            for px in 0..pw {
+                let count = (rows * f.min(w - px * f)) as f32;
+                for c in 0..CHANNELS {
+                    out_mean[(py * pw + px) * CHANNELS + c] = sum_m[px * CHANNELS + c] / count;
+                    for j in 0..k {
+                        let v = (sum_b[(px * CHANNELS + c) * k + j] / count).round();
+                        out_b[b_index(py, px, pw, c, j, k)] = v.clamp(-32768.0, 32767.0) as i16;
+                    }
+                }
+            }
+        }
+        reader.finish().map_err(damaged)?;
+        Ok(Preview {
+            width: pw as u32,
+            height: ph as u32,
+            factor: f as u32,
+            basis: FactorBasis::new(&trained.priors),
+            k,
+            b: out_b,
+            mean: out_mean,
+        })
+    }
+
+    /// Bytes held (the averaged `B̄` and `Ī`).
+    pub fn bytes(&self) -> usize {
+        self.b.len() * 2 + self.mean.len() * 4
+    }
+
+    /// The relit preview for MAP solutions of the session's probes, one per channel.
+    pub fn relight(&self, solutions: &[MapSolution]) -> LinearImage {
+        debug_assert_eq!(self.basis.k, self.k);
+        let relighter = Relighter::new(&self.basis, solutions);
+        let mut img = LinearImage::new(self.width, self.height);
+        relighter.relight_band_par(&self.b, &self.mean, &mut img.data, self.width as usize);
+        img
+    }
+
+    /// The relighter's bound on what i16 storage adds to a preview value, per channel: the
+    /// stored `B`'s half unit plus the averaged `B̄`'s.
+    pub fn error_bound(&self, solutions: &[MapSolution]) -> [f64; CHANNELS] {
+        Relighter::new(&self.basis, solutions).error_bound().map(|e| 2.0 * e)
+    }
+}
