@@ -19,44 +19,16 @@ pub const EVENTS_KEPT: usize = 64;
 const QUEUE: usize = 4;
 
 /// The appliance as the page sees it.
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct Snapshot {
     /// Bumped on every change, so pollers can skip an unchanged one.
     pub version: u64,
-    /// `status`'s line on the console.
-    pub status: String,
-    pub state: String,
-    pub taken: usize,
-    pub target: usize,
-    pub rejected: u64,
-    pub session: String,
-    /// Captures stored in the current session (this sweep's and earlier ones).
-    pub stored: usize,
-    pub lit_share: f64,
-    pub indicator: Signal,
+    #[serde(flatten)]
+    pub view: View,
     /// Console event lines with their number, oldest first.
     pub events: VecDeque<(u64, String)>,
     #[serde(skip)]
     pub coverage: Coverage,
-}
-
-impl Default for Snapshot {
-    fn default() -> Self {
-        Snapshot {
-            version: 0,
-            status: String::new(),
-            state: "idle".into(),
-            taken: 0,
-            target: 0,
-            rejected: 0,
-            session: String::new(),
-            stored: 0,
-            lit_share: 0.0,
-            indicator: Signal::Idle,
-            events: VecDeque::new(),
-            coverage: Coverage::default(),
-        }
-    }
 }
 
 /// A console command from another thread and where its reply goes.
@@ -125,11 +97,7 @@ impl Live {
     pub fn publish(&mut self, app: &Appliance, events: &[String]) {
         let view = app.view();
         let mut s = lock(&self.shared);
-        let changed = !events.is_empty()
-            || s.status != view.status
-            || s.indicator != view.indicator
-            || s.stored != view.stored
-            || s.coverage.captures != app.coverage.captures;
+        let changed = !events.is_empty() || s.view != view || s.coverage.captures != app.coverage.captures;
         if !changed {
             return;
         }
@@ -148,29 +116,40 @@ impl Live {
             s.coverage = app.coverage.clone();
         }
         s.version += 1;
-        s.status = view.status;
-        s.state = view.state;
-        s.taken = view.taken;
-        s.target = view.target;
-        s.rejected = view.rejected;
-        s.session = view.session;
-        s.stored = view.stored;
-        s.lit_share = view.lit_share;
-        s.indicator = view.indicator;
+        s.view = view;
     }
 }
 
 /// The appliance's state fields of a [`Snapshot`] ([`Appliance::view`]).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct View {
+    /// `status`'s line on the console.
     pub status: String,
     pub state: String,
     pub taken: usize,
     pub target: usize,
     pub rejected: u64,
     pub session: String,
+    /// Captures stored in the current session (this sweep's and earlier ones).
     pub stored: usize,
     pub lit_share: f64,
     pub indicator: Signal,
+}
+
+impl Default for View {
+    fn default() -> Self {
+        View {
+            status: String::new(),
+            state: "idle".into(),
+            taken: 0,
+            target: 0,
+            rejected: 0,
+            session: String::new(),
+            stored: 0,
+            lit_share: 0.0,
+            indicator: Signal::Idle,
+        }
+    }
 }
 
 impl LiveHandle {

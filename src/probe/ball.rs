@@ -12,7 +12,7 @@ use super::brdf::{reflect, Material, Vec3};
 use super::directions::DirectionSet;
 use super::geometry::BallView;
 use super::in_mask;
-use crate::base::{PROBE_LEN, PROBE_RES};
+use crate::base::{bands, PROBE_LEN, PROBE_RES};
 
 /// Indices of the directions with any radiance, so that sparse lights cost little.
 pub fn active(radiance: &[[f32; 3]]) -> Vec<usize> {
@@ -37,6 +37,7 @@ pub fn shade(
     let f = m.fresnel(cos_v);
     let lobe = Material { exponent: set.effective_exponent(m.exponent), ..*m };
     let has_spec = f.iter().any(|&x| x > 0.0);
+    let cutoff = lobe.lobe_cutoff();
     let inv_pi = 1.0 / std::f64::consts::PI;
     let mut out = [0.0; 3];
     for &k in active {
@@ -45,7 +46,7 @@ pub fn shade(
         if cos_l <= 0.0 || !visible(k) {
             continue;
         }
-        let spec = if has_spec { lobe.lobe(r, d) } else { 0.0 };
+        let spec = if has_spec && r.dot(&d) > cutoff { lobe.lobe(r, d) } else { 0.0 };
         let l = radiance[k];
         for c in 0..3 {
             out[c] += f64::from(l[c]) * set.solid_angle * (m.diffuse[c] * inv_pi * cos_l + f[c] * spec);
@@ -62,28 +63,36 @@ pub fn render_ball(m: &Material, set: &DirectionSet, radiance: &[[f32; 3]]) -> V
 
 /// The probe grid of a ball of material `m` as `view` sees it: each cell is the weighted mean of
 /// its samples, as the probe crop is an area average (samples off the ball count as black).
+/// The grid's rows are independent: the two halves render on two threads
+/// ([`bands::on_two_threads`]).
 pub fn render_view(m: &Material, view: &BallView, set: &DirectionSet, radiance: &[[f32; 3]]) -> Vec<f32> {
     let act = active(radiance);
     let mut grid = vec![0.0f32; PROBE_LEN];
-    for y in 0..PROBE_RES {
-        for x in 0..PROBE_RES {
-            if !in_mask(x, y) {
-                continue;
-            }
-            let cell = y * PROBE_RES + x;
-            let mut rgb = [0.0f64; 3];
-            for (s, weight) in view.cell(cell) {
-                let Some(s) = s else { continue };
-                let o = shade(m, s.n, s.v, set, radiance, &act, |_| true);
+    let row_len = PROBE_RES * 3;
+    let first = bands::first_half(PROBE_RES);
+    let (top, bottom) = grid.split_at_mut(first * row_len);
+    bands::on_two_threads(((0, top), (first, bottom)), |(y0, rows)| {
+        for (dy, row) in rows.chunks_exact_mut(row_len).enumerate() {
+            let y = y0 + dy;
+            for x in 0..PROBE_RES {
+                if !in_mask(x, y) {
+                    continue;
+                }
+                let cell = y * PROBE_RES + x;
+                let mut rgb = [0.0f64; 3];
+                for (s, weight) in view.cell(cell) {
+                    let Some(s) = s else { continue };
+                    let o = shade(m, s.n, s.v, set, radiance, &act, |_| true);
+                    for c in 0..3 {
+                        rgb[c] += weight * o[c];
+                    }
+                }
                 for c in 0..3 {
-                    rgb[c] += weight * o[c];
+                    row[x * 3 + c] = rgb[c] as f32;
                 }
             }
-            for c in 0..3 {
-                grid[cell * 3 + c] = rgb[c] as f32;
-            }
         }
-    }
+    });
     grid
 }
 

@@ -75,6 +75,16 @@ impl Material {
         }
     }
 
+    /// The `r·l` below which the lobe is under `LOBE_FLOOR` of its peak: `c^e < ε` for
+    /// `c < ε^(1/e)`. Renders skip those directions (the `powf` is most of a render's time).
+    pub fn lobe_cutoff(&self) -> f64 {
+        if self.exponent > 0.0 {
+            (LOBE_FLOOR.ln() / self.exponent).exp()
+        } else {
+            0.0
+        }
+    }
+
     /// Normalised lobe value `(e+1)/(2π) max(r·l, 0)^e`.
     pub fn lobe(&self, r: Vec3, l: Vec3) -> f64 {
         let c = r.dot(&l);
@@ -85,6 +95,9 @@ impl Material {
         }
     }
 }
+
+/// Lobe values below this share of the lobe's peak are taken as zero ([`Material::lobe_cutoff`]).
+pub const LOBE_FLOOR: f64 = 1e-9;
 
 #[cfg(test)]
 mod tests {
@@ -111,5 +124,17 @@ mod tests {
             sum += np as f64 * m.lobe(Vec3::z(), Vec3::new(theta.sin(), 0.0, theta.cos())) * d_omega;
         }
         assert!((sum - 1.0).abs() < 1e-4, "∫ lobe = {sum}");
+    }
+
+    #[test]
+    fn the_lobe_below_its_cutoff_is_under_the_floor_and_above_it_is_not() {
+        for e in [1.0, 7.5, 100.0, 400.0, 1e4] {
+            let m = Material { exponent: e, ..Material::SNOOKER_BALL };
+            let c = m.lobe_cutoff();
+            let peak = m.lobe(Vec3::z(), Vec3::z());
+            let at = |cos: f64| m.lobe(Vec3::z(), Vec3::new((1.0 - cos * cos).sqrt(), 0.0, cos));
+            assert!(at(c * (1.0 - 1e-9)) <= LOBE_FLOOR * peak * (1.0 + 1e-6), "e = {e}");
+            assert!(at((c * (1.0 + 1e-6)).min(1.0)) >= LOBE_FLOOR * peak * (1.0 - 1e-3), "e = {e}");
+        }
     }
 }

@@ -8,7 +8,7 @@
 
 use super::relight::{self, EtaChoice, ProbeSource, RelightError, Trained};
 use super::{atomic, Session};
-use crate::base::{LinearImage, Vec3};
+use crate::base::Vec3;
 use crate::image_io;
 use std::path::{Path, PathBuf};
 
@@ -57,7 +57,6 @@ pub fn export(
         });
     }
     std::fs::create_dir_all(out).map_err(|e| io(out, e))?;
-    let region = trained.meta.region;
     let mut lp = format!("{n}\n");
     let mut images = Vec::new();
     let mut worst_outside = 0f64;
@@ -67,13 +66,7 @@ pub fn export(
         let grid = relight::probe_grid(session, trained, &source)?;
         worst_outside = worst_outside.max(trained.outside_span(&grid));
         let (solutions, _) = relight::solve_source(session, trained, &source, &grid, EtaChoice::Session, None)?;
-        let mut img = LinearImage::new(region.w, region.h);
-        let w = region.w as usize * 3;
-        relight::relight_stream(session, trained, &solutions, 32, |y, rows| {
-            let start = y as usize * w;
-            img.data[start..start + rows.len()].copy_from_slice(rows);
-            Ok(())
-        })?;
+        let img = relight::relight_image(session, trained, &solutions)?;
         let name = format!("dome_{:03}.jpg", i + 1);
         let path = out.join(&name);
         let tmp = atomic::temp_keeping_extension(&path);

@@ -365,6 +365,23 @@ pub fn relight_stream(
     Ok(relighter.error_bound())
 }
 
+/// The whole relit region in memory (for encoders that take an image, and the dome).
+pub fn relight_image(
+    session: &Session,
+    trained: &Trained,
+    solutions: &[MapSolution],
+) -> Result<LinearImage, RelightError> {
+    let region = trained.meta.region;
+    let mut img = LinearImage::new(region.w, region.h);
+    let row = region.w as usize * CHANNELS;
+    relight_stream(session, trained, solutions, 32, |y, rows| {
+        let start = y as usize * row;
+        img.data[start..start + rows.len()].copy_from_slice(rows);
+        Ok(())
+    })?;
+    Ok(img)
+}
+
 /// Output of a relight on disk.
 #[derive(Debug, Clone)]
 pub struct Written {

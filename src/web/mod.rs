@@ -182,7 +182,7 @@ impl Web {
 
     fn last_capture(&self) -> Response {
         match &self.live {
-            Some(live) => self.thumb(&live.snapshot().session, None),
+            Some(live) => self.thumb(&live.snapshot().view.session, None),
             None => Response::text(404, "no sweep here: `probelight view` shows a stored session"),
         }
     }

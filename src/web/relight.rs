@@ -105,8 +105,11 @@ impl Cache {
                 image_io::load(&path, crate::base::transfer::Transfer::Linear)?
             }
         };
-        // Two maps stay decoded at most (a few MB each).
-        if maps.len() >= 2 {
+        // Kept at the resolution the projection onto the ball's directions samples
+        // ([`probe::envmap::to_directions`] averages to 256 pixels wide; the same average done
+        // once here leaves it nothing to do), so a yaw drag does not shrink the map each time.
+        let map = probe::envmap::downsample(&map, (map.width / 256).max(1));
+        if maps.len() >= 4 {
             maps.clear();
         }
         let m = Arc::new(map);
@@ -174,17 +177,7 @@ impl Cache {
             let (solutions, eta_by) = relight::solve_source(session, trained, &source, &grid, spec.eta, None)?;
             let img = match spec.size {
                 Size::Preview => loaded.preview.relight(&solutions),
-                Size::Full => {
-                    let r = trained.meta.region;
-                    let mut img = LinearImage::new(r.w, r.h);
-                    let w = r.w as usize * 3;
-                    relight::relight_stream(session, trained, &solutions, 32, |y, rows| {
-                        let start = y as usize * w;
-                        img.data[start..start + rows.len()].copy_from_slice(rows);
-                        Ok(())
-                    })?;
-                    img
-                }
+                Size::Full => relight::relight_image(session, trained, &solutions)?,
             };
             let bytes = images::encode(&img, spec.format).map_err(RelightError::Builtin)?;
             let outside = trained.outside_span(&grid);
