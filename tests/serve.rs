@@ -10,6 +10,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+/// How long a step may take before the test calls it hung: a liveness bound, not a speed
+/// figure (training calibrates the ball for about 26 s on 2 cores, longer beside other tests).
+const LIVENESS: Duration = Duration::from_secs(300);
+
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
@@ -105,20 +109,20 @@ fn the_appliance_captures_trains_relights_and_survives_sigkill() {
 
     // A short button press starts a sweep with the board's settings (6 captures).
     app.signal("-USR1");
-    let lines = app.wait_for("evt sweep done", Duration::from_secs(30));
+    let lines = app.wait_for("evt sweep done", LIVENESS);
     assert_eq!(captured(&lines), vec![1, 2, 3, 4, 5, 6], "{lines:?}");
 
     app.send("train rank 5");
-    let lines = app.wait_for("ok trained", Duration::from_secs(30));
+    let lines = app.wait_for("ok trained", LIVENESS);
     assert!(lines.last().unwrap().contains("n=6"), "{lines:?}");
     app.send("relight light 0 1 1 40");
-    let lines = app.wait_for("ok wrote", Duration::from_secs(30));
+    let lines = app.wait_for("ok wrote", LIVENESS);
     // `ok wrote PATH`, then a warning when the light lies outside what six captures span.
     let rel = lines.last().unwrap().trim_start_matches("ok wrote ").split_whitespace().next().unwrap().to_owned();
     assert!(sessions.join("default").join(&rel).exists(), "{rel}");
     // A built-in map is decoded from memory: nothing is written to the temporary directory.
     app.send("relight envmap venice-sunset");
-    let lines = app.wait_for("ok wrote", Duration::from_secs(30));
+    let lines = app.wait_for("ok wrote", LIVENESS);
     let rel = lines.last().unwrap().trim_start_matches("ok wrote ").split_whitespace().next().unwrap().to_owned();
     assert!(rel.contains("envmap-venice-sunset") && sessions.join("default").join(&rel).exists(), "{rel}");
     assert_eq!(std::fs::read_dir(tmp.path().join("tmp")).unwrap().count(), 0, "files left in TMPDIR");
@@ -127,7 +131,7 @@ fn the_appliance_captures_trains_relights_and_survives_sigkill() {
 
     // A second sweep, killed with SIGKILL after a few acknowledged captures.
     app.send("sweep start continuous 30 n 200");
-    let lines = app.wait_for("evt captured 10", Duration::from_secs(30));
+    let lines = app.wait_for("evt captured 10", LIVENESS);
     let acked = *captured(&lines).last().unwrap();
     app.child.kill().unwrap();
     app.child.wait().unwrap();
@@ -140,7 +144,7 @@ fn the_appliance_captures_trains_relights_and_survives_sigkill() {
     let status = again.wait_for("ok state=", Duration::from_secs(5));
     assert!(status.last().unwrap().contains("session=default"));
     again.send("sweep start continuous 20 n 3");
-    let lines = again.wait_for("evt sweep done", Duration::from_secs(30));
+    let lines = again.wait_for("evt sweep done", LIVENESS);
     assert_eq!(captured(&lines).first().copied(), Some(kept as u32 + 1), "numbering continues: {lines:?}");
     again.signal("-TERM");
     again.wait_for("evt stopped", Duration::from_secs(10));

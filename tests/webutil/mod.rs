@@ -37,7 +37,7 @@ impl Reply {
 /// Sends raw bytes, reads the whole answer.
 pub fn raw(addr: &str, bytes: &[u8]) -> Reply {
     let mut s = TcpStream::connect(addr).unwrap();
-    s.set_read_timeout(Some(Duration::from_secs(120))).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(600))).unwrap();
     // The server may answer (and close) before it has read everything we send.
     let _ = s.write_all(bytes);
     // Read until the response is complete by its own framing (chromedriver keeps connections
