@@ -435,17 +435,3 @@ impl Carrier for Appliance {
         let _ = self.write_coverage();
     }
 }
-
-/// The probe source for `relight envmap NAME`: a built-in map, or `NAME.hdr` in the store's
-/// `envmaps/` directory.
-pub(super) fn envmap_source(store: &Store, name: String) -> Result<ProbeSource, Reply> {
-    if crate::probe::envmap::BUILTIN.iter().any(|(n, _)| *n == name) {
-        return Ok(ProbeSource::BuiltinEnvmap { name, yaw: 0.0 });
-    }
-    let path = store.root().join("envmaps").join(format!("{name}.hdr"));
-    if !path.exists() {
-        let built_in: Vec<&str> = crate::probe::envmap::BUILTIN.iter().map(|(n, _)| *n).collect();
-        return Err(Reply::err(Code::Name, format!("no environment map `{name}` (built in: {})", built_in.join(", "))));
-    }
-    Ok(ProbeSource::Envmap { path, yaw: 0.0 })
-}

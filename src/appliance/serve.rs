@@ -3,7 +3,7 @@
 //! stop is asked for no capture is half done: a capture is either acknowledged (its log record is
 //! on disk) or was never started.
 
-use super::app::{envmap_source, io_reply, Appliance};
+use super::app::{io_reply, Appliance};
 use super::config::Settings;
 use super::live::Live;
 use super::notify::Notifier;
@@ -11,9 +11,11 @@ use super::sweep::Event;
 use super::Clock;
 use crate::console::command::{Command, SweepCmd};
 use crate::console::transport::ConsoleIo;
+use crate::console::Code;
 use crate::console::{event, Console, Handler, Reply};
 use crate::hw::Button;
 use crate::session::relight::ProbeSource;
+use crate::session::store::Store;
 use std::io;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
@@ -119,4 +121,18 @@ pub fn run(
     }
     out.extend(event("stopped"));
     io.write(&out)
+}
+
+/// The probe source for `relight envmap NAME`: a built-in map, or `NAME.hdr` in the store's
+/// `envmaps/` directory.
+fn envmap_source(store: &Store, name: String) -> Result<ProbeSource, Reply> {
+    if crate::probe::envmap::BUILTIN.iter().any(|(n, _)| *n == name) {
+        return Ok(ProbeSource::BuiltinEnvmap { name, yaw: 0.0 });
+    }
+    let path = store.root().join("envmaps").join(format!("{name}.hdr"));
+    if !path.exists() {
+        let built_in: Vec<&str> = crate::probe::envmap::BUILTIN.iter().map(|(n, _)| *n).collect();
+        return Err(Reply::err(Code::Name, format!("no environment map `{name}` (built in: {})", built_in.join(", "))));
+    }
+    Ok(ProbeSource::Envmap { path, yaw: 0.0 })
 }
