@@ -100,6 +100,20 @@ fn a_synthetic_sweep_calibrates_its_ball_and_relights_synthetic_lights() {
     assert!(albedo.iter().all(|&a| a > 0.005 && a < 0.06), "{}", ball.summary());
     assert!(ball.explained > 0.98, "{}", ball.summary());
     assert_eq!(ball.lights.len(), 28);
+    // The sweep lit the ball from the walls in front, above the table: the lit region holds
+    // every capture's direction and none from below the table or behind the backdrop, and a
+    // map is cut to it.
+    use probelight::probe::light_estimate::in_region;
+    assert!(!ball.region.is_empty(), "the lit region is bounded");
+    assert!(ball.lights.iter().all(|l| in_region(&ball.region, l.direction)));
+    for below in [[0.0, -0.5, 0.87], [0.5, -0.3, 0.81], [0.0, 0.5, -0.87]] {
+        let d = probelight::base::Vec3::from(below).normalize();
+        assert!(!in_region(&ball.region, d), "{below:?} lies outside what the sweep lit");
+    }
+    let set = probelight::probe::directions::DirectionSet::fibonacci(512);
+    let (cut, kept) = ball.covered(&set, &vec![[1.0f32; 3]; set.len()]);
+    assert!(kept > 0.05 && kept < 0.5, "a uniform map keeps {kept} of its power");
+    assert!(set.dirs.iter().zip(&cut).all(|(d, r)| in_region(&ball.region, *d) || r[0] == 0.0));
 
     // The `.lp` file lists every capture with a unit direction.
     let lp = tmp.path().join("s.lp");
@@ -176,10 +190,15 @@ fn a_synthetic_sweep_calibrates_its_ball_and_relights_synthetic_lights() {
     // `relight --light` writes the probe it used, rendered with the calibrated ball.
     let source = ProbeSource::Light { direction: [-0.5, 0.7, 0.5], spread_deg: 0.0 };
     let grid = relight::probe_grid(&session, &trained, &source).unwrap();
-    let (sols, which) = relight::solve_source(&session, &trained, &source, &grid, EtaChoice::Session, None).unwrap();
-    assert!(which.contains("discrepancy"), "{which}");
+    // By default it takes the session's leave-one-out η; under `auto`, the discrepancy
+    // principle, never below the session's.
     let floor = trained.meta.session_eta.unwrap();
-    assert!(sols.iter().all(|s| s.eta_relative >= floor && s.eta_relative <= 1.0), "η {}", sols[0].eta_relative);
+    let (auto, which) = relight::solve_source(&session, &trained, &source, &grid, EtaChoice::Auto, None).unwrap();
+    assert!(which.contains("discrepancy"), "{which}");
+    assert!(auto.iter().all(|s| s.eta_relative >= floor && s.eta_relative <= 1.0), "η {}", auto[0].eta_relative);
+    let (sols, which) = relight::solve_source(&session, &trained, &source, &grid, EtaChoice::Session, None).unwrap();
+    assert!(which.contains("leave-one-out"), "{which}");
+    assert!(sols.iter().all(|s| (s.eta_relative - floor).abs() <= 1e-12 * floor), "η {}", sols[0].eta_relative);
     // One η for all channels, so the light's colour is not bent by the regularisation.
     assert!(sols.iter().all(|s| s.eta_relative == sols[0].eta_relative));
     let png = tmp.path().join("light.png");

@@ -30,12 +30,13 @@
 //! the weighted mean and RMS angle within 25° of it), its colour (per-channel gains of the fitted
 //! probe), and how much of the probe the model explains.
 
-use super::brdf::{fresnel_dielectric, reflect, Material, Specular, Vec3};
+use super::brdf::{fresnel_dielectric, Material, Specular, Vec3};
 use super::directions::DirectionSet;
 use super::geometry::BallView;
-use super::light_estimate::{coverage, dominant, median_of, neighbourhoods};
-use super::mask_indices;
-use super::nnls::{fista, frob_dot, golden, nnls2, product};
+use super::light_estimate::{dominant, in_region, lit_region, median_of, neighbourhoods};
+use super::model::{diffuse_matrix, lobe_matrix, solve_grey_lights, BallModel, Data, Pixels};
+pub use super::model::{fit_cells, FIT_RADIUS};
+use super::nnls::{frob_dot, golden, nnls2, product};
 use crate::base::PROBE_LEN;
 use faer::Mat;
 use serde::{Deserialize, Serialize};
@@ -56,8 +57,6 @@ const CLASS_RATIO: f64 = 0.05;
 /// `auto`: a ball that a model without a lobe explains within this share of the probes' energy
 /// of the glossy model is matte.
 const MATTE_TOLERANCE: f64 = 2e-3;
-/// Coverage (relative to its 90th percentile) at and above which a direction counts as lit.
-pub(crate) const COVERAGE_KNEE: f64 = 0.5;
 /// How much worse than the best fit (relative) a fit nearer the preset's lobe may be.
 const PRIOR_TOLERANCE: f64 = 0.02;
 /// Fresnel reflectance at normal incidence of a varnish of index 1.5.
@@ -182,11 +181,13 @@ pub struct Calibration {
     pub explained_variance: f64,
     pub directions: usize,
     pub lights: Vec<LightEstimate>,
-    /// Per direction of the set, 0 to 1: whether the sweep lit the ball from there (see
-    /// [`coverage`]). Synthetic lights are weighted by it: light from where no capture came is
-    /// light the captures cannot reproduce (or that the table and backdrop block).
-    #[serde(default)]
+    /// Per direction of the set, 0 or 1: whether it lies in the lit region (`region`), for
+    /// the coverage map.
     pub coverage: Vec<f32>,
+    /// The region the sweep lit the ball from, as the normals of its bounding half-spaces
+    /// ([`lit_region`]): environment maps are cut to it. Empty: the whole sphere.
+    #[serde(default)]
+    pub region: Vec<Vec3>,
 }
 
 impl Calibration {
@@ -226,14 +227,18 @@ impl Calibration {
         fresnel_dielectric(1.0, self.ior)
     }
 
-    /// `radiance` (on `set`) weighted by the coverage (of the nearest calibration direction),
-    /// and the share of its power kept.
+    /// `radiance` (on `set`) cut to the lit region (`region`; a calibration older than it
+    /// falls back to its coverage of the nearest calibration direction), and the share of its
+    /// power kept.
     pub fn covered(&self, set: &DirectionSet, radiance: &[[f32; 3]]) -> (Vec<[f32; 3]>, f64) {
-        if self.coverage.len() != self.directions || self.coverage.is_empty() {
+        let weights: Vec<f32> = if !self.region.is_empty() {
+            set.dirs.iter().map(|&d| if in_region(&self.region, d) { 1.0 } else { 0.0 }).collect()
+        } else if self.coverage.len() == self.directions && !self.coverage.is_empty() {
+            let own = DirectionSet::fibonacci(self.directions);
+            set.dirs.iter().map(|&d| self.coverage[own.nearest(d)]).collect()
+        } else {
             return (radiance.to_vec(), 1.0);
-        }
-        let own = DirectionSet::fibonacci(self.directions);
-        let weights: Vec<f32> = set.dirs.iter().map(|&d| self.coverage[own.nearest(d)]).collect();
+        };
         let (mut kept, mut total) = (0.0, 0.0);
         let out = radiance
             .iter()
@@ -274,92 +279,6 @@ pub enum CalibError {
     NoSignal,
 }
 
-/// Per fitted cell, its samples (normal, view, weight).
-struct Pixels {
-    samples: Vec<Vec<(Vec3, Vec3, f64)>>,
-}
-
-impl Pixels {
-    fn new(view: &BallView, cells: &[usize]) -> Self {
-        Pixels {
-            samples: cells
-                .iter()
-                .map(|&cell| view.cell(cell).filter_map(|(s, w)| s.map(|s| (s.n, s.v, w))).collect())
-                .collect(),
-        }
-    }
-}
-
-/// Grid radius (of 32) beyond which cells are left out of the fit: the outline's last pixels mix
-/// ball and background (an off-axis ball images as an ellipse, a fitted circle is not exact).
-pub const FIT_RADIUS: f64 = 29.5;
-
-/// The mask cells the fit uses: inside [`FIT_RADIUS`], every sample on the ball.
-pub fn fit_cells(view: &BallView) -> Vec<usize> {
-    let c = crate::base::PROBE_RES as f64 / 2.0;
-    mask_indices()
-        .into_iter()
-        .filter(|&cell| {
-            let (x, y) = ((cell % 64) as f64 + 0.5 - c, (cell / 64) as f64 + 0.5 - c);
-            x * x + y * y <= FIT_RADIUS * FIT_RADIUS && view.cell(cell).all(|(s, _)| s.is_some())
-        })
-        .collect()
-}
-
-/// `D` (m × N).
-fn diffuse_matrix(px: &Pixels, set: &DirectionSet) -> Mat<f32> {
-    let w = set.solid_angle / std::f64::consts::PI;
-    Mat::from_fn(px.samples.len(), set.len(), |p, k| {
-        let d = set.dirs[k];
-        (w * px.samples[p].iter().map(|(n, _, sw)| sw * (*n).dot(&d).max(0.0)).sum::<f64>()) as f32
-    })
-}
-
-/// `G(e, ior)` (m × N), lobe values below 1e-4 of the peak dropped.
-fn lobe_matrix(px: &Pixels, set: &DirectionSet, exponent: f64, ior: f64) -> Mat<f32> {
-    let e = set.effective_exponent(exponent);
-    let norm = (e + 1.0) / (2.0 * std::f64::consts::PI) * set.solid_angle;
-    let c_min = (1e-4f64.ln() / e).exp();
-    let mut g = Mat::<f32>::zeros(px.samples.len(), set.len());
-    for (p, samples) in px.samples.iter().enumerate() {
-        for &(n, v, sw) in samples {
-            let cos_v = n.dot(&v);
-            if cos_v <= 0.0 {
-                continue;
-            }
-            let r = reflect(v, n);
-            let f = fresnel_dielectric(cos_v, ior) * norm * sw;
-            for (k, &d) in set.dirs.iter().enumerate() {
-                let c = r.dot(&d);
-                if c > c_min && n.dot(&d) > 0.0 {
-                    g[(p, k)] += (f * (e * c.ln()).exp()) as f32;
-                }
-            }
-        }
-    }
-    g
-}
-
-/// The probes of some captures, per channel, as m × n matrices.
-struct Data {
-    s: [Mat<f32>; CHANNELS],
-}
-
-impl Data {
-    fn new(grids: &[&[f32]], mask: &[usize]) -> Self {
-        let ch = |c: usize| Mat::from_fn(mask.len(), grids.len(), |p, i| grids[i][mask[p] * CHANNELS + c]);
-        Data { s: [ch(0), ch(1), ch(2)] }
-    }
-    fn n(&self) -> usize {
-        self.s[0].ncols()
-    }
-    /// `Σ_c w_c S_c`.
-    fn combine(&self, w: [f64; 3]) -> Mat<f32> {
-        let (m, n) = (self.s[0].nrows(), self.n());
-        Mat::from_fn(m, n, |p, i| (0..CHANNELS).map(|c| w[c] as f32 * self.s[c][(p, i)]).sum())
-    }
-}
-
 /// The current material: `a_c`, `b_c`, `e`, `ior`.
 #[derive(Debug, Clone, Copy)]
 struct Params {
@@ -373,43 +292,29 @@ struct Params {
 }
 
 /// The fixed parts of the problem: geometry, `D` and `DᵀD`.
-struct Problem<'a> {
+struct Problem {
     px: Pixels,
-    set: &'a DirectionSet,
+    set: DirectionSet,
     d: Mat<f32>,
     dtd: Mat<f32>,
 }
 
-impl<'a> Problem<'a> {
-    fn new(view: &BallView, mask: &[usize], set: &'a DirectionSet) -> Self {
+impl Problem {
+    fn new(view: &BallView, mask: &[usize], set: DirectionSet) -> Self {
         let px = Pixels::new(view, mask);
-        let d = diffuse_matrix(&px, set);
+        let d = diffuse_matrix(&px, &set);
         let dtd = product(d.transpose(), d.as_ref());
         Problem { px, set, d, dtd }
     }
 
     /// Solves the lights of `data` for `params`, warm-starting from `l`.
     fn lights(&self, data: &Data, params: &Params, g: &Mat<f32>, l: &mut Mat<f32>, iterations: usize) {
-        let nd = self.set.len();
-        let (sa, sb): (f64, f64) =
-            (params.a.iter().map(|x| x * x).sum(), params.a.iter().zip(&params.b).map(|(x, y)| x * y).sum());
-        let sc: f64 = params.b.iter().map(|x| x * x).sum();
-        let dtg = product(self.d.transpose(), g.as_ref());
-        let gtg = product(g.transpose(), g.as_ref());
-        let q = Mat::<f32>::from_fn(nd, nd, |i, j| {
-            (sa * f64::from(self.dtd[(i, j)]) + sb * f64::from(dtg[(i, j)] + dtg[(j, i)]) + sc * f64::from(gtg[(i, j)]))
-                as f32
-        });
-        drop((dtg, gtg));
-        let rhs_d = product(self.d.transpose(), data.combine(params.a).as_ref());
-        let rhs_g = product(g.transpose(), data.combine(params.b).as_ref());
-        let rhs = Mat::<f32>::from_fn(nd, data.n(), |k, i| rhs_d[(k, i)] + rhs_g[(k, i)]);
-        fista(&q, &rhs, l, iterations);
+        solve_grey_lights(&self.d, &self.dtd, g, params.a, params.b, data, l, iterations);
     }
 
     /// Best `a, b` for fixed lights and `(e, ior)`, and the residual `Σ_c ‖S_c − a_c X_D − b_c X_G‖²`.
     fn scales(&self, data: &Data, xd: &Mat<f32>, l: &Mat<f32>, exponent: f64, ior: f64, matte: bool) -> (Params, f64) {
-        let g = lobe_matrix(&self.px, self.set, exponent, ior);
+        let g = lobe_matrix(&self.px, &self.set, exponent, ior);
         let xg = product(g.as_ref(), l.as_ref());
         let (g11, g12, g22) = (frob_dot(xd, xd), frob_dot(xd, &xg), frob_dot(&xg, &xg));
         let mut params = Params { a: [0.0; 3], b: [0.0; 3], exponent, ior, matte };
@@ -468,7 +373,8 @@ pub fn calibrate(grids: &[Vec<f32>], view: &BallView, opts: &CalibOptions) -> Re
         return Err(CalibError::NoSignal);
     }
     let set = DirectionSet::fibonacci(opts.directions.max(64));
-    let problem = Problem::new(view, &mask, &set);
+    let problem = Problem::new(view, &mask, set);
+    let set = &problem.set;
     let subset = even_subset(n, opts.fit_captures.max(3));
     let sub: Vec<&[f32]> = subset.iter().map(|&i| grids[i].as_slice()).collect();
     let data = Data::new(&sub, &mask);
@@ -524,7 +430,7 @@ pub fn calibrate(grids: &[Vec<f32>], view: &BallView, opts: &CalibOptions) -> Re
             let mut cand = Params { exponent: e, ..params };
             // Lights, then scales, then lights again with the new scales, at the fixed exponent.
             for _ in 0..2 {
-                let g = lobe_matrix(&problem.px, &set, e, cand.ior);
+                let g = lobe_matrix(&problem.px, set, e, cand.ior);
                 problem.lights(&data, &cand, &g, &mut cand_l, opts.light_iterations / 2 + 1);
                 let xd = product(problem.d.as_ref(), cand_l.as_ref());
                 cand = problem.scales(&data, &xd, &cand_l, e, cand.ior, false).0;
@@ -541,38 +447,37 @@ pub fn calibrate(grids: &[Vec<f32>], view: &BallView, opts: &CalibOptions) -> Re
         }
     }
 
-    // Every capture's light, with the final material.
+    // Every capture's light, with the final material; their dominant directions bound the
+    // region the sweep lit (`light_estimate::lit_region`). (Fitting the lights again within that
+    // region was tried: it moved the lights' power by −3.5 % on a clean matte ball, whose power
+    // the whole-sphere fit gets to 0.3 %, so it is not done.)
     let all: Vec<&[f32]> = grids.iter().map(|g| g.as_slice()).collect();
     let data = Data::new(&all, &mask);
-    let g = lobe_matrix(&problem.px, &set, params.exponent, params.ior);
-    let mut l = Mat::<f32>::zeros(set.len(), n);
-    problem.lights(&data, &params, &g, &mut l, opts.light_iterations);
-    let xd = product(problem.d.as_ref(), l.as_ref());
-    let xg = product(g.as_ref(), l.as_ref());
+    let g = lobe_matrix(&problem.px, set, params.exponent, params.ior);
+    let model = BallModel::from_parts(mask.clone(), set.clone(), problem.d.clone(), g, params.a, params.b);
+    let neighbours = neighbourhoods(set, 10f64.to_radians());
+    let fit = model.fit(&all, opts.light_iterations);
+    let (l, xd, xg) = (&fit.lights, &fit.xd, &fit.xg);
     let powers: Vec<f64> =
         (0..n).map(|i| l.col_as_slice(i).iter().map(|&x| f64::from(x)).sum::<f64>() * set.solid_angle).collect();
     let median = median_of(&powers).max(1e-30);
-    let neighbours = neighbourhoods(&set, 10f64.to_radians());
     let mut lights = Vec::with_capacity(n);
     let (mut resid_all, mut energy_all) = (0.0, 0.0);
     for i in 0..n {
-        let mut kappa = [0.0; 3];
+        let kappa = fit.kappa[i];
         let (mut res_i, mut en_i) = (0.0, 0.0);
         for c in 0..CHANNELS {
             let s = data.s[c].col_as_slice(i);
-            let model: Vec<f64> = (0..mask.len())
-                .map(|p| params.a[c] * f64::from(xd[(p, i)]) + params.b[c] * f64::from(xg[(p, i)]))
-                .collect();
-            let mm: f64 = model.iter().map(|x| x * x).sum();
-            let sm: f64 = model.iter().zip(s).map(|(x, y)| x * f64::from(*y)).sum();
-            kappa[c] = if mm > 0.0 { sm / mm } else { 0.0 };
-            res_i += model.iter().zip(s).map(|(x, y)| (f64::from(*y) - x).powi(2)).sum::<f64>();
-            en_i += s.iter().map(|&y| f64::from(y).powi(2)).sum::<f64>();
+            for (p, &y) in s.iter().enumerate() {
+                let x = params.a[c] * f64::from(xd[(p, i)]) + params.b[c] * f64::from(xg[(p, i)]);
+                res_i += (f64::from(y) - x).powi(2);
+                en_i += f64::from(y).powi(2);
+            }
         }
         resid_all += res_i;
         energy_all += en_i;
         let top = kappa.iter().cloned().fold(0.0, f64::max);
-        let (direction, spread) = dominant(&set, l.col_as_slice(i), &neighbours);
+        let (direction, spread) = dominant(set, l.col_as_slice(i), &neighbours);
         lights.push(LightEstimate {
             direction,
             spread_deg: spread.to_degrees(),
@@ -591,9 +496,11 @@ pub fn calibrate(grids: &[Vec<f32>], view: &BallView, opts: &CalibOptions) -> Re
     // The final lights were solved for all captures; rescale so the median capture has power 1.
     let scale = median;
     let params = Params { a: params.a.map(|x| x * scale), b: params.b.map(|x| x * scale), ..params };
-    let coverage = coverage(&set, &l, &powers, &neighbours);
+    let region = lit_region(&lights.iter().map(|l| l.direction).collect::<Vec<_>>());
+    let coverage = set.dirs.iter().map(|&d| if in_region(&region, d) { 1.0 } else { 0.0 }).collect();
     Ok(Calibration {
         coverage,
+        region,
         preset,
         diffuse: params.a,
         tint: params.b,
@@ -608,7 +515,7 @@ pub fn calibrate(grids: &[Vec<f32>], view: &BallView, opts: &CalibOptions) -> Re
 
 /// Alternates lights and material `count` times; returns the last residual.
 fn rounds(
-    problem: &Problem<'_>,
+    problem: &Problem,
     data: &Data,
     params: &mut Params,
     l: &mut Mat<f32>,
@@ -617,7 +524,7 @@ fn rounds(
 ) -> f64 {
     let mut resid = f64::INFINITY;
     for _ in 0..count {
-        let g = lobe_matrix(&problem.px, problem.set, params.exponent, params.ior);
+        let g = lobe_matrix(&problem.px, &problem.set, params.exponent, params.ior);
         problem.lights(data, params, &g, l, iterations);
         let (next, r) = problem.material(data, l, params);
         *params = next;

@@ -3,23 +3,35 @@
 
 use super::directions::DirectionSet;
 use crate::base::Vec3;
-use faer::Mat;
 
-/// Which directions the sweep lit: `c_k = max_i L_ik / P_i` (each capture's radiance relative
-/// to its power), averaged over a 10° cap; `w_k = 1` where `c_k ≥ 0.5 c_90` (`c_90` the 90th
-/// percentile over the directions), else 0.
-pub(crate) fn coverage(set: &DirectionSet, l: &Mat<f32>, powers: &[f64], neighbours: &[Vec<usize>]) -> Vec<f32> {
-    let raw: Vec<f64> = (0..set.len())
-        .map(|k| (0..l.ncols()).map(|i| f64::from(l[(k, i)]) / powers[i].max(1e-30)).fold(0.0, f64::max))
-        .collect();
-    let smooth: Vec<f64> =
-        neighbours.iter().map(|nb| nb.iter().map(|&j| raw[j]).sum::<f64>() / nb.len().max(1) as f64).collect();
-    let mut sorted = smooth.clone();
-    sorted.sort_by(f64::total_cmp);
-    let c90 = sorted[sorted.len() * 9 / 10].max(1e-30);
-    // A soft weight would take part of a compact light (the sun of a map) and the power
-    // renormalisation would then brighten the rest: a direction is lit or not.
-    smooth.iter().map(|&c| if c >= super::calibrate::COVERAGE_KNEE * c90 { 1.0 } else { 0.0 }).collect()
+/// Normals of the half-spaces bounding the lit region: directions of a
+/// [`HULL_NORMALS`]-point Fibonacci set whose hemisphere `{d : d·n ≥ 0}` holds every capture's
+/// dominant direction.
+pub const HULL_NORMALS: usize = 4096;
+
+/// The region the sweep lit the ball from: the spherical convex hull of the captures' dominant
+/// directions, `H = ∩_n {d : d·n ≥ 0}` over the normals `n` whose hemisphere holds all of them.
+///
+/// Light from outside `H` never reached the ball in any capture (the table and a backdrop block
+/// it, or the sweep never went there), so no combination of captures can reproduce it. The hull
+/// is read from the dominant directions rather than from the fitted radiance itself: a matte
+/// ball resolves where a light's centre is to a few degrees, but not where its edge is, and
+/// its fitted radiance spreads 15–30° past the table's horizon and a backdrop.
+/// An empty normal list (dominant directions over more than a hemisphere) is the whole sphere.
+pub fn lit_region(directions: &[Vec3]) -> Vec<Vec3> {
+    if directions.is_empty() {
+        return Vec::new();
+    }
+    DirectionSet::fibonacci(HULL_NORMALS)
+        .dirs
+        .into_iter()
+        .filter(|n| directions.iter().all(|d| d.dot(n) >= 0.0))
+        .collect()
+}
+
+/// Whether `d` lies in the region bounded by `normals` ([`lit_region`]).
+pub fn in_region(normals: &[Vec3], d: Vec3) -> bool {
+    normals.iter().all(|n| d.dot(n) >= 0.0)
 }
 
 pub(crate) fn median_of(v: &[f64]) -> f64 {
@@ -29,7 +41,7 @@ pub(crate) fn median_of(v: &[f64]) -> f64 {
 }
 
 /// For each direction, the directions within `radius` of it.
-pub(crate) fn neighbourhoods(set: &DirectionSet, radius: f64) -> Vec<Vec<usize>> {
+pub fn neighbourhoods(set: &DirectionSet, radius: f64) -> Vec<Vec<usize>> {
     let c = radius.cos();
     (0..set.len()).map(|k| (0..set.len()).filter(|&j| set.dirs[k].dot(&set.dirs[j]) >= c).collect()).collect()
 }
@@ -66,4 +78,36 @@ pub(crate) fn dominant(set: &DirectionSet, l: &[f32], neighbours: &[Vec<usize>])
         }
     }
     (dir, if w > 0.0 { (th2 / w).sqrt() } else { 0.0 })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn dir(elev_deg: f64, az_deg: f64) -> Vec3 {
+        let (e, a) = (elev_deg.to_radians(), az_deg.to_radians());
+        Vec3::new(e.cos() * a.sin(), e.sin(), e.cos() * a.cos())
+    }
+
+    #[test]
+    fn the_lit_region_is_the_hull_of_the_dominant_directions() {
+        // Lights over the front upper quarter (above a table, before a backdrop).
+        let mut rng = crate::rng::Rng::new(5);
+        let dirs: Vec<Vec3> = (0..60).map(|_| dir(2.0 + 80.0 * rng.uniform(), -85.0 + 170.0 * rng.uniform())).collect();
+        let normals = lit_region(&dirs);
+        assert!(!normals.is_empty());
+        // Every dominant direction is inside, and so is a direction between two of them.
+        assert!(dirs.iter().all(|&d| in_region(&normals, d)));
+        assert!(in_region(&normals, (dirs[0] + dirs[1]).normalize()));
+        assert!(in_region(&normals, dir(40.0, 0.0)));
+        // Below the table's horizon and behind the backdrop are out.
+        for d in [dir(-20.0, 0.0), dir(-5.0, 30.0), dir(30.0, 120.0), dir(30.0, -120.0), dir(-60.0, 180.0)] {
+            assert!(!in_region(&normals, d), "{d:?}");
+        }
+        // Lights from every side leave no bounding half-space: the whole sphere.
+        let all = DirectionSet::fibonacci(64).dirs;
+        assert!(lit_region(&all).is_empty());
+        assert!(in_region(&lit_region(&all), dir(-80.0, 180.0)));
+        assert!(lit_region(&[]).is_empty());
+    }
 }

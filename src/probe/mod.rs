@@ -15,8 +15,9 @@ pub mod calibrate;
 pub mod directions;
 pub mod envmap;
 pub mod geometry;
-pub(crate) mod light_estimate;
+pub mod light_estimate;
 pub mod locate;
+pub mod model;
 mod nnls;
 pub mod outline;
 

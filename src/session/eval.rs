@@ -61,7 +61,7 @@ pub struct EvalReport {
 }
 
 /// The method name of the synthetic-probe row of the truth table.
-pub const SYNTHETIC_ROW: &str = "probelight synthetic probe (--light / --envmap), discrepancy η";
+pub const SYNTHETIC_ROW: &str = "probelight synthetic probe (--light / --envmap), session η";
 
 /// Fixed η values (relative to σ₁²) that the tables sweep.
 pub const ETA_SWEEP: &[f64] = &[1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1];
@@ -235,14 +235,22 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
             ),
             _ => None,
         };
-        let synthetic_psnr = match synthetic {
-            Some(g) => {
-                let sols = trained.solve_synthetic(session, &g, None, trained.meta.session_eta.unwrap_or(loo_eta))?;
-                err(&sols.iter().zip(&trained.priors).map(|(s, p)| s.lambda(p)).collect::<Vec<_>>())
-            }
-            None => f64::NAN,
+        let session_eta = trained.meta.session_eta.unwrap_or(loo_eta);
+        let synthetic_at = |eta: Option<f64>| -> Result<f64, EvalError> {
+            Ok(match &synthetic {
+                Some(g) => {
+                    let sols = trained.solve_synthetic(session, g, eta, session_eta)?;
+                    err(&sols.iter().zip(&trained.priors).map(|(s, p)| s.lambda(p)).collect::<Vec<_>>())
+                }
+                None => f64::NAN,
+            })
         };
+        let synthetic_psnr = synthetic_at(Some(session_eta))?;
         scores.push(single(SYNTHETIC_ROW.into(), synthetic_psnr));
+        scores.push(single("synthetic probe, discrepancy η (--eta auto)".into(), synthetic_at(None)?));
+        for &rel in &ETA_SWEEP[1..4] {
+            scores.push(single(format!("synthetic probe η={rel:.0e}"), synthetic_at(Some(rel))?));
+        }
         let q = nearest_probe(&grids, usize::MAX, Some(&grid_l));
         let one_hot: Vec<f64> = (0..n).map(|i| if i == q { 1.0 } else { 0.0 }).collect();
         scores.push(single("nearest capture".into(), err(&vec![one_hot; CHANNELS])));

@@ -18,10 +18,14 @@ use std::path::{Path, PathBuf};
 /// How η is chosen for a relight.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum EtaChoice {
-    /// The session's leave-one-out η (chosen at train time); lights and maps by the discrepancy
-    /// principle above it.
+    /// The session's leave-one-out η (chosen at train time), for every probe source. Rendered
+    /// probes take it too: over the lights and maps of the synthetic gray and snooker scenes it
+    /// scored 1.6 dB better on average than the discrepancy rule (`auto`), which won only for
+    /// the snooker ball's 20° light.
     Session,
-    /// Generalised cross-validation per probe photo; lights and maps use the session's.
+    /// Generalised cross-validation per probe photo; a rendered probe is noise-free, so GCV
+    /// would drive it to the bottom of its range: lights and maps use the discrepancy principle
+    /// at a typed light's misfit instead, never below the session's η.
     Auto,
     /// Relative to σ₁².
     Given(f64),
@@ -71,7 +75,10 @@ pub fn solve_source(
         let floor = meta.session_eta.ok_or_else(untrained)?;
         return Ok(match choice {
             EtaChoice::Given(v) => (trained.solve_synthetic(session, grid, Some(v), floor)?, "given"),
-            _ => (
+            EtaChoice::Session => {
+                (trained.solve_synthetic(session, grid, Some(floor), floor)?, "the session's leave-one-out η")
+            }
+            EtaChoice::Auto => (
                 trained.solve_synthetic(session, grid, None, floor)?,
                 "the discrepancy principle at a typed light's misfit, at least the session's leave-one-out η",
             ),

@@ -1,0 +1,284 @@
+//! The calibrated ball as a linear map from distant radiance to its probe cells, and the
+//! non-negative light fit through it.
+//!
+//! On the cells `p` the ball fills ([`fit_cells`]) and a [`DirectionSet`] `k`, channel `c` of a
+//! probe under radiance `L` (per channel) is
+//!
+//! `Ŝ_c = M_c L_c`,   `M_c = a_c D + b_c G(e, ior)`
+//!
+//! with `D` the Lambertian and `G` the Fresnel-weighted Phong lobe matrices (see
+//! [`super::calibrate`] for their entries). [`BallModel::fit`] solves grey lights `L_i ≥ 0`
+//! for given probes, all captures at once (`min Σ_c ‖S_ic − M_c L_i‖²`, FISTA on
+//! `Q = Σ_c M_cᵀ M_c`), then a gain `κ_ic` per channel and capture (the light's colour), so
+//! the model's own version of capture `i` is `Ŝ_ic = κ_ic M_c L_i`.
+
+use super::brdf::{fresnel_dielectric, reflect, Vec3};
+use super::calibrate::Calibration;
+use super::directions::DirectionSet;
+use super::geometry::BallView;
+use super::mask_indices;
+use super::nnls::{fista, product};
+use faer::Mat;
+
+const CHANNELS: usize = 3;
+
+/// Per fitted cell, its samples (normal, view, weight).
+pub(crate) struct Pixels {
+    pub(crate) samples: Vec<Vec<(Vec3, Vec3, f64)>>,
+}
+
+impl Pixels {
+    pub(crate) fn new(view: &BallView, cells: &[usize]) -> Self {
+        Pixels {
+            samples: cells
+                .iter()
+                .map(|&cell| view.cell(cell).filter_map(|(s, w)| s.map(|s| (s.n, s.v, w))).collect())
+                .collect(),
+        }
+    }
+}
+
+/// Grid radius (of 32) beyond which cells are left out of the fit: the outline's last pixels mix
+/// ball and background (an off-axis ball images as an ellipse, a fitted circle is not exact).
+pub const FIT_RADIUS: f64 = 29.5;
+
+/// The mask cells the fit uses: inside [`FIT_RADIUS`], every sample on the ball.
+pub fn fit_cells(view: &BallView) -> Vec<usize> {
+    let c = crate::base::PROBE_RES as f64 / 2.0;
+    mask_indices()
+        .into_iter()
+        .filter(|&cell| {
+            let (x, y) = ((cell % 64) as f64 + 0.5 - c, (cell / 64) as f64 + 0.5 - c);
+            x * x + y * y <= FIT_RADIUS * FIT_RADIUS && view.cell(cell).all(|(s, _)| s.is_some())
+        })
+        .collect()
+}
+
+/// `D` (m × N).
+pub(crate) fn diffuse_matrix(px: &Pixels, set: &DirectionSet) -> Mat<f32> {
+    let w = set.solid_angle / std::f64::consts::PI;
+    Mat::from_fn(px.samples.len(), set.len(), |p, k| {
+        let d = set.dirs[k];
+        (w * px.samples[p].iter().map(|(n, _, sw)| sw * (*n).dot(&d).max(0.0)).sum::<f64>()) as f32
+    })
+}
+
+/// `G(e, ior)` (m × N), lobe values below 1e-4 of the peak dropped.
+pub(crate) fn lobe_matrix(px: &Pixels, set: &DirectionSet, exponent: f64, ior: f64) -> Mat<f32> {
+    let e = set.effective_exponent(exponent);
+    let norm = (e + 1.0) / (2.0 * std::f64::consts::PI) * set.solid_angle;
+    let c_min = (1e-4f64.ln() / e).exp();
+    let mut g = Mat::<f32>::zeros(px.samples.len(), set.len());
+    for (p, samples) in px.samples.iter().enumerate() {
+        for &(n, v, sw) in samples {
+            let cos_v = n.dot(&v);
+            if cos_v <= 0.0 {
+                continue;
+            }
+            let r = reflect(v, n);
+            let f = fresnel_dielectric(cos_v, ior) * norm * sw;
+            for (k, &d) in set.dirs.iter().enumerate() {
+                let c = r.dot(&d);
+                if c > c_min && n.dot(&d) > 0.0 {
+                    g[(p, k)] += (f * (e * c.ln()).exp()) as f32;
+                }
+            }
+        }
+    }
+    g
+}
+
+/// The probes of some captures, per channel, as m × n matrices (rows: the model's cells).
+pub(crate) struct Data {
+    pub(crate) s: [Mat<f32>; CHANNELS],
+}
+
+impl Data {
+    pub(crate) fn new(grids: &[&[f32]], mask: &[usize]) -> Self {
+        let ch = |c: usize| Mat::from_fn(mask.len(), grids.len(), |p, i| grids[i][mask[p] * CHANNELS + c]);
+        Data { s: [ch(0), ch(1), ch(2)] }
+    }
+    pub(crate) fn n(&self) -> usize {
+        self.s[0].ncols()
+    }
+    /// `Σ_c w_c S_c`.
+    pub(crate) fn combine(&self, w: [f64; 3]) -> Mat<f32> {
+        let (m, n) = (self.s[0].nrows(), self.n());
+        Mat::from_fn(m, n, |p, i| (0..CHANNELS).map(|c| w[c] as f32 * self.s[c][(p, i)]).sum())
+    }
+}
+
+/// Grey lights for the material `M_c = a_c D + b_c G`: `min Σ_c ‖S_c − M_c L‖²`, `L ≥ 0`, by
+/// FISTA warm-started from `l`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn solve_grey_lights(
+    d: &Mat<f32>,
+    dtd: &Mat<f32>,
+    g: &Mat<f32>,
+    a: [f64; 3],
+    b: [f64; 3],
+    data: &Data,
+    l: &mut Mat<f32>,
+    iterations: usize,
+) {
+    let nd = d.ncols();
+    let sa: f64 = a.iter().map(|x| x * x).sum();
+    let sb: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+    let sc: f64 = b.iter().map(|x| x * x).sum();
+    let dtg = product(d.transpose(), g.as_ref());
+    let gtg = product(g.transpose(), g.as_ref());
+    let q = Mat::<f32>::from_fn(nd, nd, |i, j| {
+        (sa * f64::from(dtd[(i, j)]) + sb * f64::from(dtg[(i, j)] + dtg[(j, i)]) + sc * f64::from(gtg[(i, j)])) as f32
+    });
+    drop((dtg, gtg));
+    let rhs_d = product(d.transpose(), data.combine(a).as_ref());
+    let rhs_g = product(g.transpose(), data.combine(b).as_ref());
+    let rhs = Mat::<f32>::from_fn(nd, data.n(), |k, i| rhs_d[(k, i)] + rhs_g[(k, i)]);
+    fista(&q, &rhs, l, iterations);
+}
+
+/// Lights fitted through a [`BallModel`]: grey `L_i` (directions × captures), `X_D = D L`,
+/// `X_G = G L` and the per-channel gains `κ_ic`.
+pub struct LightFit {
+    pub lights: Mat<f32>,
+    pub(crate) xd: Mat<f32>,
+    pub(crate) xg: Mat<f32>,
+    pub kappa: Vec<[f64; 3]>,
+}
+
+impl LightFit {
+    /// The model's version of capture `i`, channel `c`, on the model's cells:
+    /// `κ_ic (a_c X_D + b_c X_G)_i`.
+    pub fn probe(&self, model: &BallModel, i: usize, c: usize) -> Vec<f64> {
+        let k = self.kappa[i][c];
+        (0..self.xd.nrows())
+            .map(|p| k * (model.a[c] * f64::from(self.xd[(p, i)]) + model.b[c] * f64::from(self.xg[(p, i)])))
+            .collect()
+    }
+}
+
+/// The calibrated ball as a linear operator on radiance over a direction set (module docs).
+pub struct BallModel {
+    /// The mask cells the model covers ([`fit_cells`]).
+    pub cells: Vec<usize>,
+    pub set: DirectionSet,
+    d: Mat<f32>,
+    dtd: Mat<f32>,
+    g: Mat<f32>,
+    pub a: [f64; 3],
+    pub b: [f64; 3],
+}
+
+impl BallModel {
+    /// The model of a calibration as `view` sees the ball, on the calibration's direction set.
+    pub fn new(cal: &Calibration, view: &BallView) -> Self {
+        let set = DirectionSet::fibonacci(cal.directions.max(64));
+        let cells = fit_cells(view);
+        let px = Pixels::new(view, &cells);
+        let d = diffuse_matrix(&px, &set);
+        let g = lobe_matrix(&px, &set, cal.exponent, cal.ior);
+        Self::from_parts(cells, set, d, g, cal.diffuse, cal.tint)
+    }
+
+    pub(crate) fn from_parts(
+        cells: Vec<usize>,
+        set: DirectionSet,
+        d: Mat<f32>,
+        g: Mat<f32>,
+        a: [f64; 3],
+        b: [f64; 3],
+    ) -> Self {
+        let dtd = product(d.transpose(), d.as_ref());
+        BallModel { cells, set, d, dtd, g, a, b }
+    }
+
+    /// `Ŝ_c = M_c L_c` for radiance on the model's set, per channel on [`Self::cells`].
+    pub fn render(&self, radiance: &[[f32; 3]]) -> [Vec<f64>; 3] {
+        assert_eq!(radiance.len(), self.set.len(), "radiance on the model's direction set");
+        [0, 1, 2].map(|c| {
+            let l = Mat::<f32>::from_fn(self.set.len(), 1, |k, _| radiance[k][c]);
+            let (xd, xg) = (product(self.d.as_ref(), l.as_ref()), product(self.g.as_ref(), l.as_ref()));
+            (0..self.cells.len())
+                .map(|p| self.a[c] * f64::from(xd[(p, 0)]) + self.b[c] * f64::from(xg[(p, 0)]))
+                .collect()
+        })
+    }
+
+    /// Grey lights and per-channel gains for the probe grids (64 × 64 × 3 each), from zero.
+    pub fn fit(&self, grids: &[&[f32]], iterations: usize) -> LightFit {
+        let data = Data::new(grids, &self.cells);
+        let mut l = Mat::<f32>::zeros(self.set.len(), data.n());
+        solve_grey_lights(&self.d, &self.dtd, &self.g, self.a, self.b, &data, &mut l, iterations);
+        self.gains(&data, l)
+    }
+
+    /// `κ_ic`, the least-squares gain of each channel's model probe against the data.
+    pub(crate) fn gains(&self, data: &Data, l: Mat<f32>) -> LightFit {
+        let xd = product(self.d.as_ref(), l.as_ref());
+        let xg = product(self.g.as_ref(), l.as_ref());
+        let kappa = (0..data.n())
+            .map(|i| {
+                [0, 1, 2].map(|c| {
+                    let s = data.s[c].col_as_slice(i);
+                    let (mut mm, mut sm) = (0.0, 0.0);
+                    for p in 0..self.cells.len() {
+                        let x = self.a[c] * f64::from(xd[(p, i)]) + self.b[c] * f64::from(xg[(p, i)]);
+                        mm += x * x;
+                        sm += x * f64::from(s[p]);
+                    }
+                    if mm > 0.0 {
+                        sm / mm
+                    } else {
+                        0.0
+                    }
+                })
+            })
+            .collect();
+        LightFit { lights: l, xd, xg, kappa }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::probe::ball::render_view;
+    use crate::probe::brdf::{Material, Specular};
+
+    /// The model renders what the scene renderer renders (same material, same view), and a
+    /// fit through it gives the probe back.
+    #[test]
+    fn the_model_renders_as_the_ball_renderer_and_fits_its_probes() {
+        let view = BallView::orthographic();
+        let set = DirectionSet::fibonacci(512);
+        let m = Material { diffuse: [0.3, 0.2, 0.1], specular: Specular::Dielectric { ior: 1.5 }, exponent: 30.0 };
+        let cells = fit_cells(&view);
+        let px = Pixels::new(&view, &cells);
+        let model = BallModel::from_parts(
+            cells.clone(),
+            set.clone(),
+            diffuse_matrix(&px, &set),
+            lobe_matrix(&px, &set, m.exponent, 1.5),
+            m.diffuse,
+            [1.0; 3],
+        );
+        let l = set.disc_light(Vec3::new(0.3, 0.6, 0.7), 25f64.to_radians(), [1.0, 0.8, 0.6], 1.0);
+        let ours = model.render(&l);
+        let theirs = render_view(&m, &view, &set, &l);
+        for c in 0..3 {
+            let (mut e, mut n) = (0.0, 0.0);
+            for (p, &cell) in cells.iter().enumerate() {
+                e += (ours[c][p] - f64::from(theirs[cell * 3 + c])).powi(2);
+                n += f64::from(theirs[cell * 3 + c]).powi(2);
+            }
+            assert!(e < 1e-3 * n, "channel {c}: relative error {}", (e / n).sqrt());
+        }
+        let fit = model.fit(&[theirs.as_slice()], 300);
+        let back = fit.probe(&model, 0, 1);
+        let (mut e, mut n) = (0.0, 0.0);
+        for (p, &cell) in cells.iter().enumerate() {
+            e += (back[p] - f64::from(theirs[cell * 3 + 1])).powi(2);
+            n += f64::from(theirs[cell * 3 + 1]).powi(2);
+        }
+        assert!(e < 1e-3 * n, "refit misses {}", (e / n).sqrt());
+    }
+}
