@@ -28,7 +28,9 @@
 //! It runs on an even subset of the captures (`fit_captures`), then estimates every capture's
 //! light once: its power, its dominant direction and spread (the densest 10° cap of `L_i`, then
 //! the weighted mean and RMS angle within 25° of it), its colour (per-channel gains of the fitted
-//! probe), and how much of the probe the model explains.
+//! probe), and how much of the probe the model explains. The dominant directions bound the region
+//! the sweep lit the ball from (their spherical convex hull, [`lit_region`]), which environment
+//! maps are cut to.
 
 use super::brdf::{fresnel_dielectric, Material, Specular, Vec3};
 use super::directions::DirectionSet;
@@ -183,6 +185,7 @@ pub struct Calibration {
     pub lights: Vec<LightEstimate>,
     /// Per direction of the set, 0 or 1: whether it lies in the lit region (`region`), for
     /// the coverage map.
+    #[serde(default)]
     pub coverage: Vec<f32>,
     /// The region the sweep lit the ball from, as the normals of its bounding half-spaces
     /// ([`lit_region`]): environment maps are cut to it. Empty: the whole sphere.
