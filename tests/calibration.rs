@@ -136,6 +136,11 @@ fn a_synthetic_sweep_calibrates_its_ball_and_relights_synthetic_lights() {
     // A typed light's probe is measured against the captured ones: its error is real, not zero.
     let d2 = cal.typed_light_misfit.expect("measured at calibration");
     assert!(d2 > 1e-5 && d2 < 1.0, "δ² = {d2}");
+    // The exposure of a typed light is measured too; it is used only where the disc renders the
+    // captured probes' shape closely (a matte ball), not on this glossy one.
+    let g = cal.typed_light_gain.expect("measured at calibration");
+    assert!(g > 0.5 && g < 2.0, "gain {g}");
+    assert_eq!(cal.exposure() == g, d2.sqrt() < calib::EXPOSURE_MISFIT, "exposure {} gain {g}", cal.exposure());
     let table = eval::evaluate(&session, &trained, probelight::solver::Eta::Auto).unwrap();
     for light in &table.truth {
         let synthetic = light.scores.iter().find(|s| s.method == eval::SYNTHETIC_ROW).unwrap().psnr;

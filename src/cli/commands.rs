@@ -279,6 +279,9 @@ fn print_calibration(cal: &SessionCalibration) {
             100.0 * d2.sqrt()
         );
     }
+    if let Some(g) = cal.typed_light_gain {
+        println!("typed lights and maps are rendered at {g:.3} of the fitted lights' power, the captures' exposure");
+    }
 }
 
 /// A progress callback `(done, total)` that moves `bar`.

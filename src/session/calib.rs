@@ -12,6 +12,9 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 pub const FILE: &str = "calibration.json";
+/// Below this RMS misfit of a typed light ([`SessionCalibration::exposure`]) its measured gain
+/// sets the exposure of typed lights.
+pub const EXPOSURE_MISFIT: f64 = 0.1;
 /// Frames the outline is refined from (spread over the sweep).
 const OUTLINE_FRAMES: usize = 48;
 
@@ -42,6 +45,9 @@ pub struct SessionCalibration {
     /// `δ²`, how far the probe of a typed light lies from the captured one ([`typed_light`]).
     #[serde(default)]
     pub typed_light_misfit: Option<f64>,
+    /// The exposure of a typed light relative to the captures ([`typed_light::TypedLightCheck`]).
+    #[serde(default)]
+    pub typed_light_gain: Option<f64>,
     pub seconds: f64,
 }
 
@@ -50,6 +56,21 @@ impl SessionCalibration {
     /// calibration's own (which its per-capture lights fit, so smaller).
     pub fn probe_misfit(&self) -> f64 {
         self.typed_light_misfit.unwrap_or_else(|| self.ball.model_misfit())
+    }
+
+    /// The power a unit typed light (`--light`) is rendered at, relative to the fitted lights'
+    /// median: the measured exposure gain ([`typed_light::TypedLightCheck::gain`]) where a
+    /// capture's reduced light renders its probe's shape closely (`δ <` [`EXPOSURE_MISFIT`]),
+    /// else 1. A glossy ball shows each light's own shape, which a disc does not have, so its gain
+    /// measures the shapes' overlap more than the exposure; its fitted powers need no correction
+    /// (the highlight pins each light down), unlike a matte ball's. Maps are broad, like the
+    /// fitted lights whose power they are scaled to, and are not corrected (on the synthetic
+    /// gray ball the correction cost a map 1.6 dB and gained a typed light 2.4 dB).
+    pub fn exposure(&self) -> f64 {
+        match (self.typed_light_gain, self.typed_light_misfit) {
+            (Some(g), Some(d2)) if d2.sqrt() < EXPOSURE_MISFIT && g.is_finite() && g > 0.0 => g,
+            _ => 1.0,
+        }
     }
 
     /// How the camera sees the ball.
@@ -137,9 +158,12 @@ pub fn calibrate_session(
         focal_px,
         ball,
         typed_light_misfit: None,
+        typed_light_gain: None,
         seconds: 0.0,
     };
-    cal.typed_light_misfit = typed_light::misfit(session, &cal, &grids);
+    let check = typed_light::check(session, &cal, &grids);
+    cal.typed_light_misfit = check.map(|c| c.misfit);
+    cal.typed_light_gain = check.map(|c| c.gain);
     cal.seconds = t0.elapsed().as_secs_f64();
     save(session, &cal)?;
     Ok((cal, grids))
@@ -168,4 +192,54 @@ pub fn ball_rows(session: &Session, cal: &SessionCalibration) -> Vec<bool> {
     let cells: std::collections::HashSet<usize> =
         crate::probe::calibrate::fit_cells(&cal.view(session)).into_iter().collect();
     probe::mask_indices().iter().map(|c| cells.contains(c)).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::probe::calibrate::{BallPreset, Calibration};
+
+    fn with(misfit: Option<f64>, gain: Option<f64>) -> SessionCalibration {
+        SessionCalibration {
+            circle: None,
+            outline_rms_px: None,
+            cone: None,
+            captured_box: None,
+            focal_px: None,
+            ball: Calibration {
+                preset: BallPreset::Gray,
+                diffuse: [0.5; 3],
+                tint: [0.0; 3],
+                ior: 1.5,
+                exponent: 1.0,
+                explained: 1.0,
+                explained_variance: 1.0,
+                directions: 64,
+                lights: Vec::new(),
+                coverage: Vec::new(),
+                region: Vec::new(),
+            },
+            typed_light_misfit: misfit,
+            typed_light_gain: gain,
+            seconds: 0.0,
+        }
+    }
+
+    #[test]
+    fn the_exposure_gain_is_used_only_where_a_disc_renders_the_probes_shape() {
+        // A matte ball: 7 % misfit, the gain is the exposure.
+        assert_eq!(with(Some(0.07f64.powi(2)), Some(0.96)).exposure(), 0.96);
+        // A glossy ball: the disc misses a third of the probe, so the gain is the shapes' overlap.
+        assert_eq!(with(Some(0.35f64.powi(2)), Some(0.81)).exposure(), 1.0);
+        // Unmeasured, or nonsense: unit power.
+        assert_eq!(with(None, None).exposure(), 1.0);
+        assert_eq!(with(Some(1e-4), Some(f64::NAN)).exposure(), 1.0);
+        assert_eq!(with(Some(1e-4), Some(-1.0)).exposure(), 1.0);
+        // A calibration written before the gain existed still loads, at unit exposure.
+        let mut json = serde_json::to_value(with(Some(1e-3), Some(0.9))).unwrap();
+        json.as_object_mut().unwrap().remove("typed_light_gain");
+        json["ball"].as_object_mut().unwrap().remove("region");
+        let old: SessionCalibration = serde_json::from_value(json).unwrap();
+        assert_eq!((old.exposure(), old.ball.region.len()), (1.0, 0));
+    }
 }

@@ -239,12 +239,15 @@ pub fn evaluate(
         // `--light`, from a ball calibrated without capture j.
         let ball = calibrate::calibrate(&rest_grids, &view, &CalibOptions { preset: cal.ball.preset, ..*opts })
             .map_err(|source| KnownLightsError::Calibrate { held: j, source })?;
-        let mut fold = SessionCalibration { ball, typed_light_misfit: None, ..cal.clone() };
-        fold.typed_light_misfit = super::typed_light::misfit(session, &fold, &rest_grids);
-        let radiance = set.disc_light(dirs[j], 0.0, [1.0; 3], 1.0);
+        let mut fold = SessionCalibration { ball, typed_light_misfit: None, typed_light_gain: None, ..cal.clone() };
+        let check = super::typed_light::check(session, &fold, &rest_grids);
+        fold.typed_light_misfit = check.map(|c| c.misfit);
+        fold.typed_light_gain = check.map(|c| c.gain);
+        // As `relight --light` renders and solves it: at the fold's exposure and η.
+        let radiance = set.disc_light(dirs[j], 0.0, [1.0; 3], fold.exposure());
         let grid = relight::synthetic_grid(session, &fold, &set, &radiance, false);
         let keep = super::calib::ball_rows(session, &fold);
-        let light = relight::solve_on_ball(&priors, &trained.mask, &keep, &grid, None, fold.probe_misfit(), eta)?;
+        let light = relight::solve_on_ball(&priors, &trained.mask, &keep, &grid, Some(eta), 0.0, eta)?;
         psnr[1].push(score(&lambdas(&light)));
         // PTM, the nearest light and the mean.
         let rest_dirs: Vec<Vec3> = rest.iter().map(|&i| dirs[i]).collect();

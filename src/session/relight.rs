@@ -309,7 +309,8 @@ pub fn probe_grid(session: &Session, trained: &Trained, source: &ProbeSource) ->
             }
             let cal = calibrated()?;
             let set = DirectionSet::fibonacci(RENDER_DIRECTIONS);
-            let radiance = set.disc_light(crate::base::Vec3::from(*direction), spread_deg.to_radians(), [1.0; 3], 1.0);
+            let radiance =
+                set.disc_light(crate::base::Vec3::from(*direction), spread_deg.to_radians(), [1.0; 3], cal.exposure());
             Ok(synthetic_grid(session, cal, &set, &radiance, false))
         }
         ProbeSource::Envmap { path, yaw } => {

@@ -47,30 +47,45 @@ pub fn typed_light_probe(
     synthetic_grid(session, cal, set, &radiance, false)
 }
 
-/// `δ²` over the captured probe grids `grids` (see the module docs); `None` without lights.
-pub fn misfit(session: &Session, cal: &SessionCalibration, grids: &[Vec<f32>]) -> Option<f64> {
+/// What a typed light's render of a capture's estimated light shows against the captured probe.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TypedLightCheck {
+    /// `δ²` (module docs).
+    pub misfit: f64,
+    /// `g = median_j ⟨Ŝ_j, S_j⟩ / ‖Ŝ_j‖²` on the ball's cells: the exposure of a typed light
+    /// relative to the captures. A capture's light reduced to a disc at its fitted power renders
+    /// at `1/g` of the captured brightness; a matte ball's fit spreads part of each light's power
+    /// over directions it barely sees (near and behind the limb), which the disc concentrates.
+    pub gain: f64,
+}
+
+/// `δ²` and the exposure gain over the captured probe grids `grids` (see the module docs);
+/// `None` without lights.
+pub fn check(session: &Session, cal: &SessionCalibration, grids: &[Vec<f32>]) -> Option<TypedLightCheck> {
     if cal.ball.lights.len() != grids.len() || grids.is_empty() {
         return None;
     }
     let keep = super::calib::ball_rows(session, cal);
     let mask = probe::mask_indices();
     let set = DirectionSet::fibonacci(RENDER_DIRECTIONS);
-    let shares: Vec<f64> = spread(grids.len(), COMPARED)
+    let (shares, gains): (Vec<f64>, Vec<f64>) = spread(grids.len(), COMPARED)
         .into_iter()
         .map(|j| {
             let rendered = typed_light_probe(session, cal, &set, &cal.ball.lights[j]);
-            let (mut miss, mut energy) = (0.0, 0.0);
+            let (mut miss, mut energy, mut cross, mut own) = (0.0, 0.0, 0.0, 0.0);
             for c in 0..CHANNELS {
                 let (a, b) = (probe::channel_vector(&rendered, &mask, c), probe::channel_vector(&grids[j], &mask, c));
                 for (_, (x, y)) in a.iter().zip(&b).enumerate().filter(|(r, _)| keep[*r]) {
                     miss += (x - y) * (x - y);
                     energy += y * y;
+                    cross += x * y;
+                    own += x * x;
                 }
             }
-            miss / energy.max(1e-300)
+            (miss / energy.max(1e-300), if own > 0.0 { cross / own } else { 1.0 })
         })
-        .collect();
-    Some(median_of(&shares))
+        .unzip();
+    Some(TypedLightCheck { misfit: median_of(&shares), gain: median_of(&gains) })
 }
 
 #[cfg(test)]
