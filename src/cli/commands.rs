@@ -275,12 +275,18 @@ fn print_calibration(cal: &SessionCalibration) {
     println!("{} ({:.1} s)", cal.ball.summary(), cal.seconds);
     if let Some(d2) = cal.typed_light_misfit {
         println!(
-            "a typed --light of a capture's estimated light misses {:.1} % of its probe (RMS); --light and --envmap are fitted no closer",
+            "a typed --light of a capture's estimated light misses {:.1} % of its probe (RMS); under --eta auto, --light and --envmap are fitted no closer",
             100.0 * d2.sqrt()
         );
     }
     if let Some(g) = cal.typed_light_gain {
-        println!("typed lights and maps are rendered at {g:.3} of the fitted lights' power, the captures' exposure");
+        if cal.exposure() == g {
+            println!("--light is rendered at {g:.3} of the fitted lights' median power: the captures' exposure");
+        } else {
+            println!(
+                "--light is rendered at the fitted lights' median power (the measured gain {g:.3} is not used: a disc misses this ball's light shapes)"
+            );
+        }
     }
 }
 
