@@ -19,9 +19,9 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum EtaChoice {
     /// The session's leave-one-out η (chosen at train time), for every probe source. Rendered
-    /// probes take it too: over the lights and maps of the synthetic gray and snooker scenes it
-    /// scored 1.6 dB better on average than the discrepancy rule (`auto`), which won only for
-    /// the snooker ball's 20° light.
+    /// probes take it too: over the lights and maps of the synthetic gray, snooker and chrome
+    /// scenes it scored 1.25 dB better on average than the discrepancy rule (`auto`), which won
+    /// for the 20° light on the glossy balls and for the chrome ball's maps.
     Session,
     /// Generalised cross-validation per probe photo; a rendered probe is noise-free, so GCV
     /// would drive it to the bottom of its range: lights and maps use the discrepancy principle
