@@ -457,9 +457,11 @@ pub fn calibrate(grids: &[Vec<f32>], view: &BallView, opts: &CalibOptions) -> Re
     let all: Vec<&[f32]> = grids.iter().map(|g| g.as_slice()).collect();
     let data = Data::new(&all, &mask);
     let g = lobe_matrix(&problem.px, set, params.exponent, params.ior);
-    let model = BallModel::from_parts(mask.clone(), set.clone(), problem.d.clone(), g, params.a, params.b);
+    let Problem { set: dirs, d, dtd, .. } = problem;
+    let model = BallModel::with_gram(mask.clone(), dirs, d, dtd, g, params.a, params.b);
+    let set = &model.set;
     let neighbours = neighbourhoods(set, 10f64.to_radians());
-    let fit = model.fit(&all, opts.light_iterations);
+    let fit = model.fit_data(&data, opts.light_iterations);
     let (l, xd, xg) = (&fit.lights, &fit.xd, &fit.xg);
     let powers: Vec<f64> =
         (0..n).map(|i| l.col_as_slice(i).iter().map(|&x| f64::from(x)).sum::<f64>() * set.solid_angle).collect();

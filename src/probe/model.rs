@@ -189,6 +189,19 @@ impl BallModel {
         b: [f64; 3],
     ) -> Self {
         let dtd = product(d.transpose(), d.as_ref());
+        Self::with_gram(cells, set, d, dtd, g, a, b)
+    }
+
+    /// As [`Self::from_parts`], with `DᵀD` already formed (the calibration has it).
+    pub(crate) fn with_gram(
+        cells: Vec<usize>,
+        set: DirectionSet,
+        d: Mat<f32>,
+        dtd: Mat<f32>,
+        g: Mat<f32>,
+        a: [f64; 3],
+        b: [f64; 3],
+    ) -> Self {
         BallModel { cells, set, d, dtd, g, a, b }
     }
 
@@ -206,10 +219,14 @@ impl BallModel {
 
     /// Grey lights and per-channel gains for the probe grids (64 × 64 × 3 each), from zero.
     pub fn fit(&self, grids: &[&[f32]], iterations: usize) -> LightFit {
-        let data = Data::new(grids, &self.cells);
+        self.fit_data(&Data::new(grids, &self.cells), iterations)
+    }
+
+    /// As [`Self::fit`], for probes already gathered on the model's cells.
+    pub(crate) fn fit_data(&self, data: &Data, iterations: usize) -> LightFit {
         let mut l = Mat::<f32>::zeros(self.set.len(), data.n());
-        solve_grey_lights(&self.d, &self.dtd, &self.g, self.a, self.b, &data, &mut l, iterations);
-        self.gains(&data, l)
+        solve_grey_lights(&self.d, &self.dtd, &self.g, self.a, self.b, data, &mut l, iterations);
+        self.gains(data, l)
     }
 
     /// `κ_ic`, the least-squares gain of each channel's model probe against the data.
