@@ -204,3 +204,31 @@ fn probe_pictures_are_cropped_to_the_ball_never_squashed() {
     assert!(stderr(&out).contains("not square"), "{}", stderr(&out));
     assert!(!dir.join("squashed").exists());
 }
+
+#[test]
+fn bench_capture_reports_the_stored_bytes_of_a_raw_capture_and_the_rate_they_allow() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out =
+        probelight(tmp.path(), &["bench", "--capture", "--width", "512", "--height", "384", "--store", "scratch"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    let bytes = |prefix: &str| -> u64 {
+        let line = text
+            .lines()
+            .find(|l| l.trim_start().starts_with(prefix))
+            .unwrap_or_else(|| panic!("no `{prefix}` in {text}"));
+        line.rsplit(' ').next().unwrap().parse().unwrap_or_else(|e| panic!("{line}: {e}"))
+    };
+    let whole = bytes("bytes per 512x384 capture:");
+    let half = bytes("bytes per 512x384 capture with a half-frame target box:");
+    let packed = 512 * 384 * 3 / 2;
+    // Coded below its 12-bit packing (itself a quarter of 16-bit RGB), and a half-frame box
+    // keeps about half of that.
+    assert!(whole < packed, "{whole} bytes against {packed} packed");
+    assert!(half < whole * 6 / 10 && half > whole / 4, "{half} of {whole}");
+    for rate in ["10", "20", "40"] {
+        assert!(text.contains(&format!("sustained rate at {rate} MB/s")), "{text}");
+    }
+    assert!(text.contains("measured over 6"), "{text}");
+    assert!(!tmp.path().join("scratch/bench-capture.plf").exists(), "the scratch frame is removed");
+}

@@ -233,7 +233,7 @@ fn damaged_sessions_open_or_say_why_never_a_panic() {
     for _ in 0..3 {
         s.add_capture(&frame, &probe, CaptureMeta::default()).unwrap();
     }
-    let files = ["manifest.json", "captures.log", "frames/000002.ppm", "probes/000001.ppm"];
+    let files = ["manifest.json", "captures.log", "frames/000002.plf", "probes/000001.ppm"];
     let originals: Vec<Vec<u8>> = files.iter().map(|f| std::fs::read(good.join(f)).unwrap()).collect();
     let mut rng = Rng::new(99);
     let work = tmp.path().join("work");
@@ -249,7 +249,7 @@ fn damaged_sessions_open_or_say_why_never_a_panic() {
                 let _ = s.frame_reader(i).and_then(|mut r| Ok(r.read_all()?));
                 let _ = s.probe(i);
             }
-            let _ = FrameReader::open(&work.join("frames/000002.ppm"), vec![]);
+            let _ = FrameReader::open(&work.join("frames/000002.plf"), vec![]).and_then(|mut r| r.read_all());
             Ok::<usize, probelight::session::SessionError>(s.captures.len())
         }));
         match opened {

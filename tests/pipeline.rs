@@ -181,7 +181,7 @@ fn a_torn_log_tail_is_dropped_and_the_session_still_trains() {
     f[at] ^= 0xff;
     std::fs::write(&frame, &f).unwrap();
     let err = train::train(&session, &TrainOptions::default()).unwrap_err().to_string();
-    assert!(err.contains("checksum") && err.contains("000003.ppm"), "{err}");
+    assert!(err.contains("checksum") && err.contains("000003.plf"), "{err}");
 }
 
 #[test]

@@ -237,14 +237,104 @@ fn a_raw_bayer_recording_is_demosaiced_on_the_way_in() {
     let mut session = new_session(&tmp.path().join("s"), &info);
     let (report, _, _) = sweep_from(&raw, 4, &mut session);
     assert_eq!((report.state, report.stored), (State::Done, 4));
+    // The session keeps the sensor's mosaic, packed at its 12 bits, and only the target box and
+    // the ball: its frame reads back as the camera's demosaiced frame, value for value.
+    let path = session.dir.join(&session.captures[0].frame);
+    let stored_bytes = std::fs::metadata(&path).unwrap().len();
+    let pixels = |r: probelight::base::Rect| u64::from(r.w) * u64::from(r.h);
+    let kept: u64 = session.manifest.stored_regions().unwrap().iter().map(|r| pixels(*r)).sum();
+    assert!(
+        stored_bytes < kept * 3 / 2 + 4096,
+        "{stored_bytes} bytes for {kept} kept pixels (16-bit RGB would take {})",
+        pixels(session.manifest.region()) * 6
+    );
+    let mut camera = ReplayCamera::open(&raw, false).unwrap();
+    camera.start(&settings(&info)).unwrap();
+    let first = camera.next_frame(Duration::from_secs(1)).unwrap();
+    assert!(first.raw.is_some());
+    let t = info.target_box;
+    let mut rows = vec![0.0f32; t.w as usize * t.h as usize * 3];
+    session.frame_reader(0).unwrap().read_rows(t.y, t.y + t.h, t.x, t.w, &mut rows).unwrap();
+    for (i, v) in rows.iter().enumerate() {
+        let (px, c) = (i / 3, i % 3);
+        let (x, y) = (t.x + px as u32 % t.w, t.y + px as u32 / t.w);
+        assert_eq!(*v, first.image.pixel(x, y)[c], "({x}, {y}) channel {c}");
+    }
     // The demosaiced frame matches the RGB rendering of the same exposure (same noise draws):
     // exactly at each pixel's own colour, closely elsewhere.
-    let stored = session.frame_reader(0).unwrap().read_all().unwrap();
     let truth = image_io::load(&rgb.join("frame_0001.ppm"), Transfer::Linear).unwrap();
-    let mse: f64 = stored.data.iter().zip(&truth.data).map(|(a, b)| f64::from(a - b).powi(2)).sum::<f64>()
-        / stored.data.len() as f64;
+    let mse: f64 = (0..t.h)
+        .flat_map(|y| (0..t.w).map(move |x| (x, y)))
+        .flat_map(|(x, y)| (0..3).map(move |c| (x, y, c)))
+        .map(|(x, y, c)| {
+            f64::from(rows[((y * t.w + x) * 3 + c) as usize] - truth.pixel(t.x + x, t.y + y)[c as usize]).powi(2)
+        })
+        .sum::<f64>()
+        / rows.len() as f64;
     let psnr = -10.0 * mse.log10();
     assert!(psnr > 25.0, "demosaiced vs RGB: {psnr:.1} dB");
-    let own = stored.pixel(10, 10)[0]; // (10, 10) is a red site of RGGB
+    let own = first.image.pixel(10, 10)[0]; // (10, 10) is a red site of RGGB
     assert!((own - truth.pixel(10, 10)[0]).abs() < 2e-4, "{own} vs {}", truth.pixel(10, 10)[0]);
+}
+
+#[test]
+fn a_session_of_raw_mosaics_relights_as_one_of_sixteen_bit_rgb_frames_does() {
+    use probelight::session::relight::{relight_stream, Trained};
+    use probelight::session::train::{train, TrainOptions};
+    use probelight::solver::map::MapOptions;
+    use probelight::solver::Eta;
+    use probelight::synth::{self, SynthOptions};
+    let tmp = tempfile::tempdir().unwrap();
+    let raw = tmp.path().join("raw");
+    let opts = SynthOptions {
+        scene: "still-life".into(),
+        captures: 14,
+        width: 96,
+        height: 72,
+        seed: 5,
+        bayer: true,
+        ball: probelight::probe::calibrate::BallPreset::Snooker,
+        rig: Default::default(),
+    };
+    let info = synth::synthesize(&opts, &raw, |_, _| {}).unwrap().info;
+    let mut packed = new_session(&tmp.path().join("packed"), &info);
+    // A version-1 session (as older builds made) stores 16-bit RGB PPM frames.
+    let mut m = Manifest::for_camera(info.width, info.height, info.probe_box, Some(info.target_box), "v1".into());
+    m.format_version = 1;
+    let mut ppm = Session::create(&tmp.path().join("ppm"), m).unwrap();
+    for s in [&mut packed, &mut ppm] {
+        let (report, _, _) = sweep_from(&raw, 14, s);
+        assert_eq!(report.stored, 14);
+    }
+    assert!(packed.captures[0].frame.ends_with(".plf") && ppm.captures[0].frame.ends_with(".ppm"));
+    let mut topts = TrainOptions::default();
+    topts.calibration.fit_captures = 6;
+    topts.calibration.rounds = 2;
+    let mut out = Vec::new();
+    for s in [&packed, &ppm] {
+        train(s, &topts).unwrap();
+        let trained = Trained::load(s).unwrap();
+        let grid = packed.probe(3).unwrap();
+        let sol = trained.solve(&grid, &MapOptions { eta: Eta::Relative(1e-3), second_pass: None }).unwrap();
+        let lambda_l1: f64 = sol
+            .iter()
+            .zip(&trained.priors)
+            .map(|(c, p)| c.lambda(p).iter().map(|l| l.abs()).sum::<f64>())
+            .fold(0.0, f64::max);
+        let mut img = Vec::new();
+        let bound = relight_stream(s, &trained, &sol, 16, |_, rows| {
+            img.extend_from_slice(rows);
+            Ok(())
+        })
+        .unwrap();
+        out.push((img, bound, lambda_l1));
+    }
+    let ((a, bound_a, l1), (b, bound_b, _)) = (&out[0], &out[1]);
+    assert_eq!(a.len(), b.len());
+    // The two differ by the PPM's 16-bit rounding of each capture (at most half a code, times
+    // Σ|λ|) and by each session's own rounding of its factors.
+    let limit = l1 * 0.5 / 65535.0 + bound_a.iter().chain(bound_b).fold(0.0f64, |m, &x| m.max(x)) * 2.0 + 1e-5;
+    let worst = a.iter().zip(b).map(|(x, y)| f64::from(x - y).abs()).fold(0.0, f64::max);
+    assert!(worst <= limit, "relit images differ by {worst:.2e}, bound {limit:.2e}");
+    assert!(a.iter().any(|&x| x > 0.01), "the relit image is not empty");
 }

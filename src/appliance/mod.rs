@@ -126,7 +126,7 @@ pub(crate) fn capture(
             timestamp_ns: Some(frame.meta.timestamp_ns),
             origin: format!("{} #{}", rig.camera.describe(), frame.meta.sequence),
         };
-        let record = rig.session.add_capture(&frame.image, &grid, meta)?.clone();
+        let record = rig.session.add_frame(&frame.image, frame.raw.as_ref(), &grid, meta)?.clone();
         coverage.add(&grid);
         return Ok(record);
     }

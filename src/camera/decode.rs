@@ -7,45 +7,80 @@
 
 use super::sensor_profile::SensorProfile;
 use crate::base::transfer::srgb8_table;
-use crate::base::LinearImage;
+use crate::base::{LinearImage, Rect};
 
 /// Demosaics a raw frame given as codes, row-major.
 pub fn demosaic(raw: &[u16], width: u32, height: u32, profile: &SensorProfile, gains: [f64; 2]) -> LinearImage {
     assert_eq!(raw.len(), width as usize * height as usize);
     let mut out = LinearImage::new(width, height);
-    let at = |x: i64, y: i64| -> Option<(usize, f32)> {
-        if x < 0 || y < 0 || x >= i64::from(width) || y >= i64::from(height) {
-            return None;
-        }
-        let (x, y) = (x as u32, y as u32);
-        Some((profile.cfa.colour_at(x, y), profile.normalise(f64::from(raw[(y * width + x) as usize]))))
-    };
+    let all = Rect { x: 0, y: 0, w: width, h: height };
+    demosaic_window(raw, all, all, profile, gains, &mut out.data);
+    out
+}
+
+/// Demosaics the pixels `out_rect` of a frame from the codes of the window `win` of it (frame
+/// coordinates, `win` row-major in `codes`) into `out` (`out_rect` row-major, RGB). Neighbours
+/// outside `win` count as missing, as those outside the frame do, so where `win` holds every
+/// neighbour of `out_rect` that the frame has, the result is the whole frame's [`demosaic`],
+/// value for value.
+pub fn demosaic_window(
+    codes: &[u16],
+    win: Rect,
+    out_rect: Rect,
+    profile: &SensorProfile,
+    gains: [f64; 2],
+    out: &mut [f32],
+) {
+    assert_eq!(codes.len(), win.w as usize * win.h as usize);
+    assert_eq!(out.len(), out_rect.w as usize * out_rect.h as usize * 3);
+    let (wx0, wy0) = (i64::from(win.x), i64::from(win.y));
+    let (wx1, wy1) = (wx0 + i64::from(win.w), wy0 + i64::from(win.h));
+    // Every code's value relative to white, looked up (the same value `normalise` gives).
+    let max_code = codes.iter().copied().max().unwrap_or(0);
+    let table: Vec<f32> = (0..=u32::from(max_code)).map(|c| profile.normalise(f64::from(c))).collect();
+    let cell = [
+        [profile.cfa.colour_at(0, 0), profile.cfa.colour_at(1, 0)],
+        [profile.cfa.colour_at(0, 1), profile.cfa.colour_at(1, 1)],
+    ];
+    let colour = |x: i64, y: i64| cell[(y & 1) as usize][(x & 1) as usize];
+    let stride = win.w as usize;
     let wb = [gains[0] as f32, 1.0, gains[1] as f32];
-    for y in 0..height {
-        for x in 0..width {
+    for (row, y) in (out_rect.y..out_rect.y + out_rect.h).enumerate() {
+        let y = i64::from(y);
+        for (col, x) in (out_rect.x..out_rect.x + out_rect.w).enumerate() {
+            let x = i64::from(x);
             let mut sum = [0.0f32; 3];
             let mut count = [0u32; 3];
-            let own = profile.cfa.colour_at(x, y);
+            let own = colour(x, y);
+            // Neighbours in the order dy = -1..=1, dx = -1..=1, those outside the window
+            // missing; the pixel's own colour comes from itself only.
             for dy in -1i64..=1 {
+                let ny = y + dy;
+                if ny < wy0 || ny >= wy1 {
+                    continue;
+                }
+                let base = (ny - wy0) as usize * stride;
                 for dx in -1i64..=1 {
-                    if let Some((c, v)) = at(i64::from(x) + dx, i64::from(y) + dy) {
-                        // The pixel's own colour comes from itself only.
-                        if c == own && (dx != 0 || dy != 0) {
-                            continue;
-                        }
-                        sum[c] += v;
-                        count[c] += 1;
+                    let nx = x + dx;
+                    if nx < wx0 || nx >= wx1 {
+                        continue;
                     }
+                    let c = colour(nx, ny);
+                    if c == own && (dx != 0 || dy != 0) {
+                        continue;
+                    }
+                    sum[c] += table[codes[base + (nx - wx0) as usize] as usize];
+                    count[c] += 1;
                 }
             }
             let mut rgb = [0.0f32; 3];
             for c in 0..3 {
                 rgb[c] = if count[c] > 0 { sum[c] / count[c] as f32 * wb[c] } else { 0.0 };
             }
-            out.set(x, y, apply_matrix(profile, rgb));
+            let i = (row * out_rect.w as usize + col) * 3;
+            out[i..i + 3].copy_from_slice(&apply_matrix(profile, rgb));
         }
     }
-    out
 }
 
 /// The sensor's colour matrix (camera RGB to linear sRGB primaries) applied to `rgb`, negative

@@ -48,11 +48,31 @@ pub struct FrameMeta {
     pub colour_gains: Option<[f64; 2]>,
 }
 
-/// A frame: linear RGB relative to white, and its metadata.
+/// A frame: linear RGB relative to white, the sensor's raw mosaic where the camera gave one
+/// (what a session stores), and its metadata.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Frame {
     pub image: LinearImage,
+    pub raw: Option<RawMosaic>,
     pub meta: FrameMeta,
+}
+
+/// A raw sensor frame as the sensor gave it: one code a pixel in the profile's colour filter
+/// pattern, with the white-balance gains (red, blue) it was taken with. [`RawMosaic::demosaic`]
+/// is the frame's RGB.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RawMosaic {
+    pub width: u32,
+    pub height: u32,
+    pub codes: Vec<u16>,
+    pub profile: sensor_profile::SensorProfile,
+    pub gains: [f64; 2],
+}
+
+impl RawMosaic {
+    pub fn demosaic(&self) -> LinearImage {
+        decode::demosaic(&self.codes, self.width, self.height, &self.profile, self.gains)
+    }
 }
 
 #[derive(Debug, thiserror::Error)]

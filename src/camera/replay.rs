@@ -5,7 +5,7 @@
 //! colour_gains, and for raw mosaics the CFA and levels; every field optional). Running out of frames is [`CameraError::Exhausted`] (a sweep over it ends there, done), not a camera
 //! unplugged mid-sweep would be; `looping` starts over instead (sequence numbers keep growing).
 
-use super::{Camera, CameraError, CameraSettings, Frame, FrameMeta};
+use super::{Camera, CameraError, CameraSettings, Frame, FrameMeta, RawMosaic};
 use crate::base::transfer::Transfer;
 use crate::image_io;
 use std::path::{Path, PathBuf};
@@ -108,11 +108,7 @@ impl ReplayCamera {
 
 /// A raw mosaic recording (a one-channel image of sensor codes with its CFA and levels in the
 /// sidecar), demosaiced as a raw sensor's frames are.
-fn raw_frame(
-    path: &Path,
-    sidecar: &Sidecar,
-    cfa: super::sensor_profile::Cfa,
-) -> Result<crate::base::LinearImage, CameraError> {
+fn raw_frame(path: &Path, sidecar: &Sidecar, cfa: super::sensor_profile::Cfa) -> Result<RawMosaic, CameraError> {
     let bad = |why: String| CameraError::Frame { path: path.to_owned(), source: why.into() };
     let img =
         image::open(path).map_err(|e| CameraError::Frame { path: path.to_owned(), source: e.into() })?.into_luma16();
@@ -128,8 +124,9 @@ fn raw_frame(
     if profile.white_level <= profile.black_level {
         return Err(bad("white_level must exceed black_level".into()));
     }
-    let (w, h) = img.dimensions();
-    Ok(super::decode::demosaic(img.as_raw(), w, h, &profile, sidecar.colour_gains.unwrap_or([1.0, 1.0])))
+    let (width, height) = img.dimensions();
+    let gains = sidecar.colour_gains.unwrap_or([1.0, 1.0]);
+    Ok(RawMosaic { width, height, codes: img.into_raw(), profile, gains })
 }
 
 impl Camera for ReplayCamera {
@@ -155,10 +152,16 @@ impl Camera for ReplayCamera {
                 .map_err(|e| CameraError::Frame { path: path.with_extension("json"), source: e.into() })?,
             Err(_) => Sidecar::default(),
         };
-        let image = match sidecar.cfa {
-            Some(cfa) => raw_frame(path, &sidecar, cfa)?,
-            None => image_io::load(path, Transfer::Linear)
-                .map_err(|e| CameraError::Frame { path: path.clone(), source: e.into() })?,
+        let (image, raw) = match sidecar.cfa {
+            Some(cfa) => {
+                let raw = raw_frame(path, &sidecar, cfa)?;
+                (raw.demosaic(), Some(raw))
+            }
+            None => (
+                image_io::load(path, Transfer::Linear)
+                    .map_err(|e| CameraError::Frame { path: path.clone(), source: e.into() })?,
+                None,
+            ),
         };
         self.delivered += 1;
         let meta = FrameMeta {
@@ -168,7 +171,7 @@ impl Camera for ReplayCamera {
             analogue_gain: sidecar.analogue_gain,
             colour_gains: sidecar.colour_gains,
         };
-        Ok(Frame { image, meta })
+        Ok(Frame { image, raw, meta })
     }
 
     fn stop(&mut self) -> Result<(), CameraError> {

@@ -149,6 +149,14 @@ pub enum Command {
         /// Also measure training and relighting a large session stored in DIR (peak memory).
         #[arg(long)]
         store: Option<PathBuf>,
+        /// Measure only what one capture costs (bytes on disk, CPU, write and fsync, the rate a
+        /// card allows), on the storage of --store DIR (default: the system's temp folder).
+        #[arg(long)]
+        capture: bool,
+        /// With --store: the session's frames are raw 12-bit sensor mosaics (what a raw camera
+        /// stores), not smooth RGB.
+        #[arg(long)]
+        raw: bool,
         #[arg(long, default_value_t = 272)]
         captures: usize,
         #[arg(long, default_value_t = 2592)]
@@ -159,6 +167,9 @@ pub enum Command {
     #[command(hide = true)]
     BenchPhase {
         phase: String,
+        /// Store raw 12-bit sensor frames (the capture bench's) instead of smooth RGB ones.
+        #[arg(long)]
+        raw: bool,
         #[arg(long)]
         dir: PathBuf,
         #[arg(long)]

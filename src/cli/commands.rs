@@ -190,15 +190,18 @@ pub fn dispatch(cmd: Command) -> CliResult {
             })
         }
         Command::Serve { board, console, sessions, camera, listen } => serve(&board, console, sessions, camera, listen),
-        Command::Bench { store, captures, width, height } => {
+        Command::Bench { store, capture: true, width, height, .. } => {
+            super::bench::capture(&store.unwrap_or_else(std::env::temp_dir), width, height)
+        }
+        Command::Bench { store, capture: false, captures, width, height, raw } => {
             super::bench::compute()?;
             match store {
-                Some(dir) => super::bench::store(&dir, captures, width, height),
+                Some(dir) => super::bench::store(&dir, captures, width, height, raw),
                 None => Ok(()),
             }
         }
-        Command::BenchPhase { phase, dir, captures, width, height } => {
-            super::bench::phase(&phase, &dir, captures, width, height)
+        Command::BenchPhase { phase, dir, captures, width, height, raw } => {
+            super::bench::phase(&phase, &dir, captures, width, height, raw)
         }
         Command::Synth { scene, captures, out, seed, width, height, bayer, ball, rig } => {
             let bar = progress_bar("render");

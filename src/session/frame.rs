@@ -1,9 +1,11 @@
-//! Frames on disk: binary 16-bit PPM (Netpbm `P6`, maxval 65535, big-endian samples), linear,
-//! relative to sensor white. Any image tool opens them; rows sit at a fixed offset, so a band of
-//! rows is read with one seek and no decoding. Each band of [`CRC_BAND_ROWS`] rows has a CRC32
-//! (kept in the capture log), checked as the rows stream past.
+//! Frames on disk. Sessions of format version 2 store them in their sensor's own form
+//! ([`super::packed_frame`]); version 1 stored binary 16-bit PPM (Netpbm `P6`, maxval 65535,
+//! big-endian samples), linear, relative to sensor white, which still reads: any image tool
+//! opens them, rows sit at a fixed offset, and each band of [`CRC_BAND_ROWS`] rows has a CRC32
+//! (kept in the capture log), checked as the rows stream past. [`FrameReader`] reads both.
 
-use crate::base::LinearImage;
+use super::packed_frame::{self, PackedReader};
+use crate::base::{LinearImage, Rect};
 use std::fs::File;
 use std::io::{self, BufRead, BufReader, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
@@ -21,6 +23,62 @@ pub enum FrameError {
     Size { path: PathBuf, got_w: u32, got_h: u32, want_w: u32, want_h: u32 },
     #[error("frame {path}: rows {row0}..{row1} fail their checksum (the file changed on disk)")]
     Checksum { path: PathBuf, row0: u32, row1: u32 },
+    #[error("frame {path} does not store {rect:?} (it stores only {stored:?}: the session's target box and ball)")]
+    NotStored { path: PathBuf, rect: Rect, stored: Vec<Rect> },
+}
+
+/// A frame open for band reads, in either stored form.
+pub enum FrameReader {
+    Ppm(PpmReader),
+    Packed(PackedReader),
+}
+
+impl FrameReader {
+    /// Opens a frame by its form; `crcs` are the checksums from the log (a PPM's band CRCs, a
+    /// packed frame's header CRC; empty: not checked).
+    pub fn open(path: &Path, crcs: Vec<u32>) -> Result<Self, FrameError> {
+        if packed_frame::is_packed(path) {
+            Ok(FrameReader::Packed(PackedReader::open(path, crcs.first().copied())?))
+        } else {
+            Ok(FrameReader::Ppm(PpmReader::open(path, crcs)?))
+        }
+    }
+
+    pub fn size(&self) -> (u32, u32) {
+        match self {
+            FrameReader::Ppm(r) => (r.width, r.height),
+            FrameReader::Packed(r) => (r.header.width, r.header.height),
+        }
+    }
+
+    /// Checks the frame's size against the session's.
+    pub fn expect_size(&self, width: u32, height: u32) -> Result<(), FrameError> {
+        let (got_w, got_h) = self.size();
+        if (got_w, got_h) != (width, height) {
+            let path = match self {
+                FrameReader::Ppm(r) => r.path.clone(),
+                FrameReader::Packed(r) => r.path().to_owned(),
+            };
+            return Err(FrameError::Size { path, got_w, got_h, want_w: width, want_h: height });
+        }
+        Ok(())
+    }
+
+    /// Reads rows `y0..y1`, columns `x0..x0+w`, as linear RGB into `out` (w × rows × 3).
+    pub fn read_rows(&mut self, y0: u32, y1: u32, x0: u32, w: u32, out: &mut [f32]) -> Result<(), FrameError> {
+        match self {
+            FrameReader::Ppm(r) => r.read_rows(y0, y1, x0, w, out),
+            FrameReader::Packed(r) => r.read_rows(y0, y1, x0, w, out),
+        }
+    }
+
+    /// Reads the whole frame (a packed frame that stores only some regions: black elsewhere).
+    pub fn read_all(&mut self) -> Result<LinearImage, FrameError> {
+        match self {
+            FrameReader::Ppm(r) => r.read_all(),
+            FrameReader::Packed(r) => r.read_all(),
+        }
+    }
 }
 
 /// Writes a frame and returns the CRC of each band of rows.
@@ -36,8 +94,8 @@ pub fn write_ppm16(w: &mut impl Write, img: &LinearImage) -> io::Result<Vec<u32>
     Ok(crcs)
 }
 
-/// A frame open for band reads, checking band CRCs as rows are read in order.
-pub struct FrameReader {
+/// A 16-bit PPM frame open for band reads, checking band CRCs as rows are read in order.
+pub struct PpmReader {
     path: PathBuf,
     file: File,
     pub width: u32,
@@ -49,7 +107,7 @@ pub struct FrameReader {
     buf: Vec<u8>,
 }
 
-impl FrameReader {
+impl PpmReader {
     /// Opens a frame; `crcs` are the band checksums from the log (empty: no checking).
     pub fn open(path: &Path, crcs: Vec<u32>) -> Result<Self, FrameError> {
         let io_err = |source| FrameError::Io { path: path.to_owned(), source };
@@ -89,7 +147,7 @@ impl FrameReader {
         if len != data_offset + u64::from(width) * u64::from(height) * 6 {
             return Err(fmt_err("file length does not match its header (truncated?)"));
         }
-        Ok(FrameReader {
+        Ok(PpmReader {
             path: path.to_owned(),
             file,
             width,
@@ -100,20 +158,6 @@ impl FrameReader {
             next_row: 0,
             buf: Vec::new(),
         })
-    }
-
-    /// Checks the frame's size against the session's.
-    pub fn expect_size(&self, width: u32, height: u32) -> Result<(), FrameError> {
-        if (self.width, self.height) != (width, height) {
-            return Err(FrameError::Size {
-                path: self.path.clone(),
-                got_w: self.width,
-                got_h: self.height,
-                want_w: width,
-                want_h: height,
-            });
-        }
-        Ok(())
     }
 
     /// Reads rows `y0..y1`, columns `x0..x0+w`, as linear RGB into `out` (w × rows × 3).
@@ -196,7 +240,7 @@ mod tests {
         // The image crate (an ordinary tool) reads it too.
         let other = crate::image_io::load(&path, crate::base::transfer::Transfer::Auto).unwrap();
         assert_eq!(other.width, 37);
-        let mut r = FrameReader::open(&path, crcs.clone()).unwrap();
+        let mut r = PpmReader::open(&path, crcs.clone()).unwrap();
         let mut all = Vec::new();
         for (y0, y1) in [(0, 5), (5, 20), (20, 41)] {
             let mut out = vec![0.0; (y1 - y0) as usize * 37 * 3];
@@ -213,13 +257,13 @@ mod tests {
         let last = bytes.len() - 3;
         bytes[last] ^= 0x40;
         std::fs::write(&path, &bytes).unwrap();
-        let mut r = FrameReader::open(&path, crcs).unwrap();
+        let mut r = PpmReader::open(&path, crcs).unwrap();
         let mut out = vec![0.0; 41 * 37 * 3];
         match r.read_rows(0, 41, 0, 37, &mut out) {
             Err(FrameError::Checksum { row0: 32, .. }) => {}
             other => panic!("expected a checksum error in the last band, got {other:?}"),
         }
         std::fs::write(&path, &bytes[..bytes.len() - 10]).unwrap();
-        assert!(matches!(FrameReader::open(&path, vec![]), Err(FrameError::Format { .. })));
+        assert!(matches!(PpmReader::open(&path, vec![]), Err(FrameError::Format { .. })));
     }
 }

@@ -17,6 +17,7 @@
 
 pub mod atomic;
 pub mod calib;
+pub mod codec;
 pub mod dome;
 pub mod eval;
 
@@ -26,6 +27,7 @@ pub mod import;
 pub mod known_lights;
 
 pub mod log;
+pub mod packed_frame;
 #[cfg(test)]
 mod power_cut;
 pub mod preview;
@@ -39,14 +41,17 @@ pub mod typed_light;
 use crate::base::LinearImage;
 use crate::base::{Rect, Transfer};
 use crate::base::{PROBE_LEN, PROBE_RES};
+use crate::camera::RawMosaic;
 use crate::solver::fixed::ProbeVector;
 use frame::{FrameError, FrameReader};
 use serde::{Deserialize, Serialize};
 use std::io;
 use std::path::{Path, PathBuf};
 
-/// Version of the on-disk format this build writes and reads.
-pub const FORMAT_VERSION: u32 = 1;
+/// Version of the on-disk format this build writes and reads: 2 stores frames in their sensor's
+/// form ([`packed_frame`]), 1 stored 16-bit PPM frames (still read, and still written into a
+/// version-1 session that is added to).
+pub const FORMAT_VERSION: u32 = 2;
 
 #[derive(Debug, thiserror::Error)]
 pub enum SessionError {
@@ -140,6 +145,20 @@ impl Manifest {
     /// The relit region (target box or whole frame).
     pub fn region(&self) -> Rect {
         self.target_box.unwrap_or(Rect { x: 0, y: 0, w: self.width, h: self.height })
+    }
+
+    /// What a frame stores when the session has a target box: the box, and the ball with as much
+    /// around it as its outline fit reads ([`crate::probe::outline::Window::around`] grows the
+    /// inscribed circle by half its size; this grows the box by its size). `None`: the whole frame.
+    pub fn stored_regions(&self) -> Option<Vec<Rect>> {
+        let target = self.target_box?;
+        let mut keep = vec![target];
+        if let Some(b) = self.probe_box {
+            let (x0, y0) = (b.x.saturating_sub(b.w), b.y.saturating_sub(b.h));
+            let (x1, y1) = ((b.x + 2 * b.w).min(self.width), (b.y + 2 * b.h).min(self.height));
+            keep.push(Rect { x: x0, y: y0, w: x1.saturating_sub(x0), h: y1.saturating_sub(y0) });
+        }
+        Some(keep)
     }
 }
 
@@ -272,21 +291,48 @@ impl Session {
         probe: &[f32],
         meta: CaptureMeta,
     ) -> Result<&CaptureRecord, SessionError> {
+        self.add_frame(frame, None, probe, meta)
+    }
+
+    /// Stores a capture whose camera gave the raw mosaic `raw` (`frame` its demosaiced RGB): the
+    /// mosaic is what is kept. Returns once the capture is durable.
+    pub fn add_frame(
+        &mut self,
+        frame: &LinearImage,
+        raw: Option<&RawMosaic>,
+        probe: &[f32],
+        meta: CaptureMeta,
+    ) -> Result<&CaptureRecord, SessionError> {
         let seq = self.captures.last().map_or(1, |r| r.seq + 1);
-        if (frame.width, frame.height) != (self.manifest.width, self.manifest.height) {
-            return Err(SessionError::FrameSize {
-                seq,
-                got_w: frame.width,
-                got_h: frame.height,
-                want_w: self.manifest.width,
-                want_h: self.manifest.height,
-            });
+        let raw_size = raw.map(|r| (r.width, r.height));
+        let want = (self.manifest.width, self.manifest.height);
+        if let Some((got_w, got_h)) =
+            [Some((frame.width, frame.height)), raw_size].into_iter().flatten().find(|s| *s != want)
+        {
+            return Err(SessionError::FrameSize { seq, got_w, got_h, want_w: want.0, want_h: want.1 });
         }
         assert_eq!(probe.len(), PROBE_LEN);
         let encoded = ProbeVector::encode(probe).map_err(|source| SessionError::Probe { seq, source })?;
-        let frame_name = format!("frames/{seq:06}.ppm");
+        let packed = self.manifest.format_version >= 2;
+        let frame_name = format!("frames/{seq:06}.{}", if packed { "plf" } else { "ppm" });
         let probe_name = format!("probes/{seq:06}.ppm");
-        let frame_crcs = write_image(&self.dir.join(&frame_name), frame)?;
+        let frame_path = self.dir.join(&frame_name);
+        let frame_crcs = if packed {
+            let source = match raw {
+                Some(r) => packed_frame::Source::Bayer(r),
+                None => packed_frame::Source::Rgb(frame),
+            };
+            let rects = packed_frame::stored_rects(want.0, want.1, self.manifest.stored_regions().as_deref());
+            let mut crc = 0;
+            atomic::write_with(&frame_path, |w| {
+                crc = packed_frame::write(w, &source, &rects)?;
+                Ok(())
+            })
+            .map_err(|e| SessionError::io(&frame_path, e))?;
+            vec![crc]
+        } else {
+            write_image(&frame_path, frame)?
+        };
         let probe_img =
             LinearImage { width: PROBE_RES as u32, height: PROBE_RES as u32, data: encoded.vector.decode() };
         let probe_crcs = write_image(&self.dir.join(&probe_name), &probe_img)?;

@@ -69,5 +69,5 @@ fn a_power_cut_at_any_write_loses_nothing_acknowledged_and_the_session_comes_bac
     bytes[last] ^= 0x5a;
     std::fs::write(&path, &bytes).unwrap();
     let err = Session::open(&sdir).unwrap().frame_reader(0).and_then(|mut r| Ok(r.read_all()?)).unwrap_err();
-    assert!(err.to_string().contains("000001.ppm"), "{err}");
+    assert!(err.to_string().contains("000001.plf"), "{err}");
 }

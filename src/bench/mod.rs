@@ -4,6 +4,8 @@
 //! shaped like real ones: probe vectors are positive mixtures of smooth-spectrum patterns plus
 //! sensor-level noise (singular values spanning several decades), factors are random i16.
 
+pub mod capture;
+
 use crate::probe::mask_indices;
 use crate::solver::factors::{b_len, FactorBasis, Relighter, CHANNELS};
 use crate::solver::map::{self, MapOptions, MapWorkspace};
