@@ -270,25 +270,20 @@ pub fn target_gram(session: &Session, n: usize, stride: u32) -> Result<Vec<Vec<f
     let mut gram = GramAccumulator::new(n);
     let mut readers = (0..n).map(|i| session.frame_reader(i)).collect::<Result<Vec<_>, _>>()?;
     let cols: Vec<usize> = (0..region.w as usize).step_by(stride as usize).collect();
-    let band_rows = 16 * stride;
-    let mut buf = vec![0.0f32; band_rows as usize * region.w as usize * CHANNELS];
-    let mut y = 0;
-    while y < region.h {
-        let rows = band_rows.min(region.h - y);
-        let picked: Vec<usize> = (0..rows as usize).step_by(stride as usize).collect();
-        gram.begin_band(picked.len() * cols.len());
+    // Sixteen picked rows a band, each read on its own: a reader holds a row, not the band.
+    let rows: Vec<u32> = (0..region.h).step_by(stride as usize).collect();
+    let mut row = vec![0.0f32; region.w as usize * CHANNELS];
+    for band in rows.chunks(16) {
+        gram.begin_band(band.len() * cols.len());
         for (i, r) in readers.iter_mut().enumerate() {
-            let band = &mut buf[..rows as usize * region.w as usize * CHANNELS];
-            r.read_rows(region.y + y, region.y + y + rows, region.x, region.w, band)?;
-            for (a, &ry) in picked.iter().enumerate() {
+            for (a, &ry) in band.iter().enumerate() {
+                r.read_rows(region.y + ry, region.y + ry + 1, region.x, region.w, &mut row)?;
                 for (b, &cx) in cols.iter().enumerate() {
-                    let at = (ry * region.w as usize + cx) * CHANNELS;
-                    gram.set(a * cols.len() + b, i, &band[at..at + CHANNELS]);
+                    gram.set(a * cols.len() + b, i, &row[cx * CHANNELS..(cx + 1) * CHANNELS]);
                 }
             }
         }
         gram.end_band();
-        y += rows;
     }
     Ok(gram.into_rows())
 }
