@@ -14,6 +14,14 @@ fn main() -> ExitCode {
             libc::signal(libc::SIGPIPE, libc::SIG_DFL);
         }
     }
+    // One malloc arena for every thread: the box runs two or three threads and has little memory,
+    // and glibc's default of one arena a thread kept about 30 MB more resident when training 272
+    // frames of 2592x1944 (97 MB against 69 MB; `probelight bench --store DIR --raw`).
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: an allocator setting made at start-up, before any thread exists.
+    unsafe {
+        libc::mallopt(libc::M_ARENA_MAX, 1);
+    }
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_env("PROBELIGHT_LOG")

@@ -200,10 +200,13 @@ fn a_browser_watches_the_sweep_trains_and_relights_by_dragging_the_light() {
     assert!(later > first);
     d.wait_text("#state", |t| t == "done", Duration::from_secs(120));
     d.wait_text("#events", |t| t.contains("captured 16"), Duration::from_secs(10));
-    assert!(
-        d.script("return document.getElementById('coverage').naturalWidth").as_u64() > Some(0),
-        "the coverage map loaded"
-    );
+    // The map's address changes with every status version, and a new one loads in the
+    // background (its width is 0 until it has): wait for a loaded one.
+    let until = Instant::now() + Duration::from_secs(10);
+    while d.script("return document.getElementById('coverage').naturalWidth").as_u64() == Some(0) {
+        assert!(Instant::now() < until, "the coverage map never loaded");
+        std::thread::sleep(Duration::from_millis(150));
+    }
     d.screenshot("status");
 
     // Train from the page.

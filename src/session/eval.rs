@@ -270,10 +270,12 @@ pub fn target_gram(session: &Session, n: usize, stride: u32) -> Result<Vec<Vec<f
     let mut gram = GramAccumulator::new(n);
     let mut readers = (0..n).map(|i| session.frame_reader(i)).collect::<Result<Vec<_>, _>>()?;
     let cols: Vec<usize> = (0..region.w as usize).step_by(stride as usize).collect();
-    // Sixteen picked rows a band, each read on its own: a reader holds a row, not the band.
+    // Up to sixteen picked rows a band, the band's samples (pixels × n × 3 f64) at most
+    // 12.6 MB; each row read on its own, so a reader holds a row, not the band.
     let rows: Vec<u32> = (0..region.h).step_by(stride as usize).collect();
+    let per_band = ((1usize << 19) / (cols.len() * n).max(1)).clamp(1, 16);
     let mut row = vec![0.0f32; region.w as usize * CHANNELS];
-    for band in rows.chunks(16) {
+    for band in rows.chunks(per_band) {
         gram.begin_band(band.len() * cols.len());
         for (i, r) in readers.iter_mut().enumerate() {
             for (a, &ry) in band.iter().enumerate() {

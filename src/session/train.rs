@@ -90,6 +90,8 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
     let t0 = Instant::now();
     let params = PriorParams { method: opts.method, max_rank: opts.rank.max(1), ..PriorParams::default() };
     let priors = train_priors(&grids, &params)?;
+    // The prior holds what the factor pass needs of the probes.
+    drop(grids);
     let prior_seconds = t0.elapsed().as_secs_f64();
 
     let t1 = Instant::now();
@@ -135,6 +137,8 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
         writer.write_band(&b_band, &mean_band)?;
         y += rows;
     }
+    // The band buffers and each reader's decoded band are let go before the η pass reads again.
+    drop((readers, halves, rgb));
     let meta = FactorMeta {
         n,
         k,
@@ -154,7 +158,6 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
     let t2 = Instant::now();
     let raw = super::eval::strided_gram(session, n, opts.eta_pixels)?;
     let session_eta = crate::solver::loo::session_eta(&priors, &raw);
-    drop(grids);
     let meta = FactorMeta { session_eta: Some(session_eta), ..meta };
     let meta = writer.commit(&priors, meta)?;
     Ok(TrainReport {
