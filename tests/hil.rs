@@ -128,12 +128,12 @@ mod vivid {
             let mut last = None;
             for _ in 0..3 {
                 let f = cam.next_frame(Duration::from_secs(5)).unwrap_or_else(|e| panic!("{name}: {e}"));
-                assert_eq!((f.image.width, f.image.height), (W, H));
+                assert_eq!(f.size(), (W, H));
                 assert_eq!(f.meta.analogue_gain, Some(1.0), "{name}: gain read back");
                 last = Some(f);
             }
             let f = last.unwrap();
-            assert_colour_bars(&f.image, &name, on, off);
+            assert_colour_bars(&f.rgb(), &name, on, off);
             cam.stop().unwrap();
         }
     }
@@ -220,7 +220,7 @@ mod vivid {
             probelight::camera::decode::rgb24(&bytes[bytes.len() - frame..], W, H, (W * 3) as usize, false).unwrap();
         let mut cam = camera::open(&spec(b"RGB3"), &SensorProfile::generic()).unwrap();
         cam.start(&settings(W, H, true)).unwrap();
-        let ours = cam.next_frame(Duration::from_secs(5)).unwrap().image;
+        let ours = cam.next_frame(Duration::from_secs(5)).unwrap().rgb().into_owned();
         for i in 0..8 {
             let (a, b) = (bar_mean(&ours, i), bar_mean(&theirs, i));
             for c in 0..3 {
@@ -264,7 +264,7 @@ mod vimc {
         cam.start(&settings(W, H, true)).unwrap();
         let mut ours = None;
         for _ in 0..3 {
-            ours = Some(cam.next_frame(Duration::from_secs(10)).unwrap().image);
+            ours = Some(cam.next_frame(Duration::from_secs(10)).unwrap().rgb().into_owned());
         }
         let ours = ours.unwrap();
         for i in 0..8 {
@@ -303,9 +303,9 @@ mod vimc {
                 last = Some(cam.next_frame(Duration::from_secs(10)).unwrap_or_else(|e| panic!("round {round}: {e}")));
             }
             let f = last.unwrap();
-            assert_eq!((f.image.width, f.image.height), (W, H));
+            assert_eq!(f.size(), (W, H));
             if round == 0 {
-                assert_colour_bars(&f.image, "vimc", 0.3, 0.05);
+                assert_colour_bars(&f.rgb(), "vimc", 0.3, 0.05);
             }
             cam.stop().unwrap();
         }

@@ -251,14 +251,15 @@ fn a_raw_bayer_recording_is_demosaiced_on_the_way_in() {
     let mut camera = ReplayCamera::open(&raw, false).unwrap();
     camera.start(&settings(&info)).unwrap();
     let first = camera.next_frame(Duration::from_secs(1)).unwrap();
-    assert!(first.raw.is_some());
+    assert!(first.raw().is_some());
+    let image = first.rgb();
     let t = info.target_box;
     let mut rows = vec![0.0f32; t.w as usize * t.h as usize * 3];
     session.frame_reader(0).unwrap().read_rows(t.y, t.y + t.h, t.x, t.w, &mut rows).unwrap();
     for (i, v) in rows.iter().enumerate() {
         let (px, c) = (i / 3, i % 3);
         let (x, y) = (t.x + px as u32 % t.w, t.y + px as u32 / t.w);
-        assert_eq!(*v, first.image.pixel(x, y)[c], "({x}, {y}) channel {c}");
+        assert_eq!(*v, image.pixel(x, y)[c], "({x}, {y}) channel {c}");
     }
     // The demosaiced frame matches the RGB rendering of the same exposure (same noise draws):
     // exactly at each pixel's own colour, closely elsewhere.
@@ -273,7 +274,7 @@ fn a_raw_bayer_recording_is_demosaiced_on_the_way_in() {
         / rows.len() as f64;
     let psnr = -10.0 * mse.log10();
     assert!(psnr > 25.0, "demosaiced vs RGB: {psnr:.1} dB");
-    let own = first.image.pixel(10, 10)[0]; // (10, 10) is a red site of RGGB
+    let own = image.pixel(10, 10)[0]; // (10, 10) is a red site of RGGB
     assert!((own - truth.pixel(10, 10)[0]).abs() < 2e-4, "{own} vs {}", truth.pixel(10, 10)[0]);
 }
 

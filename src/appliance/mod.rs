@@ -13,9 +13,10 @@ pub mod sweep;
 
 use crate::base::Rect;
 use crate::camera::lock::ExposureLock;
-use crate::camera::{Camera, CameraError};
+use crate::camera::{Camera, CameraError, Pixels};
 use crate::hw::{HwError, Indicator, Signal};
 use crate::probe::{self, ProbeError};
+use crate::session::packed_frame::Source;
 use crate::session::{CaptureMeta, CaptureRecord, Session, SessionError};
 use coverage::Coverage;
 use std::time::{Duration, Instant};
@@ -118,7 +119,8 @@ pub(crate) fn capture(
             }
             continue;
         }
-        let grid = probe::extract(&frame.image, rig.probe_box)
+        // A raw frame is demosaiced only in the probe box; the session keeps its mosaic.
+        let grid = probe::extract(&frame.rgb_within(rig.probe_box), rig.probe_box)
             .map_err(|source| ApplianceError::Probe { sequence: frame.meta.sequence, source })?;
         let meta = CaptureMeta {
             exposure_us: frame.meta.exposure_us,
@@ -126,7 +128,11 @@ pub(crate) fn capture(
             timestamp_ns: Some(frame.meta.timestamp_ns),
             origin: format!("{} #{}", rig.camera.describe(), frame.meta.sequence),
         };
-        let record = rig.session.add_frame(&frame.image, frame.raw.as_ref(), &grid, meta)?.clone();
+        let source = match &frame.pixels {
+            Pixels::Rgb(img) => Source::Rgb(img),
+            Pixels::Raw(raw) => Source::Bayer(raw),
+        };
+        let record = rig.session.add_frame(source, &grid, meta)?.clone();
         coverage.add(&grid);
         return Ok(record);
     }

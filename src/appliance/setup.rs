@@ -16,8 +16,9 @@ pub const LOCATE_FRAMES: usize = 8;
 
 /// The ball found in the camera's next [`LOCATE_FRAMES`] frames (`None`: not found).
 pub fn locate_probe(cam: &mut dyn Camera, frame_timeout: Duration) -> Result<Option<Rect>, CameraError> {
-    let frames =
-        (0..LOCATE_FRAMES).map(|_| cam.next_frame(frame_timeout).map(|f| f.image)).collect::<Result<Vec<_>, _>>()?;
+    let frames = (0..LOCATE_FRAMES)
+        .map(|_| cam.next_frame(frame_timeout).map(|f| f.rgb().into_owned()))
+        .collect::<Result<Vec<_>, _>>()?;
     Ok(crate::probe::locate::locate(&frames))
 }
 

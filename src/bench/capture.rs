@@ -145,7 +145,8 @@ pub fn run(dir: &Path, width: u32, height: u32, mut emit: impl FnMut(&str, Strin
     let buffer: Vec<u8> = raw.codes.iter().flat_map(|c| c.to_le_bytes()).collect();
     let (unpack_s, _) =
         timed(5, || decode::unpack_raw(&buffer, width, height, 2 * width as usize, RawPacking::Sixteen));
-    let (demosaic_s, image) = timed(3, || raw.demosaic());
+    let (whole_demosaic_s, _) = timed(3, || raw.demosaic());
+    let (demosaic_s, image) = timed(5, || raw.demosaic_within(ball));
     let (probe_s, _) = timed(5, || crate::probe::extract(&image, ball));
     let path = dir.join("bench-capture.plf");
     let (mut write_s, mut sync_s) = (Vec::new(), Vec::new());
@@ -161,7 +162,8 @@ pub fn run(dir: &Path, width: u32, height: u32, mut emit: impl FnMut(&str, Strin
     let (write_s, sync_s) = (median(&mut write_s), median(&mut sync_s));
     let ms = |s: f64| format!("{:.1} ms", s * 1e3);
     emit("CPU per capture: unpack the camera's buffer", ms(unpack_s));
-    emit("CPU per capture: demosaic the whole frame (the probe and preview read it)", ms(demosaic_s));
+    emit("CPU per capture: demosaic the probe box (the probe is cropped from it)", ms(demosaic_s));
+    emit("  (demosaicing the whole frame, as the appliance did before, takes", format!("{})", ms(whole_demosaic_s)));
     emit("CPU per capture: crop the probe", ms(probe_s));
     emit("CPU per capture: pack + code, whole frame", ms(code_s));
     emit("CPU per capture: pack + code, half-frame target box", ms(half_code_s));
@@ -188,7 +190,7 @@ pub fn run(dir: &Path, width: u32, height: u32, mut emit: impl FnMut(&str, Strin
     let t0 = Instant::now();
     for _ in 0..count {
         let _ = decode::unpack_raw(&buffer, width, height, 2 * width as usize, RawPacking::Sixteen);
-        let image = raw.demosaic();
+        let image = raw.demosaic_within(ball);
         let _ = crate::probe::extract(&image, ball);
         let bytes = encode(&half)?;
         let mut out = Throttled::new(std::fs::File::create(&path)?, rate);

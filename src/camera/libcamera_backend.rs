@@ -12,7 +12,7 @@
 
 use super::decode::{self, RawPacking};
 use super::sensor_profile::{Cfa, SensorProfile};
-use super::{Camera, CameraError, CameraSettings, Frame, FrameMeta, RawMosaic};
+use super::{Camera, CameraError, CameraSettings, Frame, FrameMeta, Pixels, RawMosaic};
 use libcamera::camera_manager::CameraManager;
 use libcamera::controls;
 use libcamera::framebuffer::AsFrameBuffer;
@@ -316,31 +316,30 @@ fn camera_thread(
                         white_level: profile.white_level * scale,
                         ..profile.clone()
                     };
-                    let raw = RawMosaic {
+                    Some(Pixels::Raw(RawMosaic {
                         width: size.width,
                         height: size.height,
                         codes: raw,
                         profile: p,
                         gains: settings.colour_gains,
-                    };
-                    Some((raw.demosaic(), Some(raw)))
+                    }))
                 }
                 None if format.fourcc() == u32::from_le_bytes(*b"YUYV") => {
-                    decode::yuyv(data, size.width, size.height).map(|i| (i, None))
+                    decode::yuyv(data, size.width, size.height).map(Pixels::Rgb)
                 }
-                None if format.fourcc() == u32::from_le_bytes(*b"MJPG") => decode::mjpeg(data).ok().map(|i| (i, None)),
+                None if format.fourcc() == u32::from_le_bytes(*b"MJPG") => decode::mjpeg(data).ok().map(Pixels::Rgb),
                 // DRM's BGR888 is R, G, B in memory; RGB888 is B, G, R.
                 None if format.fourcc() == u32::from_le_bytes(*b"BG24") => {
-                    decode::rgb24(data, size.width, size.height, stride, false).map(|i| (i, None))
+                    decode::rgb24(data, size.width, size.height, stride, false).map(Pixels::Rgb)
                 }
                 None if format.fourcc() == u32::from_le_bytes(*b"RG24") => {
-                    decode::rgb24(data, size.width, size.height, stride, true).map(|i| (i, None))
+                    decode::rgb24(data, size.width, size.height, stride, true).map(Pixels::Rgb)
                 }
                 None => None,
             }
         });
         let result = decoded
-            .map(|(image, raw)| Frame { image, raw, meta })
+            .map(|pixels| Frame { pixels, meta })
             .ok_or_else(|| CameraError::Device(format!("cannot decode pixel format {:08x}", format.fourcc()).into()));
         delivered += 1;
         if frames.send(result).is_err() {

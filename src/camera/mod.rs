@@ -48,18 +48,62 @@ pub struct FrameMeta {
     pub colour_gains: Option<[f64; 2]>,
 }
 
-/// A frame: linear RGB relative to white, the sensor's raw mosaic where the camera gave one
-/// (what a session stores), and its metadata.
+/// A frame as the camera gave it, and its metadata.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Frame {
-    pub image: LinearImage,
-    pub raw: Option<RawMosaic>,
+    pub pixels: Pixels,
     pub meta: FrameMeta,
 }
 
+/// A frame's pixels: linear RGB relative to white, or a raw sensor's mosaic, demosaiced only
+/// where it is read ([`Frame::rgb`], [`Frame::rgb_within`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Pixels {
+    Rgb(LinearImage),
+    Raw(RawMosaic),
+}
+
+impl Frame {
+    pub fn rgb_frame(image: LinearImage, meta: FrameMeta) -> Self {
+        Frame { pixels: Pixels::Rgb(image), meta }
+    }
+
+    pub fn size(&self) -> (u32, u32) {
+        match &self.pixels {
+            Pixels::Rgb(img) => (img.width, img.height),
+            Pixels::Raw(raw) => (raw.width, raw.height),
+        }
+    }
+
+    /// The whole frame as linear RGB (a raw frame demosaiced).
+    pub fn rgb(&self) -> std::borrow::Cow<'_, LinearImage> {
+        match &self.pixels {
+            Pixels::Rgb(img) => std::borrow::Cow::Borrowed(img),
+            Pixels::Raw(raw) => std::borrow::Cow::Owned(raw.demosaic()),
+        }
+    }
+
+    /// The frame as linear RGB where only `rect`'s pixels are filled in (black elsewhere), each as
+    /// [`Frame::rgb`] gives it: a raw frame demosaics only that much (the probe box of a
+    /// 2592×1944 frame in about a millisecond, against 120 ms for all of it).
+    pub fn rgb_within(&self, rect: crate::base::Rect) -> std::borrow::Cow<'_, LinearImage> {
+        match &self.pixels {
+            Pixels::Rgb(img) => std::borrow::Cow::Borrowed(img),
+            Pixels::Raw(raw) => std::borrow::Cow::Owned(raw.demosaic_within(rect)),
+        }
+    }
+
+    /// The raw mosaic, for a raw frame.
+    pub fn raw(&self) -> Option<&RawMosaic> {
+        match &self.pixels {
+            Pixels::Raw(raw) => Some(raw),
+            Pixels::Rgb(_) => None,
+        }
+    }
+}
+
 /// A raw sensor frame as the sensor gave it: one code a pixel in the profile's colour filter
-/// pattern, with the white-balance gains (red, blue) it was taken with. [`RawMosaic::demosaic`]
-/// is the frame's RGB.
+/// pattern, with the white-balance gains (red, blue) it was taken with.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RawMosaic {
     pub width: u32,
@@ -72,6 +116,35 @@ pub struct RawMosaic {
 impl RawMosaic {
     pub fn demosaic(&self) -> LinearImage {
         decode::demosaic(&self.codes, self.width, self.height, &self.profile, self.gains)
+    }
+
+    /// The frame-sized image whose pixels in `rect` (clipped to the frame) are the demosaic's,
+    /// value for value, and black elsewhere.
+    pub fn demosaic_within(&self, rect: crate::base::Rect) -> LinearImage {
+        use crate::base::Rect;
+        let mut out = LinearImage::new(self.width, self.height);
+        let (x1, y1) = ((rect.x + rect.w).min(self.width), (rect.y + rect.h).min(self.height));
+        let want = Rect { x: rect.x.min(x1), y: rect.y.min(y1), w: x1 - rect.x.min(x1), h: y1 - rect.y.min(y1) };
+        if want.w == 0 || want.h == 0 {
+            return out;
+        }
+        // The window holds every neighbour the frame has of `want`.
+        let (wx0, wy0) = (want.x.saturating_sub(1), want.y.saturating_sub(1));
+        let (wx1, wy1) = ((x1 + 1).min(self.width), (y1 + 1).min(self.height));
+        let win = Rect { x: wx0, y: wy0, w: wx1 - wx0, h: wy1 - wy0 };
+        let codes: Vec<u16> = (win.y..win.y + win.h)
+            .flat_map(|y| {
+                let start = (y * self.width + win.x) as usize;
+                self.codes[start..start + win.w as usize].iter().copied()
+            })
+            .collect();
+        let mut px = vec![0.0f32; want.w as usize * want.h as usize * 3];
+        decode::demosaic_window(&codes, win, want, &self.profile, self.gains, &mut px);
+        for (row, src) in px.chunks_exact(want.w as usize * 3).enumerate() {
+            let start = ((want.y as usize + row) * self.width as usize + want.x as usize) * 3;
+            out.data[start..start + src.len()].copy_from_slice(src);
+        }
+        out
     }
 }
 
@@ -291,5 +364,33 @@ mod tests {
             Err(CameraError::NotBuilt { feature: "v4l", .. }) => {}
             other => panic!("unexpected: {:?}", other.map(|c| c.describe())),
         }
+    }
+
+    #[test]
+    fn a_raw_frame_demosaiced_within_a_box_is_the_whole_demosaic_there_and_black_elsewhere() {
+        use crate::base::Rect;
+        let profile = sensor_profile::SensorProfile {
+            cfa: sensor_profile::Cfa::Bggr,
+            ..sensor_profile::SensorProfile::generic()
+        };
+        let (width, height) = (23, 19);
+        let codes = (0..width * height).map(|i| (64 + (i * 37) % 960) as u16).collect();
+        let raw = RawMosaic { width, height, codes, profile, gains: [1.7, 1.3] };
+        let frame = Frame { pixels: Pixels::Raw(raw.clone()), meta: FrameMeta::default() };
+        let whole = frame.rgb().into_owned();
+        for rect in
+            [Rect { x: 5, y: 4, w: 9, h: 7 }, Rect { x: 0, y: 0, w: 4, h: 19 }, Rect { x: 20, y: 15, w: 10, h: 10 }]
+        {
+            let part = frame.rgb_within(rect);
+            for y in 0..height {
+                for x in 0..width {
+                    let inside = x >= rect.x && x < rect.x + rect.w && y >= rect.y && y < rect.y + rect.h;
+                    let want = if inside { whole.pixel(x, y) } else { [0.0; 3] };
+                    assert_eq!(part.pixel(x, y), want, "({x}, {y}) of {rect:?}");
+                }
+            }
+        }
+        assert_eq!(frame.size(), (width, height));
+        assert_eq!(frame.raw(), Some(&raw));
     }
 }

@@ -5,7 +5,7 @@
 //! colour_gains, and for raw mosaics the CFA and levels; every field optional). Running out of frames is [`CameraError::Exhausted`] (a sweep over it ends there, done), not a camera
 //! unplugged mid-sweep would be; `looping` starts over instead (sequence numbers keep growing).
 
-use super::{Camera, CameraError, CameraSettings, Frame, FrameMeta, RawMosaic};
+use super::{Camera, CameraError, CameraSettings, Frame, FrameMeta, Pixels, RawMosaic};
 use crate::base::transfer::Transfer;
 use crate::image_io;
 use std::path::{Path, PathBuf};
@@ -152,15 +152,11 @@ impl Camera for ReplayCamera {
                 .map_err(|e| CameraError::Frame { path: path.with_extension("json"), source: e.into() })?,
             Err(_) => Sidecar::default(),
         };
-        let (image, raw) = match sidecar.cfa {
-            Some(cfa) => {
-                let raw = raw_frame(path, &sidecar, cfa)?;
-                (raw.demosaic(), Some(raw))
-            }
-            None => (
+        let pixels = match sidecar.cfa {
+            Some(cfa) => Pixels::Raw(raw_frame(path, &sidecar, cfa)?),
+            None => Pixels::Rgb(
                 image_io::load(path, Transfer::Linear)
                     .map_err(|e| CameraError::Frame { path: path.clone(), source: e.into() })?,
-                None,
             ),
         };
         self.delivered += 1;
@@ -171,7 +167,7 @@ impl Camera for ReplayCamera {
             analogue_gain: sidecar.analogue_gain,
             colour_gains: sidecar.colour_gains,
         };
-        Ok(Frame { image, raw, meta })
+        Ok(Frame { pixels, meta })
     }
 
     fn stop(&mut self) -> Result<(), CameraError> {

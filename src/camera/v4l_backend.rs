@@ -13,7 +13,7 @@
 
 use super::decode::{self, RawPacking};
 use super::sensor_profile::{Cfa, SensorProfile};
-use super::{Camera, CameraError, CameraSettings, Frame, FrameMeta, RawMosaic};
+use super::{Camera, CameraError, CameraSettings, Frame, FrameMeta, Pixels, RawMosaic};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 use v4l::buffer::Type;
@@ -255,7 +255,7 @@ impl Camera for V4lCamera {
         let stream = self.stream.as_mut().ok_or(CameraError::NotStarted)?;
         let (buf, md) = stream.next().map_err(|_| CameraError::Vanished { after: self.delivered })?;
         let data = &buf[..(md.bytesused as usize).min(buf.len())];
-        let (image, raw) = match enc {
+        let pixels = match enc {
             Encoding::Bayer(packing, bits, cfa) => {
                 let raw = decode::unpack_raw(data, fmt.width, fmt.height, fmt.stride as usize, packing)
                     .ok_or_else(|| CameraError::Device("short raw frame".into()))?;
@@ -267,28 +267,25 @@ impl Camera for V4lCamera {
                     white_level: self.profile.white_level * scale,
                     ..self.profile.clone()
                 };
-                let raw = RawMosaic {
+                Pixels::Raw(RawMosaic {
                     width: fmt.width,
                     height: fmt.height,
                     codes: raw,
                     profile: p,
                     gains: settings.colour_gains,
-                };
-                (raw.demosaic(), Some(raw))
+                })
             }
-            Encoding::Yuyv => (
+            Encoding::Yuyv => Pixels::Rgb(
                 decode::yuyv(data, fmt.width, fmt.height)
                     .ok_or_else(|| CameraError::Device("short YUYV frame".into()))?,
-                None,
             ),
-            Encoding::Rgb24(bgr) => (
+            Encoding::Rgb24(bgr) => Pixels::Rgb(
                 decode::rgb24(data, fmt.width, fmt.height, fmt.stride as usize, bgr)
                     .ok_or_else(|| CameraError::Device("short RGB frame".into()))?,
-                None,
             ),
-            Encoding::Mjpeg => {
-                (decode::mjpeg(data).map_err(|e| CameraError::Device(format!("bad MJPEG frame: {e}").into()))?, None)
-            }
+            Encoding::Mjpeg => Pixels::Rgb(
+                decode::mjpeg(data).map_err(|e| CameraError::Device(format!("bad MJPEG frame: {e}").into()))?,
+            ),
         };
         let sequence = u64::from(md.sequence);
         let timestamp_ns = (md.timestamp.sec as u64) * 1_000_000_000 + (md.timestamp.usec as u64) * 1000;
@@ -303,7 +300,7 @@ impl Camera for V4lCamera {
             analogue_gain: if self.gain_set { self.read(CID_GAIN).map(|g| g as f64 / GAIN_UNIT) } else { None },
             colour_gains: None,
         };
-        Ok(Frame { image, raw, meta })
+        Ok(Frame { pixels, meta })
     }
 
     fn stop(&mut self) -> Result<(), CameraError> {

@@ -7,6 +7,7 @@ use probelight::base::LinearImage;
 use probelight::base::Rect;
 use probelight::base::PROBE_LEN;
 use probelight::bench;
+use probelight::session::packed_frame::Source;
 use probelight::session::relight::{self, ProbeSource, Trained};
 use probelight::session::train::{self, TrainOptions};
 use probelight::session::{CaptureMeta, Manifest, Session};
@@ -77,13 +78,11 @@ pub fn phase(name: &str, dir: &Path, captures: usize, width: u32, height: u32, r
             };
             if raw {
                 // The capture bench's sensor frames, the spotlight's pool moving over the sweep;
-                // `add_frame` keeps the mosaic and reads only its size from the RGB frame.
-                let sized = LinearImage::new(width, height);
                 for i in 0..captures {
                     let t = i as f64 / captures.max(1) as f64;
                     let spot = (0.2 + 0.6 * t, 0.5 + 0.3 * (12.0 * t).sin());
                     let mosaic = bench::capture::sensor_frame(width, height, i as u64, spot);
-                    s.add_frame(&sized, Some(&mosaic), &grid_of(i), CaptureMeta::default())?;
+                    s.add_frame(Source::Bayer(&mosaic), &grid_of(i), CaptureMeta::default())?;
                 }
             } else {
                 // Smooth frames: a few low-frequency patterns mixed per capture.

@@ -41,7 +41,6 @@ pub mod typed_light;
 use crate::base::LinearImage;
 use crate::base::{Rect, Transfer};
 use crate::base::{PROBE_LEN, PROBE_RES};
-use crate::camera::RawMosaic;
 use crate::solver::fixed::ProbeVector;
 use frame::{FrameError, FrameReader};
 use serde::{Deserialize, Serialize};
@@ -291,24 +290,21 @@ impl Session {
         probe: &[f32],
         meta: CaptureMeta,
     ) -> Result<&CaptureRecord, SessionError> {
-        self.add_frame(frame, None, probe, meta)
+        self.add_frame(packed_frame::Source::Rgb(frame), probe, meta)
     }
 
-    /// Stores a capture whose camera gave the raw mosaic `raw` (`frame` its demosaiced RGB): the
-    /// mosaic is what is kept. Returns once the capture is durable.
+    /// Stores a capture in the form the camera gave it (a raw camera's mosaic is what is kept).
+    /// Returns once it is durable.
     pub fn add_frame(
         &mut self,
-        frame: &LinearImage,
-        raw: Option<&RawMosaic>,
+        frame: packed_frame::Source<'_>,
         probe: &[f32],
         meta: CaptureMeta,
     ) -> Result<&CaptureRecord, SessionError> {
         let seq = self.captures.last().map_or(1, |r| r.seq + 1);
-        let raw_size = raw.map(|r| (r.width, r.height));
         let want = (self.manifest.width, self.manifest.height);
-        if let Some((got_w, got_h)) =
-            [Some((frame.width, frame.height)), raw_size].into_iter().flatten().find(|s| *s != want)
-        {
+        let (got_w, got_h) = frame.size();
+        if (got_w, got_h) != want {
             return Err(SessionError::FrameSize { seq, got_w, got_h, want_w: want.0, want_h: want.1 });
         }
         assert_eq!(probe.len(), PROBE_LEN);
@@ -318,20 +314,19 @@ impl Session {
         let probe_name = format!("probes/{seq:06}.ppm");
         let frame_path = self.dir.join(&frame_name);
         let frame_crcs = if packed {
-            let source = match raw {
-                Some(r) => packed_frame::Source::Bayer(r),
-                None => packed_frame::Source::Rgb(frame),
-            };
             let rects = packed_frame::stored_rects(want.0, want.1, self.manifest.stored_regions().as_deref());
             let mut crc = 0;
             atomic::write_with(&frame_path, |w| {
-                crc = packed_frame::write(w, &source, &rects)?;
+                crc = packed_frame::write(w, &frame, &rects)?;
                 Ok(())
             })
             .map_err(|e| SessionError::io(&frame_path, e))?;
             vec![crc]
         } else {
-            write_image(&frame_path, frame)?
+            match frame {
+                packed_frame::Source::Rgb(img) => write_image(&frame_path, img)?,
+                packed_frame::Source::Bayer(raw) => write_image(&frame_path, &raw.demosaic())?,
+            }
         };
         let probe_img =
             LinearImage { width: PROBE_RES as u32, height: PROBE_RES as u32, data: encoded.vector.decode() };

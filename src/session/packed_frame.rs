@@ -98,7 +98,7 @@ pub enum Source<'a> {
 }
 
 impl Source<'_> {
-    fn size(&self) -> (u32, u32) {
+    pub fn size(&self) -> (u32, u32) {
         match self {
             Source::Rgb(img) => (img.width, img.height),
             Source::Bayer(raw) => (raw.width, raw.height),
