@@ -1,5 +1,5 @@
 //! Frames on disk in their sensor's own form (format version 2): a raw sensor's Bayer mosaic at
-//! its bit depth, or RGB at 16 bits, each band of [`BAND_ROWS`] rows coded on its own
+//! its bit depth, or RGB at 16 bits, each band of [`Layout::band_rows`] rows coded on its own
 //! ([`super::codec`]: bit-packed, or predicted and Rice-coded where that is smaller) and
 //! CRC-checked, and only the regions relighting reads (the target box and the ball) when the
 //! session has a target box.
@@ -25,10 +25,11 @@ use std::io::{self, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 pub const MAGIC: &[u8; 8] = b"PLFRAME1";
-/// Rows per coded band. Training holds one decoded band of every capture at a time, so this
-/// bounds its memory: 272 captures of 2592 RGB pixels a row take 34 MB at 8 rows (12-bit raw:
-/// 11 MB).
-pub const BAND_ROWS: u32 = 8;
+/// Rows per coded band of a mosaic and of RGB. Training holds one decoded band of every capture
+/// at a time, so these bound its memory: for 272 captures 2592 pixels wide, 11 MB of mosaics
+/// (2 bytes a pixel) or 17 MB of RGB (6 bytes a pixel).
+pub const BAYER_BAND_ROWS: u32 = 8;
+pub const RGB_BAND_ROWS: u32 = 4;
 /// The largest frame a reader accepts (2^28 pixels: 16384 × 16384).
 const MAX_PIXELS: u64 = 1 << 28;
 /// The largest header a reader accepts.
@@ -50,6 +51,15 @@ impl Layout {
         match self {
             Layout::Rgb { bits } => *bits,
             Layout::Bayer { profile, .. } => profile.bits,
+        }
+    }
+
+    /// Rows per coded band ([`BAYER_BAND_ROWS`], [`RGB_BAND_ROWS`]). A band's first rows are
+    /// predicted from the left only, so shorter bands code a little longer.
+    pub fn band_rows(&self) -> u32 {
+        match self {
+            Layout::Rgb { .. } => RGB_BAND_ROWS,
+            Layout::Bayer { .. } => BAYER_BAND_ROWS,
         }
     }
 
@@ -132,6 +142,7 @@ pub fn write(w: &mut impl Write, source: &Source<'_>, rects: &[Rect]) -> io::Res
         Source::Rgb(_) => Layout::Rgb { bits: 16 },
         Source::Bayer(raw) => Layout::Bayer { profile: raw.profile.clone(), gains: raw.gains },
     };
+    let band_rows = layout.band_rows();
     let mut data = Vec::new();
     let mut regions = Vec::with_capacity(rects.len());
     let mut samples = Vec::new();
@@ -141,7 +152,7 @@ pub fn write(w: &mut impl Write, source: &Source<'_>, rects: &[Rect]) -> io::Res
         let mut bands = Vec::new();
         let mut y = rect.y;
         while y < rect.y + rect.h {
-            let rows = BAND_ROWS.min(rect.y + rect.h - y);
+            let rows = band_rows.min(rect.y + rect.h - y);
             samples.clear();
             for row in y..y + rows {
                 match source {
@@ -165,7 +176,7 @@ pub fn write(w: &mut impl Write, source: &Source<'_>, rects: &[Rect]) -> io::Res
         }
         regions.push(Region { rect, bands });
     }
-    let header = Header { width, height, layout, band_rows: BAND_ROWS, regions };
+    let header = Header { width, height, layout, band_rows, regions };
     let json = serde_json::to_vec(&header).map_err(io::Error::other)?;
     let crc = crc32fast::hash(&json);
     w.write_all(MAGIC)?;
