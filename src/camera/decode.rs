@@ -35,9 +35,16 @@ pub fn demosaic_window(
     assert_eq!(out.len(), out_rect.w as usize * out_rect.h as usize * 3);
     let (wx0, wy0) = (i64::from(win.x), i64::from(win.y));
     let (wx1, wy1) = (wx0 + i64::from(win.w), wy0 + i64::from(win.h));
-    // Every code's value relative to white, looked up (the same value `normalise` gives).
-    let max_code = codes.iter().copied().max().unwrap_or(0);
-    let table: Vec<f32> = (0..=u32::from(max_code)).map(|c| profile.normalise(f64::from(c))).collect();
+    // Every code's value relative to white, once per code of the window: through a table of the
+    // codes up to the largest where that is shorter than the window (a whole frame), directly
+    // otherwise (a few rows of 16-bit codes); the values are `normalise`'s either way.
+    let max_code = usize::from(codes.iter().copied().max().unwrap_or(0));
+    let values: Vec<f32> = if max_code < codes.len() {
+        let table: Vec<f32> = (0..=max_code).map(|c| profile.normalise(c as f64)).collect();
+        codes.iter().map(|&c| table[usize::from(c)]).collect()
+    } else {
+        codes.iter().map(|&c| profile.normalise(f64::from(c))).collect()
+    };
     let cell = [
         [profile.cfa.colour_at(0, 0), profile.cfa.colour_at(1, 0)],
         [profile.cfa.colour_at(0, 1), profile.cfa.colour_at(1, 1)],
@@ -69,7 +76,7 @@ pub fn demosaic_window(
                     if c == own && (dx != 0 || dy != 0) {
                         continue;
                     }
-                    sum[c] += table[codes[base + (nx - wx0) as usize] as usize];
+                    sum[c] += values[base + (nx - wx0) as usize];
                     count[c] += 1;
                 }
             }

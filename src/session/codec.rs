@@ -196,14 +196,11 @@ pub fn packed_len(samples: usize, bits: u32) -> usize {
 pub fn encode(samples: &[u16], layout: &Layout, out: &mut Vec<u8>) {
     debug_assert_eq!(samples.len() % layout.row_len.max(1), 0);
     let start = out.len();
-    let rice = encode_rice(samples, layout, std::mem::take(out));
-    if rice.len() - start < packed_len(samples.len(), layout.bits) {
-        *out = rice;
-        return;
+    *out = encode_rice(samples, layout, std::mem::take(out));
+    if out.len() - start >= packed_len(samples.len(), layout.bits) {
+        out.truncate(start);
+        *out = encode_packed(samples, layout.bits, std::mem::take(out));
     }
-    let mut rice = rice;
-    rice.truncate(start);
-    *out = encode_packed(samples, layout.bits, rice);
 }
 
 /// The packed code of `samples`.
