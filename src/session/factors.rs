@@ -4,7 +4,9 @@
 //! * `prior.bin`: per channel `S̄`, `σ`, `U_k`, `V_k` as little-endian f64 (magic `PLPRIOR1`);
 //! * `b.i16`: `B` as little-endian i16 (scales from `V_k`, see [`crate::solver::factors`]),
 //!   band after band of whole rows; within a row, blocks of 8 pixels, each block laid out
-//!   `(channel, j, lane)` ([`B_LAYOUT`]; a row's last block is padded to 8 lanes);
+//!   `(channel, j / 2, lane, j % 2)` ([`B_LAYOUT`]; the rank padded to even, a row's last block
+//!   to 8 lanes). Factors written before as `(channel, j, lane)` ([`LEGACY_B_LAYOUT`]) are
+//!   rearranged band by band as they are read;
 //! * `mean.f32`: `Ī` pixel-major `(pixel, channel)`, little-endian f32.
 //!
 //! This module owns the format: the names, the layout, the checksums. [`FactorWriter`] writes a
@@ -14,7 +16,7 @@
 
 use super::{atomic, SessionError};
 use crate::base::Rect;
-use crate::solver::factors::{b_len, CHANNELS};
+use crate::solver::factors::{b_index, b_len, blocks_per_row, CHANNELS, LANES};
 use crate::solver::ChannelPrior;
 use serde::{Deserialize, Serialize};
 use std::fs::File;
@@ -28,8 +30,11 @@ const META: &str = "meta.json";
 const PRIOR: &str = "prior.bin";
 const B_FILE: &str = "b.i16";
 const MEAN_FILE: &str = "mean.f32";
-/// The layout of `b.i16` this build writes: blocks of 8 pixels of a row, `(channel, j, lane)`.
-pub const B_LAYOUT: &str = "blocks8-c-j-lane";
+/// The layout of `b.i16` this build writes: blocks of 8 pixels of a row,
+/// `(channel, j / 2, lane, j % 2)`.
+pub const B_LAYOUT: &str = "blocks8-c-jpair-lane";
+/// The layout of earlier builds, `(channel, j, lane)`, which this build reads.
+pub const LEGACY_B_LAYOUT: &str = "blocks8-c-j-lane";
 const MAGIC: &[u8; 8] = b"PLPRIOR1";
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -70,7 +75,7 @@ pub fn load_meta(session: &Path) -> Result<FactorMeta, SessionError> {
     let bytes = std::fs::read(&path).map_err(|e| SessionError::io(&path, e))?;
     let meta: FactorMeta = serde_json::from_slice(&bytes)
         .map_err(|e| SessionError::BadManifest { path: path.clone(), why: e.to_string() })?;
-    if meta.b_layout != B_LAYOUT {
+    if meta.b_layout != B_LAYOUT && meta.b_layout != LEGACY_B_LAYOUT {
         return Err(SessionError::BadManifest {
             path,
             why: format!(
@@ -246,6 +251,8 @@ pub struct FactorReader {
     k: usize,
     crcs: (u32, u32),
     bytes: Vec<u8>,
+    /// Factors in [`LEGACY_B_LAYOUT`], rearranged as read.
+    legacy: bool,
 }
 
 impl FactorReader {
@@ -263,17 +270,37 @@ impl FactorReader {
             k: meta.k,
             crcs: (meta.b_crc, meta.mean_crc),
             bytes: Vec::new(),
+            legacy: meta.b_layout == LEGACY_B_LAYOUT,
         })
     }
 
     /// The next band of `rows` rows into `b` and `mean` (resized to fit).
     pub fn read_band(&mut self, rows: usize, b: &mut Vec<i16>, mean: &mut Vec<f32>) -> Result<(), Damaged> {
         let short = |p: &Path| Damaged { path: p.to_owned(), why: "shorter than its header says" };
-        self.bytes.resize(b_len(rows, self.width, self.k) * 2, 0);
+        let (width, k) = (self.width, self.k);
+        let blocks = rows * blocks_per_row(width);
+        let stored = if self.legacy { blocks * LANES * CHANNELS * k } else { b_len(rows, width, k) };
+        self.bytes.resize(stored * 2, 0);
         self.b.1.read_exact(&mut self.bytes).map_err(|_| short(&self.b.0))?;
         self.b.2.update(&self.bytes);
+        let value = |i: usize| i16::from_le_bytes([self.bytes[2 * i], self.bytes[2 * i + 1]]);
         b.clear();
-        b.extend(self.bytes.chunks_exact(2).map(|c| i16::from_le_bytes([c[0], c[1]])));
+        if self.legacy {
+            b.resize(b_len(rows, width, k), 0);
+            for block in 0..blocks {
+                let (row, col) = (block / blocks_per_row(width), block % blocks_per_row(width) * LANES);
+                for c in 0..CHANNELS {
+                    for j in 0..k {
+                        for lane in 0..LANES {
+                            b[b_index(row, col + lane, width, c, j, k)] =
+                                value(((block * CHANNELS + c) * k + j) * LANES + lane);
+                        }
+                    }
+                }
+            }
+        } else {
+            b.extend((0..stored).map(value));
+        }
         self.bytes.resize(rows * self.width * CHANNELS * 4, 0);
         self.mean.1.read_exact(&mut self.bytes).map_err(|_| short(&self.mean.0))?;
         self.mean.2.update(&self.bytes);
@@ -395,5 +422,51 @@ mod tests {
         std::fs::write(&mean_path, &m[..m.len() - 4]).unwrap();
         let e = read_all(&written).unwrap_err();
         assert_eq!((e.path, e.why), (mean_path, "shorter than its header says"));
+    }
+
+    /// Factors an earlier build wrote as `(channel, j, lane)` read back rearranged, value for
+    /// value, at an odd rank (which the current layout pads).
+    #[test]
+    fn factors_in_the_earlier_layout_read_back_rearranged() {
+        let tmp = tempfile::tempdir().unwrap();
+        let session = tmp.path();
+        let (width, rows, k) = (11usize, 3usize, 3usize);
+        let region = Rect { x: 0, y: 0, w: width as u32, h: rows as u32 };
+        let value = |row: usize, col: usize, c: usize, j: usize| (((row * 31 + col) * 7 + c) * 5 + j) as i16 - 300;
+        let bpr = blocks_per_row(width);
+        let mut legacy = vec![0i16; rows * bpr * LANES * CHANNELS * k];
+        let mut want = vec![0i16; b_len(rows, width, k)];
+        for row in 0..rows {
+            for col in 0..width {
+                for c in 0..CHANNELS {
+                    for j in 0..k {
+                        let block = row * bpr + col / LANES;
+                        legacy[((block * CHANNELS + c) * k + j) * LANES + col % LANES] = value(row, col, c, j);
+                        want[b_index(row, col, width, c, j, k)] = value(row, col, c, j);
+                    }
+                }
+            }
+        }
+        let mean: Vec<f32> = (0..rows * width * CHANNELS).map(|i| i as f32).collect();
+        let mut w = FactorWriter::create(session).unwrap();
+        w.write_band(&legacy, &mean).unwrap();
+        let mut written = w.commit(&vec![tiny_prior(); CHANNELS], meta(region, k)).unwrap();
+        written.b_layout = LEGACY_B_LAYOUT.to_owned();
+        save_meta(&session.join(DIR), &written).unwrap();
+
+        let loaded = load_meta(session).unwrap();
+        assert_eq!(loaded.b_layout, LEGACY_B_LAYOUT);
+        let mut r = FactorReader::open(session, &loaded).unwrap();
+        let (mut b, mut m) = (Vec::new(), Vec::new());
+        r.read_band(rows, &mut b, &mut m).unwrap();
+        r.finish().unwrap();
+        assert_eq!(b, want);
+        assert_eq!(m, mean);
+
+        // A layout no build wrote is refused, with the fix.
+        written.b_layout = "rows-of-something".to_owned();
+        save_meta(&session.join(DIR), &written).unwrap();
+        let e = load_meta(session).unwrap_err().to_string();
+        assert!(e.contains("run `probelight train` again"), "{e}");
     }
 }

@@ -5,10 +5,12 @@
 //! as the frames are read) times `[V_k | 1/n]` gives the band of `B` and of `Ī` in one product.
 //!
 //! Storage is pixel-major in blocks of [`LANES`] neighbouring pixels of a row: block by block,
-//! `(channel, j, lane)`, so relighting reads a block's k values together and its vector lanes are
-//! pixels: every step is one contiguous load of 8 i16, a broadcast multiply and an add, with no
-//! horizontal reduction (which made the plain `(pixel, channel, j)` dot latency-bound). A row's
-//! last block is padded with zeros.
+//! `(channel, j / 2, lane, j % 2)`, so relighting reads a block's k values together, its vector
+//! lanes are pixels (no horizontal reduction, which made the plain `(pixel, channel, j)` dot
+//! latency-bound), and each lane holds two components side by side: the pair `(B_j, B_{j+1})` of
+//! a pixel is what an integer multiply-add of pairs (x86 `pmaddwd`, [`super::avx2`]) takes in one
+//! step. The rank is stored padded to an even `k` ([`stored_rank`]) and a row's last block to 8
+//! lanes, both with zeros.
 //! `B` is kept as i16 with one scale per (channel, component): frames are relative to white, so
 //! `I_i ∈ [0, 1]` and `B[p, j] ∈ [−Σ V⁻_ij, Σ V⁺_ij]`; `s_j = max(Σ V⁺, Σ V⁻) / 32767` can never
 //! overflow, and no pre-pass over the frames is needed. Each stored value is off by at most `s_j/2`,
@@ -29,16 +31,26 @@ pub fn blocks_per_row(width: usize) -> usize {
     width.div_ceil(LANES)
 }
 
+/// The rank as stored: `k` rounded up to even, so that components go in pairs.
+pub fn stored_rank(k: usize) -> usize {
+    k + (k & 1)
+}
+
+/// i16 values of one block of [`LANES`] pixels at rank `k`.
+pub fn block_len(k: usize) -> usize {
+    LANES * CHANNELS * stored_rank(k)
+}
+
 /// i16 values of `B` for `rows` rows of `width` pixels at rank `k`.
 pub fn b_len(rows: usize, width: usize, k: usize) -> usize {
-    rows * blocks_per_row(width) * LANES * CHANNELS * k
+    rows * blocks_per_row(width) * block_len(k)
 }
 
 /// Position of `B[pixel (row, col), c, j]` in a band.
 #[inline]
 pub fn b_index(row: usize, col: usize, width: usize, c: usize, j: usize, k: usize) -> usize {
     let block = row * blocks_per_row(width) + col / LANES;
-    ((block * CHANNELS + c) * k + j) * LANES + col % LANES
+    block * block_len(k) + ((c * stored_rank(k) / 2 + j / 2) * LANES + col % LANES) * 2 + j % 2
 }
 
 /// `[V_k | 1/n]` per channel in f32, padded with zero columns to a common rank, plus the i16 scales.
@@ -104,7 +116,7 @@ impl FactorBasis {
                 for (row, vals) in ws.prod[j * p..(j + 1) * p].chunks_exact(width).enumerate() {
                     let row_base = b_index(row, 0, width, c, j, k);
                     for (col, &val) in vals.iter().enumerate() {
-                        let at = row_base + (col / LANES) * LANES * CHANNELS * k + col % LANES;
+                        let at = row_base + (col / LANES) * block_len(k) + (col % LANES) * 2;
                         b[at] = (val * inv).round().clamp(-32767.0, 32767.0) as i16;
                     }
                 }
@@ -144,33 +156,72 @@ impl BandWorkspace {
 }
 
 /// Per-channel weights for one relight: `e_cj = s_cj d_cj` and the weight of `Ī`.
+///
+/// The weights are also kept as integers for the x86 loop ([`super::avx2`]): `e_cj ≈ t_c q_cj`
+/// with `q_cj` an i16 and `t_c = max_j |e_cj| / 32767`, so that `Σ_j B_j q_j` is summed two
+/// components at a time in i32 (a pair sums to at most `2 · 32767²`, below `2³¹`) and converted
+/// once per pair. That rounding moves a relit value by at most `32767 Σ_j |e_cj − t_c q_cj|`, which
+/// [`Relighter::error_bound`] includes whichever loop runs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Relighter {
     pub k: usize,
+    /// Per channel, [`stored_rank`] weights (the padding's is zero).
     e: Vec<f32>,
-    mean_weight: [f32; CHANNELS],
+    /// Per channel, the pairs `(q_j, q_{j+1})` packed as i16s into an i32 (`q_j` low).
+    pub(super) q_pairs: Vec<i32>,
+    pub(super) q_step: [f32; CHANNELS],
+    pub(super) mean_weight: [f32; CHANNELS],
     bound: [f64; CHANNELS],
 }
 
 impl Relighter {
     pub fn new(basis: &FactorBasis, solutions: &[MapSolution]) -> Self {
         assert_eq!(solutions.len(), CHANNELS);
-        let k = basis.k;
-        let mut e = vec![0.0f32; CHANNELS * k];
+        let (k, kp) = (basis.k, stored_rank(basis.k));
+        let mut e = vec![0.0f32; CHANNELS * kp];
         let mut mean_weight = [0.0f32; CHANNELS];
         let mut bound = [0.0f64; CHANNELS];
         for (c, sol) in solutions.iter().enumerate() {
             for (j, &dj) in sol.d.iter().enumerate() {
                 let s = f64::from(basis.scales[c][j]);
-                e[c * k + j] = (s * dj) as f32;
+                e[c * kp + j] = (s * dj) as f32;
                 bound[c] += 0.5 * s * dj.abs();
             }
             mean_weight[c] = sol.mean_weight as f32;
         }
-        Relighter { k, e, mean_weight, bound }
+        Self::from_weights(k, e, mean_weight, bound)
     }
 
-    /// Largest error that i16 storage of `B` can add to a relit value, per channel.
+    /// From the weights themselves: `e` per channel at [`stored_rank`]`(k)` (the padding zero),
+    /// and the bound of the factors' own rounding, to which the integer weights' is added.
+    pub(super) fn from_weights(
+        k: usize,
+        e: Vec<f32>,
+        mean_weight: [f32; CHANNELS],
+        mut bound: [f64; CHANNELS],
+    ) -> Self {
+        let kp = stored_rank(k);
+        assert_eq!(e.len(), CHANNELS * kp);
+        let mut q_pairs = vec![0i32; CHANNELS * kp / 2];
+        let mut q_step = [0.0f32; CHANNELS];
+        for c in 0..CHANNELS {
+            let ec = &e[c * kp..(c + 1) * kp];
+            let t = ec.iter().fold(0.0f32, |m, x| m.max(x.abs())) / 32767.0;
+            let q: Vec<i16> =
+                ec.iter().map(|&x| if t > 0.0 { (x / t).round().clamp(-32767.0, 32767.0) as i16 } else { 0 }).collect();
+            for (dst, pair) in q_pairs[c * kp / 2..(c + 1) * kp / 2].iter_mut().zip(q.chunks_exact(2)) {
+                *dst = i32::from(pair[0] as u16) | (i32::from(pair[1]) << 16);
+            }
+            let t64 = f64::from(t);
+            bound[c] +=
+                32767.0 * ec.iter().zip(&q).map(|(&x, &qj)| (f64::from(x) - t64 * f64::from(qj)).abs()).sum::<f64>();
+            q_step[c] = t;
+        }
+        Relighter { k, e, q_pairs, q_step, mean_weight, bound }
+    }
+
+    /// Largest error that i16 storage of `B` (and the integer weights of the x86 loop) can add to
+    /// a relit value, per channel.
     pub fn error_bound(&self) -> [f64; CHANNELS] {
         self.bound
     }
@@ -200,39 +251,53 @@ impl Relighter {
     }
 }
 
-/// The relight loop over whole rows; `inline(always)` so that the AVX2 entry point compiles it
-/// with its own target features.
+/// Runs `dots` on every block of whole rows and writes `w_c Ī + dots` for the row's pixels (a
+/// row's padded lanes are dropped). `dots(block)` gives `Σ_j B[lane, c, j] e_cj` per channel and
+/// lane. `inline(always)`, so that each loop's entry point compiles it with its own features.
 #[inline(always)]
-pub(super) fn relight_rows(r: &Relighter, b: &[i16], mean: &[f32], out: &mut [f32], width: usize) {
-    let k = r.k;
+pub(super) fn for_each_block(
+    r: &Relighter,
+    b: &[i16],
+    mean: &[f32],
+    out: &mut [f32],
+    width: usize,
+    mut dots: impl FnMut(&[i16], usize) -> [[f32; LANES]; CHANNELS],
+) {
     let bpr = blocks_per_row(width);
-    let block_len = LANES * CHANNELS * k;
+    let len = block_len(r.k);
     for (row, (o_row, m_row)) in
         out.chunks_exact_mut(width * CHANNELS).zip(mean.chunks_exact(width * CHANNELS)).enumerate()
     {
         for blk in 0..bpr {
-            let start = (row * bpr + blk) * block_len;
-            let dots = block_dots(&b[start..start + block_len], &r.e, k);
+            let start = (row * bpr + blk) * len;
+            let d = dots(&b[start..start + len], start);
             let first = blk * LANES;
             for lane in 0..LANES.min(width - first) {
                 let p = (first + lane) * CHANNELS;
                 for c in 0..CHANNELS {
-                    o_row[p + c] = r.mean_weight[c] * m_row[p + c] + dots[c][lane];
+                    o_row[p + c] = r.mean_weight[c] * m_row[p + c] + d[c][lane];
                 }
             }
         }
     }
 }
 
-/// `Σ_j B[lane, c, j] e_cj` for the 8 pixels of one block, all lanes at once.
+/// The portable relight loop, in f32 (NEON's baseline on aarch64 vectorises it).
 #[inline(always)]
-fn block_dots(b: &[i16], e: &[f32], k: usize) -> [[f32; LANES]; CHANNELS] {
+pub(super) fn relight_rows(r: &Relighter, b: &[i16], mean: &[f32], out: &mut [f32], width: usize) {
+    for_each_block(r, b, mean, out, width, |block, _| block_dots(block, &r.e, stored_rank(r.k)));
+}
+
+/// `Σ_j B[lane, c, j] e_cj` for the 8 pixels of one block (stored rank `kp`), all lanes at once.
+#[inline(always)]
+fn block_dots(b: &[i16], e: &[f32], kp: usize) -> [[f32; LANES]; CHANNELS] {
     let mut acc = [[0.0f32; LANES]; CHANNELS];
     for c in 0..CHANNELS {
-        let (rows, _) = b[c * k * LANES..(c + 1) * k * LANES].as_chunks::<LANES>();
-        for (row, &ej) in rows.iter().zip(&e[c * k..(c + 1) * k]) {
+        let (rows, _) = b[c * kp * LANES..(c + 1) * kp * LANES].as_chunks::<{ 2 * LANES }>();
+        let (pairs, _) = e[c * kp..(c + 1) * kp].as_chunks::<2>();
+        for (row, ej) in rows.iter().zip(pairs) {
             for l in 0..LANES {
-                acc[c][l] += f32::from(row[l]) * ej;
+                acc[c][l] += f32::from(row[2 * l]) * ej[0] + f32::from(row[2 * l + 1]) * ej[1];
             }
         }
     }
@@ -279,18 +344,19 @@ mod tests {
         let relighter = Relighter::new(&basis, &sols);
         let mut out = vec![0.0f32; pixels * CHANNELS];
         relighter.relight_band(&b, &mean, &mut out, width);
-        // The portable loop and the dispatched one (AVX2 where the CPU has it) agree.
+        // The portable loop and the dispatched one (AVX2 where the CPU has it, with integer
+        // weights) agree within the bound.
         let mut portable = vec![0.0f32; pixels * CHANNELS];
         relight_rows(&relighter, &b, &mean, &mut portable, width);
-        for (a, p) in out.iter().zip(&portable) {
-            assert!((a - p).abs() <= 1e-5 * (1.0 + p.abs()), "{a} vs {p}");
+        let bound = relighter.error_bound();
+        for (i, (a, p)) in out.iter().zip(&portable).enumerate() {
+            assert!(f64::from((a - p).abs()) <= bound[i % CHANNELS] + 1e-5 * (1.0 + f64::from(p.abs())), "{a} vs {p}");
         }
         // Split over two threads (1 row and 2 rows), the band is the same to the bit.
         let mut par = vec![0.0f32; pixels * CHANNELS];
         relighter.relight_band_par(&b, &mean, &mut par, width);
         assert_eq!(par, out);
 
-        let bound = relighter.error_bound();
         for c in 0..CHANNELS {
             let lambda = sols[c].lambda(&priors[c]);
             for p in 0..pixels {
@@ -305,15 +371,36 @@ mod tests {
     }
 
     #[test]
+    fn b_index_places_every_value_once() {
+        for (k, width, rows) in [(1usize, 13usize, 2usize), (4, 8, 1), (7, 17, 3)] {
+            let mut seen = vec![0u8; b_len(rows, width, k)];
+            for row in 0..rows {
+                for col in 0..blocks_per_row(width) * LANES {
+                    for c in 0..CHANNELS {
+                        for j in 0..stored_rank(k) {
+                            seen[b_index(row, col, width, c, j, k)] += 1;
+                        }
+                    }
+                }
+            }
+            assert!(seen.iter().all(|&s| s == 1), "k {k} width {width}");
+            // A lane's pair of components sits side by side.
+            assert_eq!(b_index(0, 3, width, 1, 3, k), b_index(0, 3, width, 1, 2, k) + 1);
+        }
+    }
+
+    #[test]
     fn block_dots_match_scalar_for_odd_ranks() {
         for k in [1usize, 5, 67] {
-            let b: Vec<i16> = (0..(LANES * CHANNELS * k) as i32).map(|i| (i * 977 % 65535 - 32767) as i16).collect();
-            let e: Vec<f32> = (0..CHANNELS * k).map(|i| (i as f32 * 0.37).sin()).collect();
-            let got = block_dots(&b, &e, k);
+            let kp = stored_rank(k);
+            let b: Vec<i16> = (0..block_len(k) as i32).map(|i| (i * 977 % 65535 - 32767) as i16).collect();
+            let e: Vec<f32> = (0..CHANNELS * kp).map(|i| (i as f32 * 0.37).sin()).collect();
+            let got = block_dots(&b, &e, kp);
             for c in 0..CHANNELS {
                 for lane in 0..LANES {
-                    let want: f64 =
-                        (0..k).map(|j| f64::from(b[(c * k + j) * LANES + lane]) * f64::from(e[c * k + j])).sum();
+                    let want: f64 = (0..kp)
+                        .map(|j| f64::from(b[b_index(0, lane, LANES, c, j, k)]) * f64::from(e[c * kp + j]))
+                        .sum();
                     assert!(
                         (f64::from(got[c][lane]) - want).abs() < 1e-3 * want.abs().max(1.0),
                         "k {k} c {c} lane {lane}"
