@@ -21,6 +21,7 @@ fn main() -> ExitCode {
     // SAFETY: an allocator setting made at start-up, before any thread exists.
     unsafe {
         libc::mallopt(libc::M_ARENA_MAX, 1);
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 1 << 20);
     }
     tracing_subscriber::fmt()
         .with_env_filter(

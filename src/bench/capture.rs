@@ -7,6 +7,7 @@
 //! a lossless code cannot remove, so its level sets the coded size; a real frame's figures
 //! differ with its scene and gain.
 
+use crate::base::transfer::{srgb8_table, srgb_encode};
 use crate::base::Rect;
 use crate::camera::decode::{self, RawPacking};
 use crate::camera::sensor_profile::{Cfa, SensorProfile};
@@ -138,6 +139,32 @@ pub fn run(dir: &Path, width: u32, height: u32, mut emit: impl FnMut(&str, Strin
         format!(
             "16-bit RGB PPM {ppm} (format 1), 12-bit packed without coding {packed} ({:.2} of packed coded)",
             whole.len() as f64 / packed as f64
+        ),
+    );
+
+    // An 8-bit camera (YUYV, MJPEG) of the same size and scene: sRGB codes, decoded as the
+    // camera backends decode them; and the same frame with one value off the codes, which keeps
+    // it at 16 bits as every RGB frame was before.
+    let table = srgb8_table();
+    let mut rgb8 = raw.demosaic();
+    rgb8.data.iter_mut().for_each(|v| *v = table[(srgb_encode(*v) * 255.0).round() as usize]);
+    let encode_rgb = |img: &crate::base::LinearImage| {
+        let mut bytes = Vec::new();
+        packed_frame::write(&mut bytes, &Source::Rgb(img), &[full]).map(|_| bytes)
+    };
+    let (code8_s, eight) = timed(3, || encode_rgb(&rgb8));
+    let eight = eight?;
+    rgb8.data[0] += 1e-4;
+    let (code16_s, sixteen) = timed(3, || encode_rgb(&rgb8));
+    let sixteen = sixteen?;
+    emit(
+        &format!("bytes per {size} capture from an 8-bit RGB camera"),
+        format!(
+            "{} as 8-bit sRGB codes (check + code {:.1} ms), against {} at 16 bits ({:.1} ms)",
+            eight.len(),
+            code8_s * 1e3,
+            sixteen.len(),
+            code16_s * 1e3
         ),
     );
 

@@ -17,8 +17,8 @@ use super::calibrate::Calibration;
 use super::directions::DirectionSet;
 use super::geometry::BallView;
 use super::mask_indices;
-use super::nnls::{fista, product};
-use faer::Mat;
+use super::nnls::{fista, gemm_acc, product};
+use faer::{Accum, Mat};
 
 const CHANNELS: usize = 3;
 
@@ -125,12 +125,18 @@ pub(crate) fn solve_grey_lights(
     let sa: f64 = a.iter().map(|x| x * x).sum();
     let sb: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
     let sc: f64 = b.iter().map(|x| x * x).sum();
-    let dtg = product(d.transpose(), g.as_ref());
-    let gtg = product(g.transpose(), g.as_ref());
-    let q = Mat::<f32>::from_fn(nd, nd, |i, j| {
-        (sa * f64::from(dtd[(i, j)]) + sb * f64::from(dtg[(i, j)] + dtg[(j, i)]) + sc * f64::from(gtg[(i, j)])) as f32
-    });
-    drop((dtg, gtg));
+    // `Q = sa DᵀD + sb (DᵀG + GᵀD) + sc GᵀG`, built in place from `DᵀG` so that no second
+    // N × N product is held beside it (4 MB each at N = 1024).
+    let mut q = product(d.transpose(), g.as_ref());
+    for j in 0..nd {
+        for i in 0..=j {
+            let cross = f64::from(q[(i, j)]) + f64::from(q[(j, i)]);
+            let v = (sa * f64::from(dtd[(i, j)]) + sb * cross) as f32;
+            q[(i, j)] = v;
+            q[(j, i)] = v;
+        }
+    }
+    gemm_acc(q.as_mut(), Accum::Add, g.transpose(), g.as_ref(), sc as f32);
     let rhs_d = product(d.transpose(), data.combine(a).as_ref());
     let rhs_g = product(g.transpose(), data.combine(b).as_ref());
     let rhs = Mat::<f32>::from_fn(nd, data.n(), |k, i| rhs_d[(k, i)] + rhs_g[(k, i)]);

@@ -7,17 +7,23 @@ use faer::{linalg::matmul::matmul, Accum, Mat, MatMut, MatRef, Par};
 
 /// `dst = lhs · rhs`, split over two threads by columns when large.
 pub(crate) fn gemm(dst: MatMut<'_, f32>, lhs: MatRef<'_, f32>, rhs: MatRef<'_, f32>) {
+    gemm_acc(dst, Accum::Replace, lhs, rhs, 1.0);
+}
+
+/// `dst = alpha · lhs · rhs` (`Accum::Replace`) or `dst += alpha · lhs · rhs` (`Accum::Add`),
+/// split over two threads by columns when large.
+pub(crate) fn gemm_acc(dst: MatMut<'_, f32>, accum: Accum, lhs: MatRef<'_, f32>, rhs: MatRef<'_, f32>, alpha: f32) {
     let cols = dst.ncols();
     if cols < 2 || lhs.nrows() * lhs.ncols() * cols < (1 << 22) {
-        matmul(dst, Accum::Replace, lhs, rhs, 1.0, Par::Seq);
+        matmul(dst, accum, lhs, rhs, alpha, Par::Seq);
         return;
     }
     let mid = cols / 2;
     let (a, b) = dst.split_at_col_mut(mid);
     let (ra, rb) = (rhs.subcols(0, mid), rhs.subcols(mid, cols - mid));
     std::thread::scope(|s| {
-        s.spawn(move || matmul(b, Accum::Replace, lhs, rb, 1.0, Par::Seq));
-        matmul(a, Accum::Replace, lhs, ra, 1.0, Par::Seq);
+        s.spawn(move || matmul(b, accum, lhs, rb, alpha, Par::Seq));
+        matmul(a, accum, lhs, ra, alpha, Par::Seq);
     });
 }
 

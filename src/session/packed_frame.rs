@@ -1,5 +1,6 @@
 //! Frames on disk in their sensor's own form (format version 2): a raw sensor's Bayer mosaic at
-//! its bit depth, or RGB at 16 bits, each band of [`Layout::band_rows`] rows coded on its own
+//! its bit depth; RGB as the 8-bit sRGB codes an 8-bit camera gave (YUYV, MJPEG), when every
+//! stored value is exactly one such code decoded; otherwise RGB at 16 bits. Each band of [`Layout::band_rows`] rows coded on its own
 //! ([`super::codec`]: bit-packed, or predicted and Rice-coded where that is smaller) and
 //! CRC-checked, and only the regions relighting reads (the target box and the ball) when the
 //! session has a target box.
@@ -16,6 +17,7 @@
 
 use super::codec::{self, CodecError};
 use super::frame::FrameError;
+use crate::base::transfer::srgb8_table;
 use crate::base::{LinearImage, Rect};
 use crate::camera::decode::demosaic_window;
 use crate::camera::sensor_profile::SensorProfile;
@@ -41,6 +43,9 @@ const MAX_HEADER: u32 = 1 << 22;
 pub enum Layout {
     /// Interleaved linear RGB, `bits` a sample, relative to white at `2^bits − 1`.
     Rgb { bits: u32 },
+    /// Interleaved 8-bit sRGB codes, decoded by [`srgb8_table`]: what an 8-bit camera gave,
+    /// stored without loss in half the bits of [`Layout::Rgb`].
+    Srgb8,
     /// One code a pixel in the sensor's colour filter pattern, turned into RGB by `profile` and
     /// the white-balance `gains` (red, blue) it was captured with.
     Bayer { profile: SensorProfile, gains: [f64; 2] },
@@ -50,6 +55,7 @@ impl Layout {
     fn bits(&self) -> u32 {
         match self {
             Layout::Rgb { bits } => *bits,
+            Layout::Srgb8 => 8,
             Layout::Bayer { profile, .. } => profile.bits,
         }
     }
@@ -58,14 +64,14 @@ impl Layout {
     /// predicted from the left only, so shorter bands code a little longer.
     pub fn band_rows(&self) -> u32 {
         match self {
-            Layout::Rgb { .. } => RGB_BAND_ROWS,
+            Layout::Rgb { .. } | Layout::Srgb8 => RGB_BAND_ROWS,
             Layout::Bayer { .. } => BAYER_BAND_ROWS,
         }
     }
 
     fn samples_per_pixel(&self) -> usize {
         match self {
-            Layout::Rgb { .. } => 3,
+            Layout::Rgb { .. } | Layout::Srgb8 => 3,
             Layout::Bayer { .. } => 1,
         }
     }
@@ -138,7 +144,9 @@ pub fn stored_rects(width: u32, height: u32, keep: Option<&[Rect]>) -> Vec<Rect>
 /// which the capture log keeps.
 pub fn write(w: &mut impl Write, source: &Source<'_>, rects: &[Rect]) -> io::Result<u32> {
     let (width, height) = source.size();
+    let table = srgb8_table();
     let layout = match source {
+        Source::Rgb(img) if is_srgb8(img, rects, &table) => Layout::Srgb8,
         Source::Rgb(_) => Layout::Rgb { bits: 16 },
         Source::Bayer(raw) => Layout::Bayer { profile: raw.profile.clone(), gains: raw.gains },
     };
@@ -159,7 +167,11 @@ pub fn write(w: &mut impl Write, source: &Source<'_>, rects: &[Rect]) -> io::Res
                     Source::Rgb(img) => {
                         let start = (row as usize * width as usize + rect.x as usize) * 3;
                         let px = &img.data[start..start + rect.w as usize * 3];
-                        samples.extend(px.iter().map(|&v| (v.clamp(0.0, 1.0) * 65535.0 + 0.5) as u16));
+                        if layout == Layout::Srgb8 {
+                            samples.extend(px.iter().map(|&v| u16::from(srgb8_code(&table, v).unwrap_or(0))));
+                        } else {
+                            samples.extend(px.iter().map(|&v| (v.clamp(0.0, 1.0) * 65535.0 + 0.5) as u16));
+                        }
                     }
                     Source::Bayer(raw) => {
                         let start = row as usize * width as usize + rect.x as usize;
@@ -187,6 +199,23 @@ pub fn write(w: &mut impl Write, source: &Source<'_>, rects: &[Rect]) -> io::Res
     Ok(crc)
 }
 
+/// The 8-bit sRGB code that `table` decodes to exactly `v`, if there is one (the table rises).
+fn srgb8_code(table: &[f32; 256], v: f32) -> Option<u8> {
+    let i = table.partition_point(|&t| t < v);
+    (i < table.len() && table[i] == v).then_some(i as u8)
+}
+
+/// Whether every value of `img` inside `rects` is an 8-bit sRGB code decoded.
+fn is_srgb8(img: &LinearImage, rects: &[Rect], table: &[f32; 256]) -> bool {
+    let width = img.width as usize;
+    rects.iter().all(|r| {
+        (r.y..r.y + r.h).all(|row| {
+            let start = (row as usize * width + r.x as usize) * 3;
+            img.data[start..start + r.w as usize * 3].iter().all(|&v| srgb8_code(table, v).is_some())
+        })
+    })
+}
+
 /// Whether the file starts as a packed frame does.
 pub fn is_packed(path: &Path) -> bool {
     let mut magic = [0u8; 8];
@@ -200,9 +229,9 @@ pub struct PackedReader {
     pub header: Header,
     data_offset: u64,
     /// The last decoded band: (region, band) and its samples; training reads bands of its own
-    /// height, so neighbouring reads share bands.
+    /// height, so neighbouring reads share bands. (The rows a read gathers from it are not kept:
+    /// 272 readers kept 5.6 MB of them at 2592 wide.)
     cache: Option<((usize, usize), Vec<u16>)>,
-    window: Vec<u16>,
 }
 
 impl PackedReader {
@@ -238,7 +267,7 @@ impl PackedReader {
         let header: Header = serde_json::from_slice(&json).map_err(|e| fmt_err(format!("bad header: {e}")))?;
         let data_offset = 12 + u64::from(hlen) + 4;
         validate(&header, len - data_offset).map_err(fmt_err)?;
-        Ok(PackedReader { path: path.to_owned(), file, header, data_offset, cache: None, window: Vec::new() })
+        Ok(PackedReader { path: path.to_owned(), file, header, data_offset, cache: None })
     }
 
     pub fn path(&self) -> &Path {
@@ -259,26 +288,32 @@ impl PackedReader {
         };
         let rect = self.header.regions[ri].rect;
         match self.header.layout.clone() {
-            Layout::Rgb { bits } => {
-                let scale = 1.0 / ((1u32 << bits) - 1) as f32;
-                let mut window = std::mem::take(&mut self.window);
+            layout @ (Layout::Rgb { .. } | Layout::Srgb8) => {
+                let mut window = Vec::new();
                 self.samples(ri, y0, y1, &mut window)?;
                 let row_len = rect.w as usize * 3;
-                for (r, dst) in out.chunks_exact_mut(w as usize * 3).enumerate() {
-                    let src = &window[r * row_len + (x0 - rect.x) as usize * 3..][..w as usize * 3];
-                    dst.iter_mut().zip(src).for_each(|(d, &s)| *d = f32::from(s) * scale);
+                let rows = out.chunks_exact_mut(w as usize * 3).enumerate();
+                let src = |r: usize| &window[r * row_len + (x0 - rect.x) as usize * 3..][..w as usize * 3];
+                if let Layout::Rgb { bits } = layout {
+                    let scale = 1.0 / ((1u32 << bits) - 1) as f32;
+                    for (r, dst) in rows {
+                        dst.iter_mut().zip(src(r)).for_each(|(d, &s)| *d = f32::from(s) * scale);
+                    }
+                } else {
+                    let table = srgb8_table();
+                    for (r, dst) in rows {
+                        dst.iter_mut().zip(src(r)).for_each(|(d, &s)| *d = table[usize::from(s).min(255)]);
+                    }
                 }
-                self.window = window;
             }
             Layout::Bayer { profile, gains } => {
                 // The rows a demosaic reads: one beyond each side, inside the region.
                 let ya = y0.saturating_sub(1).max(rect.y);
                 let yb = (y1 + 1).min(rect.y + rect.h);
-                let mut window = std::mem::take(&mut self.window);
+                let mut window = Vec::new();
                 self.samples(ri, ya, yb, &mut window)?;
                 let win = Rect { x: rect.x, y: ya, w: rect.w, h: yb - ya };
                 demosaic_window(&window, win, want, &profile, gains, out);
-                self.window = window;
             }
         }
         Ok(())
@@ -477,6 +512,37 @@ mod tests {
         let all = r.read_all().unwrap();
         assert_eq!((all.pixel(0, 0), all.pixel(12, 12)[0] > 0.0), ([0.0; 3], true));
         assert!(matches!(PackedReader::open(&path, Some(crc ^ 1)), Err(FrameError::Checksum { .. })));
+    }
+
+    /// An 8-bit camera's frame (values decoded from 8-bit sRGB) is stored as its codes, reads
+    /// back value for value, and takes at most half the bytes of 16 bits; one value that is no
+    /// such code keeps the frame at 16 bits.
+    #[test]
+    fn eight_bit_srgb_frames_are_stored_as_their_codes() {
+        let table = srgb8_table();
+        let mut img = LinearImage::new(33, 21);
+        let mut rng = Rng::new(8);
+        img.data
+            .iter_mut()
+            .enumerate()
+            .for_each(|(i, v)| *v = table[(i / 3 % 33 * 7 + (rng.uniform() * 9.0) as usize) % 256]);
+        let header = |path: &Path| PackedReader::open(path, None).unwrap().header;
+        let (_d, path, crc) = stored(&Source::Rgb(&img), None);
+        assert_eq!(header(&path).layout, Layout::Srgb8);
+        let back = PackedReader::open(&path, Some(crc)).unwrap().read_all().unwrap();
+        assert_eq!(back.data, img.data);
+        let eight = std::fs::metadata(&path).unwrap().len();
+
+        img.data[100] = (img.data[100] + table[img.data[100].to_bits() as usize % 200 + 1]) * 0.5 + 1e-4;
+        let (_d2, path16, _) = stored(&Source::Rgb(&img), None);
+        assert_eq!(header(&path16).layout, Layout::Rgb { bits: 16 });
+        let sixteen = std::fs::metadata(&path16).unwrap().len();
+        assert!(2 * eight <= sixteen + 64, "8-bit {eight} bytes against 16-bit {sixteen}");
+        // Only the stored regions decide: the odd value outside a target box does not count.
+        let target = Rect { x: 20, y: 10, w: 10, h: 8 };
+        let (_d3, boxed, _) = stored(&Source::Rgb(&img), Some(&[target]));
+        assert_eq!(header(&boxed).layout, Layout::Srgb8);
+        assert!(srgb8_code(&table, f32::NAN).is_none() && srgb8_code(&table, 2.0).is_none());
     }
 
     #[test]
