@@ -52,9 +52,79 @@ pub fn srgb8_table() -> [f32; 256] {
     t
 }
 
+/// The inverse of [`srgb8_table`] on its own values: which 8-bit code, if any, decodes to exactly
+/// a given f32. Values are bucketed by their top 16 bits (exponent and 7 mantissa bits: 0.78 %
+/// wide), and neighbouring codes lie at least 0.94 % apart, so a bucket's first code at or above
+/// its lower edge, or the next, is the only candidate.
+pub struct Srgb8Inverse {
+    table: [f32; 256],
+    first: Vec<u8>,
+}
+
+impl Srgb8Inverse {
+    /// Buckets up to and including 1.0 (`0x3F80_0000 >> 16`).
+    const BUCKETS: u32 = (0x3F80_0000 >> 16) + 1;
+
+    pub fn new() -> Self {
+        let table = srgb8_table();
+        let mut first = Vec::with_capacity(Self::BUCKETS as usize);
+        let mut c = 0usize;
+        for b in 0..Self::BUCKETS {
+            let lower = f32::from_bits(b << 16);
+            while c < 255 && table[c] < lower {
+                c += 1;
+            }
+            first.push(c as u8);
+        }
+        Srgb8Inverse { table, first }
+    }
+
+    /// The code that decodes to exactly `v`.
+    #[inline]
+    pub fn code(&self, v: f32) -> Option<u8> {
+        let c = usize::from(*self.first.get((v.to_bits() >> 16) as usize)?);
+        if self.table[c] == v {
+            Some(c as u8)
+        } else if c < 255 && self.table[c + 1] == v {
+            Some(c as u8 + 1)
+        } else {
+            None
+        }
+    }
+
+    pub fn table(&self) -> &[f32; 256] {
+        &self.table
+    }
+}
+
+impl Default for Srgb8Inverse {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_inverse_finds_every_code_and_nothing_between() {
+        let inv = Srgb8Inverse::new();
+        let t = srgb8_table();
+        for c in 0..256 {
+            assert_eq!(inv.code(t[c]), Some(c as u8), "code {c}");
+            if c < 255 {
+                let mid = 0.5 * (t[c] + t[c + 1]);
+                assert_eq!(inv.code(mid), None);
+                assert_eq!(inv.code(f32::from_bits(t[c].to_bits() + 1)), None);
+            }
+        }
+        // Neighbouring codes are further apart than a bucket is wide, as the lookup assumes.
+        assert!((2..256).all(|c| t[c] / t[c - 1] > 1.0 + 1.0 / 128.0));
+        for v in [f32::NAN, -0.5, 1.0000001, 2.0, f32::INFINITY] {
+            assert_eq!(inv.code(v), None, "{v}");
+        }
+    }
 
     #[test]
     fn srgb_round_trips_and_hits_reference_points() {

@@ -17,7 +17,7 @@
 
 use super::codec::{self, CodecError};
 use super::frame::FrameError;
-use crate::base::transfer::srgb8_table;
+use crate::base::transfer::{srgb8_table, Srgb8Inverse};
 use crate::base::{LinearImage, Rect};
 use crate::camera::decode::demosaic_window;
 use crate::camera::sensor_profile::SensorProfile;
@@ -144,9 +144,9 @@ pub fn stored_rects(width: u32, height: u32, keep: Option<&[Rect]>) -> Vec<Rect>
 /// which the capture log keeps.
 pub fn write(w: &mut impl Write, source: &Source<'_>, rects: &[Rect]) -> io::Result<u32> {
     let (width, height) = source.size();
-    let table = srgb8_table();
+    let inverse = Srgb8Inverse::new();
     let layout = match source {
-        Source::Rgb(img) if is_srgb8(img, rects, &table) => Layout::Srgb8,
+        Source::Rgb(img) if is_srgb8(img, rects, &inverse) => Layout::Srgb8,
         Source::Rgb(_) => Layout::Rgb { bits: 16 },
         Source::Bayer(raw) => Layout::Bayer { profile: raw.profile.clone(), gains: raw.gains },
     };
@@ -168,7 +168,7 @@ pub fn write(w: &mut impl Write, source: &Source<'_>, rects: &[Rect]) -> io::Res
                         let start = (row as usize * width as usize + rect.x as usize) * 3;
                         let px = &img.data[start..start + rect.w as usize * 3];
                         if layout == Layout::Srgb8 {
-                            samples.extend(px.iter().map(|&v| u16::from(srgb8_code(&table, v).unwrap_or(0))));
+                            samples.extend(px.iter().map(|&v| u16::from(inverse.code(v).unwrap_or(0))));
                         } else {
                             samples.extend(px.iter().map(|&v| (v.clamp(0.0, 1.0) * 65535.0 + 0.5) as u16));
                         }
@@ -199,19 +199,13 @@ pub fn write(w: &mut impl Write, source: &Source<'_>, rects: &[Rect]) -> io::Res
     Ok(crc)
 }
 
-/// The 8-bit sRGB code that `table` decodes to exactly `v`, if there is one (the table rises).
-fn srgb8_code(table: &[f32; 256], v: f32) -> Option<u8> {
-    let i = table.partition_point(|&t| t < v);
-    (i < table.len() && table[i] == v).then_some(i as u8)
-}
-
 /// Whether every value of `img` inside `rects` is an 8-bit sRGB code decoded.
-fn is_srgb8(img: &LinearImage, rects: &[Rect], table: &[f32; 256]) -> bool {
+fn is_srgb8(img: &LinearImage, rects: &[Rect], inverse: &Srgb8Inverse) -> bool {
     let width = img.width as usize;
     rects.iter().all(|r| {
         (r.y..r.y + r.h).all(|row| {
             let start = (row as usize * width + r.x as usize) * 3;
-            img.data[start..start + r.w as usize * 3].iter().all(|&v| srgb8_code(table, v).is_some())
+            img.data[start..start + r.w as usize * 3].iter().all(|&v| inverse.code(v).is_some())
         })
     })
 }
@@ -542,7 +536,6 @@ mod tests {
         let target = Rect { x: 20, y: 10, w: 10, h: 8 };
         let (_d3, boxed, _) = stored(&Source::Rgb(&img), Some(&[target]));
         assert_eq!(header(&boxed).layout, Layout::Srgb8);
-        assert!(srgb8_code(&table, f32::NAN).is_none() && srgb8_code(&table, 2.0).is_none());
     }
 
     #[test]
