@@ -33,7 +33,13 @@ pub fn probe_data(m: usize, n: usize, seed: u64) -> Vec<f64> {
 }
 
 /// Median of `reps` timings of `f`, in seconds.
-pub fn median_seconds(reps: usize, mut f: impl FnMut()) -> f64 {
+pub fn median_seconds(reps: usize, f: impl FnMut()) -> f64 {
+    let t = sorted_seconds(reps, f);
+    t[t.len() / 2]
+}
+
+/// The times of `reps` runs of `f` (at least one), shortest first.
+pub fn sorted_seconds(reps: usize, mut f: impl FnMut()) -> Vec<f64> {
     let mut t: Vec<f64> = (0..reps.max(1))
         .map(|_| {
             let t0 = Instant::now();
@@ -42,7 +48,7 @@ pub fn median_seconds(reps: usize, mut f: impl FnMut()) -> f64 {
         })
         .collect();
     t.sort_by(f64::total_cmp);
-    t[t.len() / 2]
+    t
 }
 
 /// Trains the three channel priors in parallel (as `train` does) and returns them.
@@ -60,35 +66,33 @@ pub fn train_three(data: &[f64], m: usize, n: usize, method: PcaMethod, rank: us
     })
 }
 
-/// Read bandwidth in bytes/s over `bytes` of memory with `threads` threads (best of 3).
+/// Read bandwidth in bytes/s over `buf` with `threads` threads (best of [`REPS`]).
 pub fn read_bandwidth(buf: &[u64], threads: usize) -> f64 {
     let chunk = buf.len().div_ceil(threads);
-    let best = (0..3)
-        .map(|_| {
-            let t0 = Instant::now();
-            let total: u64 = std::thread::scope(|s| {
-                let h: Vec<_> = buf
-                    .chunks(chunk)
-                    .map(|c| s.spawn(move || c.iter().fold(0u64, |a, &x| a.wrapping_add(x))))
-                    .collect();
-                h.into_iter().map(|h| h.join().expect("bandwidth thread")).fold(0, u64::wrapping_add)
-            });
-            std::hint::black_box(total);
-            t0.elapsed().as_secs_f64()
-        })
-        .fold(f64::INFINITY, f64::min);
-    (buf.len() * 8) as f64 / best
+    let t = sorted_seconds(REPS, || {
+        let total: u64 = std::thread::scope(|s| {
+            let h: Vec<_> =
+                buf.chunks(chunk).map(|c| s.spawn(move || c.iter().fold(0u64, |a, &x| a.wrapping_add(x)))).collect();
+            h.into_iter().map(|h| h.join().expect("bandwidth thread")).fold(0, u64::wrapping_add)
+        });
+        std::hint::black_box(total);
+    });
+    (buf.len() * 8) as f64 / t[0]
 }
 
+/// Runs of the bandwidth and relight figures: both are reported at their best, so that they are
+/// compared alike (the relight's median is printed too).
+const REPS: usize = 5;
+
 /// Relights a `width × height` image from random rank-`k` factors with two threads, as
-/// `relight` does. Returns (seconds, bytes of factors read).
+/// `relight` does. Returns (best seconds, median seconds, bytes of factors read).
 pub fn relight_in_memory(
     width: usize,
     height: usize,
     k: usize,
     priors: &[ChannelPrior],
     sols: &[MapSolution],
-) -> (f64, usize) {
+) -> (f64, f64, usize) {
     let basis = FactorBasis::new(priors);
     assert_eq!(basis.k, k, "priors must have rank k");
     let relighter = Relighter::new(&basis, sols);
@@ -96,11 +100,11 @@ pub fn relight_in_memory(
     let b: Vec<i16> = (0..b_len(height, width, k)).map(|_| ((rng.uniform() - 0.5) * 20000.0) as i16).collect();
     let mean: Vec<f32> = (0..width * height * CHANNELS).map(|_| rng.uniform() as f32).collect();
     let mut out = vec![0.0f32; width * height * CHANNELS];
-    let secs = median_seconds(5, || {
+    let t = sorted_seconds(REPS, || {
         relighter.relight_band_par(&b, &mean, &mut out, width);
     });
     std::hint::black_box(&out);
-    (secs, b.len() * 2 + mean.len() * 4)
+    (t[0], t[t.len() / 2], b.len() * 2 + mean.len() * 4)
 }
 
 /// A line of the report.
@@ -152,19 +156,20 @@ pub fn run_compute(mut report: impl FnMut(Figure)) {
     let bw1 = read_bandwidth(&big, 1);
     let bw2 = read_bandwidth(&big, 2);
     fig(
-        "memory read bandwidth, 2 GiB, 1 thread / 2 threads".into(),
+        format!("memory read bandwidth, 2 GiB, 1 thread / 2 threads, best of {REPS}"),
         format!("{:.1} / {:.1} GB/s", bw1 / 1e9, bw2 / 1e9),
     );
     drop(big);
     for (w, h) in [(708usize, 560usize), (2592, 1944)] {
-        let (secs, bytes) = relight_in_memory(w, h, 64, &priors, &sols);
+        let (best, median, bytes) = relight_in_memory(w, h, 64, &priors, &sols);
         fig(
-            format!("relight {w}x{h} from i16 factors, k = 64, 2 threads"),
+            format!("relight {w}x{h} from i16 factors, k = 64, 2 threads, best / median of {REPS}"),
             format!(
-                "{:.1} ms ({:.2} GB read, {:.0} % of the 2-thread bandwidth)",
-                secs * 1e3,
+                "{:.1} / {:.1} ms ({:.2} GB read; at best {:.0} % of the 2-thread bandwidth)",
+                best * 1e3,
+                median * 1e3,
                 bytes as f64 / 1e9,
-                100.0 * bytes as f64 / secs / bw2
+                100.0 * bytes as f64 / best / bw2
             ),
         );
     }
