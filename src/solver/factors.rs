@@ -14,8 +14,9 @@
 //! `B` is kept as i16 with one scale per (channel, component): frames are relative to white, so
 //! `I_i ∈ [0, 1]` and `B[p, j] ∈ [−Σ V⁻_ij, Σ V⁺_ij]`; `s_j = max(Σ V⁺, Σ V⁻) / 32767` can never
 //! overflow, and no pre-pass over the frames is needed. Each stored value is off by at most `s_j/2`,
-//! so a relit pixel is off by at most `Σ_j |d_j| s_j / 2` ([`Relighter::error_bound`]) beyond f32
-//! rounding; `Ī` is kept in f32.
+//! so a relit pixel is off by at most `Σ_j |d_j| s_j / 2` beyond f32 rounding, plus the integer
+//! weights' rounding on x86 ([`Relighter`]; [`Relighter::error_bound`] is the sum); `Ī` is kept
+//! in f32.
 
 use super::{ChannelPrior, MapSolution};
 use crate::base::bands;
