@@ -92,7 +92,7 @@ pub fn demosaic_window(
 
 /// The sensor's colour matrix (camera RGB to linear sRGB primaries) applied to `rgb`, negative
 /// results clipped to 0.
-fn apply_matrix(profile: &SensorProfile, rgb: [f32; 3]) -> [f32; 3] {
+pub fn apply_matrix(profile: &SensorProfile, rgb: [f32; 3]) -> [f32; 3] {
     match profile.colour_matrix {
         None => rgb,
         Some(m) => {

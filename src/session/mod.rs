@@ -23,6 +23,7 @@ pub mod eval;
 
 pub mod factors;
 pub mod frame;
+pub mod frame_preview;
 pub mod import;
 pub mod known_lights;
 

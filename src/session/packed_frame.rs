@@ -17,6 +17,7 @@
 
 use super::codec::{self, CodecError};
 use super::frame::FrameError;
+use super::frame_preview;
 use crate::base::transfer::{srgb8_table, Srgb8Inverse};
 use crate::base::{LinearImage, Rect};
 use crate::camera::decode::demosaic_window;
@@ -105,6 +106,17 @@ pub struct Header {
     pub layout: Layout,
     pub band_rows: u32,
     pub regions: Vec<Region>,
+    /// A small picture of the whole frame, when the regions do not cover it
+    /// ([`super::frame_preview`]; frames written before it have none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub preview: Option<Preview>,
+}
+
+/// Where a frame's preview is: one band of 8-bit sRGB codes, `scale × scale` pixels a code.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Preview {
+    pub scale: u32,
+    pub band: Band,
 }
 
 /// What a frame stores: its pixels in their sensor's form.
@@ -188,7 +200,17 @@ pub fn write(w: &mut impl Write, source: &Source<'_>, rects: &[Rect]) -> io::Res
         }
         regions.push(Region { rect, bands });
     }
-    let header = Header { width, height, layout, band_rows, regions };
+    let whole = rects.iter().any(|r| r.w == width && r.h == height);
+    let preview = (!whole).then(|| {
+        let scale = frame_preview::scale(width, height);
+        let (pw, _) = frame_preview::size(width, height, scale);
+        let offset = data.len();
+        let lay = codec::Layout { bits: 8, row_len: pw as usize * 3, left: 3, up: 1 };
+        codec::encode(&frame_preview::codes(source, scale), &lay, &mut data);
+        let bytes = &data[offset..];
+        Preview { scale, band: Band { offset: offset as u64, len: bytes.len() as u32, crc: crc32fast::hash(bytes) } }
+    });
+    let header = Header { width, height, layout, band_rows, regions, preview };
     let json = serde_json::to_vec(&header).map_err(io::Error::other)?;
     let crc = crc32fast::hash(&json);
     w.write_all(MAGIC)?;
@@ -335,16 +357,13 @@ impl PackedReader {
     fn band(&mut self, ri: usize, b: usize, rows: u32, lay: &codec::Layout) -> Result<&[u16], FrameError> {
         if self.cache.as_ref().is_none_or(|(key, _)| *key != (ri, b)) {
             let band = self.header.regions[ri].bands[b];
-            let io_err = |source| FrameError::Io { path: self.path.clone(), source };
             // Read, checked and decoded, then let go: only the decoded band is kept.
-            let mut bytes = vec![0u8; band.len as usize];
-            self.file.seek(SeekFrom::Start(self.data_offset + band.offset)).map_err(io_err)?;
-            self.file.read_exact(&mut bytes).map_err(io_err)?;
             let rect = self.header.regions[ri].rect;
             let row0 = rect.y + b as u32 * self.header.band_rows;
-            if crc32fast::hash(&bytes) != band.crc {
-                return Err(FrameError::Checksum { path: self.path.clone(), row0, row1: row0 + rows });
-            }
+            let bytes = self.band_bytes(band).map_err(|e| match e {
+                BandRead::Io(source) => FrameError::Io { path: self.path.clone(), source },
+                BandRead::Crc => FrameError::Checksum { path: self.path.clone(), row0, row1: row0 + rows },
+            })?;
             let mut samples = self.cache.take().map(|(_, v)| v).unwrap_or_default();
             samples.resize(rows as usize * lay.row_len, 0);
             codec::decode(&bytes, lay, &mut samples).map_err(|e: CodecError| FrameError::Format {
@@ -356,9 +375,39 @@ impl PackedReader {
         Ok(self.cache.as_ref().map(|(_, v)| v.as_slice()).unwrap_or(&[]))
     }
 
-    /// The whole frame: its stored regions, black elsewhere.
+    /// A band's bytes, checked against its CRC.
+    fn band_bytes(&mut self, band: Band) -> Result<Vec<u8>, BandRead> {
+        let mut bytes = vec![0u8; band.len as usize];
+        self.file.seek(SeekFrom::Start(self.data_offset + band.offset)).map_err(BandRead::Io)?;
+        self.file.read_exact(&mut bytes).map_err(BandRead::Io)?;
+        if crc32fast::hash(&bytes) != band.crc {
+            return Err(BandRead::Crc);
+        }
+        Ok(bytes)
+    }
+
+    fn damaged(&self, e: BandRead, what: &str) -> FrameError {
+        match e {
+            BandRead::Io(source) => FrameError::Io { path: self.path.clone(), source },
+            BandRead::Crc => FrameError::Format { path: self.path.clone(), why: format!("{what} fails its checksum") },
+        }
+    }
+
+    /// The whole frame: its stored regions, and elsewhere its preview (black without one).
     pub fn read_all(&mut self) -> Result<LinearImage, FrameError> {
-        let mut img = LinearImage::new(self.header.width, self.header.height);
+        let (width, height) = (self.header.width, self.header.height);
+        let mut img = match self.header.preview {
+            Some(p) => {
+                let (pw, ph) = frame_preview::size(width, height, p.scale);
+                let lay = codec::Layout { bits: 8, row_len: pw as usize * 3, left: 3, up: 1 };
+                let bytes = self.band_bytes(p.band).map_err(|e| self.damaged(e, "the preview"))?;
+                let mut codes = vec![0u16; lay.row_len * ph as usize];
+                codec::decode(&bytes, &lay, &mut codes)
+                    .map_err(|e| FrameError::Format { path: self.path.clone(), why: format!("the preview: {e}") })?;
+                frame_preview::expand(&codes, width, height, p.scale)
+            }
+            None => LinearImage::new(width, height),
+        };
         let rects: Vec<Rect> = self.header.regions.iter().map(|r| r.rect).collect();
         for r in rects {
             let mut px = vec![0.0f32; r.w as usize * r.h as usize * 3];
@@ -370,6 +419,12 @@ impl PackedReader {
         }
         Ok(img)
     }
+}
+
+/// Why a band could not be read.
+enum BandRead {
+    Io(io::Error),
+    Crc,
 }
 
 fn contains(outer: &Rect, inner: &Rect) -> bool {
@@ -410,12 +465,24 @@ fn validate(h: &Header, data_len: u64) -> Result<(), String> {
             ));
         }
     }
+    if let Some(p) = h.preview {
+        if p.scale == 0 || p.scale > h.width.max(h.height).max(2) {
+            return Err(format!("preview scale {} for a {}x{} frame", p.scale, h.width, h.height));
+        }
+        if p.band.offset + u64::from(p.band.len) > data_len {
+            return Err(format!(
+                "the preview ends at byte {} of {data_len} (truncated?)",
+                p.band.offset + u64::from(p.band.len)
+            ));
+        }
+    }
     Ok(())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::base::transfer::srgb_encode;
     use crate::camera::decode::demosaic;
     use crate::camera::sensor_profile::Cfa;
     use crate::rng::Rng;
@@ -503,9 +570,62 @@ mod tests {
             Err(FrameError::NotStored { stored, .. }) => assert_eq!(stored, vec![Rect { x: 9, y: 9, w: 14, h: 14 }]),
             other => panic!("expected NotStored, got {other:?}"),
         }
+        // The whole frame: the stored box as stored, elsewhere the preview: the average of four
+        // 2 × 2 cells of each 8 × 8 block.
         let all = r.read_all().unwrap();
-        assert_eq!((all.pixel(0, 0), all.pixel(12, 12)[0] > 0.0), ([0.0; 3], true));
+        assert_eq!(all.pixel(12, 12)[..], read_box(&mut r, 12, 12)[..]);
+        let cell = |i: u32| (4 * (i / 4 % 2) + i % 2, 4 * (i / 8) + i / 2 % 2);
+        for c in 0..3 {
+            let avg = (0..16).map(|i| img.pixel(cell(i).0, cell(i).1)[c]).sum::<f32>() / 16.0;
+            let (got, want) = (srgb_encode(all.pixel(0, 0)[c]), srgb_encode(avg));
+            assert!((got - want).abs() <= 0.5 / 255.0 + 1e-5, "channel {c}: {got} vs {want}");
+        }
         assert!(matches!(PackedReader::open(&path, Some(crc ^ 1)), Err(FrameError::Checksum { .. })));
+    }
+
+    fn read_box(r: &mut PackedReader, x: u32, y: u32) -> Vec<f32> {
+        let mut px = vec![0.0; 3];
+        r.read_rows(y, y + 1, x, 1, &mut px).unwrap();
+        px
+    }
+
+    /// A raw frame stored as a target box and a ball keeps a preview of the rest: `read_all`
+    /// shows it outside the regions, near the whole demosaic's block averages; a damaged preview
+    /// fails `read_all` by name and leaves the regions readable.
+    #[test]
+    fn cropped_frames_keep_a_preview_of_the_whole_frame() {
+        let m = raw(96, 70, 3);
+        let full = demosaic(&m.codes, m.width, m.height, &m.profile, m.gains);
+        let target = Rect { x: 30, y: 20, w: 20, h: 20 };
+        let (_d, path, crc) = stored(&Source::Bayer(&m), Some(&[target]));
+        let mut r = PackedReader::open(&path, Some(crc)).unwrap();
+        let p = r.header.preview.expect("a cropped frame has a preview");
+        assert_eq!(p.scale, 8);
+        let all = r.read_all().unwrap();
+        for (x, y) in [(0u32, 0u32), (10, 60), (80, 7), (95, 63)] {
+            let (bx, by) = (x / 8 * 8, y / 8 * 8);
+            // The four 2 × 2 cells at the block's corner, half-way across, down and both.
+            let cell = |i: u32| (bx + 4 * (i / 4 % 2) + i % 2, by + 4 * (i / 8) + i / 2 % 2);
+            for c in 0..3 {
+                let avg = (0..16).map(|i| full.pixel(cell(i).0, cell(i).1)[c]).sum::<f32>() / 16.0;
+                let (got, want) = (srgb_encode(all.pixel(x, y)[c]), srgb_encode(avg));
+                assert!((got - want).abs() < 0.06, "({x}, {y}) channel {c}: {got} vs {want}");
+            }
+        }
+        assert_eq!(all.pixel(35, 25)[..], read_box(&mut r, 35, 25)[..]);
+        // The whole frame stored: no preview.
+        let (_d2, whole, _) = stored(&Source::Bayer(&m), None);
+        assert_eq!(PackedReader::open(&whole, None).unwrap().header.preview, None);
+
+        let mut bytes = std::fs::read(&path).unwrap();
+        let at = bytes.len() - 3;
+        bytes[at] ^= 0x10;
+        std::fs::write(&path, &bytes).unwrap();
+        let mut r = PackedReader::open(&path, Some(crc)).unwrap();
+        let e = r.read_all().unwrap_err().to_string();
+        assert!(e.contains("preview"), "{e}");
+        let mut out = vec![0.0; 20 * 20 * 3];
+        r.read_rows(20, 40, 30, 20, &mut out).unwrap();
     }
 
     /// An 8-bit camera's frame (values decoded from 8-bit sRGB) is stored as its codes, reads
