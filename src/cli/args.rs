@@ -143,6 +143,14 @@ pub enum Command {
         out: PathBuf,
         #[arg(long)]
         coefficients: Option<PathBuf>,
+        /// How pixels that clipped in some captures are relit: `censored` (the captures that
+        /// clipped there are predicted from the others, at least white), `restricted` (λ solved
+        /// without them) or `off`.
+        #[arg(long, default_value = "censored")]
+        clip_aware: probelight::session::relight::ClipMode,
+        /// Same as `--clip-aware off`: every pixel through the factors, clipped values as they are.
+        #[arg(long)]
+        no_clip_aware: bool,
     },
     /// Speed and memory figures on this machine (never asserted, only reported).
     Bench {

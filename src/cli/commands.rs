@@ -117,6 +117,8 @@ pub fn dispatch(cmd: Command) -> CliResult {
             second_pass,
             out,
             coefficients,
+            clip_aware,
+            no_clip_aware,
         } => {
             let source = if let Some(p) = probe_photo {
                 ProbeSource::Photo(p)
@@ -137,7 +139,8 @@ pub fn dispatch(cmd: Command) -> CliResult {
                 return Err("give one of --probe-photo, --probe-image, --light or --envmap".into());
             };
             let s = Session::open_read_only(&session)?;
-            let trained = Trained::load(&s)?;
+            let mut trained = Trained::load(&s)?;
+            trained.clip_mode = if no_clip_aware { relight::ClipMode::Off } else { clip_aware };
             let choice = eta;
             if let Some(p) = second_pass {
                 if !(p.is_finite() && p > 0.0) {
@@ -158,6 +161,14 @@ pub fn dispatch(cmd: Command) -> CliResult {
                 relit.eta_by,
                 relit.written.error_bound.iter().cloned().fold(0.0, f64::max)
             );
+            if let Some(c) = relit.written.clip {
+                println!(
+                    "{} pixels that clipped in some captures relit without them ({} restricted solves{})",
+                    c.pixels,
+                    c.solves,
+                    if c.none_left > 0 { format!(", {} clipped in every capture", c.none_left) } else { String::new() }
+                );
+            }
             if let Some(w) = relit.warning() {
                 eprintln!("warning: {w}");
             }

@@ -55,6 +55,14 @@ pub fn format_report(r: &EvalReport) -> String {
         return s;
     }
     let _ = writeln!(s, "\n## Fidelity against ground truth (PSNR in dB, peak = sensor white)\n");
+    if let Some(c) = r.clip {
+        let _ = writeln!(
+            s,
+            "{:.1} % of the target's pixels clip in at least one capture ({:.1} captures on average where they do).\n",
+            100.0 * c.fraction(),
+            c.mean_captures()
+        );
+    }
     let methods: Vec<&str> = r.truth[0].scores.iter().map(|x| x.method.as_str()).collect();
     let _ = write!(s, "| method |");
     for l in &r.truth {

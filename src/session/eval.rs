@@ -10,7 +10,7 @@
 //! Leave-one-out uses [`crate::solver::loo`] on the centred `R`; its baselines are the mean of the
 //! other captures (`‖I_j − Ī_{−j}‖² = (n/(n−1))² G_jj`) and the capture nearest in probe space.
 
-use super::relight::{self, ProbeSource, Trained};
+use super::relight::{self, ClipMode, ProbeSource, Trained};
 use super::{Session, SessionError};
 use crate::base::Transfer;
 use crate::image_io::{self, ImageIoError};
@@ -55,6 +55,8 @@ pub struct LightScores {
 pub struct EvalReport {
     pub n: usize,
     pub pixels: usize,
+    /// Where the captures clipped, if the factors record it.
+    pub clip: Option<super::clip_map::ClipMeta>,
     pub loo_eta: f64,
     pub loo: Vec<Score>,
     pub truth: Vec<LightScores>,
@@ -62,6 +64,12 @@ pub struct EvalReport {
 
 /// The method name of the synthetic-probe row of the truth table.
 pub const SYNTHETIC_ROW: &str = "probelight synthetic probe (--light / --envmap), session η";
+
+/// The truth table's rows of the probe photo relit through the factors at the session's η, in
+/// each [`ClipMode`], output clipped at white.
+pub const CLIP_AWARE_ROW: &str = "probe photo relit, session η, clip-aware (censored, the default)";
+pub const RESTRICTED_ROW: &str = "probe photo relit, session η, --clip-aware restricted";
+pub const NOT_CLIP_AWARE_ROW: &str = "probe photo relit, session η, --no-clip-aware";
 
 /// Fixed η values (relative to σ₁²) that the tables sweep.
 pub const ETA_SWEEP: &[f64] = &[1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1];
@@ -251,6 +259,23 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
         for &rel in &ETA_SWEEP[1..4] {
             scores.push(single(format!("synthetic probe η={rel:.0e}"), synthetic_at(Some(rel))?));
         }
+        // Relit through the factors as `relight` does, with and without the clip-aware pass,
+        // output and truth clipped at white (what the camera could record).
+        if trained.meta.clip.is_some() {
+            let sols = trained.solve(&grid_l, &MapOptions { eta: Eta::Relative(session_eta), second_pass: None })?;
+            for (mode, name) in [
+                (ClipMode::Censored, CLIP_AWARE_ROW),
+                (ClipMode::Restricted, RESTRICTED_ROW),
+                (ClipMode::Off, NOT_CLIP_AWARE_ROW),
+            ] {
+                let t2 = Trained { clip_mode: mode, ..trained.clone() };
+                let img = relight::relight_image(session, &t2, &sols)?;
+                let mse =
+                    img.data.iter().zip(&t.data).map(|(a, b)| f64::from(a.clamp(0.0, 1.0) - b).powi(2)).sum::<f64>()
+                        / values;
+                scores.push(single(name.into(), psnr_of(mse)));
+            }
+        }
         let q = nearest_probe(&grids, usize::MAX, Some(&grid_l));
         let one_hot: Vec<f64> = (0..n).map(|i| if i == q { 1.0 } else { 0.0 }).collect();
         scores.push(single("nearest capture".into(), err(&vec![one_hot; CHANNELS])));
@@ -259,7 +284,7 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
         scores.push(single("oracle (least squares on the truth)".into(), err(&oracle)));
         truth_rows.push(LightScores { light: e.name.clone(), scores });
     }
-    Ok(EvalReport { n, pixels, loo_eta, loo: loo_rows, truth: truth_rows })
+    Ok(EvalReport { n, pixels, clip: trained.meta.clip, loo_eta, loo: loo_rows, truth: truth_rows })
 }
 
 /// The uncentred target Gram `TᵀT` per channel (n × n, row-major) over every `stride`-th row

@@ -7,7 +7,8 @@
 //!   `(channel, j / 2, lane, j % 2)` ([`B_LAYOUT`]; the rank padded to even, a row's last block
 //!   to 8 lanes). Factors written before as `(channel, j, lane)` ([`LEGACY_B_LAYOUT`]) are
 //!   rearranged band by band as they are read;
-//! * `mean.f32`: `Ī` pixel-major `(pixel, channel)`, little-endian f32.
+//! * `mean.f32`: `Ī` pixel-major `(pixel, channel)`, little-endian f32;
+//! * `clip.bin`: where the captures clipped ([`super::clip_map`]).
 //!
 //! This module owns the format: the names, the layout, the checksums. [`FactorWriter`] writes a
 //! complete `factors.new/` band by band and swaps it in with renames, so a crash leaves the old
@@ -61,6 +62,10 @@ pub struct FactorMeta {
     /// η (relative to σ_1²) picked for the session by `eval`, used by `--eta session`.
     #[serde(default)]
     pub session_eta: Option<f64>,
+    /// Where the captures clipped (`clip.bin`, [`super::clip_map`]); factors trained before it
+    /// have none and relight every pixel through the factors.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clip: Option<super::clip_map::ClipMeta>,
 }
 
 pub fn meta_path(session: &Path) -> PathBuf {
@@ -199,6 +204,11 @@ impl FactorWriter {
             Ok((p, CrcWriter { inner: BufWriter::with_capacity(1 << 20, f), hasher: crc32fast::Hasher::new() }))
         };
         Ok(FactorWriter { session: session.to_owned(), b: open(B_FILE)?, mean: open(MEAN_FILE)? })
+    }
+
+    /// The directory being written (`factors.new/`), for files written beside the factors.
+    pub fn dir(&self) -> PathBuf {
+        self.session.join(NEW_DIR)
     }
 
     /// Appends one band: its `B` values (in [`B_LAYOUT`]) and its mean image values.
@@ -364,6 +374,7 @@ mod tests {
             energy: vec![0.8; CHANNELS],
             b_layout: String::new(),
             session_eta: Some(1e-3),
+            clip: None,
         }
     }
 

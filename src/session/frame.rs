@@ -72,12 +72,47 @@ impl FrameReader {
         }
     }
 
+    /// As [`FrameReader::read_rows`], and sets in `clipped` (w × rows) bit c of each pixel whose
+    /// channel c the sensor clipped: a sample at the format's largest code (relative value ≥
+    /// [`CLIP_LEVEL`]); for a raw mosaic all three bits when any site of the demosaic's 3 × 3
+    /// neighbourhood is at the sensor's white level (the colour matrix mixes the channels).
+    pub fn read_rows_clipped(
+        &mut self,
+        y0: u32,
+        y1: u32,
+        x0: u32,
+        w: u32,
+        out: &mut [f32],
+        clipped: &mut [u8],
+    ) -> Result<(), FrameError> {
+        assert_eq!(clipped.len(), (y1 - y0) as usize * w as usize);
+        match self {
+            FrameReader::Ppm(r) => {
+                r.read_rows(y0, y1, x0, w, out)?;
+                mark_clipped(out, clipped);
+                Ok(())
+            }
+            FrameReader::Packed(r) => r.read_rows_clipped(y0, y1, x0, w, out, Some(clipped)),
+        }
+    }
+
     /// Reads the whole frame (a packed frame that stores only some regions: black elsewhere).
     pub fn read_all(&mut self) -> Result<LinearImage, FrameError> {
         match self {
             FrameReader::Ppm(r) => r.read_all(),
             FrameReader::Packed(r) => r.read_all(),
         }
+    }
+}
+
+/// A relative value at or above this is the format's largest code: above `(2¹⁶ − 2)/(2¹⁶ − 1)`,
+/// the next code down at 16 bits, and below 1 by more than f32 rounding of `code / (2^bits − 1)`.
+pub const CLIP_LEVEL: f32 = 1.0 - 1.0 / 262_144.0;
+
+/// Bit c of `clipped[p]`: channel c of pixel p (interleaved RGB in `rgb`) is at [`CLIP_LEVEL`].
+pub fn mark_clipped(rgb: &[f32], clipped: &mut [u8]) {
+    for (m, px) in clipped.iter_mut().zip(rgb.chunks_exact(3)) {
+        *m = px.iter().enumerate().fold(0, |m, (c, &x)| m | (u8::from(x >= CLIP_LEVEL) << c));
     }
 }
 

@@ -17,6 +17,8 @@
 
 pub mod atomic;
 pub mod calib;
+pub mod clip_map;
+pub mod clip_relight;
 pub mod codec;
 pub mod dome;
 pub mod eval;
@@ -85,6 +87,8 @@ pub enum SessionError {
     TooFewCaptures { path: PathBuf, got: usize, min: usize },
     #[error("session {path} is not trained yet: run `probelight train {path}`")]
     NotTrained { path: PathBuf },
+    #[error(transparent)]
+    ClipMap(#[from] clip_map::ClipDamaged),
 }
 
 impl SessionError {

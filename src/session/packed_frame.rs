@@ -293,6 +293,20 @@ impl PackedReader {
     /// Reads rows `y0..y1`, columns `x0..x0+w`, as linear RGB into `out` (w × rows × 3). The
     /// rectangle must lie inside one stored region.
     pub fn read_rows(&mut self, y0: u32, y1: u32, x0: u32, w: u32, out: &mut [f32]) -> Result<(), FrameError> {
+        self.read_rows_clipped(y0, y1, x0, w, out, None)
+    }
+
+    /// As [`PackedReader::read_rows`], marking in `clipped` the pixels the sensor clipped (see
+    /// [`super::frame::FrameReader::read_rows_clipped`]).
+    pub fn read_rows_clipped(
+        &mut self,
+        y0: u32,
+        y1: u32,
+        x0: u32,
+        w: u32,
+        out: &mut [f32],
+        clipped: Option<&mut [u8]>,
+    ) -> Result<(), FrameError> {
         let want = Rect { x: x0, y: y0, w, h: y1 - y0 };
         assert_eq!(out.len(), want.w as usize * want.h as usize * 3);
         let Some(ri) = self.header.regions.iter().position(|r| contains(&r.rect, &want)) else {
@@ -321,6 +335,9 @@ impl PackedReader {
                         dst.iter_mut().zip(src(r)).for_each(|(d, &s)| *d = table[usize::from(s).min(255)]);
                     }
                 }
+                if let Some(clipped) = clipped {
+                    super::frame::mark_clipped(out, clipped);
+                }
             }
             Layout::Bayer { profile, gains } => {
                 // The rows a demosaic reads: one beyond each side, inside the region.
@@ -330,6 +347,9 @@ impl PackedReader {
                 self.samples(ri, ya, yb, &mut window)?;
                 let win = Rect { x: rect.x, y: ya, w: rect.w, h: yb - ya };
                 demosaic_window(&window, win, want, &profile, gains, out);
+                if let Some(clipped) = clipped {
+                    mark_clipped_sites(&window, win, want, profile.white_level, clipped);
+                }
             }
         }
         Ok(())
@@ -477,6 +497,24 @@ fn validate(h: &Header, data_len: u64) -> Result<(), String> {
         }
     }
     Ok(())
+}
+
+/// `clipped[p]` for each pixel of `want`: all three channels (0b111) when some code of its 3 × 3
+/// neighbourhood inside `win` (the sites its demosaic reads) is at or above `white`, else 0.
+fn mark_clipped_sites(codes: &[u16], win: Rect, want: Rect, white: f64, clipped: &mut [u8]) {
+    let stride = win.w as usize;
+    let at_white: Vec<bool> = codes.iter().map(|&c| f64::from(c) >= white).collect();
+    for (row, y) in (want.y..want.y + want.h).enumerate() {
+        let (ya, yb) = (y.saturating_sub(1).max(win.y), (y + 2).min(win.y + win.h));
+        for (col, x) in (want.x..want.x + want.w).enumerate() {
+            let (xa, xb) = (x.saturating_sub(1).max(win.x), (x + 2).min(win.x + win.w));
+            let any = (ya..yb).any(|sy| {
+                let base = (sy - win.y) as usize * stride;
+                (xa..xb).any(|sx| at_white[base + (sx - win.x) as usize])
+            });
+            clipped[row * want.w as usize + col] = if any { 0b111 } else { 0 };
+        }
+    }
 }
 
 #[cfg(test)]

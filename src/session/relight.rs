@@ -1,6 +1,8 @@
 //! Relighting a trained session for a novel probe, streaming the factors band by band.
 
 use super::calib::{self, SessionCalibration};
+use super::clip_map::ClipDamaged;
+pub use super::clip_relight::{ClipMode, ClipRelight, ClipStats};
 use super::factors::{self, FactorMeta};
 pub use super::synthetic::{envmap_grid, solve_on_ball, synthetic_grid};
 use super::{Session, SessionError};
@@ -199,11 +201,16 @@ pub enum RelightError {
 }
 
 /// A trained session, ready to relight.
+#[derive(Clone)]
 pub struct Trained {
     pub meta: FactorMeta,
     pub priors: Vec<ChannelPrior>,
     pub mask: Vec<usize>,
     pub calibration: Option<SessionCalibration>,
+    /// How pixels that clipped in some captures are relit ([`ClipMode`]; `relight
+    /// --no-clip-aware` is [`ClipMode::Off`]). Without a clip map every mode relights them
+    /// through the factors.
+    pub clip_mode: ClipMode,
 }
 
 impl Trained {
@@ -211,7 +218,7 @@ impl Trained {
         let meta = factors::load_meta(&session.dir)?;
         let priors = factors::load_priors(&session.dir, &meta)?;
         let calibration = calib::load(session)?;
-        Ok(Trained { meta, priors, mask: probe::mask_indices(), calibration })
+        Ok(Trained { meta, priors, mask: probe::mask_indices(), calibration, clip_mode: ClipMode::default() })
     }
 
     /// Per element of the channel probe vectors, whether it lies on the ball as the calibration
@@ -341,19 +348,34 @@ pub fn write_probe(out: &Path, grid: &[f32]) -> Result<PathBuf, RelightError> {
     Ok(path)
 }
 
-/// Streams the relit region, band by band, to `sink(first_row, rows_rgb)`.
-/// Returns the i16 error bound per channel.
+/// What a streamed relight did besides its pixels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Streamed {
+    /// The i16 error bound of the factors' pixels, per channel.
+    pub error_bound: [f64; CHANNELS],
+    /// The clip-aware pass ([`super::clip_relight`]), when it ran.
+    pub clip: Option<ClipStats>,
+}
+
+/// Streams the relit region, band by band, to `sink(first_row, rows_rgb)`. Pixels that clipped
+/// in some captures are relit without those captures when the session has a clip map and
+/// [`Trained::clip_mode`] is not [`ClipMode::Off`].
 pub fn relight_stream(
     session: &Session,
     trained: &Trained,
     solutions: &[MapSolution],
     band_rows: u32,
     mut sink: impl FnMut(u32, &[f32]) -> Result<(), RelightError>,
-) -> Result<[f64; CHANNELS], RelightError> {
+) -> Result<Streamed, RelightError> {
     let meta = &trained.meta;
     let basis = FactorBasis::new(&trained.priors);
     let relighter = Relighter::new(&basis, solutions);
     let mut reader = factors::FactorReader::open(&session.dir, meta)?;
+    let mut clip = match meta.clip.filter(|_| trained.clip_mode != ClipMode::Off) {
+        Some(cm) => Some(ClipRelight::new(session, cm, &trained.priors, solutions, trained.clip_mode)?),
+        None => None,
+    };
+    let clip_damaged = |d: ClipDamaged| RelightError::Session(SessionError::ClipMap(d));
     let (w, h) = (meta.region.w as usize, meta.region.h);
     let mut b = Vec::new();
     let mut mean = Vec::new();
@@ -366,11 +388,15 @@ pub fn relight_stream(
         reader.read_band(rows, &mut b, &mut mean).map_err(damaged)?;
         out.resize(vals, 0.0);
         relighter.relight_band_par(&b, &mean, &mut out, w);
+        if let Some(c) = clip.as_mut() {
+            c.patch(y * w as u32, &mut out).map_err(clip_damaged)?;
+        }
         sink(y, &out)?;
         y += rows as u32;
     }
     reader.finish().map_err(damaged)?;
-    Ok(relighter.error_bound())
+    let clip = clip.map(ClipRelight::finish).transpose().map_err(clip_damaged)?;
+    Ok(Streamed { error_bound: relighter.error_bound(), clip })
 }
 
 /// The whole relit region in memory (for encoders that take an image, and the dome).
@@ -396,6 +422,8 @@ pub struct Written {
     pub image: PathBuf,
     pub preview: PathBuf,
     pub error_bound: [f64; CHANNELS],
+    /// The clip-aware pass, when it ran.
+    pub clip: Option<ClipStats>,
 }
 
 /// The preview's path beside an output: `out.png` → `out.preview.png`.
@@ -420,14 +448,14 @@ pub fn relight_to_file(
     let is_png = out.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("png"));
     let wr = |p: &Path, e: std::io::Error| RelightError::Write { path: p.to_owned(), source: e };
     let mut full = (!is_png).then(|| LinearImage::new(region.w, region.h));
-    let mut bound = [0.0; CHANNELS];
+    let mut streamed = Streamed { error_bound: [0.0; CHANNELS], clip: None };
     let out_tmp = super::atomic::temp_keeping_extension(out);
     let prev_tmp = super::atomic::temp_keeping_extension(&preview);
     let result = (|| -> Result<(), RelightError> {
         let mut main =
             if is_png { Some(png_stream(&out_tmp, out, region.w, region.h, png::BitDepth::Sixteen)?) } else { None };
         let mut prev = png_stream(&prev_tmp, &preview, region.w, region.h, png::BitDepth::Eight)?;
-        bound = relight_stream(session, trained, solutions, 16, |y, rows| {
+        streamed = relight_stream(session, trained, solutions, 16, |y, rows| {
             if let Some(stream) = main.as_mut() {
                 let bytes: Vec<u8> = rows.iter().flat_map(|&x| image_io::to_u16(x).to_be_bytes()).collect();
                 stream.write_all(&bytes).map_err(|e| wr(out, e))?;
@@ -461,7 +489,7 @@ pub fn relight_to_file(
         let _ = std::fs::remove_file(&prev_tmp);
     }
     result?;
-    Ok(Written { image: out.to_owned(), preview, error_bound: bound })
+    Ok(Written { image: out.to_owned(), preview, error_bound: streamed.error_bound, clip: streamed.clip })
 }
 
 type PngStream = png::StreamWriter<'static, std::io::BufWriter<File>>;

@@ -3,6 +3,7 @@
 //! band: `rows × width × 3 × (n + k + 1) × 4` bytes plus the prior, whatever the frame count or size.
 
 use super::calib::{self, CalibrateError, SessionCalibration};
+use super::clip_map::{self, ClipWriter};
 use super::factors::{FactorMeta, FactorWriter};
 use super::{Session, SessionError};
 use crate::base::bands;
@@ -44,6 +45,8 @@ pub enum TrainError {
     Solver { channel: usize, source: SolverError },
     #[error(transparent)]
     Calibrate(#[from] CalibrateError),
+    #[error("session has {got} captures; training takes at most 65535 (split the sweep into sessions)")]
+    TooManyCaptures { got: usize },
 }
 
 /// What training did, for the user.
@@ -86,6 +89,9 @@ pub fn train_priors(grids: &[Vec<f32>], params: &PriorParams) -> Result<Vec<Chan
 pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, TrainError> {
     session.require_captures(MIN_CAPTURES)?;
     let n = session.captures.len();
+    if n > usize::from(u16::MAX) {
+        return Err(TrainError::TooManyCaptures { got: n });
+    }
     let (calibration, grids) = calib::calibrate_session(session, &opts.calibration)?;
     let t0 = Instant::now();
     let params = PriorParams { method: opts.method, max_rank: opts.rank.max(1), ..PriorParams::default() };
@@ -108,6 +114,12 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
         basis.band_workspace(half_rows as usize * region.w as usize),
     ];
     let mut rgb = vec![0.0f32; band_rows as usize * region.w as usize * CHANNELS];
+    let region_pixels = u64::from(region.w) * u64::from(region.h);
+    let mut clip_writer = ClipWriter::create(&writer.dir().join(clip_map::FILE), n, region_pixels)?;
+    // Per pixel of the band, the captures that clipped there and in which channels (most stay
+    // empty).
+    let mut clipped_at: Vec<Vec<(u16, u8)>> = vec![Vec::new(); band_rows as usize * region.w as usize];
+    let mut flags = vec![0u8; band_rows as usize * region.w as usize];
     let mut y = 0;
     while y < region.h {
         let rows = band_rows.min(region.h - y);
@@ -119,8 +131,13 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
             }
         }
         let band = &mut rgb[..rows as usize * region.w as usize * CHANNELS];
+        let flags = &mut flags[..rows as usize * region.w as usize];
         for (i, r) in readers.iter_mut().enumerate() {
-            r.read_rows(region.y + y, region.y + y + rows, region.x, region.w, band).map_err(SessionError::from)?;
+            r.read_rows_clipped(region.y + y, region.y + y + rows, region.x, region.w, band, flags)
+                .map_err(SessionError::from)?;
+            for (list, &f) in clipped_at.iter_mut().zip(flags.iter()).filter(|(_, &f)| f != 0) {
+                list.push((i as u16, f));
+            }
             let (a, b) = band.split_at(pixels[0] * CHANNELS);
             halves[0].set_capture(i, a);
             halves[1].set_capture(i, b);
@@ -135,10 +152,20 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
             bands::on_two_threads(((h0, b0, m0), (h1, b1, m1)), |(h, b, m)| basis.build_band(h, width, b, m));
         }
         writer.write_band(&b_band, &mean_band)?;
+        let first = y as usize * width;
+        for (px, list) in clipped_at.iter_mut().enumerate().take(pixels[0] + pixels[1]) {
+            if list.is_empty() {
+                continue;
+            }
+            let (half, at) = if px < pixels[0] { (&halves[0], px) } else { (&halves[1], px - pixels[0]) };
+            clip_writer.push((first + px) as u32, list, |i, c| half.value(c, i, at))?;
+            list.clear();
+        }
         y += rows;
     }
     // The band buffers and each reader's decoded band are let go before the η pass reads again.
-    drop((readers, halves, rgb));
+    drop((readers, halves, rgb, clipped_at));
+    let clip = clip_writer.finish()?;
     let meta = FactorMeta {
         n,
         k,
@@ -153,6 +180,7 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
         energy: priors.iter().map(|p| p.sigma.iter().map(|s| s * s).sum::<f64>() / p.total_variance).collect(),
         b_layout: String::new(),
         session_eta: None,
+        clip: Some(clip),
     };
     let factor_seconds = t1.elapsed().as_secs_f64();
     let t2 = Instant::now();

@@ -142,6 +142,12 @@ impl BandWorkspace {
         self.pixels
     }
 
+    /// Capture i's value at pixel `px`, channel c, as stored by [`BandWorkspace::set_capture`].
+    pub fn value(&self, c: usize, i: usize, px: usize) -> f32 {
+        let n = self.x.len() / (self.pixels * CHANNELS);
+        self.x[(c * n + i) * self.pixels + px]
+    }
+
     /// Stores capture i's band, given interleaved RGB (pixels × 3) relative to white.
     pub fn set_capture(&mut self, i: usize, rgb: &[f32]) {
         let p = self.pixels;

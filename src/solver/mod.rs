@@ -14,11 +14,14 @@
 //! * Low-rank target factors: `I = (1 − 1ᵀc̃) Ī + B d` with `d = diag((1/√n) σ/(σ²+η)) Uᵀ(S − S̄)`,
 //!   `B = [I_1 … I_n] V_k` ([`factors`]); exact for the kept components.
 //! * Probe vectors are stored in fixed point ([`fixed`]).
+//! * A pixel that clipped in the captures `S` is relit from `λ' = λ − M E_S (E_SᵀME_S)⁻¹ λ_S`, the
+//!   MAP with those captures left out ([`clipped`]).
 //!
 //! Nothing here does I/O: callers stream data in and own the scratch memory.
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
+pub mod clipped;
 pub mod factors;
 pub mod fixed;
 pub mod gcv;

@@ -1,0 +1,173 @@
+//! Relighting the pixels that clipped in some captures from the others.
+//!
+//! The low-rank factors relight every pixel as `Σ λ_i I_i`. Where capture i clipped in channel c,
+//! `I_ic` is "at least white", not the light. For each pixel of the clip map
+//! ([`super::clip_map`]) and each channel with captures `S` clipped there:
+//!
+//! * [`ClipMode::Restricted`]: `Σ λ'_i I_i` with `λ'` the MAP solve without `S`
+//!   ([`crate::solver::clipped`], same η, same prior). Equivalently, each `I_s` (s ∈ S) is
+//!   replaced by its prediction `Î_s = P_sᵀ I` from the captures outside S and the pixel relit
+//!   with λ: `Σ_{j∉S} λ_j I_j + Σ_{s∈S} λ_s Î_s`.
+//! * [`ClipMode::Censored`] (the default): the same with `max(Î_s, I_s)`, since a clipped value
+//!   is a lower bound of the light: a prediction below white is known to be wrong.
+//!
+//! Predictors are cached per (channel, clipping pattern): neighbouring pixels of a highlight
+//! usually share one.
+//!
+//! What the output means there: the estimate of the pixel's radiance under the new light, which
+//! may lie above white (a 16-bit PNG clips it at white as the camera would; EXR keeps it). A pixel
+//! that clipped in every capture has nothing to be relit from and keeps the factors' value.
+
+use super::clip_map::{ClipDamaged, ClipEntry, ClipMeta, ClipReader};
+use super::{Session, SessionError};
+use crate::solver::clipped::Restriction;
+use crate::solver::factors::CHANNELS;
+use crate::solver::{ChannelPrior, MapSolution};
+use std::collections::HashMap;
+
+/// How pixels that clipped in some captures are relit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ClipMode {
+    /// Each excluded capture's value is replaced by its prediction from the others, kept at
+    /// least the clipped value (the sensor said "at least white"), and the pixel relit with λ.
+    /// Without the bound this is exactly [`ClipMode::Restricted`].
+    #[default]
+    Censored,
+    /// `λ'`, the MAP solve without the captures that clipped there.
+    Restricted,
+    /// Every pixel through the factors, clipped values taken as they are (`--no-clip-aware`).
+    Off,
+}
+
+impl std::str::FromStr for ClipMode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "censored" => Ok(ClipMode::Censored),
+            "restricted" => Ok(ClipMode::Restricted),
+            "off" => Ok(ClipMode::Off),
+            other => Err(format!("clip mode must be `censored`, `restricted` or `off`, got `{other}`")),
+        }
+    }
+}
+
+impl std::fmt::Display for ClipMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            ClipMode::Censored => "censored",
+            ClipMode::Restricted => "restricted",
+            ClipMode::Off => "off",
+        })
+    }
+}
+
+/// Patterns kept in the cache before it is emptied (each `3n` f32: 3.2 kB at n = 272).
+const CACHE_PATTERNS: usize = 4096;
+
+/// What the clip-aware pass did in one relight.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ClipStats {
+    /// Pixels relit from a restricted solve.
+    pub pixels: u64,
+    /// Distinct restricted solves computed.
+    pub solves: u64,
+    /// Pixels that clipped in every capture (left as the factors relit them).
+    pub none_left: u64,
+}
+
+/// The clip-aware pass of one relight, fed band by band in row order.
+pub struct ClipRelight {
+    reader: ClipReader,
+    n: usize,
+    lambdas: Vec<Vec<f64>>,
+    restrictions: Vec<Restriction>,
+    /// Per (channel, pattern): the predictors of the excluded captures, n × |S| f32.
+    cache: HashMap<(usize, Vec<u16>), Option<Vec<f32>>>,
+    /// Keep each excluded capture's prediction at least its clipped value (it was at least white).
+    censored: bool,
+    pub stats: ClipStats,
+}
+
+impl ClipRelight {
+    /// The pass for `solutions` (one per channel, of `priors`), reading the session's clip map.
+    pub fn new(
+        session: &Session,
+        meta: ClipMeta,
+        priors: &[ChannelPrior],
+        solutions: &[MapSolution],
+        mode: ClipMode,
+    ) -> Result<Self, SessionError> {
+        let n = priors[0].n;
+        let reader = ClipReader::open(&session.dir.join(super::factors::DIR), meta, n)?;
+        Ok(ClipRelight {
+            reader,
+            n,
+            lambdas: solutions.iter().zip(priors).map(|(s, p)| s.lambda(p)).collect(),
+            restrictions: solutions.iter().zip(priors).map(|(s, p)| Restriction::new(p, s.eta)).collect(),
+            cache: HashMap::new(),
+            censored: mode == ClipMode::Censored,
+            stats: ClipStats::default(),
+        })
+    }
+
+    /// Rewrites the clipped pixels of the band that starts at region pixel `first` (`out`:
+    /// interleaved RGB of whole rows, as the factors relit them).
+    pub fn patch(&mut self, first: u32, out: &mut [f32]) -> Result<(), ClipDamaged> {
+        let end = first + (out.len() / CHANNELS) as u32;
+        let (n, lambdas, restrictions, censored) = (self.n, &self.lambdas, &self.restrictions, self.censored);
+        let (cache, stats) = (&mut self.cache, &mut self.stats);
+        let mut pattern: Vec<u16> = Vec::new();
+        let mut scratch: Vec<f64> = Vec::new();
+        self.reader.until(end, |e: &ClipEntry| {
+            let at = (e.pixel - first) as usize * CHANNELS;
+            let mut relit = false;
+            for c in 0..CHANNELS {
+                pattern.clear();
+                pattern.extend(e.clipped.iter().zip(&e.channels).filter(|(_, &m)| m & (1 << c) != 0).map(|(&i, _)| i));
+                if pattern.is_empty() {
+                    continue;
+                }
+                let key = (c, std::mem::take(&mut pattern));
+                if !cache.contains_key(&key) {
+                    if cache.len() >= CACHE_PATTERNS {
+                        cache.clear();
+                    }
+                    scratch.resize(n * key.1.len(), 0.0);
+                    let p = restrictions[c].predictors(&key.1, &mut scratch).ok();
+                    stats.solves += 1;
+                    cache.insert(key.clone(), p.map(|_| scratch.iter().map(|&x| x as f32).collect()));
+                }
+                let Some(Some(pred)) = cache.get(&key) else {
+                    pattern = key.1;
+                    stats.none_left += 1;
+                    continue;
+                };
+                let lam = &lambdas[c];
+                let value = |i: usize| e.values[i * CHANNELS + c];
+                let mut v: f64 = 0.0;
+                for (i, &l) in lam.iter().enumerate() {
+                    v += l * f64::from(value(i));
+                }
+                for (a, &s) in key.1.iter().enumerate() {
+                    let s = usize::from(s);
+                    let col = &pred[a * n..(a + 1) * n];
+                    let mut est: f32 = col.iter().enumerate().map(|(i, &w)| w * value(i)).sum();
+                    if censored {
+                        est = est.max(value(s));
+                    }
+                    v += lam[s] * (f64::from(est) - f64::from(value(s)));
+                }
+                out[at + c] = v as f32;
+                relit = true;
+                pattern = key.1;
+            }
+            stats.pixels += u64::from(relit);
+        })
+    }
+
+    /// After the last band: checks the clip map's checksum; returns what the pass did.
+    pub fn finish(self) -> Result<ClipStats, ClipDamaged> {
+        self.reader.finish()?;
+        Ok(self.stats)
+    }
+}

@@ -1,0 +1,167 @@
+//! Clipped captures, end to end: training records where the sensor clipped, and relighting
+//! relights those pixels from the captures that did not clip there. The reference is computed
+//! another way: straight from the frames and a dense bordered solve of the restricted MAP.
+
+use probelight::base::transfer::Transfer;
+use probelight::image_io;
+use probelight::probe;
+use probelight::session::import::{self, ImportOptions, ProbeLocation};
+use probelight::session::relight::{self, ClipMode, ProbeSource, Trained};
+use probelight::session::train::{self, TrainOptions};
+use probelight::solver::{ChannelPrior, Eta, MapOptions};
+use probelight::synth::{self, SynthOptions};
+
+/// `λ` minimising `λᵀKλ − 2bᵀλ` with `K = n V diag(σ²) Vᵀ + αI` (the MAP's Hessian in λ), subject
+/// to `Σλ = 1` and `λ_S = 0`: Gaussian elimination on the bordered system over the kept captures.
+fn bordered_solve(prior: &ChannelPrior, b: &[f64], alpha: f64, excluded: &[usize]) -> Vec<f64> {
+    let n = prior.n;
+    let kept: Vec<usize> = (0..n).filter(|i| !excluded.contains(i)).collect();
+    let q = kept.len();
+    let gram = |i: usize, j: usize| -> f64 {
+        (0..prior.rank()).map(|c| n as f64 * prior.sigma[c].powi(2) * prior.v_col(c)[i] * prior.v_col(c)[j]).sum()
+    };
+    let mut sys = vec![vec![0.0; q + 2]; q + 1];
+    for (x, &i) in kept.iter().enumerate() {
+        for (y, &j) in kept.iter().enumerate() {
+            sys[x][y] = gram(i, j) + if x == y { alpha } else { 0.0 };
+        }
+        sys[x][q] = 1.0;
+        sys[q][x] = 1.0;
+        sys[x][q + 1] = b[i];
+    }
+    sys[q][q + 1] = 1.0;
+    for col in 0..=q {
+        let piv = (col..=q).max_by(|&a, &c| sys[a][col].abs().total_cmp(&sys[c][col].abs())).unwrap();
+        sys.swap(col, piv);
+        for row in col + 1..=q {
+            let f = sys[row][col] / sys[col][col];
+            for c in col..q + 2 {
+                sys[row][c] -= f * sys[col][c];
+            }
+        }
+    }
+    let mut x = vec![0.0; q + 1];
+    for row in (0..=q).rev() {
+        let s: f64 = (row + 1..=q).map(|c| sys[row][c] * x[c]).sum();
+        x[row] = (sys[row][q + 1] - s) / sys[row][row];
+    }
+    let mut lambda = vec![0.0; n];
+    for (x_i, &i) in x.iter().zip(&kept) {
+        lambda[i] = *x_i;
+    }
+    lambda
+}
+
+#[test]
+fn a_pixel_clipped_in_k_captures_is_relit_as_the_solve_over_the_other_n_minus_k() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cap = tmp.path().join("cap");
+    let opts = SynthOptions {
+        scene: "still-life".into(),
+        captures: 24,
+        width: 120,
+        height: 90,
+        seed: 5,
+        bayer: false,
+        ball: probelight::probe::calibrate::BallPreset::Snooker,
+        rig: Default::default(),
+    };
+    let out = synth::synthesize(&opts, &cap, |_, _| {}).unwrap();
+    let iopts = ImportOptions {
+        probe: ProbeLocation::InFrame(out.info.probe_box),
+        target_box: Some(out.info.target_box),
+        transfer: Transfer::Linear,
+        focal_px: out.info.focal_px,
+    };
+    let session = import::import(&cap, &tmp.path().join("s"), &iopts, |_, _| {}).unwrap();
+    train::train(&session, &TrainOptions { rank: 12, ..TrainOptions::default() }).unwrap();
+    let trained = Trained::load(&session).unwrap();
+    let clip = trained.meta.clip.expect("training records the clip map");
+    let (n, region) = (trained.meta.n, trained.meta.region);
+    let pixels = (region.w * region.h) as usize;
+
+    // The frames, read back with the sensor's clip flags.
+    let mut values = vec![vec![0.0f32; pixels * 3]; n];
+    let mut flags = vec![vec![0u8; pixels]; n];
+    for i in 0..n {
+        let mut r = session.frame_reader(i).unwrap();
+        r.read_rows_clipped(region.y, region.y + region.h, region.x, region.w, &mut values[i], &mut flags[i]).unwrap();
+    }
+    let clipped_px = (0..pixels).filter(|&p| (0..n).any(|i| flags[i][p] != 0)).count();
+    assert_eq!(clip.pixels as usize, clipped_px, "the map lists every pixel that clipped somewhere");
+    assert!(clip.fraction() > 0.05, "this exposure clips the bright parts: {}", clip.fraction());
+
+    let photo = cap.join(&out.truth[1].frame);
+    let grid = relight::probe_grid(&session, &trained, &ProbeSource::Photo(photo)).unwrap();
+    let eta = trained.meta.session_eta.unwrap();
+    let sols = trained.solve(&grid, &MapOptions { eta: Eta::Relative(eta), second_pass: None }).unwrap();
+    let relit = |mode: ClipMode| {
+        let t = Trained { clip_mode: mode, ..trained.clone() };
+        let path = tmp.path().join(format!("{mode}.exr"));
+        let written = relight::relight_to_file(&session, &t, &sols, &path).unwrap();
+        assert_eq!(written.clip.is_some(), mode != ClipMode::Off);
+        image_io::load(&path, Transfer::Linear).unwrap()
+    };
+    let (off, restricted, censored) = (relit(ClipMode::Off), relit(ClipMode::Restricted), relit(ClipMode::Censored));
+
+    let mut checked = [0usize; 2];
+    for c in 0..3 {
+        let prior = &trained.priors[c];
+        let alpha = n as f64 * sols[c].eta;
+        // b = A_kᵀ(S − S̄) = √n V diag(σ) U_kᵀ(S − S̄) for the novel probe.
+        let s = probe::channel_vector(&grid, &trained.mask, c);
+        let mut centred = vec![0.0; prior.m];
+        let mut p = vec![0.0; prior.rank()];
+        prior.project(&s, &mut centred, &mut p).unwrap();
+        let sqrt_n = (n as f64).sqrt();
+        let b: Vec<f64> = (0..n)
+            .map(|i| (0..prior.rank()).map(|j| sqrt_n * prior.sigma[j] * p[j] * prior.v_col(j)[i]).sum())
+            .collect();
+        let lambda = bordered_solve(prior, &b, alpha, &[]);
+        for (a, w) in lambda.iter().zip(sols[c].lambda(prior)) {
+            assert!((a - w).abs() < 1e-6, "the reference solve is the MAP with nothing excluded");
+        }
+        for px in (0..pixels).step_by(7) {
+            let v = |i: usize| f64::from(values[i][px * 3 + c]);
+            let excluded: Vec<usize> = (0..n).filter(|&i| flags[i][px] & (1 << c) != 0).collect();
+            let got_r = f64::from(restricted.data[px * 3 + c]);
+            let got_c = f64::from(censored.data[px * 3 + c]);
+            if excluded.is_empty() {
+                assert_eq!(got_r, f64::from(off.data[px * 3 + c]), "unclipped pixels are the factors' own");
+                assert_eq!(got_c, got_r);
+                continue;
+            }
+            if excluded.len() == n {
+                continue;
+            }
+            let lam_r = bordered_solve(prior, &b, alpha, &excluded);
+            let want_r: f64 = (0..n).map(|i| lam_r[i] * v(i)).sum();
+            // Storage: each value within half an i16 step of max |v| over the captures.
+            let step = (0..n).map(|i| v(i).abs()).fold(0.0, f64::max) / 32767.0;
+            let tol = 1e-5 + step * lam_r.iter().map(|x| x.abs()).sum::<f64>();
+            assert!((got_r - want_r).abs() <= tol, "px {px} c {c} S {excluded:?}: {got_r} vs {want_r}");
+            // Censored: each excluded capture predicted from the others (its own probe's MAP
+            // without S, b = A_kᵀA_k e_s), kept at least its clipped value.
+            let mut want_c: f64 = (0..n).filter(|i| !excluded.contains(i)).map(|i| lambda[i] * v(i)).sum();
+            for &s_i in &excluded {
+                let b_s: Vec<f64> = (0..n)
+                    .map(|i| {
+                        (0..prior.rank())
+                            .map(|j| n as f64 * prior.sigma[j].powi(2) * prior.v_col(j)[i] * prior.v_col(j)[s_i])
+                            .sum()
+                    })
+                    .collect();
+                let lam_s = bordered_solve(prior, &b_s, alpha, &excluded);
+                let est: f64 = (0..n).map(|i| lam_s[i] * v(i)).sum();
+                want_c += lambda[s_i] * est.max(v(s_i));
+            }
+            let tol_c = 1e-4 + step * (lambda.iter().map(|x| x.abs()).sum::<f64>() * (1 + excluded.len()) as f64);
+            assert!((got_c - want_c).abs() <= tol_c, "censored px {px} c {c}: {got_c} vs {want_c}");
+            checked[usize::from(excluded.len() > 1)] += 1;
+        }
+    }
+    assert!(
+        checked[0] > 0 && checked[1] > 0,
+        "pixels clipped in one and in several captures were checked: {checked:?}"
+    );
+}
