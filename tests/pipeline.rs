@@ -192,7 +192,8 @@ fn a_preview_relight_is_the_box_downsampled_full_relight() {
     let out = tiny_capture(&cap, 16);
     let session = import::import(&cap, &tmp.path().join("s"), &import_opts(&out), |_, _| {}).unwrap();
     train::train(&session, &TrainOptions { rank: 8, ..TrainOptions::default() }).unwrap();
-    let trained = Trained::load(&session).unwrap();
+    // The preview is the factors' relight downsampled; the clip-aware pass is the full relight's.
+    let trained = Trained { clip_mode: relight::ClipMode::Off, ..Trained::load(&session).unwrap() };
     let grid = session.probe(3).unwrap();
     let sols = trained.solve(&grid, &MapOptions::default()).unwrap();
     let region = trained.meta.region;

@@ -280,7 +280,7 @@ fn a_raw_bayer_recording_is_demosaiced_on_the_way_in() {
 
 #[test]
 fn a_session_of_raw_mosaics_relights_as_one_of_sixteen_bit_rgb_frames_does() {
-    use probelight::session::relight::{relight_stream, Trained};
+    use probelight::session::relight::{relight_stream, ClipMode, Trained};
     use probelight::session::train::{train, TrainOptions};
     use probelight::solver::map::MapOptions;
     use probelight::solver::Eta;
@@ -314,7 +314,9 @@ fn a_session_of_raw_mosaics_relights_as_one_of_sixteen_bit_rgb_frames_does() {
     let mut out = Vec::new();
     for s in [&packed, &ppm] {
         train(s, &topts).unwrap();
-        let trained = Trained::load(s).unwrap();
+        // The factors are compared: a mosaic marks clipping by its raw sites, demosaiced RGB by
+        // its channels, so the clip-aware pass may differ between the two forms.
+        let trained = Trained { clip_mode: ClipMode::Off, ..Trained::load(s).unwrap() };
         let grid = packed.probe(3).unwrap();
         let sol = trained.solve(&grid, &MapOptions { eta: Eta::Relative(1e-3), second_pass: None }).unwrap();
         let lambda_l1: f64 = sol
@@ -327,7 +329,8 @@ fn a_session_of_raw_mosaics_relights_as_one_of_sixteen_bit_rgb_frames_does() {
             img.extend_from_slice(rows);
             Ok(())
         })
-        .unwrap();
+        .unwrap()
+        .error_bound;
         out.push((img, bound, lambda_l1));
     }
     let ((a, bound_a, l1), (b, bound_b, _)) = (&out[0], &out[1]);

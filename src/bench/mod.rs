@@ -5,6 +5,7 @@
 //! sensor-level noise (singular values spanning several decades), factors are random i16.
 
 pub mod capture;
+pub mod clip;
 
 use crate::probe::mask_indices;
 use crate::solver::factors::{b_len, FactorBasis, Relighter, CHANNELS};

@@ -161,6 +161,10 @@ pub enum Command {
         /// card allows), on the storage of --store DIR (default: the system's temp folder).
         #[arg(long)]
         capture: bool,
+        /// Measure only the clip-aware pass (relighting pixels that clipped in some captures),
+        /// scratch files in --store DIR (default: the system's temp folder).
+        #[arg(long)]
+        clip: bool,
         /// With --store: the session's frames are raw 12-bit sensor mosaics (what a raw camera
         /// stores), not smooth RGB.
         #[arg(long)]

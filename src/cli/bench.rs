@@ -32,6 +32,14 @@ pub fn capture(dir: &Path, width: u32, height: u32) -> CliResult {
     Ok(())
 }
 
+/// The clip-aware pass's figures ([`probelight::bench::clip`]), scratch files in `dir`.
+pub fn clip(dir: &Path) -> CliResult {
+    std::fs::create_dir_all(dir)?;
+    println!("probelight bench --clip: relighting the pixels that clipped in some captures");
+    bench::clip::run(dir, |f| println!("  {:<100} {}", f.what, f.value))?;
+    Ok(())
+}
+
 /// Runs the store phases in child processes.
 pub fn store(dir: &Path, captures: usize, width: u32, height: u32, raw: bool) -> CliResult {
     let exe = std::env::current_exe()?;

@@ -201,10 +201,11 @@ pub fn dispatch(cmd: Command) -> CliResult {
             })
         }
         Command::Serve { board, console, sessions, camera, listen } => serve(&board, console, sessions, camera, listen),
+        Command::Bench { store, clip: true, .. } => super::bench::clip(&store.unwrap_or_else(std::env::temp_dir)),
         Command::Bench { store, capture: true, width, height, .. } => {
             super::bench::capture(&store.unwrap_or_else(std::env::temp_dir), width, height)
         }
-        Command::Bench { store, capture: false, captures, width, height, raw } => {
+        Command::Bench { store, capture: false, clip: false, captures, width, height, raw } => {
             super::bench::compute()?;
             match store {
                 Some(dir) => super::bench::store(&dir, captures, width, height, raw),

@@ -7,7 +7,8 @@
 //! entries in pixel order, each:
 //!   u32 pixel (row-major in the region)  u16 count  count × u16 capture  count × u8 channels
 //!   (bit c: channel c clipped in that capture)  3 × f32 scale t_c
-//!   n × 3 i16 q_ic (capture-major, RGB), the value being v_ic ≈ t_c q_ic, t_c = max_i |v_ic| / 32767
+//!   3 × n i16 q_ci (channel-major: each channel's n values together, as relighting reads them),
+//!   the value being v_ci ≈ t_c q_ci, t_c = max_i |v_ci| / 32767
 //! ```
 //!
 //! Little-endian throughout. Most pixels clip nowhere and take no room; a pixel that clips takes
@@ -107,8 +108,8 @@ impl ClipWriter {
         clipped.iter().for_each(|(i, _)| buf.extend(i.to_le_bytes()));
         buf.extend(clipped.iter().map(|&(_, m)| m));
         scale.iter().for_each(|s| buf.extend(s.to_le_bytes()));
-        for i in 0..n {
-            for (c, &s) in scale.iter().enumerate() {
+        for (c, &s) in scale.iter().enumerate() {
+            for i in 0..n {
                 let q = if s > 0.0 { (value(i, c) / s).round().clamp(-32767.0, 32767.0) as i16 } else { 0 };
                 buf.extend(q.to_le_bytes());
             }
@@ -137,7 +138,7 @@ pub struct ClipEntry {
     pub clipped: Vec<u16>,
     /// For each of `clipped`, the channels that clipped (bit c).
     pub channels: Vec<u8>,
-    /// The pixel's value in every capture, `values[i * 3 + c]` (as stored in i16, see the module
+    /// The pixel's value in every capture, `values[c * n + i]` (as stored in i16, see the module
     /// docs).
     pub values: Vec<f32>,
     /// Per channel, the storage step `t_c`: each value is within `t_c / 2` of the frame's.
@@ -226,8 +227,8 @@ impl ClipReader {
         }
         e.values.clear();
         let qs = bytes[3 * count + 4 * CHANNELS..].chunks_exact(2);
-        e.values
-            .extend(qs.enumerate().map(|(j, b)| f32::from(i16::from_le_bytes([b[0], b[1]])) * e.scale[j % CHANNELS]));
+        let n = self.n;
+        e.values.extend(qs.enumerate().map(|(j, b)| f32::from(i16::from_le_bytes([b[0], b[1]])) * e.scale[j / n]));
         self.bytes = bytes;
         r?;
         if e.clipped.iter().any(|&i| usize::from(i) >= self.n) || e.channels.iter().any(|&m| m == 0 || m > 0b111) {
@@ -291,7 +292,7 @@ mod tests {
             for i in 0..5 {
                 for c in 0..3 {
                     let want = value(e.pixel)(i, c);
-                    assert!((e.values[i * 3 + c] - want).abs() <= e.scale[c] * 0.5 + 1e-7, "{} {i} {c}", e.pixel);
+                    assert!((e.values[c * 5 + i] - want).abs() <= e.scale[c] * 0.5 + 1e-7, "{} {i} {c}", e.pixel);
                 }
             }
         }

@@ -97,8 +97,19 @@ impl ClipRelight {
         solutions: &[MapSolution],
         mode: ClipMode,
     ) -> Result<Self, SessionError> {
+        Self::open(&session.dir.join(super::factors::DIR), meta, priors, solutions, mode)
+    }
+
+    /// As [`ClipRelight::new`], reading the clip map in `dir`.
+    pub fn open(
+        dir: &std::path::Path,
+        meta: ClipMeta,
+        priors: &[ChannelPrior],
+        solutions: &[MapSolution],
+        mode: ClipMode,
+    ) -> Result<Self, SessionError> {
         let n = priors[0].n;
-        let reader = ClipReader::open(&session.dir.join(super::factors::DIR), meta, n)?;
+        let reader = ClipReader::open(dir, meta, n)?;
         Ok(ClipRelight {
             reader,
             n,
@@ -114,7 +125,8 @@ impl ClipRelight {
     /// interleaved RGB of whole rows, as the factors relit them).
     pub fn patch(&mut self, first: u32, out: &mut [f32]) -> Result<(), ClipDamaged> {
         let end = first + (out.len() / CHANNELS) as u32;
-        let (n, lambdas, restrictions, censored) = (self.n, &self.lambdas, &self.restrictions, self.censored);
+        let (n, restrictions, censored) = (self.n, &self.restrictions, self.censored);
+        let lambdas32: Vec<Vec<f32>> = self.lambdas.iter().map(|l| l.iter().map(|&x| x as f32).collect()).collect();
         let (cache, stats) = (&mut self.cache, &mut self.stats);
         let mut pattern: Vec<u16> = Vec::new();
         let mut scratch: Vec<f64> = Vec::new();
@@ -142,22 +154,18 @@ impl ClipRelight {
                     stats.none_left += 1;
                     continue;
                 };
-                let lam = &lambdas[c];
-                let value = |i: usize| e.values[i * CHANNELS + c];
-                let mut v: f64 = 0.0;
-                for (i, &l) in lam.iter().enumerate() {
-                    v += l * f64::from(value(i));
-                }
+                let lam = &lambdas32[c];
+                let vals = &e.values[c * n..(c + 1) * n];
+                let mut v = dot32(lam, vals);
                 for (a, &s) in key.1.iter().enumerate() {
                     let s = usize::from(s);
-                    let col = &pred[a * n..(a + 1) * n];
-                    let mut est: f32 = col.iter().enumerate().map(|(i, &w)| w * value(i)).sum();
+                    let mut est = dot32(&pred[a * n..(a + 1) * n], vals);
                     if censored {
-                        est = est.max(value(s));
+                        est = est.max(vals[s]);
                     }
-                    v += lam[s] * (f64::from(est) - f64::from(value(s)));
+                    v += lam[s] * (est - vals[s]);
                 }
-                out[at + c] = v as f32;
+                out[at + c] = v;
                 relit = true;
                 pattern = key.1;
             }
@@ -170,4 +178,17 @@ impl ClipRelight {
         self.reader.finish()?;
         Ok(self.stats)
     }
+}
+
+/// `Σ a_i b_i` in f32 with eight accumulators, so the loop vectorises.
+fn dot32(a: &[f32], b: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let tail: f32 = ca.remainder().iter().zip(cb.remainder()).map(|(x, y)| x * y).sum();
+    for (x, y) in ca.zip(cb) {
+        for l in 0..8 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    acc.iter().sum::<f32>() + tail
 }

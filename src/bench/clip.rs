@@ -1,0 +1,95 @@
+//! What relighting the clipped pixels costs ([`crate::session::clip_relight`]): a clip map for a
+//! 2592×1944 region of n = 272 captures with 1 % and 10 % of its pixels clipping somewhere, in
+//! highlights of 16 × 16 pixels that clip in 2 to 6 captures (a pixel's pattern is its highlight's,
+//! plus one capture for a quarter of its pixels, so a highlight holds a few patterns), and the
+//! pass over it timed after the factors would have relit each band.
+
+use super::{probe_data, sorted_seconds, train_three, Figure};
+use crate::probe::mask_indices;
+use crate::rng::Rng;
+use crate::session::clip_map::ClipWriter;
+use crate::session::clip_relight::{ClipMode, ClipRelight};
+use crate::solver::factors::CHANNELS;
+use crate::solver::map::{self, MapOptions, MapWorkspace};
+use crate::solver::{Eta, PcaMethod};
+use std::path::Path;
+
+const BLOCK: u32 = 16;
+
+/// Runs the clip-map figures with scratch files in `dir`.
+pub fn run(dir: &Path, mut report: impl FnMut(Figure)) -> std::io::Result<()> {
+    let (w, h, n) = (2592u32, 1944u32, 272usize);
+    let m = mask_indices().len();
+    let data = probe_data(m, n, 11);
+    let priors = train_three(&data, m, n, PcaMethod::Gram, 64);
+    let probe: Vec<f64> =
+        data[3 * m..4 * m].iter().zip(&data[50 * m..51 * m]).map(|(a, b)| 0.5 * a + 0.5 * b).collect();
+    let opts = MapOptions { eta: Eta::Relative(1e-3), second_pass: None };
+    let sols: Vec<_> = priors
+        .iter()
+        .map(|p| map::solve(p, &probe, &opts, &mut MapWorkspace::new(p)).expect("bench probe solves"))
+        .collect();
+    let (bw, bh) = (w.div_ceil(BLOCK), h.div_ceil(BLOCK));
+    for share in [0.01, 0.10] {
+        let mut rng = Rng::new(7);
+        let lit: Vec<bool> = (0..bw * bh).map(|_| rng.uniform() < share).collect();
+        let patterns: Vec<Vec<u16>> = (0..bw * bh)
+            .map(|_| {
+                let q = 2 + (rng.uniform() * 5.0) as usize;
+                let first = (rng.uniform() * (n - q - 1) as f64) as u16;
+                (first..first + q as u16).collect()
+            })
+            .collect();
+        let path = dir.join("clip.bin");
+        let mut writer = ClipWriter::create(&path, n, u64::from(w) * u64::from(h)).map_err(std::io::Error::other)?;
+        let mut list: Vec<(u16, u8)> = Vec::new();
+        for y in 0..h {
+            for x in 0..w {
+                let b = ((y / BLOCK) * bw + x / BLOCK) as usize;
+                if !lit[b] {
+                    continue;
+                }
+                list.clear();
+                list.extend(patterns[b].iter().map(|&i| (i, 0b111)));
+                if (x + 3 * y) % 4 == 0 {
+                    let extra = patterns[b][patterns[b].len() - 1] + 1;
+                    list.push((extra, 0b111));
+                }
+                let seed = f64::from(x) * 0.37 + f64::from(y) * 0.11;
+                writer
+                    .push(y * w + x, &list, |i, c| (0.5 + 0.45 * (seed + i as f64 * 0.7 + c as f64).sin()) as f32)
+                    .map_err(std::io::Error::other)?;
+            }
+        }
+        let meta = writer.finish().map_err(std::io::Error::other)?;
+        let bytes = std::fs::metadata(&path)?.len();
+        for mode in [ClipMode::Censored, ClipMode::Restricted] {
+            let mut solves = 0;
+            let times = sorted_seconds(3, || {
+                let mut pass = ClipRelight::open(dir, meta, &priors, &sols, mode).expect("bench clip map opens");
+                let mut out = vec![0.0f32; 16 * w as usize * CHANNELS];
+                for y in (0..h).step_by(16) {
+                    let rows = 16.min(h - y) as usize;
+                    out.resize(rows * w as usize * CHANNELS, 0.0);
+                    pass.patch(y * w, &mut out).expect("bench clip map reads");
+                }
+                solves = pass.finish().expect("bench clip map checks").solves;
+            });
+            report(Figure {
+                what: format!(
+                    "clipped pixels, {w}x{h}, n = {n}, {:.0} % of pixels ({:.1} captures each), {mode}, best of 3",
+                    100.0 * meta.fraction(),
+                    meta.mean_captures()
+                ),
+                value: format!(
+                    "{:.0} ms ({} predictor solves; clip map {:.0} MB)",
+                    times[0] * 1e3,
+                    solves,
+                    bytes as f64 / 1e6
+                ),
+            });
+        }
+        std::fs::remove_file(&path)?;
+    }
+    Ok(())
+}
