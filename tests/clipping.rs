@@ -33,10 +33,11 @@ fn bordered_solve(prior: &ChannelPrior, b: &[f64], alpha: f64, excluded: &[usize
     for col in 0..=q {
         let piv = (col..=q).max_by(|&a, &c| sys[a][col].abs().total_cmp(&sys[c][col].abs())).unwrap();
         sys.swap(col, piv);
-        for row in col + 1..=q {
-            let f = sys[row][col] / sys[col][col];
-            for c in col..q + 2 {
-                sys[row][c] -= f * sys[col][c];
+        let pivot = sys[col].clone();
+        for row in sys.iter_mut().skip(col + 1) {
+            let f = row[col] / pivot[col];
+            for (dst, src) in row[col..].iter_mut().zip(&pivot[col..]) {
+                *dst -= f * src;
             }
         }
     }

@@ -226,9 +226,10 @@ impl ClipReader {
             *s = f32::from_le_bytes([sb[4 * c], sb[4 * c + 1], sb[4 * c + 2], sb[4 * c + 3]]);
         }
         e.values.clear();
-        let qs = bytes[3 * count + 4 * CHANNELS..].chunks_exact(2);
-        let n = self.n;
-        e.values.extend(qs.enumerate().map(|(j, b)| f32::from(i16::from_le_bytes([b[0], b[1]])) * e.scale[j / n]));
+        let qs = &bytes[3 * count + 4 * CHANNELS..];
+        for (plane, &t) in qs.chunks_exact(2 * self.n).zip(&e.scale) {
+            e.values.extend(plane.chunks_exact(2).map(|b| f32::from(i16::from_le_bytes([b[0], b[1]])) * t));
+        }
         self.bytes = bytes;
         r?;
         if e.clipped.iter().any(|&i| usize::from(i) >= self.n) || e.channels.iter().any(|&m| m == 0 || m > 0b111) {

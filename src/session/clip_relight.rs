@@ -11,8 +11,10 @@
 //! * [`ClipMode::Censored`] (the default): the same with `max(Î_s, I_s)`, since a clipped value
 //!   is a lower bound of the light: a prediction below white is known to be wrong.
 //!
-//! Predictors are cached per (channel, clipping pattern): neighbouring pixels of a highlight
-//! usually share one.
+//! The predictions depend on the captures and η only, not on the novel probe, so they apply to
+//! any λ: for a probe solved on the ball's cells alone (`--light`, `--envmap`), `restricted` is
+//! the prediction form, not exactly the masked solve without S. Predictors are cached per
+//! (channel, clipping pattern): neighbouring pixels of a highlight usually share one.
 //!
 //! What the output means there: the estimate of the pixel's radiance under the new light, which
 //! may lie above white (a 16-bit PNG clips it at white as the camera would; EXR keeps it). A pixel
@@ -61,8 +63,9 @@ impl std::fmt::Display for ClipMode {
     }
 }
 
-/// Patterns kept in the cache before it is emptied (each `3n` f32: 3.2 kB at n = 272).
-const CACHE_PATTERNS: usize = 4096;
+/// Bytes of predictors the cache may hold before it is emptied (a pattern of q captures takes
+/// `4nq`: 4.4 kB for q = 4 at n = 272).
+const CACHE_BYTES: usize = 16 << 20;
 
 /// What the clip-aware pass did in one relight.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -83,6 +86,7 @@ pub struct ClipRelight {
     restrictions: Vec<Restriction>,
     /// Per (channel, pattern): the predictors of the excluded captures, n × |S| f32.
     cache: HashMap<(usize, Vec<u16>), Option<Vec<f32>>>,
+    cache_bytes: usize,
     /// Keep each excluded capture's prediction at least its clipped value (it was at least white).
     censored: bool,
     pub stats: ClipStats,
@@ -116,6 +120,7 @@ impl ClipRelight {
             lambdas: solutions.iter().zip(priors).map(|(s, p)| s.lambda(p)).collect(),
             restrictions: solutions.iter().zip(priors).map(|(s, p)| Restriction::new(p, s.eta)).collect(),
             cache: HashMap::new(),
+            cache_bytes: 0,
             censored: mode == ClipMode::Censored,
             stats: ClipStats::default(),
         })
@@ -127,7 +132,7 @@ impl ClipRelight {
         let end = first + (out.len() / CHANNELS) as u32;
         let (n, restrictions, censored) = (self.n, &self.restrictions, self.censored);
         let lambdas32: Vec<Vec<f32>> = self.lambdas.iter().map(|l| l.iter().map(|&x| x as f32).collect()).collect();
-        let (cache, stats) = (&mut self.cache, &mut self.stats);
+        let (cache, cache_bytes, stats) = (&mut self.cache, &mut self.cache_bytes, &mut self.stats);
         let mut pattern: Vec<u16> = Vec::new();
         let mut scratch: Vec<f64> = Vec::new();
         self.reader.until(end, |e: &ClipEntry| {
@@ -141,9 +146,12 @@ impl ClipRelight {
                 }
                 let key = (c, std::mem::take(&mut pattern));
                 if !cache.contains_key(&key) {
-                    if cache.len() >= CACHE_PATTERNS {
+                    let bytes = 4 * n * key.1.len() + 2 * key.1.len() + 64;
+                    if *cache_bytes + bytes > CACHE_BYTES {
                         cache.clear();
+                        *cache_bytes = 0;
                     }
+                    *cache_bytes += bytes;
                     scratch.resize(n * key.1.len(), 0.0);
                     let p = restrictions[c].predictors(&key.1, &mut scratch).ok();
                     stats.solves += 1;

@@ -24,7 +24,7 @@
 //! `αM` is positive definite on vectors that are not multiples of `1` whenever `η > 0`, so the
 //! small system is solvable for any `S` short of every capture.
 
-use super::ChannelPrior;
+use super::{chol, ChannelPrior};
 
 /// `αM` for one channel at one η, built once for many clipping patterns.
 pub struct Restriction {
@@ -89,7 +89,8 @@ impl Restriction {
             g.extend(s.iter().map(|&b| self.m[a * n + b]));
         }
         let mut y: Vec<f64> = s.iter().map(|&i| lambda[i]).collect();
-        cholesky_solve(&mut g, &mut y, q).ok_or(RestrictError::Singular)?;
+        chol::factor(&mut g, q, MIN_PIVOT).ok_or(RestrictError::Singular)?;
+        chol::apply(&g, &mut y, q);
         for (&a, ya) in s.iter().zip(&y) {
             let col = &self.m[a * n..(a + 1) * n];
             for (o, mv) in out.iter_mut().zip(col) {
@@ -121,12 +122,12 @@ impl Restriction {
         for &a in &s {
             g.extend(s.iter().map(|&b| self.m[a * n + b]));
         }
-        cholesky_factor(&mut g, q).ok_or(RestrictError::Singular)?;
+        chol::factor(&mut g, q, MIN_PIVOT).ok_or(RestrictError::Singular)?;
         out.iter_mut().for_each(|x| *x = 0.0);
         let mut y = vec![0.0; q];
         for a in 0..q {
             y.iter_mut().enumerate().for_each(|(b, v)| *v = if a == b { 1.0 } else { 0.0 });
-            cholesky_apply(&g, &mut y, q);
+            chol::apply(&g, &mut y, q);
             let col = &mut out[a * n..(a + 1) * n];
             for (&b, yb) in s.iter().zip(&y) {
                 for (o, mv) in col.iter_mut().zip(&self.m[b * n..(b + 1) * n]) {
@@ -141,55 +142,8 @@ impl Restriction {
     }
 }
 
-/// Factors `G` in place (lower Cholesky factor); `None` as in [`cholesky_solve`].
-fn cholesky_factor(g: &mut [f64], q: usize) -> Option<()> {
-    let mut dummy = vec![0.0; q];
-    cholesky_solve(g, &mut dummy, q)
-}
-
-/// Solves `L Lᵀ y = b` in place with the factor [`cholesky_factor`] left in `g`.
-fn cholesky_apply(g: &[f64], b: &mut [f64], q: usize) {
-    for i in 0..q {
-        let mut v = b[i];
-        for p in 0..i {
-            v -= g[i * q + p] * b[p];
-        }
-        b[i] = v / g[i * q + i];
-    }
-    for i in (0..q).rev() {
-        let mut v = b[i];
-        for p in i + 1..q {
-            v -= g[p * q + i] * b[p];
-        }
-        b[i] = v / g[i * q + i];
-    }
-}
-
-/// Solves `G y = b` in place (`G` symmetric positive definite, q × q row-major, overwritten by its
-/// Cholesky factor). `None` when a pivot falls below 1e-12: `αM`'s entries lie in [−1, 1], so
-/// that is a system singular to working precision.
-fn cholesky_solve(g: &mut [f64], b: &mut [f64], q: usize) -> Option<()> {
-    for j in 0..q {
-        let mut d = g[j * q + j];
-        for p in 0..j {
-            d -= g[j * q + p] * g[j * q + p];
-        }
-        if !(d > 1e-12) {
-            return None;
-        }
-        let d = d.sqrt();
-        g[j * q + j] = d;
-        for i in j + 1..q {
-            let mut v = g[i * q + j];
-            for p in 0..j {
-                v -= g[i * q + p] * g[j * q + p];
-            }
-            g[i * q + j] = v / d;
-        }
-    }
-    cholesky_apply(g, b, q);
-    Some(())
-}
+/// Pivots below this make a restricted system singular: `αM`'s entries lie in [−1, 1].
+const MIN_PIVOT: f64 = 1e-12;
 
 #[cfg(test)]
 mod tests {

@@ -140,32 +140,9 @@ pub fn solve_masked(
 
 /// Solves `M x = b` for symmetric positive-definite `M` (row-major, overwritten by its factor).
 fn cholesky_solve(m: &mut [f64], b: &[f64], k: usize) -> Option<Vec<f64>> {
-    for j in 0..k {
-        let mut d = m[j * k + j];
-        for p in 0..j {
-            d -= m[j * k + p] * m[j * k + p];
-        }
-        if !(d > 0.0 && d.is_finite()) {
-            return None;
-        }
-        let d = d.sqrt();
-        m[j * k + j] = d;
-        for i in j + 1..k {
-            let mut v = m[i * k + j];
-            for p in 0..j {
-                v -= m[i * k + p] * m[j * k + p];
-            }
-            m[i * k + j] = v / d;
-        }
-    }
-    let mut y = vec![0.0; k];
-    for i in 0..k {
-        y[i] = (b[i] - (0..i).map(|p| m[i * k + p] * y[p]).sum::<f64>()) / m[i * k + i];
-    }
-    let mut x = vec![0.0; k];
-    for i in (0..k).rev() {
-        x[i] = (y[i] - (i + 1..k).map(|p| m[p * k + i] * x[p]).sum::<f64>()) / m[i * k + i];
-    }
+    super::chol::factor(m, k, 0.0)?;
+    let mut x = b.to_vec();
+    super::chol::apply(m, &mut x, k);
     Some(x)
 }
 
