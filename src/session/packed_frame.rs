@@ -502,6 +502,11 @@ fn validate(h: &Header, data_len: u64) -> Result<(), String> {
 /// `clipped[p]` for each pixel of `want`: all three channels (0b111) when some code of its 3 × 3
 /// neighbourhood inside `win` (the sites its demosaic reads) is at or above `white`, else 0.
 fn mark_clipped_sites(codes: &[u16], win: Rect, want: Rect, white: f64, clipped: &mut [u8]) {
+    // Most windows hold no code at white: one scan for the largest code settles them.
+    if codes.iter().copied().max().is_none_or(|m| f64::from(m) < white) {
+        clipped.iter_mut().for_each(|c| *c = 0);
+        return;
+    }
     let stride = win.w as usize;
     let at_white: Vec<bool> = codes.iter().map(|&c| f64::from(c) >= white).collect();
     for (row, y) in (want.y..want.y + want.h).enumerate() {

@@ -208,3 +208,45 @@ fn a_raw_twelve_bit_frame_takes_at_most_its_packed_size() {
     let packed = 256 * 64 * 12 / 8;
     assert!(size < packed + 1024, "{size} bytes against {packed} packed");
 }
+
+#[test]
+fn a_raw_frame_marks_a_pixel_clipped_when_a_site_its_demosaic_reads_is_at_white() {
+    let mut m = raw(41, 37, 4);
+    // A few sites at white, one on the frame's edge; the rest well below.
+    for (x, y) in [(5u32, 6u32), (6, 6), (20, 30), (0, 12), (40, 36)] {
+        m.codes[(y * 41 + x) as usize] = 4095;
+    }
+    let target = Rect { x: 3, y: 2, w: 30, h: 33 };
+    for keep in [None, Some(&[target][..])] {
+        let (_d, path, crc) = stored(&Source::Bayer(&m), keep);
+        let mut r = PackedReader::open(&path, Some(crc)).unwrap();
+        let rect = if keep.is_some() { target } else { Rect { x: 0, y: 0, w: 41, h: 37 } };
+        let (mut y, mut marked) = (rect.y, 0);
+        for rows in [1u32, 7, 16, 100] {
+            let y1 = (y + rows).min(rect.y + rect.h);
+            if y >= y1 {
+                break;
+            }
+            let mut out = vec![0.0; (y1 - y) as usize * rect.w as usize * 3];
+            let mut clipped = vec![9u8; (y1 - y) as usize * rect.w as usize];
+            r.read_rows_clipped(y, y1, rect.x, rect.w, &mut out, Some(&mut clipped)).unwrap();
+            for (i, &c) in clipped.iter().enumerate() {
+                let (x, yy) = (rect.x + i as u32 % rect.w, y + i as u32 / rect.w);
+                // Brute force over the stored region: the 3 × 3 sites around the pixel.
+                let near = (yy.saturating_sub(1)..=yy + 1).any(|sy| {
+                    (x.saturating_sub(1)..=x + 1).any(|sx| {
+                        sx >= rect.x
+                            && sx < rect.x + rect.w
+                            && sy >= rect.y
+                            && sy < rect.y + rect.h
+                            && m.codes[(sy * 41 + sx) as usize] >= 4095
+                    })
+                });
+                assert_eq!(c, if near { 0b111 } else { 0 }, "pixel ({x}, {yy})");
+                marked += usize::from(near);
+            }
+            y = y1;
+        }
+        assert!(marked >= 9, "the sites at white mark their neighbours: {marked}");
+    }
+}
