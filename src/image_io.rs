@@ -79,6 +79,30 @@ pub fn is_eight_bit_file(path: &Path) -> bool {
     reader_of(path, &bytes).ok().and_then(|r| r.into_decoder().ok()).is_some_and(|d| is_eight_bit(d.color_type()))
 }
 
+/// The largest code of `path`'s samples: 255 for 8-bit images, 65535 for 16-bit ones, `None` for
+/// floating-point images (EXR, HDR), which hold radiance without a white level, or a file that
+/// cannot be read.
+pub fn largest_code(path: &Path) -> Option<u32> {
+    use image::ColorType::*;
+    use image::ImageDecoder;
+    let bytes = std::fs::read(path).ok()?;
+    let decoder = reader_of(path, &bytes).ok()?.into_decoder().ok()?;
+    match decoder.color_type() {
+        L8 | La8 | Rgb8 | Rgba8 => Some(255),
+        L16 | La16 | Rgb16 | Rgba16 => Some(65535),
+        _ => None,
+    }
+}
+
+/// Whether an image of `largest` codes is decoded as sRGB under `transfer`.
+pub fn decodes_as_srgb(transfer: Transfer, largest: u32) -> bool {
+    match transfer {
+        Transfer::Srgb => true,
+        Transfer::Linear => false,
+        Transfer::Auto => largest == 255,
+    }
+}
+
 /// Extensions [`save_linear`] writes.
 pub const WRITABLE: &[&str] = &["png", "tif", "tiff", "ppm", "exr", "jpg", "jpeg"];
 

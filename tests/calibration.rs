@@ -57,8 +57,9 @@ fn a_synthetic_sweep_calibrates_its_ball_and_relights_synthetic_lights() {
         target_box: Some(out.info.target_box),
         transfer: Transfer::Linear,
         focal_px: probelight::camera::replay::hints(&cap).focal_px,
+        white: None,
     };
-    let session = import::import(&cap, &tmp.path().join("s"), &imp, |_, _| {}).unwrap();
+    let session = import::import(&cap, &tmp.path().join("s"), &imp, |_, _| {}).unwrap().session;
     assert!(session.manifest.focal_px.is_some(), "the recording's focal length reaches the manifest");
     let report = train::train(&session, &options()).unwrap();
     let cal = &report.calibration;
@@ -198,10 +199,13 @@ fn a_synthetic_sweep_calibrates_its_ball_and_relights_synthetic_lights() {
     // By default it takes the session's leave-one-out η; under `auto`, the discrepancy
     // principle, never below the session's.
     let floor = trained.meta.session_eta.unwrap();
-    let (auto, which) = relight::solve_source(&session, &trained, &source, &grid, EtaChoice::Auto, None).unwrap();
+    let relight::Solved { solutions: auto, eta_by: which, sum, .. } =
+        relight::solve_source(&session, &trained, &source, &grid, EtaChoice::Auto, None).unwrap();
+    assert_eq!(sum, probelight::solver::SumRule::One, "a rendered probe keeps Σλ = 1");
     assert!(which.contains("discrepancy"), "{which}");
     assert!(auto.iter().all(|s| s.eta_relative >= floor && s.eta_relative <= 1.0), "η {}", auto[0].eta_relative);
-    let (sols, which) = relight::solve_source(&session, &trained, &source, &grid, EtaChoice::Session, None).unwrap();
+    let relight::Solved { solutions: sols, eta_by: which, .. } =
+        relight::solve_source(&session, &trained, &source, &grid, EtaChoice::Session, None).unwrap();
     assert!(which.contains("leave-one-out"), "{which}");
     assert!(sols.iter().all(|s| (s.eta_relative - floor).abs() <= 1e-12 * floor), "η {}", sols[0].eta_relative);
     // One η for all channels, so the light's colour is not bent by the regularisation.
@@ -237,6 +241,7 @@ fn a_dome_of_known_lights_is_found_and_relit_by_direction() {
         target_box: Some(out.info.target_box),
         transfer: Transfer::Linear,
         focal_px: probelight::camera::replay::hints(&cap).focal_px,
+        white: None,
     };
     let dir = tmp.path().join("s");
     import::import(&cap, &dir, &imp, |_, _| {}).unwrap();

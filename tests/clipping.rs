@@ -73,8 +73,9 @@ fn a_pixel_clipped_in_k_captures_is_relit_as_the_solve_over_the_other_n_minus_k(
         target_box: Some(out.info.target_box),
         transfer: Transfer::Linear,
         focal_px: out.info.focal_px,
+        white: None,
     };
-    let session = import::import(&cap, &tmp.path().join("s"), &iopts, |_, _| {}).unwrap();
+    let session = import::import(&cap, &tmp.path().join("s"), &iopts, |_, _| {}).unwrap().session;
     train::train(&session, &TrainOptions { rank: 12, ..TrainOptions::default() }).unwrap();
     let trained = Trained::load(&session).unwrap();
     let clip = trained.meta.clip.expect("training records the clip map");
@@ -95,7 +96,7 @@ fn a_pixel_clipped_in_k_captures_is_relit_as_the_solve_over_the_other_n_minus_k(
     let photo = cap.join(&out.truth[1].frame);
     let grid = relight::probe_grid(&session, &trained, &ProbeSource::Photo(photo)).unwrap();
     let eta = trained.meta.session_eta.unwrap();
-    let sols = trained.solve(&grid, &MapOptions { eta: Eta::Relative(eta), second_pass: None }).unwrap();
+    let sols = trained.solve(&grid, &MapOptions { eta: Eta::Relative(eta), ..MapOptions::default() }).unwrap();
     let relit = |mode: ClipMode| {
         let t = Trained { clip_mode: mode, ..trained.clone() };
         let path = tmp.path().join(format!("{mode}.exr"));

@@ -5,11 +5,15 @@ use probelight::base::transfer::Transfer;
 use probelight::image_io;
 use probelight::session::eval;
 use probelight::session::import::{self, ImportOptions, ProbeLocation};
-use probelight::session::relight::Trained;
+use probelight::session::relight::{self, ClipMode, EtaChoice, ProbeSource, Trained};
+use probelight::session::sum_rule::SumChoice;
 use probelight::session::train::{self, TrainOptions};
+use probelight::session::Session;
 use probelight::solver::Eta;
+use probelight::solver::SumRule;
 use probelight::synth::{self, SceneInfo, SynthOptions};
 use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
 
 fn fixture() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/still-life-16")
@@ -48,21 +52,38 @@ fn the_renderer_reproduces_the_recorded_sweep() {
     }
 }
 
-#[test]
-fn the_recorded_sweep_relights_better_than_the_baselines() {
+/// The recorded sweep imported and trained at rank 15 once for the tests that relight it (under
+/// the target directory, kept between the tests of this binary).
+fn trained_fixture() -> &'static Session {
+    static TRAINED: OnceLock<Session> = OnceLock::new();
+    TRAINED.get_or_init(|| {
+        let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("fixture-still-life-16");
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let session = import_fixture(&dir.join("s"));
+        train::train(&session, &TrainOptions { rank: 15, ..TrainOptions::default() }).unwrap();
+        session
+    })
+}
+
+fn import_fixture(dir: &Path) -> Session {
     let info = scene_info();
-    let tmp = tempfile::tempdir().unwrap();
     let opts = ImportOptions {
         probe: ProbeLocation::InFrame(info.probe_box),
         target_box: Some(info.target_box),
         transfer: Transfer::Linear,
         focal_px: probelight::camera::replay::hints(&fixture()).focal_px,
+        white: None,
     };
-    let session = import::import(&fixture(), &tmp.path().join("s"), &opts, |_, _| {}).unwrap();
+    import::import(&fixture(), dir, &opts, |_, _| {}).unwrap().session
+}
+
+#[test]
+fn the_recorded_sweep_relights_better_than_the_baselines() {
+    let session = trained_fixture();
     assert_eq!(session.manifest.truth.as_deref().map(|p| p.ends_with("truth")), Some(true));
-    train::train(&session, &TrainOptions { rank: 15, ..TrainOptions::default() }).unwrap();
-    let trained = Trained::load(&session).unwrap();
-    let report = eval::evaluate(&session, &trained, Eta::Auto).unwrap();
+    let trained = Trained::load(session).unwrap();
+    let report = eval::evaluate(session, &trained, Eta::Auto).unwrap();
     assert_eq!(report.truth.len(), 6);
     for light in &report.truth {
         let psnr = |prefix: &str| light.scores.iter().find(|s| s.method.starts_with(prefix)).unwrap().psnr;
@@ -79,6 +100,42 @@ fn the_recorded_sweep_relights_better_than_the_baselines() {
             );
         }
     }
+}
+
+/// The sum rule: a captured probe keeps `Σλ = 1`; a probe photo at three times the captures'
+/// power is solved with `Σλ` fitted near 3, and relights to exactly three times what the same photo
+/// at its own power relights to under a fitted sum (the free solve is linear in the probe).
+#[test]
+fn a_probe_three_times_as_bright_fits_its_sum() {
+    let session = trained_fixture();
+    let mut trained = Trained::load(session).unwrap();
+    trained.clip_mode = ClipMode::Off;
+    let photo = ProbeSource::Photo(fixture().join("truth/held-out-wide_frame.ppm"));
+    let solve = |trained: &Trained, grid: &[f32]| {
+        relight::solve_source(session, trained, &photo, grid, EtaChoice::Session, None).unwrap()
+    };
+    for i in [0, 5, 11] {
+        let own = solve(&trained, &session.probe(i).unwrap());
+        assert_eq!(own.sum, SumRule::One, "capture {i}: {}", own.sum_by);
+    }
+    let grid = relight::probe_grid(session, &trained, &photo).unwrap();
+    let bright: Vec<f32> = grid.iter().map(|v| 3.0 * v).collect();
+    let auto = solve(&trained, &bright);
+    assert_eq!(auto.sum, SumRule::Free, "{}", auto.sum_by);
+    let sums: Vec<f64> = auto.solutions.iter().map(|s| s.mean_weight + s.c_sum).collect();
+    assert!(sums.iter().all(|s| *s > 2.0 && *s < 4.5), "Σλ per channel {sums:?} for a probe 3× as bright");
+    let relit_bright = relight::relight_image(session, &trained, &auto.solutions).unwrap();
+    trained.sum_choice = SumChoice::Free;
+    let plain = solve(&trained, &grid);
+    assert_eq!(plain.sum, SumRule::Free);
+    let relit_plain = relight::relight_image(session, &trained, &plain.solutions).unwrap();
+    for (a, b) in relit_bright.data.iter().zip(&relit_plain.data) {
+        assert!((a - 3.0 * b).abs() <= 1e-4 * (1.0 + a.abs()), "{a} against 3 × {b}");
+    }
+    trained.sum_choice = SumChoice::One;
+    let one = solve(&trained, &bright);
+    assert_eq!(one.sum, SumRule::One);
+    assert!(one.solutions.iter().all(|s| (s.mean_weight + s.c_sum - 1.0).abs() < 1e-9));
 }
 
 macro_rules! bad_input {

@@ -33,6 +33,7 @@ fn import_opts(out: &synth::SynthOutput) -> ImportOptions {
         target_box: Some(out.info.target_box),
         transfer: Transfer::Linear,
         focal_px: out.info.focal_px,
+        white: None,
     }
 }
 
@@ -41,7 +42,7 @@ fn sweep_imports_trains_relights_and_beats_the_baselines() {
     let tmp = tempfile::tempdir().unwrap();
     let cap = tmp.path().join("cap");
     let out = tiny_capture(&cap, 24);
-    let session = import::import(&cap, &tmp.path().join("s"), &import_opts(&out), |_, _| {}).unwrap();
+    let session = import::import(&cap, &tmp.path().join("s"), &import_opts(&out), |_, _| {}).unwrap().session;
     assert_eq!(session.captures.len(), 24);
     let report = train::train(&session, &TrainOptions { rank: 16, ..TrainOptions::default() }).unwrap();
     assert_eq!(report.meta.k, 16);
@@ -82,7 +83,7 @@ fn synthetic_lights_and_envmaps_render_with_the_calibrated_ball() {
     let tmp = tempfile::tempdir().unwrap();
     let cap = tmp.path().join("cap");
     let out = tiny_capture(&cap, 8);
-    let session = import::import(&cap, &tmp.path().join("s"), &import_opts(&out), |_, _| {}).unwrap();
+    let session = import::import(&cap, &tmp.path().join("s"), &import_opts(&out), |_, _| {}).unwrap().session;
     let calibration =
         probelight::probe::calibrate::CalibOptions { rounds: 2, light_iterations: 60, ..Default::default() };
     train::train(&session, &TrainOptions { calibration, ..TrainOptions::default() }).unwrap();
@@ -190,7 +191,7 @@ fn a_preview_relight_is_the_box_downsampled_full_relight() {
     let tmp = tempfile::tempdir().unwrap();
     let cap = tmp.path().join("cap");
     let out = tiny_capture(&cap, 16);
-    let session = import::import(&cap, &tmp.path().join("s"), &import_opts(&out), |_, _| {}).unwrap();
+    let session = import::import(&cap, &tmp.path().join("s"), &import_opts(&out), |_, _| {}).unwrap().session;
     train::train(&session, &TrainOptions { rank: 8, ..TrainOptions::default() }).unwrap();
     // The preview is the factors' relight downsampled; the clip-aware pass is the full relight's.
     let trained = Trained { clip_mode: relight::ClipMode::Off, ..Trained::load(&session).unwrap() };
@@ -234,4 +235,82 @@ fn a_preview_relight_is_the_box_downsampled_full_relight() {
             assert!(worst < 1e-5, "at factor 1 the preview is the relight itself, off by {worst}");
         }
     }
+}
+
+/// Frames from a sensor that clips at code 60000 of 16-bit files: without `--white` the import
+/// points at the plateau and no sample is clipped; with `--white 60000` the plateau is stored at
+/// the largest code (clipped, every channel) and every sample scaled by 65535/60000.
+#[test]
+fn white_marks_a_sensor_that_clips_below_the_files_largest_code() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cap = tmp.path().join("cap");
+    std::fs::create_dir_all(&cap).unwrap();
+    let (w, h, white) = (64u32, 48u32, 60000u32);
+    let code = |i: usize, x: u32, y: u32, c: usize| -> u32 {
+        if i == 1 && (40..56).contains(&x) && (30..40).contains(&y) {
+            white
+        } else {
+            (x * 37 + y * 91 + c as u32 * 13 + i as u32 * 7919) % 50000 + 1000
+        }
+    };
+    for i in 0..4 {
+        let mut data = Vec::with_capacity((w * h * 3) as usize);
+        for y in 0..h {
+            for x in 0..w {
+                data.extend((0..3).map(|c| code(i, x, y, c) as f32 / 65535.0));
+            }
+        }
+        image_io::save_linear(&cap.join(format!("f{i}.ppm")), &LinearImage { width: w, height: h, data }).unwrap();
+    }
+    let opts = |white| ImportOptions {
+        probe: ProbeLocation::InFrame(probelight::base::Rect { x: 0, y: 0, w: 24, h: 24 }),
+        target_box: None,
+        transfer: Transfer::Linear,
+        focal_px: None,
+        white,
+    };
+    let read = |session: &Session, i: usize| {
+        let mut rgb = vec![0.0f32; (w * h * 3) as usize];
+        let mut flags = vec![0u8; (w * h) as usize];
+        session.frame_reader(i).unwrap().read_rows_clipped(0, h, 0, w, &mut rgb, &mut flags).unwrap();
+        (rgb, flags)
+    };
+    let plain = import::import(&cap, &tmp.path().join("plain"), &opts(None), |_, _| {}).unwrap();
+    let p = plain.plateau.expect("the plateau at 60000 is noted");
+    assert_eq!((p.code, p.samples), (white, 16 * 10 * 3));
+    assert!(p.frame.ends_with("f1.ppm"), "{}", p.frame.display());
+    assert!(read(&plain.session, 1).1.iter().all(|&f| f == 0), "nothing clips without --white");
+
+    let marked = import::import(&cap, &tmp.path().join("marked"), &opts(Some(white)), |_, _| {}).unwrap();
+    assert_eq!(marked.plateau, None);
+    for i in 0..4 {
+        let (rgb, flags) = read(&marked.session, i);
+        for y in 0..h {
+            for x in 0..w {
+                let px = (y * w + x) as usize;
+                let on_plateau = code(i, x, y, 0) == white;
+                assert_eq!(flags[px], if on_plateau { 0b111 } else { 0 }, "frame {i} at {x},{y}");
+                for c in 0..3 {
+                    let want = (code(i, x, y, c) as f32 / white as f32).min(1.0);
+                    assert!(
+                        (rgb[px * 3 + c] - want).abs() < 2e-5,
+                        "frame {i} at {x},{y}: {} vs {want}",
+                        rgb[px * 3 + c]
+                    );
+                }
+            }
+        }
+    }
+    let refused = |white, path: &Path| import::import(path, &tmp.path().join("x"), &opts(Some(white)), |_, _| {});
+    assert!(matches!(refused(70000, &cap), Err(ImportError::WhiteTooLarge { largest: 65535, .. })));
+    assert!(matches!(refused(0, &cap), Err(ImportError::WhiteTooLarge { .. })));
+    let exr = tmp.path().join("exr");
+    std::fs::create_dir_all(&exr).unwrap();
+    for i in 0..4 {
+        let img = image_io::load(&cap.join(format!("f{i}.ppm")), Transfer::Linear).unwrap();
+        image_io::save_linear(&exr.join(format!("f{i}.exr")), &img).unwrap();
+    }
+    let err = refused(white, &exr).unwrap_err();
+    assert!(matches!(err, ImportError::WhiteOnFloat { .. }), "{err}");
+    assert!(!tmp.path().join("x").exists(), "a refused import leaves nothing behind");
 }

@@ -318,7 +318,7 @@ fn a_session_of_raw_mosaics_relights_as_one_of_sixteen_bit_rgb_frames_does() {
         // its channels, so the clip-aware pass may differ between the two forms.
         let trained = Trained { clip_mode: ClipMode::Off, ..Trained::load(s).unwrap() };
         let grid = packed.probe(3).unwrap();
-        let sol = trained.solve(&grid, &MapOptions { eta: Eta::Relative(1e-3), second_pass: None }).unwrap();
+        let sol = trained.solve(&grid, &MapOptions { eta: Eta::Relative(1e-3), ..MapOptions::default() }).unwrap();
         let lambda_l1: f64 = sol
             .iter()
             .zip(&trained.priors)

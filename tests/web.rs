@@ -68,6 +68,8 @@ fn the_box_page_follows_a_sweep_takes_actions_only_with_the_token_and_relights()
     let a = get(&addr, "/api/sessions/default/relight?light=-0.5,0.5,0.7&spread=5");
     assert_eq!((a.status, a.header("content-type")), (200, Some("image/jpeg")), "{}", a.text());
     assert!(a.header("x-eta").is_some() && a.header("x-eta-by").is_some());
+    let sum_by = a.header("x-sum-by").expect("the sum rule is reported");
+    assert!(sum_by.is_ascii() && sum_by.contains("%CE%A3%CE%BB"), "{sum_by}");
     let bb = get(&addr, "/api/sessions/default/relight?light=0.5,0.5,0.7&spread=5");
     assert_ne!(a.body, bb.body, "another light, another image");
     let dim = get(&addr, "/api/sessions/default/relight?light=0.5,0.5,0.7&spread=5&power=0.25&format=exr");

@@ -301,7 +301,12 @@ impl Appliance {
             Ok((rel, relit)) => {
                 self.relit += 1;
                 let warning = relit.warning().map_or(String::new(), |w| format!(" (warning: {w})"));
-                Reply::ok(format!("wrote {}{warning}", rel.display()))
+                let sum = if relit.sum == crate::solver::SumRule::Free {
+                    " (Σλ fitted: the probe's power is not the captures')"
+                } else {
+                    ""
+                };
+                Reply::ok(format!("wrote {}{sum}{warning}", rel.display()))
             }
             Err(e) => Reply::err(Code::Relight, e.to_string()),
         }

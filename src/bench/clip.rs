@@ -24,7 +24,7 @@ pub fn run(dir: &Path, mut report: impl FnMut(Figure)) -> std::io::Result<()> {
     let priors = train_three(&data, m, n, PcaMethod::Gram, 64);
     let probe: Vec<f64> =
         data[3 * m..4 * m].iter().zip(&data[50 * m..51 * m]).map(|(a, b)| 0.5 * a + 0.5 * b).collect();
-    let opts = MapOptions { eta: Eta::Relative(1e-3), second_pass: None };
+    let opts = MapOptions { eta: Eta::Relative(1e-3), ..MapOptions::default() };
     let sols: Vec<_> = priors
         .iter()
         .map(|p| map::solve(p, &probe, &opts, &mut MapWorkspace::new(p)).expect("bench probe solves"))

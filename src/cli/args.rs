@@ -70,6 +70,11 @@ pub enum Command {
         /// How pixel values map to light: auto (8-bit files are sRGB, deeper ones linear), linear, srgb.
         #[arg(long, default_value = "auto")]
         transfer: Transfer,
+        /// The code at which the sensor clips, in the files' units (default: the format's largest,
+        /// 65535 or 255). A 12-bit sensor in 16-bit files clips at 65520 or 4095; samples at or
+        /// above it are relit as clipped.
+        #[arg(long)]
+        white: Option<u32>,
     },
     /// Calibrate the probe (ball outline, material, per-capture lights), learn the probe prior
     /// and the low-rank target factors, and choose the session's η by leave-one-out.
@@ -151,6 +156,12 @@ pub enum Command {
         /// Same as `--clip-aware off`: every pixel through the factors, clipped values as they are.
         #[arg(long)]
         no_clip_aware: bool,
+        /// Whether a probe photo keeps the paper's Σλ = 1: `auto` fits Σλ (the probe's power
+        /// relative to the captures') and keeps the fit when it lies more than 25 % from 1, as
+        /// for a photo taken in another room or at another exposure; `one` always keeps Σλ = 1,
+        /// `free` always fits it. Rendered probes (--light, --envmap) always keep Σλ = 1.
+        #[arg(long, default_value = "auto")]
+        sum: probelight::session::sum_rule::SumChoice,
     },
     /// Speed and memory figures on this machine (never asserted, only reported).
     Bench {

@@ -14,7 +14,7 @@ use probelight::synth::{self, SynthOptions};
 
 pub fn dispatch(cmd: Command) -> CliResult {
     match cmd {
-        Command::Import { dir, probe_box, probe_dir, session, target_box, transfer } => {
+        Command::Import { dir, probe_box, probe_dir, session, target_box, transfer, white } => {
             let hints = probelight::camera::replay::hints(&dir);
             let recorded = hints.probe_box.zip(hints.target_box);
             let (probe, target_box) = match (probe_box, probe_dir, recorded) {
@@ -33,13 +33,14 @@ pub fn dispatch(cmd: Command) -> CliResult {
                 }
             };
             let bar = progress_bar("import");
-            let s = import::import(
+            let imported = import::import(
                 &dir,
                 &session,
-                &ImportOptions { probe, target_box, transfer, focal_px: hints.focal_px },
+                &ImportOptions { probe, target_box, transfer, focal_px: hints.focal_px, white },
                 advance(&bar),
             )?;
             bar.finish_and_clear();
+            let s = imported.session;
             println!(
                 "imported {} captures of {}x{} into {}",
                 s.captures.len(),
@@ -47,6 +48,15 @@ pub fn dispatch(cmd: Command) -> CliResult {
                 s.manifest.height,
                 session.display()
             );
+            if let Some(p) = imported.plateau {
+                println!(
+                    "note: {} samples of {} sit at code {}, its largest, below the format's 65535; if the sensor clips there, import again with --white {} so those pixels are relit as clipped",
+                    p.samples,
+                    p.frame.display(),
+                    p.code,
+                    p.code
+                );
+            }
             Ok(())
         }
         Command::Calibrate { session, ball, directions } => {
@@ -119,6 +129,7 @@ pub fn dispatch(cmd: Command) -> CliResult {
             coefficients,
             clip_aware,
             no_clip_aware,
+            sum,
         } => {
             let source = if let Some(p) = probe_photo {
                 ProbeSource::Photo(p)
@@ -141,6 +152,7 @@ pub fn dispatch(cmd: Command) -> CliResult {
             let s = Session::open_read_only(&session)?;
             let mut trained = Trained::load(&s)?;
             trained.clip_mode = if no_clip_aware { relight::ClipMode::Off } else { clip_aware };
+            trained.sum_choice = sum;
             let choice = eta;
             if let Some(p) = second_pass {
                 if !(p.is_finite() && p > 0.0) {
@@ -161,6 +173,11 @@ pub fn dispatch(cmd: Command) -> CliResult {
                 relit.eta_by,
                 relit.written.error_bound.iter().cloned().fold(0.0, f64::max)
             );
+            if relit.sum == probelight::solver::SumRule::Free || sum != Default::default() {
+                let sums: Vec<String> =
+                    relit.solutions.iter().map(|s| format!("{:.3}", s.mean_weight + s.c_sum)).collect();
+                println!("{} (Σλ per channel {})", relit.sum_by, sums.join("/"));
+            }
             if let Some(c) = relit.written.clip {
                 println!(
                     "{} pixels that clipped in some captures relit without them ({} restricted solves{})",

@@ -176,7 +176,8 @@ pub fn run(
     for (i, (name, source, truth)) in sources.iter().enumerate() {
         let grid = relight::probe_grid(&session, &trained, source)?;
         // The session's η scores better than per-probe GCV (see fidelity.md).
-        let (sols, _) = relight::solve_source(&session, &trained, source, &grid, relight::EtaChoice::Session, None)?;
+        let sols =
+            relight::solve_source(&session, &trained, source, &grid, relight::EtaChoice::Session, None)?.solutions;
         let path = relit_dir.join(format!("{name}.png"));
         relight::relight_to_file(&session, &trained, &sols, &path)?;
         let img = image_io::load(&path, Transfer::Linear)?;

@@ -65,7 +65,7 @@ pub fn export(
         let source = ProbeSource::Light { direction: [d.x, d.y, d.z], spread_deg: 0.0 };
         let grid = relight::probe_grid(session, trained, &source)?;
         worst_outside = worst_outside.max(trained.outside_span(&grid));
-        let (solutions, _) = relight::solve_source(session, trained, &source, &grid, EtaChoice::Session, None)?;
+        let solutions = relight::solve_source(session, trained, &source, &grid, EtaChoice::Session, None)?.solutions;
         let img = relight::relight_image(session, trained, &solutions)?;
         let name = format!("dome_{:03}.jpg", i + 1);
         let path = out.join(&name);

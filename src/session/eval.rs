@@ -11,6 +11,7 @@
 //! other captures (`‖I_j − Ī_{−j}‖² = (n/(n−1))² G_jj`) and the capture nearest in probe space.
 
 use super::relight::{self, ClipMode, ProbeSource, Trained};
+use super::sum_rule::SumChoice;
 use super::{Session, SessionError};
 use crate::base::Transfer;
 use crate::image_io::{self, ImageIoError};
@@ -66,10 +67,17 @@ pub struct EvalReport {
 pub const SYNTHETIC_ROW: &str = "probelight synthetic probe (--light / --envmap), session η";
 
 /// The truth table's rows of the probe photo relit through the factors at the session's η, in
-/// each [`ClipMode`], output clipped at white.
-pub const CLIP_AWARE_ROW: &str = "probe photo relit, session η, clip-aware (censored, the default)";
-pub const RESTRICTED_ROW: &str = "probe photo relit, session η, --clip-aware restricted";
-pub const NOT_CLIP_AWARE_ROW: &str = "probe photo relit, session η, --no-clip-aware";
+/// each [`ClipMode`] with `Σλ = 1`, output clipped at white.
+pub const CLIP_AWARE_ROW: &str = "probe photo relit, session η, Σλ = 1, clip-aware (censored, the default)";
+pub const RESTRICTED_ROW: &str = "probe photo relit, session η, Σλ = 1, --clip-aware restricted";
+pub const NOT_CLIP_AWARE_ROW: &str = "probe photo relit, session η, Σλ = 1, --no-clip-aware";
+/// The probe photo relit as `relight` does by default (the sum rule [`super::sum_rule`] too),
+/// at the photo's power and at half of it (scored after doubling), and with the sum always
+/// fitted or always 1.
+pub const DEFAULT_ROW: &str = "probe photo relit as `relight` does (session η, censored, --sum auto)";
+pub const FREE_ROW: &str = "probe photo relit, --sum free";
+pub const HALF_ROW: &str = "probe photo at half power, as `relight` does (×2 after)";
+pub const HALF_ONE_ROW: &str = "probe photo at half power, --sum one (×2 after)";
 
 /// Fixed η values (relative to σ₁²) that the tables sweep.
 pub const ETA_SWEEP: &[f64] = &[1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1];
@@ -209,6 +217,17 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
             }
             psnr_of(total.max(0.0) / values)
         };
+        // A relit image (times `gain`) against the truth, clipped at white as the camera would.
+        let relit_psnr = |img: &crate::base::LinearImage, gain: f32| {
+            let mse = img
+                .data
+                .iter()
+                .zip(&t.data)
+                .map(|(a, b)| f64::from((gain * a).clamp(0.0, 1.0) - b).powi(2))
+                .sum::<f64>()
+                / values;
+            psnr_of(mse)
+        };
         let photo = image_io::load(&base.join(&e.frame), session.manifest.transfer)?;
         let bx = session
             .manifest
@@ -217,7 +236,7 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
         let grid_l = probe::extract(&photo, bx)
             .map_err(|err| EvalError::Truth { path: base.join(&e.frame), why: err.to_string() })?;
         let solve = |eta: Eta, second: Option<f64>| -> Result<Vec<Vec<f64>>, EvalError> {
-            let sols = trained.solve(&grid_l, &MapOptions { eta, second_pass: second })?;
+            let sols = trained.solve(&grid_l, &MapOptions { eta, second_pass: second, ..MapOptions::default() })?;
             Ok(sols.iter().zip(&trained.priors).map(|(s, p)| s.lambda(p)).collect())
         };
         let mut scores = Vec::new();
@@ -262,19 +281,29 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
         // Relit through the factors as `relight` does, with and without the clip-aware pass,
         // output and truth clipped at white (what the camera could record).
         if trained.meta.clip.is_some() {
-            let sols = trained.solve(&grid_l, &MapOptions { eta: Eta::Relative(session_eta), second_pass: None })?;
+            let sols =
+                trained.solve(&grid_l, &MapOptions { eta: Eta::Relative(session_eta), ..MapOptions::default() })?;
             for (mode, name) in [
                 (ClipMode::Censored, CLIP_AWARE_ROW),
                 (ClipMode::Restricted, RESTRICTED_ROW),
                 (ClipMode::Off, NOT_CLIP_AWARE_ROW),
             ] {
                 let t2 = Trained { clip_mode: mode, ..trained.clone() };
-                let img = relight::relight_image(session, &t2, &sols)?;
-                let mse =
-                    img.data.iter().zip(&t.data).map(|(a, b)| f64::from(a.clamp(0.0, 1.0) - b).powi(2)).sum::<f64>()
-                        / values;
-                scores.push(single(name.into(), psnr_of(mse)));
+                scores.push(single(name.into(), relit_psnr(&relight::relight_image(session, &t2, &sols)?, 1.0)));
             }
+        }
+        let source = ProbeSource::Photo(base.join(&e.frame));
+        let half: Vec<f32> = grid_l.iter().map(|v| 0.5 * v).collect();
+        for (name, sum, grid, gain) in [
+            (DEFAULT_ROW, SumChoice::Auto, &grid_l, 1.0),
+            (FREE_ROW, SumChoice::Free, &grid_l, 1.0),
+            (HALF_ROW, SumChoice::Auto, &half, 2.0),
+            (HALF_ONE_ROW, SumChoice::One, &half, 2.0),
+        ] {
+            let t2 = Trained { sum_choice: sum, clip_mode: ClipMode::default(), ..trained.clone() };
+            let solved = relight::solve_source(session, &t2, &source, grid, relight::EtaChoice::Session, None)?;
+            scores
+                .push(single(name.into(), relit_psnr(&relight::relight_image(session, &t2, &solved.solutions)?, gain)));
         }
         let q = nearest_probe(&grids, usize::MAX, Some(&grid_l));
         let one_hot: Vec<f64> = (0..n).map(|i| if i == q { 1.0 } else { 0.0 }).collect();

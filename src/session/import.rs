@@ -6,7 +6,7 @@
 //! so a failed import leaves nothing behind.
 
 use super::{CaptureMeta, Manifest, Session, SessionError, FORMAT_VERSION};
-use crate::base::{Rect, Transfer};
+use crate::base::{LinearImage, Rect, Transfer};
 use crate::image_io::{self, ImageIoError};
 use crate::probe::{self, ProbeError};
 use crate::solver::MIN_CAPTURES;
@@ -37,6 +37,10 @@ pub enum ImportError {
     List { path: PathBuf, source: std::io::Error },
     #[error("{path}: the probe box {bx} is not square, so the ball would be squashed; give a square box around the ball (--probe-box X,Y,S,S)")]
     NotSquare { path: PathBuf, bx: Rect },
+    #[error("{path}: --white {white} is given, but the file holds floating-point radiance (EXR, HDR), which has no white level; leave out --white")]
+    WhiteOnFloat { path: PathBuf, white: u32 },
+    #[error("{path}: --white {white} is above the file's largest code {largest}; give the code at which the sensor clips, 1 to {largest}")]
+    WhiteTooLarge { path: PathBuf, white: u32, largest: u32 },
     #[error("{path}: no ball found in the probe pictures, and they are {width}x{height}, not square; give the ball's box in them with --probe-box X,Y,S,S")]
     BallNotFound { path: PathBuf, width: u32, height: u32 },
 }
@@ -74,6 +78,83 @@ pub struct ImportOptions {
     /// The camera's focal length in pixels, when known (a synthetic recording's hints carry
     /// it: [`crate::camera::Hints`]); calibration then sees the ball in perspective.
     pub focal_px: Option<f64>,
+    /// The code at which the sensor clips, in the files' own units (`--white`): a 12-bit sensor
+    /// written into 16-bit files clips at 65520 or 4095, not 65535. Samples at or above it are
+    /// stored at the frame's largest code, which training marks as clipped
+    /// ([`super::clip_map`]), and every sample is scaled by the same factor (relighting is
+    /// linear, so the scale cancels). `None`: the format's largest code.
+    pub white: Option<u32>,
+}
+
+/// The linear value a `white` code decodes to in files of `largest` codes (see
+/// [`ImportOptions::white`]); 1.0 for the format's own largest code.
+pub fn white_level(white: u32, largest: u32, transfer: Transfer) -> f32 {
+    let code = white as f32 / largest as f32;
+    if image_io::decodes_as_srgb(transfer, largest) {
+        crate::base::transfer::srgb_decode(code)
+    } else {
+        code
+    }
+}
+
+/// Scales `img` so that `level` becomes 1 and clamps above: what was at or above the sensor's
+/// white is at the stored frame's largest code.
+fn apply_white(img: &mut LinearImage, level: f32) {
+    if level < 1.0 {
+        img.data.iter_mut().for_each(|v| *v = (*v / level).min(1.0));
+    }
+}
+
+/// The `--white` level for `path`'s files, checked against what the file can hold.
+fn white_for(path: &Path, white: Option<u32>, transfer: Transfer) -> Result<f32, ImportError> {
+    let Some(white) = white else { return Ok(1.0) };
+    match image_io::largest_code(path) {
+        None => Err(ImportError::WhiteOnFloat { path: path.to_owned(), white }),
+        Some(largest) if white == 0 || white > largest => {
+            Err(ImportError::WhiteTooLarge { path: path.to_owned(), white, largest })
+        }
+        Some(largest) => Ok(white_level(white, largest, transfer)),
+    }
+}
+
+/// A frame whose brightest samples pile up on one code below the format's largest: the mark of a
+/// sensor that clips below the file's white (a 12-bit sensor in 16-bit files), which
+/// `--white CODE` tells the import.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plateau {
+    pub frame: PathBuf,
+    /// The code, in the file's units.
+    pub code: u32,
+    /// Samples at it.
+    pub samples: usize,
+}
+
+/// Fewest samples on one code, as a share of the frame's samples, taken as a plateau.
+const PLATEAU_SHARE: f64 = 5e-4;
+
+/// The plateau of a 16-bit frame (see [`Plateau`]), if its largest sample is below the format's
+/// largest code and at least [`PLATEAU_SHARE`] of its samples sit there.
+pub fn plateau(img: &LinearImage, path: &Path, largest: u32, transfer: Transfer) -> Option<Plateau> {
+    if largest != 65535 {
+        return None;
+    }
+    let top = img.data.iter().copied().fold(0.0f32, f32::max);
+    if top >= crate::session::frame::CLIP_LEVEL || top <= 0.0 {
+        return None;
+    }
+    let samples = img.data.iter().filter(|&&v| v == top).count();
+    if (samples as f64) < (PLATEAU_SHARE * img.data.len() as f64).max(16.0) {
+        return None;
+    }
+    let code = if image_io::decodes_as_srgb(transfer, largest) { crate::base::transfer::srgb_encode(top) } else { top };
+    Some(Plateau { frame: path.to_owned(), code: (code * largest as f32).round() as u32, samples })
+}
+
+/// An import done: the session, and the largest plateau seen when no `--white` was given.
+#[derive(Debug)]
+pub struct Imported {
+    pub session: Session,
+    pub plateau: Option<Plateau>,
 }
 
 /// Images in a folder, sorted by file name.
@@ -98,7 +179,7 @@ pub fn import(
     session_dir: &Path,
     opts: &ImportOptions,
     mut progress: impl FnMut(usize, usize),
-) -> Result<Session, ImportError> {
+) -> Result<Imported, ImportError> {
     let frames = list_images(dir)?;
     if frames.is_empty() {
         return Err(ImportError::Empty { path: dir.to_owned() });
@@ -125,7 +206,10 @@ pub fn import(
     {
         return Err(SessionError::Exists { path: session_dir.to_owned() }.into());
     }
-    let first = image_io::load(&frames[0], opts.transfer)?;
+    let white = white_for(&frames[0], opts.white, opts.transfer)?;
+    let largest = image_io::largest_code(&frames[0]);
+    let mut first = image_io::load(&frames[0], opts.transfer)?;
+    apply_white(&mut first, white);
     if let ProbeLocation::InFrame(bx) = opts.probe {
         probe::check_probe_box(bx, first.width, first.height)
             .map_err(|source| ImportError::Probe { path: frames[0].clone(), source })?;
@@ -155,11 +239,16 @@ pub fn import(
     if staging.exists() {
         std::fs::remove_dir_all(&staging).map_err(|e| SessionError::io(&staging, e))?;
     }
+    let probe_white = match &probes {
+        Some((p, _)) => white_for(&p[0], opts.white, opts.transfer)?,
+        None => white,
+    };
+    let mut found: Option<Plateau> = None;
     let result = (|| -> Result<(), ImportError> {
         let mut session = Session::create(&staging, manifest)?;
         for (i, path) in frames.iter().enumerate() {
             progress(i, frames.len());
-            let img = if i == 0 {
+            let mut img = if i == 0 {
                 first.clone()
             } else {
                 image_io::load_sized(path, opts.transfer, Some((first.width, first.height))).map_err(|e| match e {
@@ -169,12 +258,23 @@ pub fn import(
                     other => ImportError::Image(other),
                 })?
             };
+            if i > 0 {
+                apply_white(&mut img, white);
+            }
+            if let (None, Some(l)) = (opts.white, largest) {
+                if let Some(p) = plateau(&img, path, l, opts.transfer) {
+                    if found.as_ref().is_none_or(|f| p.samples > f.samples) {
+                        found = Some(p);
+                    }
+                }
+            }
             let grid = match (&opts.probe, &probes) {
                 (ProbeLocation::InFrame(bx), _) => {
                     probe::extract(&img, *bx).map_err(|source| ImportError::Probe { path: path.clone(), source })?
                 }
                 (ProbeLocation::Separate { .. }, Some((p, bx))) => {
-                    let pimg = image_io::load(&p[i], opts.transfer)?;
+                    let mut pimg = image_io::load(&p[i], opts.transfer)?;
+                    apply_white(&mut pimg, probe_white);
                     probe::extract(&pimg, *bx).map_err(|source| ImportError::Probe { path: p[i].clone(), source })?
                 }
                 (ProbeLocation::Separate { .. }, None) => {
@@ -195,7 +295,7 @@ pub fn import(
         std::fs::remove_dir(session_dir).map_err(|e| SessionError::io(session_dir, e))?;
     }
     std::fs::rename(&staging, session_dir).map_err(|e| SessionError::io(session_dir, e))?;
-    Ok(Session::open(session_dir)?)
+    Ok(Imported { session: Session::open(session_dir)?, plateau: found })
 }
 
 /// The ball's box in the probe pictures: the one given (checked against the first picture), else

@@ -229,7 +229,7 @@ pub fn evaluate(
                 map::solve(
                     &priors[c],
                     &s,
-                    &MapOptions { eta: Eta::Relative(eta), second_pass: None },
+                    &MapOptions { eta: Eta::Relative(eta), ..MapOptions::default() },
                     &mut MapWorkspace::new(&priors[c]),
                 )
                 .map_err(|source| relight::RelightError::Solver { channel: c, source })

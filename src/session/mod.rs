@@ -36,6 +36,7 @@ mod power_cut;
 pub mod preview;
 pub mod relight;
 pub mod store;
+pub mod sum_rule;
 pub mod synthetic;
 pub mod train;
 pub mod truth;

@@ -4,6 +4,7 @@ use super::calib::{self, SessionCalibration};
 use super::clip_map::ClipDamaged;
 pub use super::clip_relight::{ClipMode, ClipRelight, ClipStats};
 use super::factors::{self, FactorMeta};
+use super::sum_rule::{self, SumChoice};
 pub use super::synthetic::{envmap_grid, solve_on_ball, synthetic_grid};
 use super::{Session, SessionError};
 use crate::base::LinearImage;
@@ -11,7 +12,7 @@ use crate::image_io::{self, ImageIoError};
 use crate::probe::calibrate::RENDER_DIRECTIONS;
 use crate::probe::{self, directions::DirectionSet, ProbeError};
 use crate::solver::factors::{FactorBasis, Relighter, CHANNELS};
-use crate::solver::map::{self, MapOptions, MapWorkspace};
+use crate::solver::map::{self, MapOptions, MapWorkspace, SumRule};
 use crate::solver::{ChannelPrior, Eta, MapSolution, SolverError};
 use std::fs::File;
 use std::io::Write;
@@ -59,8 +60,20 @@ impl std::str::FromStr for EtaChoice {
     }
 }
 
-/// Solves a probe of `source` with the η `choice` gives; returns the solutions and what chose η.
-/// Synthetic probes are solved on the ball's cells ([`Trained::solve_synthetic`]).
+/// A probe solved: the solutions and what chose η and the sum rule.
+#[derive(Debug, Clone)]
+pub struct Solved {
+    pub solutions: Vec<MapSolution>,
+    /// How η was chosen ("the session's leave-one-out η", "GCV per probe", ...).
+    pub eta_by: &'static str,
+    pub sum: SumRule,
+    /// Why the sum rule is what it is ([`sum_rule::decide`]).
+    pub sum_by: String,
+}
+
+/// Solves a probe of `source` with the η `choice` gives and the sum rule of
+/// `trained.sum_choice`. Synthetic probes are solved on the ball's cells
+/// ([`Trained::solve_synthetic`]) with `Σλ = 1`: they are rendered at the captures' power.
 pub fn solve_source(
     session: &Session,
     trained: &Trained,
@@ -68,14 +81,14 @@ pub fn solve_source(
     grid: &[f32],
     choice: EtaChoice,
     second_pass: Option<f64>,
-) -> Result<(Vec<MapSolution>, &'static str), RelightError> {
+) -> Result<Solved, RelightError> {
     let synthetic =
         matches!(source, ProbeSource::Light { .. } | ProbeSource::Envmap { .. } | ProbeSource::BuiltinEnvmap { .. });
     let meta = &trained.meta;
     let untrained = || RelightError::Session(SessionError::NotTrained { path: session.dir.clone() });
     if synthetic {
         let floor = meta.session_eta.ok_or_else(untrained)?;
-        return Ok(match choice {
+        let (solutions, eta_by) = match choice {
             EtaChoice::Given(v) => (trained.solve_synthetic(session, grid, Some(v), floor)?, "given"),
             EtaChoice::Session => {
                 (trained.solve_synthetic(session, grid, Some(floor), floor)?, "the session's leave-one-out η")
@@ -84,14 +97,33 @@ pub fn solve_source(
                 trained.solve_synthetic(session, grid, None, floor)?,
                 "the discrepancy principle at a typed light's misfit, at least the session's leave-one-out η",
             ),
-        });
+        };
+        let sum_by = "Σλ = 1: a rendered probe has the captures' power".to_owned();
+        return Ok(Solved { solutions, eta_by, sum: SumRule::One, sum_by });
     }
     let (eta, which) = match choice {
         EtaChoice::Given(v) => (Eta::Relative(v), "given"),
         EtaChoice::Auto => (Eta::Auto, "GCV per probe"),
         EtaChoice::Session => (Eta::Relative(meta.session_eta.ok_or_else(untrained)?), "the session's leave-one-out η"),
     };
-    Ok((trained.solve(grid, &MapOptions { eta, second_pass })?, which))
+    let solve = |sum| trained.solve(grid, &MapOptions { eta, second_pass, sum });
+    let (solutions, sum, fitted) = match trained.sum_choice {
+        SumChoice::One => {
+            let s = solve(SumRule::One)?;
+            (s, SumRule::One, f64::NAN)
+        }
+        choice => {
+            let free = solve(SumRule::Free)?;
+            let fitted = sum_rule::mean_sum(&free);
+            if choice == SumChoice::Free || sum_rule::keeps_free(fitted) {
+                (free, SumRule::Free, fitted)
+            } else {
+                (solve(SumRule::One)?, SumRule::One, fitted)
+            }
+        }
+    };
+    let sum_by = sum_rule::explain(trained.sum_choice, sum, fitted);
+    Ok(Solved { solutions, eta_by: which, sum, sum_by })
 }
 
 /// Above this share of a probe outside the captured span ([`Trained::outside_span`]) relighting
@@ -107,6 +139,9 @@ pub struct Relit {
     pub solutions: Vec<MapSolution>,
     /// How η was chosen ("the session's leave-one-out", "GCV", ...).
     pub eta_by: &'static str,
+    pub sum: SumRule,
+    /// Why the sum rule is what it is.
+    pub sum_by: String,
     /// Share of the probe outside what the captures span ([`Trained::outside_span`]).
     pub outside: f64,
 }
@@ -150,10 +185,10 @@ pub fn relight_grid(
     second_pass: Option<f64>,
     out: &Path,
 ) -> Result<Relit, RelightError> {
-    let (solutions, eta_by) = solve_source(session, trained, source, grid, choice, second_pass)?;
+    let Solved { solutions, eta_by, sum, sum_by } = solve_source(session, trained, source, grid, choice, second_pass)?;
     let written = relight_to_file(session, trained, &solutions, out)?;
     let probe = write_probe(out, grid)?;
-    Ok(Relit { written, probe, solutions, eta_by, outside: trained.outside_span(grid) })
+    Ok(Relit { written, probe, solutions, eta_by, sum, sum_by, outside: trained.outside_span(grid) })
 }
 
 /// Where the novel illumination comes from.
@@ -211,6 +246,8 @@ pub struct Trained {
     /// --no-clip-aware` is [`ClipMode::Off`]). Without a clip map every mode relights them
     /// through the factors.
     pub clip_mode: ClipMode,
+    /// Whether a probe photo keeps `Σλ = 1` ([`sum_rule`]).
+    pub sum_choice: SumChoice,
 }
 
 impl Trained {
@@ -218,7 +255,14 @@ impl Trained {
         let meta = factors::load_meta(&session.dir)?;
         let priors = factors::load_priors(&session.dir, &meta)?;
         let calibration = calib::load(session)?;
-        Ok(Trained { meta, priors, mask: probe::mask_indices(), calibration, clip_mode: ClipMode::default() })
+        Ok(Trained {
+            meta,
+            priors,
+            mask: probe::mask_indices(),
+            calibration,
+            clip_mode: ClipMode::default(),
+            sum_choice: SumChoice::default(),
+        })
     }
 
     /// Per element of the channel probe vectors, whether it lies on the ball as the calibration

@@ -194,7 +194,7 @@ mod tests {
     }
 
     fn map_lambda(prior: &ChannelPrior, probe: &[f64], eta_rel: f64) -> (Vec<f64>, f64) {
-        let opts = MapOptions { eta: Eta::Relative(eta_rel), second_pass: None };
+        let opts = MapOptions { eta: Eta::Relative(eta_rel), ..MapOptions::default() };
         let sol = map::solve(prior, probe, &opts, &mut MapWorkspace::new(prior)).unwrap();
         (sol.lambda(prior), sol.eta)
     }

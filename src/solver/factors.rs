@@ -344,7 +344,7 @@ mod tests {
         let mut mean = vec![0.0f32; pixels * CHANNELS];
         basis.build_band(&mut ws, width, &mut b, &mut mean);
 
-        let opts = MapOptions { eta: Eta::Relative(1e-3), second_pass: None };
+        let opts = MapOptions { eta: Eta::Relative(1e-3), ..MapOptions::default() };
         let sols: Vec<MapSolution> = (0..CHANNELS)
             .map(|c| solve(&priors[c], &probes[c], &opts, &mut MapWorkspace::new(&priors[c])).unwrap())
             .collect();

@@ -140,7 +140,7 @@ mod tests {
             let s_minus: Vec<f64> = keep.iter().flat_map(|&i| s[i * m..(i + 1) * m].to_vec()).collect();
             let p_minus = prior_of(&s_minus, m, n - 1);
             let eta_minus = eta * n as f64 / (n - 1) as f64;
-            let opts = MapOptions { eta: Eta::Relative(eta_minus / p_minus.sigma[0].powi(2)), second_pass: None };
+            let opts = MapOptions { eta: Eta::Relative(eta_minus / p_minus.sigma[0].powi(2)), ..MapOptions::default() };
             let sol = solve(&p_minus, &s[j * m..(j + 1) * m], &opts, &mut MapWorkspace::new(&p_minus)).unwrap();
             let lambda = sol.lambda(&p_minus);
             let err: f64 = (0..pixels)

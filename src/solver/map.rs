@@ -13,6 +13,16 @@
 //! coefficients: `Δd = diag((1/√n) σ/(σ²+η₂)) U_kᵀ N`, so the probe gains `U_k diag(σ²/(σ²+η₂)) U_kᵀ N`.
 //! `N` is fitted with the prior's components alone (not as an affine probe around `S̄`), so `Σλ`
 //! stays 1 and the mean image is not added a second time.
+//!
+//! The sum rule (eq. 17's `Σλ = 1`) says the novel light has the captures' power. A probe photo
+//! from another room, or at another exposure, does not; [`SumRule::Free`] drops the rule and takes
+//! the same prior over all of `λ = (s/n) 1 + c̃` (`c̃ = V_k d`, `1ᵀc̃ = 0`):
+//! `min ‖P λ − S‖² + nη ‖λ‖² = ‖s S̄ + √n U_k Σ d − S‖² + η s² + nη ‖d‖²`. With `a = U_kᵀ S̄`,
+//! `f_i = σ_i²/(σ_i² + η)` and `t = S̄ᵀ(S − S̄)`, eliminating `d` leaves one equation in `s`:
+//! `s − 1 = (t − Σ f_i a_i p_i − η) / (‖S̄‖² − Σ f_i a_i² + η)`, then `d` is eq. 16 on
+//! `p − (s − 1) a`. The denominator is at least η, as `‖U_kᵀ S̄‖ ≤ ‖S̄‖`. At full rank this is
+//! `λ = (PᵀP + nηI)⁻¹ PᵀS`, the plain ridge solve over the raw captures, and scaling the probe by g
+//! scales `λ` by g.
 
 use super::{gcv, ChannelPrior, SolverError};
 
@@ -45,17 +55,28 @@ impl std::fmt::Display for Eta {
     }
 }
 
+/// Whether `Σλ = 1` (eq. 17) holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SumRule {
+    /// `Σλ = 1`: the novel light has the captures' power (the paper).
+    #[default]
+    One,
+    /// `Σλ` is fitted with the rest (see the module docs).
+    Free,
+}
+
 /// Options of a MAP solve.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MapOptions {
     pub eta: Eta,
     /// Run the negative-pixel second pass with `η₂ = second_pass_factor · η`; `None` skips it.
     pub second_pass: Option<f64>,
+    pub sum: SumRule,
 }
 
 impl Default for MapOptions {
     fn default() -> Self {
-        MapOptions { eta: Eta::Auto, second_pass: None }
+        MapOptions { eta: Eta::Auto, second_pass: None, sum: SumRule::One }
     }
 }
 
@@ -123,13 +144,34 @@ pub fn solve(
         Eta::Auto => gcv::choose_eta(prior, &ws.p, resid0).eta_relative,
     };
     let eta = eta_relative * s1;
+    let sum = match opts.sum {
+        SumRule::One => 1.0,
+        SumRule::Free => free_sum(prior, &ws.centred, eta, &mut ws.p),
+    };
     let mut d = vec![0.0; prior.rank()];
     d_from_projection(prior, &ws.p, eta, &mut d);
     if let Some(factor) = opts.second_pass {
         second_pass(prior, eta, factor, &mut d, ws);
     }
     let c_sum: f64 = d.iter().zip(&prior.v_sum).map(|(d, v)| d * v).sum();
-    Ok(MapSolution { d, c_sum, mean_weight: 1.0 - c_sum, eta, eta_relative })
+    Ok(MapSolution { d, c_sum, mean_weight: sum - c_sum, eta, eta_relative })
+}
+
+/// `s = Σλ` with the sum rule dropped, for the probe `centred = S − S̄` whose projection is `p`;
+/// `p` becomes `p − (s − 1) a`, so that eq. 16 on it gives `d` (module docs).
+fn free_sum(prior: &ChannelPrior, centred: &[f64], eta: f64, p: &mut [f64]) -> f64 {
+    let t = super::dot(&prior.mean, centred);
+    let mut den = super::dot(&prior.mean, &prior.mean) + eta;
+    let mut num = t - eta;
+    let a: Vec<f64> = (0..prior.rank()).map(|j| super::dot(prior.u_col(j), &prior.mean)).collect();
+    for ((aj, pj), s) in a.iter().zip(p.iter()).zip(&prior.sigma) {
+        let f = s * s / (s * s + eta);
+        num -= f * aj * pj;
+        den -= f * aj * aj;
+    }
+    let excess = num / den;
+    p.iter_mut().zip(&a).for_each(|(pj, aj)| *pj -= excess * aj);
+    1.0 + excess
 }
 
 /// Adds the coefficients that fit `N = max(−S̃, 0)` at `η₂ = factor · η` to `d`.
@@ -155,7 +197,7 @@ fn second_pass(prior: &ChannelPrior, eta: f64, factor: f64, d: &mut [f64], ws: &
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::solver::testutil::{dense_map_reference, random_probes, Lcg};
+    use crate::solver::testutil::{dense_free_reference, dense_map_reference, random_probes, Lcg};
     use crate::solver::{PriorParams, PriorWorkspace};
 
     fn full_prior(s: &[f64], m: usize, n: usize) -> ChannelPrior {
@@ -164,7 +206,7 @@ mod tests {
     }
 
     fn lambda_for(prior: &ChannelPrior, probe: &[f64], eta: Eta) -> (Vec<f64>, MapSolution) {
-        let opts = MapOptions { eta, second_pass: None };
+        let opts = MapOptions { eta, ..MapOptions::default() };
         let sol = solve(prior, probe, &opts, &mut MapWorkspace::new(prior)).unwrap();
         (sol.lambda(prior), sol)
     }
@@ -250,7 +292,7 @@ mod tests {
         // Capture 0 with every other pixel dark: out of the span, so the fit dips below zero there.
         let probe: Vec<f64> = (0..m).map(|r| if r % 2 == 0 { 0.0 } else { s[r] }).collect();
         let negative_energy = |second_pass| {
-            let opts = MapOptions { eta: Eta::Relative(1e-8), second_pass };
+            let opts = MapOptions { eta: Eta::Relative(1e-8), second_pass, ..MapOptions::default() };
             let sol = solve(&prior, &probe, &opts, &mut MapWorkspace::new(&prior)).unwrap();
             let lambda = sol.lambda(&prior);
             (0..m).map(|r| (0..n).map(|i| lambda[i] * s[i * m + r]).sum::<f64>().min(0.0).powi(2)).sum::<f64>()
@@ -259,6 +301,79 @@ mod tests {
         let twice = negative_energy(Some(0.1));
         assert!(once > 0.0, "the test probe must produce negative pixels");
         assert!(twice < once, "second pass: {twice} ≥ first pass {once}");
+    }
+
+    fn free_lambda(prior: &ChannelPrior, probe: &[f64], rel: f64) -> (Vec<f64>, MapSolution) {
+        let opts = MapOptions { eta: Eta::Relative(rel), sum: SumRule::Free, ..MapOptions::default() };
+        let sol = solve(prior, probe, &opts, &mut MapWorkspace::new(prior)).unwrap();
+        (sol.lambda(prior), sol)
+    }
+
+    fn assert_close(a: &[f64], b: &[f64], tol: f64, what: &str) {
+        let scale = b.iter().map(|x| x.abs()).fold(0.0, f64::max);
+        for (x, y) in a.iter().zip(b) {
+            assert!((x - y).abs() <= tol * scale, "{what}: {x} vs {y}");
+        }
+    }
+
+    #[test]
+    fn free_sum_is_the_ridge_solve_over_the_raw_captures_at_full_rank() {
+        let (m, n) = (90, 30);
+        let mut rng = Lcg::new(21);
+        let s = random_probes(m, n, n, &mut rng);
+        let prior = full_prior(&s, m, n);
+        assert_eq!(prior.rank(), n - 1);
+        let unit: Vec<Vec<f64>> = (0..n).map(|i| (0..n).map(|j| f64::from(u8::from(i == j))).collect()).collect();
+        let probe: Vec<f64> = (0..m).map(|_| 2.5 * rng.uniform()).collect();
+        for rel in [1e-4, 1e-2, 1.0] {
+            let (lambda, sol) = free_lambda(&prior, &probe, rel);
+            let reference = dense_free_reference(&s, m, n, &probe, sol.eta, &unit);
+            assert_close(&lambda, &reference, 1e-8, &format!("η={rel}"));
+            assert!((lambda.iter().sum::<f64>() - 1.0).abs() > 1e-3, "a probe 2.5× as bright must not keep Σλ = 1");
+        }
+    }
+
+    #[test]
+    fn free_sum_at_truncated_rank_solves_over_the_mean_and_the_kept_components() {
+        let (m, n) = (80, 25);
+        let mut rng = Lcg::new(33);
+        let s = random_probes(m, n, n, &mut rng);
+        let params = PriorParams { max_rank: 7, min_rel_sigma: 1e-9, ..PriorParams::default() };
+        let prior = ChannelPrior::train(&s, m, n, &params, &mut PriorWorkspace::new(m, n)).unwrap();
+        let mut basis = vec![vec![1.0 / (n as f64).sqrt(); n]];
+        basis.extend((0..prior.rank()).map(|j| prior.v_col(j).to_vec()));
+        let probe: Vec<f64> = (0..m).map(|_| 0.4 * rng.uniform()).collect();
+        for rel in [1e-3, 0.1] {
+            let (lambda, sol) = free_lambda(&prior, &probe, rel);
+            let reference = dense_free_reference(&s, m, n, &probe, sol.eta, &basis);
+            assert_close(&lambda, &reference, 1e-9, &format!("η={rel}"));
+        }
+    }
+
+    #[test]
+    fn free_sum_scales_with_the_probe_and_the_sum_rule_does_not() {
+        let (m, n) = (70, 20);
+        let mut rng = Lcg::new(4);
+        // Captures of equal power (each probe sums to 1), as a sweep of one spotlight gives.
+        let mut s = random_probes(m, n, 8, &mut rng);
+        for col in s.chunks_mut(m) {
+            let total: f64 = col.iter().sum();
+            col.iter_mut().for_each(|x| *x /= total);
+        }
+        let prior = full_prior(&s, m, n);
+        // A captured probe at twice its power: the free solve gives twice its λ, and Σλ = 1
+        // cannot reach it (every affine combination sums to 1).
+        let probe: Vec<f64> = s[3 * m..4 * m].to_vec();
+        let double: Vec<f64> = probe.iter().map(|x| 2.0 * x).collect();
+        let (once, _) = free_lambda(&prior, &probe, 1e-3);
+        let (twice, _) = free_lambda(&prior, &double, 1e-3);
+        let expect: Vec<f64> = once.iter().map(|x| 2.0 * x).collect();
+        assert_close(&twice, &expect, 1e-10, "free");
+        let (one, _) = lambda_for(&prior, &double, Eta::Relative(1e-3));
+        assert!((one.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        let relit = |l: &[f64]| (0..m).map(|r| (0..n).map(|i| l[i] * s[i * m + r]).sum::<f64>()).collect::<Vec<_>>();
+        let err = |l: &[f64]| relit(l).iter().zip(&double).map(|(a, b)| (a - b).powi(2)).sum::<f64>();
+        assert!(err(&twice) < 0.01 * err(&one), "free {} against Σλ = 1 {}", err(&twice), err(&one));
     }
 
     #[test]

@@ -168,7 +168,7 @@ mod tests {
             let want = solve(
                 &p,
                 &probe,
-                &MapOptions { eta: Eta::Relative(eta), second_pass: None },
+                &MapOptions { eta: Eta::Relative(eta), ..MapOptions::default() },
                 &mut MapWorkspace::new(&p),
             )
             .unwrap();

@@ -33,7 +33,7 @@ pub mod masked;
 pub mod prior;
 mod testutil;
 
-pub use map::{Eta, MapOptions, MapSolution};
+pub use map::{Eta, MapOptions, MapSolution, SumRule};
 pub use prior::{ChannelPrior, PcaMethod, PriorParams, PriorWorkspace};
 
 /// Errors of the numerical core. Shape mismatches are programming errors and are asserted;

@@ -45,6 +45,25 @@ pub fn dense_map_reference(s: &[f64], m: usize, n: usize, probe: &[f64], eta: f6
     x.iter().map(|xi| xi + (1.0 - sum) / n as f64).collect()
 }
 
+/// λ with the sum rule dropped, in the span of the columns `basis` (n-vectors): `λ = Q y` with
+/// `(QᵀPᵀPQ + nη QᵀQ) y = QᵀPᵀ probe`, P the raw probes (m × n, column-major); the unit basis
+/// gives `(PᵀP + nηI)⁻¹ Pᵀ probe`.
+pub fn dense_free_reference(s: &[f64], m: usize, n: usize, probe: &[f64], eta: f64, basis: &[Vec<f64>]) -> Vec<f64> {
+    let pq: Vec<Vec<f64>> =
+        basis.iter().map(|q| (0..m).map(|r| (0..n).map(|i| s[i * m + r] * q[i]).sum()).collect()).collect();
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+    let k = basis.len();
+    let mut sys = vec![vec![0.0; k + 1]; k];
+    for a in 0..k {
+        for b in 0..k {
+            sys[a][b] = dot(&pq[a], &pq[b]) + n as f64 * eta * dot(&basis[a], &basis[b]);
+        }
+        sys[a][k] = dot(&pq[a], probe);
+    }
+    let y = gauss_solve(sys);
+    (0..n).map(|i| basis.iter().zip(&y).map(|(q, yj)| q[i] * yj).sum()).collect()
+}
+
 /// Solves the augmented system `[M | b]` in place.
 pub fn gauss_solve(mut sys: Vec<Vec<f64>>) -> Vec<f64> {
     let n = sys.len();

@@ -202,6 +202,24 @@ pub fn read_request(stream: &mut impl Read, max_body: impl Fn(&Head) -> usize) -
     Ok(Request { head, body })
 }
 
+/// A header value as sent: `%` and every byte of a non-ASCII character percent-encoded, so the
+/// value is ASCII (a browser reads header bytes as Latin-1, and "η" would arrive as "Î·") and
+/// `decodeURIComponent` gives the text back.
+pub fn header_value(v: &str) -> String {
+    let mut out = String::with_capacity(v.len());
+    for ch in v.chars() {
+        if ch.is_ascii() && ch != '%' {
+            out.push(ch);
+        } else {
+            let mut buf = [0u8; 4];
+            for b in ch.encode_utf8(&mut buf).bytes() {
+                out.push_str(&format!("%{b:02X}"));
+            }
+        }
+    }
+    out
+}
+
 /// A response: status, type, extra headers, body.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Response {
@@ -267,7 +285,7 @@ impl Response {
         );
         for (n, v) in &self.headers {
             // Values are ours, but a line break would split the response: drop it.
-            head.push_str(&format!("{n}: {}\r\n", v.replace(['\r', '\n'], " ")));
+            head.push_str(&format!("{n}: {}\r\n", header_value(&v.replace(['\r', '\n'], " "))));
         }
         head.push_str("\r\n");
         w.write_all(head.as_bytes())?;
@@ -373,6 +391,9 @@ mod tests {
         assert!(text.starts_with("HTTP/1.1 200 OK\r\n"));
         assert!(text.contains("X-Eta: 1e-3  Set-Cookie: x\r\n"), "{text}");
         assert!(text.ends_with("\r\n\r\nhi"));
+        let mut utf8 = Vec::new();
+        Response::text(200, "hi").with("X-Eta-By", "leave-one-out η, 50 %").write_to(&mut utf8, false).unwrap();
+        assert!(String::from_utf8(utf8).unwrap().contains("X-Eta-By: leave-one-out %CE%B7, 50 %25\r\n"));
         let mut head_only = Vec::new();
         Response::text(200, "hi").write_to(&mut head_only, true).unwrap();
         assert!(String::from_utf8(head_only).unwrap().ends_with("Content-Length: 2\r\nConnection: close\r\nCache-Control: no-store\r\nX-Content-Type-Options: nosniff\r\n\r\n"));

@@ -174,7 +174,8 @@ impl Cache {
                 let bytes = images::png8(&probe::grid_image(&grid)).map_err(RelightError::Builtin)?;
                 return Ok(Response::new(200, "image/png", bytes));
             }
-            let (solutions, eta_by) = relight::solve_source(session, trained, &source, &grid, spec.eta, None)?;
+            let relight::Solved { solutions, eta_by, sum_by, .. } =
+                relight::solve_source(session, trained, &source, &grid, spec.eta, None)?;
             let img = match spec.size {
                 Size::Preview => loaded.preview.relight(&solutions),
                 Size::Full => relight::relight_image(session, trained, &solutions)?,
@@ -189,6 +190,7 @@ impl Cache {
             let mut r = Response::new(200, content, bytes)
                 .with("X-Eta", relight::etas(&solutions))
                 .with("X-Eta-By", eta_by)
+                .with("X-Sum-By", sum_by)
                 .with("X-Outside-Span", format!("{outside:.3}"))
                 .with("X-Size", format!("{}x{}", img.width, img.height))
                 .with("X-Relight-Ms", format!("{:.1}", t0.elapsed().as_secs_f64() * 1e3));

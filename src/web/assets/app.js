@@ -194,8 +194,10 @@ async function send(request) {
       $("relit").src = URL.createObjectURL(blob);
       if (old.startsWith("blob:")) URL.revokeObjectURL(old);
       $("eta").textContent = r.headers.get("X-Eta");
-      $("eta-by").textContent = "(" + r.headers.get("X-Eta-By") + ")";
-      $("warning").textContent = r.headers.get("X-Warning") || "";
+      // Header values arrive percent-encoded (UTF-8 does not survive as header bytes).
+      const text = (name) => decodeURIComponent(r.headers.get(name) || "");
+      $("eta-by").textContent = "(" + text("X-Eta-By") + "; " + text("X-Sum-By") + ")";
+      $("warning").textContent = text("X-Warning");
       $("ms").textContent = r.headers.get("X-Relight-Ms");
       updates += 1;
       $("updates").textContent = updates;
