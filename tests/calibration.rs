@@ -13,7 +13,7 @@ use probelight::synth::{self, scene::Scene, SynthOptions};
 
 fn options() -> TrainOptions {
     TrainOptions {
-        rank: 24,
+        rank: train::Rank::Fixed(24),
         calibration: CalibOptions { fit_captures: 24, light_iterations: 100, ..CalibOptions::default() },
         ..TrainOptions::default()
     }
@@ -248,7 +248,8 @@ fn a_dome_of_known_lights_is_found_and_relit_by_direction() {
     let session = probelight::session::Session::open(&dir).unwrap();
     let calibration =
         CalibOptions { preset: BallPreset::Chrome, directions: 512, light_iterations: 150, ..CalibOptions::default() };
-    train::train(&session, &TrainOptions { rank: 11, calibration, ..TrainOptions::default() }).unwrap();
+    train::train(&session, &TrainOptions { rank: train::Rank::Fixed(11), calibration, ..TrainOptions::default() })
+        .unwrap();
     let trained = Trained::load(&session).unwrap();
 
     // The synthetic capture wrote its true directions as an RTI light file; every capture is in it.

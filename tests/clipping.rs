@@ -76,7 +76,7 @@ fn a_pixel_clipped_in_k_captures_is_relit_as_the_solve_over_the_other_n_minus_k(
         white: None,
     };
     let session = import::import(&cap, &tmp.path().join("s"), &iopts, |_, _| {}).unwrap().session;
-    train::train(&session, &TrainOptions { rank: 12, ..TrainOptions::default() }).unwrap();
+    train::train(&session, &TrainOptions { rank: train::Rank::Fixed(12), ..TrainOptions::default() }).unwrap();
     let trained = Trained::load(&session).unwrap();
     let clip = trained.meta.clip.expect("training records the clip map");
     let (n, region) = (trained.meta.n, trained.meta.region);

@@ -61,7 +61,7 @@ fn trained_fixture() -> &'static Session {
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         let session = import_fixture(&dir.join("s"));
-        train::train(&session, &TrainOptions { rank: 15, ..TrainOptions::default() }).unwrap();
+        train::train(&session, &TrainOptions { rank: train::Rank::Fixed(15), ..TrainOptions::default() }).unwrap();
         session
     })
 }

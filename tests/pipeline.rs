@@ -44,7 +44,8 @@ fn sweep_imports_trains_relights_and_beats_the_baselines() {
     let out = tiny_capture(&cap, 24);
     let session = import::import(&cap, &tmp.path().join("s"), &import_opts(&out), |_, _| {}).unwrap().session;
     assert_eq!(session.captures.len(), 24);
-    let report = train::train(&session, &TrainOptions { rank: 16, ..TrainOptions::default() }).unwrap();
+    let report =
+        train::train(&session, &TrainOptions { rank: train::Rank::Fixed(16), ..TrainOptions::default() }).unwrap();
     assert_eq!(report.meta.k, 16);
     let trained = Trained::load(&session).unwrap();
 
@@ -86,8 +87,18 @@ fn synthetic_lights_and_envmaps_render_with_the_calibrated_ball() {
     let session = import::import(&cap, &tmp.path().join("s"), &import_opts(&out), |_, _| {}).unwrap().session;
     let calibration =
         probelight::probe::calibrate::CalibOptions { rounds: 2, light_iterations: 60, ..Default::default() };
-    train::train(&session, &TrainOptions { calibration, ..TrainOptions::default() }).unwrap();
+    let report = train::train(&session, &TrainOptions { calibration, ..TrainOptions::default() }).unwrap();
+    // The default rank is chosen with η by leave-one-out, over ranks up to the captures less one,
+    // and recorded with its curve.
+    let m = &report.meta;
+    assert_eq!(report.rank_cap, 7);
+    let ranks: Vec<usize> = m.rank_curve.iter().map(|p| p.rank).collect();
+    assert_eq!(ranks, probelight::solver::loo::rank_grid(7));
+    let chosen = probelight::solver::loo::choose_on_curve(&m.rank_curve).unwrap();
+    assert_eq!((m.k, m.session_eta), (chosen.rank, Some(chosen.eta)));
+    assert!(m.ranks.iter().all(|&r| r == m.k));
     let trained = Trained::load(&session).unwrap();
+    assert_eq!(trained.priors[0].rank(), m.k);
     let env = tmp.path().join("venice.hdr");
     std::fs::write(&env, probelight::probe::envmap::BUILTIN[0].1).unwrap();
     let mask: std::collections::HashSet<usize> = probelight::probe::mask_indices().into_iter().collect();
@@ -192,7 +203,7 @@ fn a_preview_relight_is_the_box_downsampled_full_relight() {
     let cap = tmp.path().join("cap");
     let out = tiny_capture(&cap, 16);
     let session = import::import(&cap, &tmp.path().join("s"), &import_opts(&out), |_, _| {}).unwrap().session;
-    train::train(&session, &TrainOptions { rank: 8, ..TrainOptions::default() }).unwrap();
+    train::train(&session, &TrainOptions { rank: train::Rank::Fixed(8), ..TrainOptions::default() }).unwrap();
     // The preview is the factors' relight downsampled; the clip-aware pass is the full relight's.
     let trained = Trained { clip_mode: relight::ClipMode::Off, ..Trained::load(&session).unwrap() };
     let grid = session.probe(3).unwrap();

@@ -248,8 +248,11 @@ impl Appliance {
             Ok(s) => s,
             Err(r) => return r,
         };
-        let opts =
-            TrainOptions { rank: rank.map_or(64, |r| r as usize), band_budget: budget, ..TrainOptions::default() };
+        let opts = TrainOptions {
+            rank: rank.map_or(train::Rank::Auto, |r| train::Rank::Fixed(r as usize)),
+            band_budget: budget,
+            ..TrainOptions::default()
+        };
         match train::train(session, &opts) {
             Ok(r) => {
                 let b = &r.calibration.ball;

@@ -80,9 +80,11 @@ pub enum Command {
     /// and the low-rank target factors, and choose the session's η by leave-one-out.
     Train {
         session: PathBuf,
-        /// Most principal components kept per channel (at least 1; at most the captures less one).
-        #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..))]
-        rank: u32,
+        /// Principal components kept per channel: `auto` chooses them with η by leave-one-out
+        /// over the captures (up to what 1 GiB of factors holds, at least 64), or a number
+        /// (at most the captures less one).
+        #[arg(long, default_value = "auto")]
+        rank: probelight::session::train::Rank,
         /// The ball the calibration starts from and prefers: snooker, gray, chrome or auto.
         #[arg(long, default_value = "auto")]
         ball: BallPreset,

@@ -126,7 +126,9 @@ pub fn phase(name: &str, dir: &Path, captures: usize, width: u32, height: u32, r
         }
         "train" => {
             let s = Session::open(&session_dir)?;
-            let r = train::train(&s, &TrainOptions::default())?;
+            // At the fixed rank the figures have always been given at (the frames are synthetic
+            // noise, so an automatic choice would measure an arbitrary rank).
+            let r = train::train(&s, &TrainOptions { rank: train::Rank::Fixed(64), ..TrainOptions::default() })?;
             report(
                 &format!(
                     "train {captures} x {width}x{height}, k = {} (calibration {:.1} s, prior {:.0} ms, factors {:.1} s, η {:.1} s)",

@@ -96,14 +96,30 @@ pub fn dispatch(cmd: Command) -> CliResult {
         Command::Train { session, rank, ball, directions } => {
             let s = Session::open_read_only(&session)?;
             let calibration = CalibOptions { preset: ball, directions, ..CalibOptions::default() };
-            let report =
-                train::train(&s, &TrainOptions { rank: rank as usize, calibration, ..TrainOptions::default() })?;
+            let report = train::train(&s, &TrainOptions { rank, calibration, ..TrainOptions::default() })?;
             print_calibration(&report.calibration);
-            println!(
-                "session η = {:.2e} σ₁² (leave-one-out over the captures, {:.2} s)",
-                report.session_eta, report.eta_seconds
-            );
             let m = &report.meta;
+            if m.rank_curve.is_empty() {
+                println!(
+                    "session η = {:.2e} σ₁² (leave-one-out over the captures, {:.2} s)",
+                    report.session_eta, report.eta_seconds
+                );
+            } else {
+                let best = m.rank_curve.iter().map(|p| p.loo).fold(f64::INFINITY, f64::min);
+                let curve: Vec<String> = m
+                    .rank_curve
+                    .iter()
+                    .map(|p| format!("{}: {:+.2} dB", p.rank, 10.0 * (best / p.loo).log10()))
+                    .collect();
+                println!(
+                    "rank {} and η = {:.2e} σ₁² chosen by leave-one-out over the captures (ranks up to {}; error against the best rank: {}; {:.2} s)",
+                    m.k,
+                    report.session_eta,
+                    report.rank_cap,
+                    curve.join(", "),
+                    report.eta_seconds
+                );
+            }
             println!(
                 "trained {} captures: rank {} (per channel {:?}, variance kept {}), prior {:.1} ms, factors {:.2} s ({} rows a band)",
                 m.n,

@@ -20,7 +20,11 @@ pub const COMMANDS: &[Spec] = &[
     },
     Spec { name: "capture", usage: "capture", help: "take one capture (step mode)" },
     Spec { name: "probe", usage: "probe box X Y W H | probe box auto", help: "set where the ball is in the frame" },
-    Spec { name: "train", usage: "train [rank K]", help: "learn the prior and the factors of the session" },
+    Spec {
+        name: "train",
+        usage: "train [rank K]",
+        help: "learn the prior and the factors of the session (rank chosen by leave-one-out unless given)",
+    },
     Spec {
         name: "relight",
         usage: "relight light X Y Z [SPREAD_DEG] | relight envmap NAME | relight last-probe",

@@ -46,6 +46,21 @@ pub struct DemoOutput {
 /// Renders the fidelity tables as Markdown.
 pub fn format_report(r: &EvalReport) -> String {
     let mut s = String::new();
+    if r.rank_curve.is_empty() {
+        let _ = writeln!(s, "Rank {} (given to `train`).\n", r.rank);
+    } else {
+        let best = r.rank_curve.iter().map(|p| p.loo).fold(f64::INFINITY, f64::min);
+        let _ = writeln!(
+            s,
+            "Rank {} and η chosen together by `train`, by leave-one-out over the captures:\n\n| rank | best η (σ₁²) | leave-one-out error against the best rank (dB) |\n|---|---|---|",
+            r.rank
+        );
+        for p in &r.rank_curve {
+            let mark = if p.rank == r.rank { " (chosen)" } else { "" };
+            let _ = writeln!(s, "| {}{mark} | {:.1e} | {:+.2} |", p.rank, p.eta, 10.0 * (best / p.loo).log10());
+        }
+        let _ = writeln!(s);
+    }
     let _ = writeln!(s, "## Leave-one-out over the {} captures ({} target pixels)\n", r.n, r.pixels);
     let _ = writeln!(s, "| method | mean PSNR (dB) | worst PSNR (dB) |\n|---|---|---|");
     for row in &r.loo {

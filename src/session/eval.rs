@@ -61,6 +61,10 @@ pub struct EvalReport {
     pub loo_eta: f64,
     pub loo: Vec<Score>,
     pub truth: Vec<LightScores>,
+    /// The factors' rank, and the leave-one-out curve training chose it on (empty when the rank
+    /// was given).
+    pub rank: usize,
+    pub rank_curve: Vec<crate::solver::loo::RankPoint>,
 }
 
 /// The method name of the synthetic-probe row of the truth table.
@@ -313,7 +317,16 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
         scores.push(single("oracle (least squares on the truth)".into(), err(&oracle)));
         truth_rows.push(LightScores { light: e.name.clone(), scores });
     }
-    Ok(EvalReport { n, pixels, clip: trained.meta.clip, loo_eta, loo: loo_rows, truth: truth_rows })
+    Ok(EvalReport {
+        n,
+        pixels,
+        clip: trained.meta.clip,
+        loo_eta,
+        loo: loo_rows,
+        truth: truth_rows,
+        rank: trained.meta.k,
+        rank_curve: trained.meta.rank_curve.clone(),
+    })
 }
 
 /// The uncentred target Gram `TᵀT` per channel (n × n, row-major) over every `stride`-th row

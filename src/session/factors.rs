@@ -66,6 +66,10 @@ pub struct FactorMeta {
     /// have none and relight every pixel through the factors.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub clip: Option<super::clip_map::ClipMeta>,
+    /// Leave-one-out error and best η per rank tried when training chose the rank
+    /// ([`crate::solver::loo::choose_rank_eta`]); empty when the rank was given.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub rank_curve: Vec<crate::solver::loo::RankPoint>,
 }
 
 pub fn meta_path(session: &Path) -> PathBuf {
@@ -375,6 +379,7 @@ mod tests {
             b_layout: String::new(),
             session_eta: Some(1e-3),
             clip: None,
+            rank_curve: Vec::new(),
         }
     }
 

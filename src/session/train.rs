@@ -10,12 +10,51 @@ use crate::base::bands;
 use crate::probe::calibrate::CalibOptions;
 use crate::probe::mask_indices;
 use crate::solver::factors::{b_len, FactorBasis, CHANNELS};
-use crate::solver::{ChannelPrior, PcaMethod, PriorParams, PriorWorkspace, SolverError, MIN_CAPTURES};
+use crate::solver::{loo, ChannelPrior, PcaMethod, PriorParams, PriorWorkspace, SolverError, MIN_CAPTURES};
 use std::time::Instant;
+
+/// The rank of the prior and of `B`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Rank {
+    /// Chosen with η by leave-one-out over the captures ([`loo::choose_rank_eta`]), up to
+    /// [`rank_cap`].
+    #[default]
+    Auto,
+    /// At most this many components per channel; η by leave-one-out at it.
+    Fixed(usize),
+}
+
+impl std::str::FromStr for Rank {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        if s.eq_ignore_ascii_case("auto") {
+            return Ok(Rank::Auto);
+        }
+        match s.parse::<usize>() {
+            Ok(k) if k >= 1 => Ok(Rank::Fixed(k)),
+            _ => Err(format!("the rank is `auto` or a whole number ≥ 1, got `{s}`")),
+        }
+    }
+}
+
+/// Bytes of `b.i16` the automatic rank may take: `pixels × 3 channels × 2 bytes × k`. The
+/// factors' size on disk and the relight's time grow with k (the relight streams them, so its
+/// memory does not).
+pub const FACTOR_BUDGET: u64 = 1 << 30;
+
+/// Rank [`Rank::Auto`] is never held below by the budget (today's fixed default).
+pub const RANK_FLOOR: usize = 64;
+
+/// The largest rank [`Rank::Auto`] tries for `n` captures of `pixels` relit pixels: what
+/// [`FACTOR_BUDGET`] holds, at least [`RANK_FLOOR`], at most `n − 1` (the prior's full rank).
+pub fn rank_cap(pixels: u64, n: usize) -> usize {
+    let by_budget = (FACTOR_BUDGET / (pixels.max(1) * CHANNELS as u64 * 2)) as usize;
+    by_budget.max(RANK_FLOOR).min(n.saturating_sub(1)).max(1)
+}
 
 #[derive(Debug, Clone, Copy)]
 pub struct TrainOptions {
-    pub rank: usize,
+    pub rank: Rank,
     pub method: PcaMethod,
     /// Bytes the band buffers may take.
     pub band_budget: usize,
@@ -28,7 +67,7 @@ pub struct TrainOptions {
 impl Default for TrainOptions {
     fn default() -> Self {
         TrainOptions {
-            rank: 64,
+            rank: Rank::Auto,
             method: PcaMethod::Gram,
             band_budget: 16 << 20,
             calibration: CalibOptions::default(),
@@ -60,6 +99,8 @@ pub struct TrainReport {
     /// The session's leave-one-out η (relative to σ₁²), recorded for `relight`.
     pub session_eta: f64,
     pub eta_seconds: f64,
+    /// The largest rank tried (or the rank asked for).
+    pub rank_cap: usize,
 }
 
 /// Learns the prior for the three channels from the probe grids (in parallel, one thread each).
@@ -94,15 +135,37 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
     }
     let (calibration, grids) = calib::calibrate_session(session, &opts.calibration)?;
     let t0 = Instant::now();
-    let params = PriorParams { method: opts.method, max_rank: opts.rank.max(1), ..PriorParams::default() };
+    let region = session.manifest.region();
+    let cap = match opts.rank {
+        Rank::Fixed(k) => k.max(1),
+        Rank::Auto => rank_cap(u64::from(region.w) * u64::from(region.h), n),
+    };
+    let params = PriorParams { method: opts.method, max_rank: cap, ..PriorParams::default() };
     let priors = train_priors(&grids, &params)?;
     // The prior holds what the factor pass needs of the probes.
     drop(grids);
     let prior_seconds = t0.elapsed().as_secs_f64();
 
+    // Rank and η by leave-one-out, from the target Gram over a strided subset of the pixels,
+    // before the factor pass (which writes `B` at the chosen rank).
+    let t2 = Instant::now();
+    let raw = super::eval::strided_gram(session, n, opts.eta_pixels)?;
+    let (priors, rank_curve, session_eta) = match opts.rank {
+        Rank::Fixed(_) => {
+            let eta = loo::session_eta(&priors, &raw);
+            (priors, Vec::new(), eta)
+        }
+        Rank::Auto => {
+            let top = priors.iter().map(ChannelPrior::rank).max().unwrap_or(1);
+            let (curve, chosen) = loo::choose_rank_eta(&priors, &raw, &loo::rank_grid(top));
+            (priors.iter().map(|p| p.truncated(chosen.rank)).collect(), curve, chosen.eta)
+        }
+    };
+    drop(raw);
+    let eta_seconds = t2.elapsed().as_secs_f64();
+
     let t1 = Instant::now();
     let basis = FactorBasis::new(&priors);
-    let region = session.manifest.region();
     let k = basis.k;
     let per_row = region.w as usize * CHANNELS * 4 * (n + k + 2) + region.w as usize * CHANNELS * (2 * k + 8);
     let band_rows = ((opts.band_budget / per_row.max(1)) as u32).clamp(2, region.h.max(2)) & !1;
@@ -179,14 +242,11 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
         sigma1: priors.iter().map(|p| p.sigma[0]).collect(),
         energy: priors.iter().map(|p| p.sigma.iter().map(|s| s * s).sum::<f64>() / p.total_variance).collect(),
         b_layout: String::new(),
-        session_eta: None,
+        session_eta: Some(session_eta),
         clip: Some(clip),
+        rank_curve,
     };
     let factor_seconds = t1.elapsed().as_secs_f64();
-    let t2 = Instant::now();
-    let raw = super::eval::strided_gram(session, n, opts.eta_pixels)?;
-    let session_eta = crate::solver::loo::session_eta(&priors, &raw);
-    let meta = FactorMeta { session_eta: Some(session_eta), ..meta };
     let meta = writer.commit(&priors, meta)?;
     Ok(TrainReport {
         meta,
@@ -195,6 +255,7 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
         band_rows,
         calibration,
         session_eta,
-        eta_seconds: t2.elapsed().as_secs_f64(),
+        eta_seconds,
+        rank_cap: cap,
     })
 }

@@ -101,6 +101,67 @@ pub fn session_eta(priors: &[ChannelPrior], raw: &[Vec<f64>]) -> f64 {
     choose_eta(&chans, &session_grid()).0
 }
 
+/// A rank of the prior with the η (relative to σ₁²) that the leave-one-out error prefers there,
+/// and that error (summed over captures, pixels and channels).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RankPoint {
+    pub rank: usize,
+    pub eta: f64,
+    pub loo: f64,
+}
+
+/// The ranks the joint choice tries, up to `max`: 4, 6, 8, 12, 16, 24, 32, 48, ... (each 1.5 or
+/// 1.33 times the last) and `max` itself.
+pub fn rank_grid(max: usize) -> Vec<usize> {
+    let mut ranks = Vec::new();
+    let mut k = 4usize;
+    while k < max {
+        ranks.push(k);
+        k = if k.is_power_of_two() { k + k / 2 } else { k / 3 * 4 };
+    }
+    ranks.push(max.max(1));
+    ranks
+}
+
+/// Share by which a rank's leave-one-out error may exceed the least before a smaller rank is
+/// taken instead: factors of a smaller rank are smaller and relight faster, for the same fit.
+pub const RANK_TIE: f64 = 0.005;
+
+/// Rank and η chosen together: for each rank of `ranks` the η of [`session_grid`] with the least
+/// leave-one-out error of the priors truncated there ([`loo_errors`]; exact at the full rank,
+/// the standard approximation below it), then the smallest rank within [`RANK_TIE`] of the
+/// least error. Returns the curve (one point per rank) and the choice.
+pub fn choose_rank_eta(priors: &[ChannelPrior], raw: &[Vec<f64>], ranks: &[usize]) -> (Vec<RankPoint>, RankPoint) {
+    let curve = rank_curve(priors, raw, ranks);
+    let chosen = choose_on_curve(&curve).unwrap_or(RankPoint { rank: priors[0].rank(), eta: f64::NAN, loo: f64::NAN });
+    (curve, chosen)
+}
+
+/// The point of `curve` the joint choice takes: the smallest rank within [`RANK_TIE`] of the
+/// least error (`None` for an empty curve).
+pub fn choose_on_curve(curve: &[RankPoint]) -> Option<RankPoint> {
+    let least = curve.iter().map(|p| p.loo).fold(f64::INFINITY, f64::min);
+    curve.iter().find(|p| p.loo <= least * (1.0 + RANK_TIE)).copied()
+}
+
+/// For each rank of `ranks`, the η of [`session_grid`] with the least leave-one-out error of the
+/// priors truncated there, and that error.
+pub fn rank_curve(priors: &[ChannelPrior], raw: &[Vec<f64>], ranks: &[usize]) -> Vec<RankPoint> {
+    let n = priors[0].n;
+    let centred: Vec<Vec<f64>> = raw.iter().map(|r| centre_gram(r, n)).collect();
+    let grid = session_grid();
+    ranks
+        .iter()
+        .map(|&rank| {
+            let cut: Vec<ChannelPrior> = priors.iter().map(|p| p.truncated(rank)).collect();
+            let chans: Vec<(&ChannelPrior, &[f64])> =
+                cut.iter().zip(&centred).map(|(p, g)| (p, g.as_slice())).collect();
+            let (eta, loo) = choose_eta(&chans, &grid);
+            RankPoint { rank: cut.iter().map(ChannelPrior::rank).max().unwrap_or(0), eta, loo }
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -155,6 +216,69 @@ mod tests {
                 closed[j]
             );
         }
+    }
+
+    #[test]
+    fn the_rank_grid_grows_by_half_and_ends_at_the_cap() {
+        assert_eq!(rank_grid(149), vec![4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 149]);
+        assert_eq!(rank_grid(64), vec![4, 6, 8, 12, 16, 24, 32, 48, 64]);
+        assert_eq!(rank_grid(3), vec![3]);
+        assert_eq!(rank_grid(0), vec![1]);
+    }
+
+    #[test]
+    fn a_truncated_prior_is_the_prior_trained_at_that_rank() {
+        let (m, n) = (50, 20);
+        let s = random_probes(m, n, n, &mut Lcg::new(3));
+        let full = prior_of(&s, m, n);
+        let params = PriorParams { max_rank: 6, min_rel_sigma: 1e-12, ..PriorParams::default() };
+        let six = ChannelPrior::train(&s, m, n, &params, &mut PriorWorkspace::new(m, n)).unwrap();
+        let cut = full.truncated(6);
+        assert_eq!(cut.rank(), 6);
+        for j in 0..6 {
+            assert!((cut.sigma[j] - six.sigma[j]).abs() <= 1e-10 * six.sigma[0]);
+            // Singular vectors agree up to sign.
+            let d: f64 = cut.v_col(j).iter().zip(six.v_col(j)).map(|(a, b)| a * b).sum();
+            assert!((d.abs() - 1.0).abs() < 1e-8, "component {j}: |v·v'| = {}", d.abs());
+        }
+        assert_eq!(full.truncated(500).rank(), full.rank());
+    }
+
+    /// Targets that see only the probes' two leading components (plus noise) are best relit at
+    /// a low rank; targets that see every component, at the full rank. The full rank's point is
+    /// the plain η choice.
+    #[test]
+    fn the_joint_choice_follows_what_the_targets_see() {
+        let (m, n, pixels) = (60, 40, 30);
+        let mut rng = Lcg::new(12);
+        let s = random_probes(m, n, n, &mut rng);
+        let prior = prior_of(&s, m, n);
+        let gram_of = |t: &[f64]| -> Vec<f64> {
+            (0..n * n)
+                .map(|ij| (0..pixels).map(|p| t[(ij / n) * pixels + p] * t[(ij % n) * pixels + p]).sum())
+                .collect()
+        };
+        let targets = |used: usize, noise: f64, rng: &mut Lcg| -> Vec<f64> {
+            let map: Vec<f64> = (0..pixels * used).map(|_| rng.normal()).collect();
+            (0..n)
+                .flat_map(|i| {
+                    let coords: Vec<f64> = (0..used).map(|j| prior.sigma[j] * prior.v_col(j)[i]).collect();
+                    (0..pixels)
+                        .map(|p| (0..used).map(|j| map[p * used + j] * coords[j]).sum::<f64>() + noise * rng.normal())
+                        .collect::<Vec<_>>()
+                })
+                .collect()
+        };
+        let ranks = rank_grid(prior.rank());
+        let low = gram_of(&targets(2, 0.05 * prior.sigma[1], &mut rng));
+        let (curve, chosen) = choose_rank_eta(std::slice::from_ref(&prior), &[low], &ranks);
+        assert_eq!(curve.len(), ranks.len());
+        assert!(chosen.rank <= 8, "targets of two components chose rank {} ({curve:?})", chosen.rank);
+        let all = gram_of(&targets(prior.rank(), 1e-3 * prior.sigma[prior.rank() - 1], &mut rng));
+        let (curve, chosen) = choose_rank_eta(std::slice::from_ref(&prior), std::slice::from_ref(&all), &ranks);
+        assert_eq!(chosen.rank, prior.rank(), "targets of every component ({curve:?})");
+        let plain = session_eta(std::slice::from_ref(&prior), &[all]);
+        assert_eq!(curve.last().map(|p| p.eta), Some(plain));
     }
 
     #[test]

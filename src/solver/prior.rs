@@ -157,6 +157,21 @@ impl ChannelPrior {
         self.sigma.len()
     }
 
+    /// The prior keeping its first `k` components (all of them if it has fewer).
+    pub fn truncated(&self, k: usize) -> ChannelPrior {
+        let k = k.min(self.rank());
+        ChannelPrior {
+            n: self.n,
+            m: self.m,
+            mean: self.mean.clone(),
+            u: self.u[..k * self.m].to_vec(),
+            sigma: self.sigma[..k].to_vec(),
+            v: self.v[..k * self.n].to_vec(),
+            v_sum: self.v_sum[..k].to_vec(),
+            total_variance: self.total_variance,
+        }
+    }
+
     /// Column j of `U_k`.
     pub fn u_col(&self, j: usize) -> &[f64] {
         &self.u[j * self.m..(j + 1) * self.m]
