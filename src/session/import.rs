@@ -130,7 +130,7 @@ pub struct Plateau {
 }
 
 /// Fewest samples on one code, as a share of the frame's samples, taken as a plateau.
-const PLATEAU_SHARE: f64 = 5e-4;
+pub const PLATEAU_SHARE: f64 = 5e-4;
 
 /// The plateau of a 16-bit frame (see [`Plateau`]), if its largest sample is below the format's
 /// largest code and at least [`PLATEAU_SHARE`] of its samples sit there.

@@ -1,0 +1,115 @@
+//! Solving a novel probe for its coefficients: η as the user chose it, and the sum rule.
+
+use super::relight::{ProbeSource, RelightError, Trained};
+use super::sum_rule::{self, SumChoice};
+use super::{Session, SessionError};
+use crate::solver::map::{MapOptions, SumRule};
+use crate::solver::{Eta, MapSolution};
+
+/// How η is chosen for a relight.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum EtaChoice {
+    /// The session's leave-one-out η (chosen at train time), for every probe source. Rendered
+    /// probes take it too: over the lights and maps of the synthetic gray, snooker and chrome
+    /// scenes it scored 1.25 dB better on average than the discrepancy rule (`auto`), which won
+    /// for the 20° light on the glossy balls and for the chrome ball's maps.
+    Session,
+    /// Generalised cross-validation per probe photo; a rendered probe is noise-free, so GCV
+    /// would drive it to the bottom of its range: lights and maps use the discrepancy principle
+    /// at a typed light's misfit instead, never below the session's η.
+    Auto,
+    /// Relative to σ₁².
+    Given(f64),
+}
+
+impl std::fmt::Display for EtaChoice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            EtaChoice::Session => f.write_str("session"),
+            EtaChoice::Auto => f.write_str("auto"),
+            EtaChoice::Given(v) => write!(f, "{v:e}"),
+        }
+    }
+}
+
+impl std::str::FromStr for EtaChoice {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "session" => Ok(EtaChoice::Session),
+            other => match other.parse::<Eta>() {
+                Ok(Eta::Auto) => Ok(EtaChoice::Auto),
+                Ok(Eta::Relative(v)) => Ok(EtaChoice::Given(v)),
+                Err(_) => Err(format!(
+                    "η must be `session` (the session's leave-one-out η), `auto` (GCV per probe photo) or a finite number ≥ 0 relative to σ₁², got `{other}`"
+                )),
+            },
+        }
+    }
+}
+
+/// A probe solved: the solutions and what chose η and the sum rule.
+#[derive(Debug, Clone)]
+pub struct Solved {
+    pub solutions: Vec<MapSolution>,
+    /// How η was chosen ("the session's leave-one-out η", "GCV per probe", ...).
+    pub eta_by: &'static str,
+    pub sum: SumRule,
+    /// Why the sum rule is what it is ([`sum_rule::explain`]).
+    pub sum_by: String,
+}
+
+/// Solves a probe of `source` with the η `choice` gives and the sum rule of
+/// `trained.sum_choice`. Synthetic probes are solved on the ball's cells
+/// ([`Trained::solve_synthetic`]) with `Σλ = 1`: they are rendered at the captures' power.
+pub fn solve_source(
+    session: &Session,
+    trained: &Trained,
+    source: &ProbeSource,
+    grid: &[f32],
+    choice: EtaChoice,
+    second_pass: Option<f64>,
+) -> Result<Solved, RelightError> {
+    let synthetic =
+        matches!(source, ProbeSource::Light { .. } | ProbeSource::Envmap { .. } | ProbeSource::BuiltinEnvmap { .. });
+    let meta = &trained.meta;
+    let untrained = || RelightError::Session(SessionError::NotTrained { path: session.dir.clone() });
+    if synthetic {
+        let floor = meta.session_eta.ok_or_else(untrained)?;
+        let (solutions, eta_by) = match choice {
+            EtaChoice::Given(v) => (trained.solve_synthetic(session, grid, Some(v), floor)?, "given"),
+            EtaChoice::Session => {
+                (trained.solve_synthetic(session, grid, Some(floor), floor)?, "the session's leave-one-out η")
+            }
+            EtaChoice::Auto => (
+                trained.solve_synthetic(session, grid, None, floor)?,
+                "the discrepancy principle at a typed light's misfit, at least the session's leave-one-out η",
+            ),
+        };
+        let sum_by = "Σλ = 1: a rendered probe has the captures' power".to_owned();
+        return Ok(Solved { solutions, eta_by, sum: SumRule::One, sum_by });
+    }
+    let (eta, which) = match choice {
+        EtaChoice::Given(v) => (Eta::Relative(v), "given"),
+        EtaChoice::Auto => (Eta::Auto, "GCV per probe"),
+        EtaChoice::Session => (Eta::Relative(meta.session_eta.ok_or_else(untrained)?), "the session's leave-one-out η"),
+    };
+    let solve = |sum| trained.solve(grid, &MapOptions { eta, second_pass, sum });
+    let (solutions, sum, fitted) = match trained.sum_choice {
+        SumChoice::One => {
+            let s = solve(SumRule::One)?;
+            (s, SumRule::One, f64::NAN)
+        }
+        choice => {
+            let free = solve(SumRule::Free)?;
+            let fitted = sum_rule::mean_sum(&free);
+            if choice == SumChoice::Free || sum_rule::keeps_free(fitted) {
+                (free, SumRule::Free, fitted)
+            } else {
+                (solve(SumRule::One)?, SumRule::One, fitted)
+            }
+        }
+    };
+    let sum_by = sum_rule::explain(trained.sum_choice, sum, fitted);
+    Ok(Solved { solutions, eta_by: which, sum, sum_by })
+}
