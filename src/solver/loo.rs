@@ -64,15 +64,83 @@ pub fn loo_errors(prior: &ChannelPrior, gram: &[f64], eta: f64) -> Vec<f64> {
         .collect()
 }
 
+/// [`loo_errors`] for many η and truncations of one prior: with `H_c = V_k F V_kᵀ`,
+/// `[(I − H_c) G (I − H_c)]_jj = G_jj − 2 Σ_a V_ja f_a W_aj + Σ_ab V_ja f_a Γ_ab f_b V_jb`, where
+/// `W = VᵀG` and `Γ = VᵀGV` are formed once (O(n² k)); each (k, η) then costs O(n k²) instead of
+/// O(n³).
+pub struct LooSystem<'a> {
+    prior: &'a ChannelPrior,
+    g_diag: Vec<f64>,
+    /// `W = VᵀG`, row a contiguous (k × n).
+    w: Vec<f64>,
+    /// `Γ = VᵀGV` (k × k, row-major).
+    gamma: Vec<f64>,
+}
+
+impl<'a> LooSystem<'a> {
+    /// For the prior's components and the centred target Gram `gram` (n × n, row-major).
+    pub fn new(prior: &'a ChannelPrior, gram: &[f64]) -> Self {
+        let (n, k) = (prior.n, prior.rank());
+        assert_eq!(gram.len(), n * n);
+        let mut w = vec![0.0; k * n];
+        for a in 0..k {
+            let va = prior.v_col(a);
+            let row = &mut w[a * n..(a + 1) * n];
+            for (i, &v) in va.iter().enumerate() {
+                if v != 0.0 {
+                    row.iter_mut().zip(&gram[i * n..(i + 1) * n]).for_each(|(r, g)| *r += v * g);
+                }
+            }
+        }
+        let mut gamma = vec![0.0; k * k];
+        for a in 0..k {
+            for b in a..k {
+                let v = super::dot(&w[a * n..(a + 1) * n], prior.v_col(b));
+                gamma[a * k + b] = v;
+                gamma[b * k + a] = v;
+            }
+        }
+        LooSystem { prior, g_diag: (0..n).map(|j| gram[j * n + j]).collect(), w, gamma }
+    }
+
+    /// Per-capture leave-one-out squared errors of the prior truncated to its first `k`
+    /// components, at absolute η (equal to [`loo_errors`] of `prior.truncated(k)`).
+    pub fn errors(&self, k: usize, eta: f64) -> Vec<f64> {
+        let (p, kk) = (self.prior, self.prior.rank());
+        let (n, k) = (p.n, k.min(kk));
+        let f: Vec<f64> = p.sigma[..k].iter().map(|s| s * s / (s * s + eta)).collect();
+        let mut u = vec![0.0; k];
+        (0..n)
+            .map(|j| {
+                let mut hjj = 1.0 / n as f64;
+                let mut hg = 0.0;
+                for a in 0..k {
+                    let v = p.v_col(a)[j];
+                    u[a] = v * f[a];
+                    hjj += v * u[a];
+                    hg += u[a] * self.w[a * n + j];
+                }
+                let hgh: f64 = (0..k).map(|a| u[a] * super::dot(&self.gamma[a * kk..a * kk + k], &u)).sum();
+                let num = self.g_diag[j] - 2.0 * hg + hgh;
+                num / ((1.0 - hjj) * (1.0 - hjj))
+            })
+            .collect()
+    }
+}
+
 /// The relative η (over a log grid) that minimises the summed leave-one-out error of `grams`
 /// (one per channel, with its prior).
 pub fn choose_eta(channels: &[(&ChannelPrior, &[f64])], grid: &[f64]) -> (f64, f64) {
+    let systems: Vec<LooSystem> = channels.iter().map(|(p, g)| LooSystem::new(p, g)).collect();
+    eta_at_rank(&systems, usize::MAX, grid)
+}
+
+/// The relative η of `grid` with the least leave-one-out error summed over the channels'
+/// `systems` truncated to rank `k`, and that error.
+fn eta_at_rank(systems: &[LooSystem], k: usize, grid: &[f64]) -> (f64, f64) {
     let mut best = (f64::NAN, f64::INFINITY);
     for &rel in grid {
-        let total: f64 = channels
-            .iter()
-            .map(|(prior, g)| loo_errors(prior, g, rel * prior.sigma[0].powi(2)).iter().sum::<f64>())
-            .sum();
+        let total: f64 = systems.iter().map(|s| s.errors(k, rel * s.prior.sigma[0].powi(2)).iter().sum::<f64>()).sum();
         if total < best.1 {
             best = (rel, total);
         }
@@ -149,15 +217,13 @@ pub fn choose_on_curve(curve: &[RankPoint]) -> Option<RankPoint> {
 pub fn rank_curve(priors: &[ChannelPrior], raw: &[Vec<f64>], ranks: &[usize]) -> Vec<RankPoint> {
     let n = priors[0].n;
     let centred: Vec<Vec<f64>> = raw.iter().map(|r| centre_gram(r, n)).collect();
+    let systems: Vec<LooSystem> = priors.iter().zip(&centred).map(|(p, g)| LooSystem::new(p, g)).collect();
     let grid = session_grid();
     ranks
         .iter()
         .map(|&rank| {
-            let cut: Vec<ChannelPrior> = priors.iter().map(|p| p.truncated(rank)).collect();
-            let chans: Vec<(&ChannelPrior, &[f64])> =
-                cut.iter().zip(&centred).map(|(p, g)| (p, g.as_slice())).collect();
-            let (eta, loo) = choose_eta(&chans, &grid);
-            RankPoint { rank: cut.iter().map(ChannelPrior::rank).max().unwrap_or(0), eta, loo }
+            let (eta, loo) = eta_at_rank(&systems, rank, &grid);
+            RankPoint { rank: priors.iter().map(|p| p.rank().min(rank)).max().unwrap_or(0), eta, loo }
         })
         .collect()
 }
@@ -215,6 +281,29 @@ mod tests {
                 "capture {j}: brute {err} vs closed {}",
                 closed[j]
             );
+        }
+    }
+
+    #[test]
+    fn the_factored_system_matches_the_direct_formula_at_every_truncation() {
+        let (m, n, pixels) = (40, 18, 12);
+        let mut rng = Lcg::new(8);
+        let s = random_probes(m, n, n, &mut rng);
+        let prior = prior_of(&s, m, n);
+        let t: Vec<f64> = (0..n * pixels).map(|_| rng.normal()).collect();
+        let raw: Vec<f64> = (0..n * n)
+            .map(|ij| (0..pixels).map(|p| t[(ij / n) * pixels + p] * t[(ij % n) * pixels + p]).sum())
+            .collect();
+        let gram = centre_gram(&raw, n);
+        let system = LooSystem::new(&prior, &gram);
+        for k in [1, 4, 9, prior.rank()] {
+            for rel in [1e-5, 1e-2, 0.5] {
+                let eta = rel * prior.sigma[0].powi(2);
+                let direct = loo_errors(&prior.truncated(k), &gram, eta);
+                for (a, b) in system.errors(k, eta).iter().zip(&direct) {
+                    assert!((a - b).abs() <= 1e-9 * b.abs().max(1e-12), "k={k} η={rel}: {a} vs {b}");
+                }
+            }
         }
     }
 
