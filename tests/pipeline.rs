@@ -77,6 +77,14 @@ fn sweep_imports_trains_relights_and_beats_the_baselines() {
     for s in &wide.scores {
         assert!(s.psnr.is_nan() || s.psnr <= score("oracle") + 1e-6, "{} beats the oracle", s.method);
     }
+    // The default route is also scored at other η, so the session's choice can be judged.
+    let at: Vec<&str> =
+        wide.scores.iter().map(|s| s.method.as_str()).filter(|m| m.starts_with(eval::DEFAULT_AT)).collect();
+    assert_eq!(at.len(), 4, "{at:?}");
+    assert!(at.iter().any(|m| m.ends_with("--eta auto (GCV per probe)")));
+    for m in &at {
+        assert!(score(m).is_finite(), "{m}");
+    }
 }
 
 #[test]

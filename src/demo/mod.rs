@@ -83,20 +83,32 @@ pub fn format_report(r: &EvalReport) -> String {
     for l in &r.truth {
         let _ = write!(s, " {} |", l.light);
     }
-    let _ = write!(s, "\n|---|");
+    let _ = write!(s, " mean |\n|---|");
     for _ in &r.truth {
         let _ = write!(s, "---|");
     }
-    let _ = writeln!(s);
+    let _ = writeln!(s, "---|");
     for (i, m) in methods.iter().enumerate() {
         let _ = write!(s, "| {m} |");
         for l in &r.truth {
             let v = l.scores[i].psnr;
             let _ = if v.is_nan() { write!(s, " – |") } else { write!(s, " {v:.2} |") };
         }
-        let _ = writeln!(s);
+        let _ = writeln!(s, " {} |", mean_cell(r.truth.iter().map(|l| l.scores[i].psnr)));
     }
     s
+}
+
+/// The mean of a row's scores over the lights that have one, with their count when some lack
+/// one (a rendered probe exists only for the lights given as a direction or a built-in map).
+fn mean_cell(row: impl Iterator<Item = f64>) -> String {
+    let all: Vec<f64> = row.collect();
+    let have: Vec<f64> = all.iter().copied().filter(|v| !v.is_nan()).collect();
+    match have.len() {
+        0 => "–".into(),
+        k if k == all.len() => format!("**{:.2}**", have.iter().sum::<f64>() / k as f64),
+        k => format!("{:.2} (of {k})", have.iter().sum::<f64>() / k as f64),
+    }
 }
 
 /// Runs the demo; `step(name)` announces each stage, `progress(done, total)` reports long ones.
@@ -283,4 +295,16 @@ fn sweep_recording(
         return Err(e.into());
     }
     Ok(session)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::mean_cell;
+
+    #[test]
+    fn a_rows_mean_says_how_many_lights_it_covers() {
+        assert_eq!(mean_cell([30.0, 20.0].into_iter()), "**25.00**");
+        assert_eq!(mean_cell([f64::NAN, 30.0, 20.0, f64::NAN].into_iter()), "25.00 (of 2)");
+        assert_eq!(mean_cell([f64::NAN, f64::NAN].into_iter()), "–");
+    }
 }

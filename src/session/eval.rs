@@ -79,6 +79,8 @@ pub const NOT_CLIP_AWARE_ROW: &str = "probe photo relit, session η, Σλ = 1, -
 /// at the photo's power and at half of it (scored after doubling), and with the sum always
 /// fitted or always 1.
 pub const DEFAULT_ROW: &str = "probe photo relit as `relight` does (session η, censored, --sum auto)";
+/// The start of the rows that relight the probe photo as `relight` does but at another η.
+pub const DEFAULT_AT: &str = "probe photo relit as `relight` does, at";
 pub const FREE_ROW: &str = "probe photo relit, --sum free";
 pub const HALF_ROW: &str = "probe photo at half power, as `relight` does (×2 after)";
 pub const HALF_ONE_ROW: &str = "probe photo at half power, --sum one (×2 after)";
@@ -308,6 +310,15 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
             let solved = relight::solve_source(session, &t2, &source, grid, relight::EtaChoice::Session, None)?;
             scores
                 .push(single(name.into(), relit_psnr(&relight::relight_image(session, &t2, &solved.solutions)?, gain)));
+        }
+        // The default route at other η: what the leave-one-out choice of η is measured against.
+        let t2 = Trained { clip_mode: ClipMode::default(), ..trained.clone() };
+        let sweep =
+            ETA_SWEEP[1..4].iter().map(|&rel| (format!("{DEFAULT_AT} η={rel:.0e}"), relight::EtaChoice::Given(rel)));
+        for (name, eta) in sweep.chain([(format!("{DEFAULT_AT} --eta auto (GCV per probe)"), relight::EtaChoice::Auto)])
+        {
+            let solved = relight::solve_source(session, &t2, &source, &grid_l, eta, None)?;
+            scores.push(single(name, relit_psnr(&relight::relight_image(session, &t2, &solved.solutions)?, 1.0)));
         }
         let q = nearest_probe(&grids, usize::MAX, Some(&grid_l));
         let one_hot: Vec<f64> = (0..n).map(|i| if i == q { 1.0 } else { 0.0 }).collect();
