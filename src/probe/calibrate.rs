@@ -32,7 +32,10 @@
 //! the sweep lit the ball from (their spherical convex hull, [`lit_region`]), which environment
 //! maps are cut to.
 
-use super::brdf::{fresnel_dielectric, Material, Specular, Vec3};
+pub use super::ball_preset::BallPreset;
+use super::ball_preset::Start;
+use super::brdf::fresnel_dielectric;
+pub use super::calibration::{Calibration, LightEstimate};
 use super::directions::DirectionSet;
 use super::geometry::BallView;
 use super::light_estimate::{dominant, in_region, lit_region, median_of, neighbourhoods};
@@ -41,7 +44,6 @@ pub use super::model::{fit_cells, FIT_RADIUS};
 use super::nnls::{frob_dot, golden, nnls2, product};
 use crate::base::PROBE_LEN;
 use faer::Mat;
-use serde::{Deserialize, Serialize};
 
 /// Directions of the calibration's lights (6.3° apart).
 pub const DIRECTIONS: usize = 1024;
@@ -51,8 +53,6 @@ pub const RENDER_DIRECTIONS: usize = 2048;
 const CHANNELS: usize = 3;
 /// The broadest lobe the fit starts from (see [`calibrate`]).
 const START_EXPONENT: f64 = 8.0;
-/// The index whose dielectric Fresnel curve stands for a metal's (flat: 0.85 at normal incidence).
-const METAL_IOR: f64 = 25.0;
 /// `auto`: a ball whose diffuse weight is below this share of its lobe's (at normal incidence)
 /// is a mirror.
 const CLASS_RATIO: f64 = 0.05;
@@ -63,69 +63,6 @@ const MATTE_TOLERANCE: f64 = 2e-3;
 const PRIOR_TOLERANCE: f64 = 0.02;
 /// Fresnel reflectance at normal incidence of a varnish of index 1.5.
 pub const VARNISH_F0: f64 = 0.04;
-
-/// Where the fit starts, and what it prefers when the data cannot tell.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum BallPreset {
-    /// A black snooker ball: 2 % diffuse, varnish of index 1.5, glossy.
-    Snooker,
-    /// A matte gray sphere.
-    Gray,
-    /// A chrome (mirror) ball.
-    Chrome,
-    /// Try each and keep the one that explains the captures best.
-    Auto,
-}
-
-impl std::str::FromStr for BallPreset {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s.to_ascii_lowercase().as_str() {
-            "snooker" | "black" => Ok(BallPreset::Snooker),
-            "gray" | "grey" | "matte" => Ok(BallPreset::Gray),
-            "chrome" | "mirror" => Ok(BallPreset::Chrome),
-            "auto" => Ok(BallPreset::Auto),
-            _ => Err(format!("unknown ball `{s}`: choose snooker, gray, chrome or auto")),
-        }
-    }
-}
-
-impl std::fmt::Display for BallPreset {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            BallPreset::Snooker => "snooker",
-            BallPreset::Gray => "gray",
-            BallPreset::Chrome => "chrome",
-            BallPreset::Auto => "auto",
-        })
-    }
-}
-
-/// A starting material: diffuse relative to the lobe weight, lobe weight, exponent, index.
-#[derive(Debug, Clone, Copy)]
-struct Start {
-    preset: BallPreset,
-    diffuse: f64,
-    spec: f64,
-    exponent: f64,
-    /// The Fresnel index, kept: 1.5 for varnish and plastic, a flat (metal-like) curve for chrome.
-    ior: f64,
-}
-
-impl BallPreset {
-    fn starts(self) -> Vec<Start> {
-        let one = |preset| match preset {
-            BallPreset::Snooker => Start { preset, diffuse: 0.02, spec: 1.0, exponent: 400.0, ior: 1.5 },
-            BallPreset::Gray => Start { preset, diffuse: 0.5, spec: 0.02, exponent: 10.0, ior: 1.5 },
-            _ => Start { preset: BallPreset::Chrome, diffuse: 0.0, spec: 1.0, exponent: 2000.0, ior: METAL_IOR },
-        };
-        match self {
-            BallPreset::Auto => vec![one(BallPreset::Snooker), one(BallPreset::Chrome)],
-            p => vec![one(p)],
-        }
-    }
-}
 
 /// What the fit may spend.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -149,128 +86,6 @@ impl Default for CalibOptions {
             rounds: 3,
             light_iterations: 150,
         }
-    }
-}
-
-/// One capture's light as the fit sees it (camera space: +X right, +Y up, +Z towards the camera).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct LightEstimate {
-    pub direction: Vec3,
-    /// RMS angular radius of the light around `direction`, degrees.
-    pub spread_deg: f64,
-    /// Relative colour (largest channel 1).
-    pub colour: [f64; 3],
-    /// `Σ_k L_k Δω`, relative to the median capture.
-    pub power: f64,
-    /// Share of this probe's energy the model explains.
-    pub explained: f64,
-}
-
-/// The calibrated ball.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Calibration {
-    /// The preset the fit started from (the best one, for `auto`).
-    pub preset: BallPreset,
-    /// `a_c`: the diffuse weight per channel.
-    pub diffuse: [f64; 3],
-    /// `b_c`: the lobe's weight per channel.
-    pub tint: [f64; 3],
-    pub ior: f64,
-    pub exponent: f64,
-    /// Share of the captured probes' energy `Σ‖S_i‖²` the model explains.
-    pub explained: f64,
-    /// Share of their variance about the mean probe `Σ‖S_i − S̄‖²` it explains (stricter).
-    pub explained_variance: f64,
-    pub directions: usize,
-    pub lights: Vec<LightEstimate>,
-    /// Per direction of the set, 0 or 1: whether it lies in the lit region (`region`), for
-    /// the coverage map.
-    #[serde(default)]
-    pub coverage: Vec<f32>,
-    /// The region the sweep lit the ball from, as the normals of its bounding half-spaces
-    /// ([`lit_region`]): environment maps are cut to it. Empty: the whole sphere.
-    #[serde(default)]
-    pub region: Vec<Vec3>,
-}
-
-impl Calibration {
-    /// `δ²`: the median over the captures of the share of a probe's energy the model misses,
-    /// `‖S_i − Ŝ_i‖² / ‖S_i‖²`. A probe the calibrated ball renders is known to about this
-    /// relative error (see `Trained::solve_synthetic`).
-    pub fn model_misfit(&self) -> f64 {
-        let missed: Vec<f64> = self.lights.iter().map(|l| (1.0 - l.explained).clamp(0.0, 1.0)).collect();
-        if missed.is_empty() {
-            1.0 - self.explained.clamp(0.0, 1.0)
-        } else {
-            median_of(&missed)
-        }
-    }
-
-    /// The material that renders a unit-power light at the captured probes' exposure.
-    pub fn material(&self) -> Material {
-        Material {
-            diffuse: self.diffuse,
-            specular: Specular::Tinted { ior: self.ior, tint: self.tint },
-            exponent: self.exponent,
-        }
-    }
-
-    /// Diffuse albedo for a varnish of the usual 4 % reflectance at normal incidence. What the
-    /// probes pin down is the diffuse weight against the lobe's weight at normal incidence
-    /// (`a_c / (b_c F0)`); the Fresnel curve's shape, and so the index, is a weaker fit. `None`
-    /// for a ball with no measurable lobe (a matte ball's albedo cannot be told from its lights).
-    pub fn albedo(&self) -> Option<[f64; 3]> {
-        let f0 = self.f0();
-        (self.tint.iter().all(|&t| t * f0 > 1e-6 * self.diffuse.iter().cloned().fold(1e-30, f64::max)))
-            .then(|| [0, 1, 2].map(|c| VARNISH_F0 * self.diffuse[c] / (self.tint[c] * f0)))
-    }
-
-    /// Fresnel reflectance at normal incidence of the fitted index.
-    pub fn f0(&self) -> f64 {
-        fresnel_dielectric(1.0, self.ior)
-    }
-
-    /// `radiance` (on `set`) cut to the lit region (`region`; a calibration older than it
-    /// falls back to its coverage of the nearest calibration direction), and the share of its
-    /// power kept.
-    pub fn covered(&self, set: &DirectionSet, radiance: &[[f32; 3]]) -> (Vec<[f32; 3]>, f64) {
-        let weights: Vec<f32> = if !self.region.is_empty() {
-            set.dirs.iter().map(|&d| if in_region(&self.region, d) { 1.0 } else { 0.0 }).collect()
-        } else if self.coverage.len() == self.directions && !self.coverage.is_empty() {
-            let own = DirectionSet::fibonacci(self.directions);
-            set.dirs.iter().map(|&d| self.coverage[own.nearest(d)]).collect()
-        } else {
-            return (radiance.to_vec(), 1.0);
-        };
-        let (mut kept, mut total) = (0.0, 0.0);
-        let out = radiance
-            .iter()
-            .zip(&weights)
-            .map(|(r, &w)| {
-                let p: f64 = r.iter().map(|&x| f64::from(x)).sum();
-                total += p;
-                kept += p * f64::from(w);
-                r.map(|x| x * w)
-            })
-            .collect();
-        (out, if total > 0.0 { kept / total } else { 1.0 })
-    }
-
-    /// A line for the user.
-    pub fn summary(&self) -> String {
-        let albedo = match self.albedo() {
-            Some(a) => format!("albedo {:.3}/{:.3}/{:.3} (for a 4 % varnish)", a[0], a[1], a[2]),
-            None => "no specular lobe".into(),
-        };
-        format!(
-            "ball ({} start): {albedo}, lobe exponent {:.0}, Fresnel index {:.2} (F0 {:.3}); explains {:.1} % of the probes' energy, {:.1} % of their variance",
-            self.preset,
-            self.exponent,
-            self.ior,
-            self.f0(),
-            100.0 * self.explained,
-            100.0 * self.explained_variance
-        )
     }
 }
 
@@ -555,99 +370,4 @@ fn normalise(params: &mut Params, l: &mut Mat<f32>, solid_angle: f64) {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::probe::ball::render_view;
-
-    /// A smooth cap of light of angular radius `radius` around `centre`, unit power.
-    fn cap(set: &DirectionSet, centre: Vec3, radius: f64) -> Vec<[f32; 3]> {
-        set.disc_light(centre, radius, [1.0; 3], 1.0)
-    }
-
-    fn random_directions(count: usize, seed: u64) -> Vec<Vec3> {
-        let mut rng = crate::rng::Rng::new(seed);
-        let mut next = || rng.uniform();
-        (0..count)
-            .map(|_| {
-                let elev = (5.0 + 70.0 * next()).to_radians();
-                let az = (-90.0 + 180.0 * next()).to_radians();
-                Vec3::new(elev.cos() * az.sin(), elev.sin(), elev.cos() * az.cos())
-            })
-            .collect()
-    }
-
-    fn captures(m: &Material, set: &DirectionSet, dirs: &[Vec3], radius: f64) -> Vec<Vec<f32>> {
-        let view = BallView::orthographic();
-        dirs.iter()
-            .map(|&d| {
-                let mut l = cap(set, d, radius);
-                l.iter_mut().for_each(|x| x.iter_mut().for_each(|v| *v += 0.005));
-                render_view(m, &view, set, &l)
-            })
-            .collect()
-    }
-
-    fn small_opts(preset: BallPreset) -> CalibOptions {
-        CalibOptions { preset, directions: 512, fit_captures: 16, rounds: 3, light_iterations: 120 }
-    }
-
-    #[test]
-    fn a_glossy_black_ball_is_recovered() {
-        let truth =
-            Material { diffuse: [0.05, 0.03, 0.02], specular: Specular::Dielectric { ior: 1.5 }, exponent: 60.0 };
-        let set = DirectionSet::fibonacci(512);
-        let dirs = random_directions(16, 3);
-        let grids = captures(&truth, &set, &dirs, 14f64.to_radians());
-        let cal = calibrate(&grids, &BallView::orthographic(), &small_opts(BallPreset::Snooker)).unwrap();
-        let albedo = cal.albedo().unwrap();
-        for c in 0..3 {
-            assert!((albedo[c] - truth.diffuse[c]).abs() < 0.25 * truth.diffuse[c], "{:?}", cal.summary());
-        }
-        assert!((cal.exponent / 60.0 - 1.0).abs() < 0.35, "{}", cal.summary());
-        assert!((cal.ior - 1.5).abs() < 0.25, "{}", cal.summary());
-        assert!(cal.explained > 0.98, "{}", cal.summary());
-        // Compact lights: each capture's direction within 5° of the truth.
-        for (est, d) in cal.lights.iter().zip(&dirs) {
-            let angle = est.direction.dot(&(*d).normalize()).clamp(-1.0, 1.0).acos().to_degrees();
-            assert!(angle < 5.0, "direction off by {angle:.1}°: {est:?} vs {d:?}");
-        }
-    }
-
-    #[test]
-    fn a_matte_ball_has_no_lobe_and_an_unrecovered_lobe_fails_to_explain() {
-        let truth = Material { diffuse: [0.6, 0.5, 0.4], specular: Specular::None, exponent: 1.0 };
-        let set = DirectionSet::fibonacci(512);
-        let dirs = random_directions(12, 9);
-        let grids = captures(&truth, &set, &dirs, 10f64.to_radians());
-        let cal = calibrate(&grids, &BallView::orthographic(), &small_opts(BallPreset::Gray)).unwrap();
-        let top = cal.diffuse.iter().cloned().fold(0.0, f64::max);
-        let ratio = [0, 1, 2].map(|c| cal.diffuse[c] / top);
-        assert!((ratio[1] - 0.5 / 0.6).abs() < 0.03 && (ratio[2] - 0.4 / 0.6).abs() < 0.03, "{ratio:?}");
-        let lobe = cal.tint.iter().cloned().fold(0.0, f64::max);
-        assert!(lobe < 0.05 * top, "{}", cal.summary());
-        assert!(cal.explained > 0.99, "{}", cal.summary());
-    }
-
-    #[test]
-    fn rendering_with_the_calibration_reproduces_a_capture() {
-        // The calibrated material under the fitted light must give back the probe (identity of
-        // the model), and a held-out light rendered with it must match the truth's probe.
-        let truth = Material { diffuse: [0.02; 3], specular: Specular::Dielectric { ior: 1.5 }, exponent: 40.0 };
-        let set = DirectionSet::fibonacci(512);
-        let dirs = random_directions(17, 21);
-        let grids = captures(&truth, &set, &dirs[..16], 15f64.to_radians());
-        let cal = calibrate(&grids, &BallView::orthographic(), &small_opts(BallPreset::Auto)).unwrap();
-        let held = captures(&truth, &set, &dirs[16..], 15f64.to_radians()).remove(0);
-        let mut l = cap(&set, dirs[16], 15f64.to_radians());
-        l.iter_mut().for_each(|x| x.iter_mut().for_each(|v| *v += 0.005));
-        // Put the light at the captures' median power, as relighting does.
-        let rendered = render_view(&cal.material(), &BallView::orthographic(), &set, &l);
-        let ratio: f64 =
-            held.iter().map(|&x| f64::from(x)).sum::<f64>() / rendered.iter().map(|&x| f64::from(x)).sum::<f64>();
-        let err: f64 = held.iter().zip(&rendered).map(|(a, b)| f64::from(a - b * ratio as f32).powi(2)).sum();
-        let norm: f64 = held.iter().map(|&a| f64::from(a).powi(2)).sum();
-        assert!(err < 0.02 * norm, "relative error {}: {}", err / norm, cal.summary());
-        // Powers are about equal in this sweep, so the scale is right to within 15 %.
-        assert!((ratio - 1.0).abs() < 0.15, "scale {ratio}");
-    }
-}
+mod tests;

@@ -10,8 +10,10 @@
 //! map ([`envmap`]). Directions are in camera space: +X right, +Y up, +Z towards the camera.
 
 pub mod ball;
+mod ball_preset;
 pub mod brdf;
 pub mod calibrate;
+mod calibration;
 pub mod directions;
 pub mod envmap;
 pub mod geometry;
