@@ -47,6 +47,7 @@ fn a_synthetic_sweep_calibrates_its_ball_and_relights_synthetic_lights() {
         bayer: false,
         ball: BallPreset::Snooker,
         rig: Default::default(),
+        extra_truth: 0,
     };
     let out = synth::synthesize(&opts, &cap, |_, _| {}).unwrap();
     // A rough box, as the ball finder gives one: off by a few pixels and too small.
@@ -234,6 +235,7 @@ fn a_dome_of_known_lights_is_found_and_relit_by_direction() {
         bayer: false,
         ball: BallPreset::Chrome,
         rig: probelight::synth::rig::LightRig::Dome,
+        extra_truth: 0,
     };
     let out = synth::synthesize(&opts, &cap, |_, _| {}).unwrap();
     let imp = ImportOptions {

@@ -6,7 +6,7 @@ use probelight::base::transfer::Transfer;
 use probelight::image_io;
 use probelight::probe;
 use probelight::session::import::{self, ImportOptions, ProbeLocation};
-use probelight::session::relight::{self, ClipMode, ProbeSource, Trained};
+use probelight::session::relight::{self, ClipEta, ClipMode, ProbeSource, Trained};
 use probelight::session::train::{self, TrainOptions};
 use probelight::solver::{ChannelPrior, Eta, MapOptions};
 use probelight::synth::{self, SynthOptions};
@@ -66,6 +66,7 @@ fn a_pixel_clipped_in_k_captures_is_relit_as_the_solve_over_the_other_n_minus_k(
         bayer: false,
         ball: probelight::probe::calibrate::BallPreset::Snooker,
         rig: Default::default(),
+        extra_truth: 0,
     };
     let out = synth::synthesize(&opts, &cap, |_, _| {}).unwrap();
     let iopts = ImportOptions {
@@ -97,19 +98,30 @@ fn a_pixel_clipped_in_k_captures_is_relit_as_the_solve_over_the_other_n_minus_k(
     let grid = relight::probe_grid(&session, &trained, &ProbeSource::Photo(photo)).unwrap();
     let eta = trained.meta.session_eta.unwrap();
     let sols = trained.solve(&grid, &MapOptions { eta: Eta::Relative(eta), ..MapOptions::default() }).unwrap();
-    let relit = |mode: ClipMode| {
-        let t = Trained { clip_mode: mode, ..trained.clone() };
+    // Training chose the η the clipped values are predicted at; the restricted solve is checked at
+    // λ's own η (where it is exactly the MAP without S), the censored pass at the chosen one.
+    let clip_eta = trained.meta.clip_eta.expect("training chooses the clip η");
+    assert!(trained.meta.clip_curve.iter().any(|p| p.eta == clip_eta), "the choice lies on its curve");
+    let relit = |mode: ClipMode, clip_eta_choice: ClipEta| {
+        let t = Trained { clip_mode: mode, clip_eta_choice, ..trained.clone() };
         let path = tmp.path().join(format!("{mode}.exr"));
         let written = relight::relight_to_file(&session, &t, &sols, &path).unwrap();
         assert_eq!(written.clip.is_some(), mode != ClipMode::Off);
+        if let Some(c) = written.clip {
+            let want = if clip_eta_choice == ClipEta::Same { eta } else { clip_eta };
+            assert!((c.eta_relative - want).abs() <= 1e-12 * want, "{} vs {want}", c.eta_relative);
+        }
         image_io::load(&path, Transfer::Linear).unwrap()
     };
-    let (off, restricted, censored) = (relit(ClipMode::Off), relit(ClipMode::Restricted), relit(ClipMode::Censored));
+    let off = relit(ClipMode::Off, ClipEta::Session);
+    let restricted = relit(ClipMode::Restricted, ClipEta::Same);
+    let censored = relit(ClipMode::Censored, ClipEta::Session);
 
     let mut checked = [0usize; 2];
     for c in 0..3 {
         let prior = &trained.priors[c];
         let alpha = n as f64 * sols[c].eta;
+        let alpha_clip = n as f64 * clip_eta * prior.sigma[0].powi(2);
         // b = A_kᵀ(S − S̄) = √n V diag(σ) U_kᵀ(S − S̄) for the novel probe.
         let s = probe::channel_vector(&grid, &trained.mask, c);
         let mut centred = vec![0.0; prior.m];
@@ -143,7 +155,7 @@ fn a_pixel_clipped_in_k_captures_is_relit_as_the_solve_over_the_other_n_minus_k(
             let tol = 1e-5 + step * lam_r.iter().map(|x| x.abs()).sum::<f64>();
             assert!((got_r - want_r).abs() <= tol, "px {px} c {c} S {excluded:?}: {got_r} vs {want_r}");
             // Censored: each excluded capture predicted from the others (its own probe's MAP
-            // without S, b = A_kᵀA_k e_s), kept at least its clipped value.
+            // without S at the clip η, b = A_kᵀA_k e_s), kept at least its clipped value.
             let mut want_c: f64 = (0..n).filter(|i| !excluded.contains(i)).map(|i| lambda[i] * v(i)).sum();
             for &s_i in &excluded {
                 let b_s: Vec<f64> = (0..n)
@@ -153,7 +165,7 @@ fn a_pixel_clipped_in_k_captures_is_relit_as_the_solve_over_the_other_n_minus_k(
                             .sum()
                     })
                     .collect();
-                let lam_s = bordered_solve(prior, &b_s, alpha, &excluded);
+                let lam_s = bordered_solve(prior, &b_s, alpha_clip, &excluded);
                 let est: f64 = (0..n).map(|i| lam_s[i] * v(i)).sum();
                 want_c += lambda[s_i] * est.max(v(s_i));
             }

@@ -36,6 +36,7 @@ fn the_renderer_reproduces_the_recorded_sweep() {
         bayer: false,
         ball: probelight::probe::calibrate::BallPreset::Snooker,
         rig: Default::default(),
+        extra_truth: 0,
     };
     synth::synthesize(&opts, tmp.path(), |_, _| {}).unwrap();
     let lsb = 1.0 / 4095.0;

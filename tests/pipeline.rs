@@ -23,6 +23,7 @@ fn tiny_capture(dir: &Path, captures: usize) -> synth::SynthOutput {
         bayer: false,
         ball: probelight::probe::calibrate::BallPreset::Snooker,
         rig: Default::default(),
+        extra_truth: 0,
     };
     synth::synthesize(&opts, dir, |_, _| {}).expect("synthesis")
 }

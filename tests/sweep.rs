@@ -230,6 +230,7 @@ fn a_raw_bayer_recording_is_demosaiced_on_the_way_in() {
         bayer,
         ball: probelight::probe::calibrate::BallPreset::Snooker,
         rig: Default::default(),
+        extra_truth: 0,
     };
     let info = synth::synthesize(&opts(false), &rgb, |_, _| {}).unwrap().info;
     synth::synthesize(&opts(true), &raw, |_, _| {}).unwrap();
@@ -296,6 +297,7 @@ fn a_session_of_raw_mosaics_relights_as_one_of_sixteen_bit_rgb_frames_does() {
         bayer: true,
         ball: probelight::probe::calibrate::BallPreset::Snooker,
         rig: Default::default(),
+        extra_truth: 0,
     };
     let info = synth::synthesize(&opts, &raw, |_, _| {}).unwrap().info;
     let mut packed = new_session(&tmp.path().join("packed"), &info);

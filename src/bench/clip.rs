@@ -66,7 +66,7 @@ pub fn run(dir: &Path, mut report: impl FnMut(Figure)) -> std::io::Result<()> {
         for mode in [ClipMode::Censored, ClipMode::Restricted] {
             let mut solves = 0;
             let times = sorted_seconds(3, || {
-                let mut pass = ClipRelight::open(dir, meta, &priors, &sols, mode).expect("bench clip map opens");
+                let mut pass = ClipRelight::open(dir, meta, &priors, &sols, mode, None).expect("bench clip map opens");
                 let mut out = vec![0.0f32; 16 * w as usize * CHANNELS];
                 for y in (0..h).step_by(16) {
                     let rows = 16.min(h - y) as usize;

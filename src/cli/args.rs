@@ -48,6 +48,11 @@ pub enum Command {
         /// lights, as an RTI dome); the true directions go to `lights.lp`.
         #[arg(long, default_value = "sweep")]
         rig: probelight::synth::rig::LightRig,
+        /// Truth lights beyond the eight built-in ones: random wall patches (6° to 40°, tinted)
+        /// and distant lights (0° to 25°), alternately, for fidelity measurements that do not
+        /// hang on a few lights. The captures and the built-in lights do not change with it.
+        #[arg(long, default_value_t = 0)]
+        extra_truth: usize,
     },
     /// Import a folder of photographs as a session.
     Import {
@@ -158,6 +163,11 @@ pub enum Command {
         /// Same as `--clip-aware off`: every pixel through the factors, clipped values as they are.
         #[arg(long)]
         no_clip_aware: bool,
+        /// η (relative to σ₁²) at which the clip-aware pass predicts the clipped values from the
+        /// other captures: `session` (the one training chose by least shortfall below the clipped
+        /// values), `same` (λ's η) or a number.
+        #[arg(long, default_value = "session")]
+        clip_eta: probelight::session::relight::ClipEta,
         /// Whether a probe photo keeps the paper's Σλ = 1: `auto` fits Σλ (the probe's power
         /// relative to the captures') and keeps the fit when it lies more than 25 % from 1, as
         /// for a photo taken in another room or at another exposure; `one` always keeps Σλ = 1,

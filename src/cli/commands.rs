@@ -130,6 +130,13 @@ pub fn dispatch(cmd: Command) -> CliResult {
                 report.factor_seconds,
                 report.band_rows
             );
+            if let Some(eta) = m.clip_eta {
+                let clip = m.clip.map(|c| c.fraction() * 100.0).unwrap_or(0.0);
+                println!(
+                    "clipped values ({clip:.1} % of pixels clip in some capture) predicted at η = {eta:.2e} σ₁² (least shortfall below the clipped values, {:.2} s)",
+                    report.clip_eta_seconds
+                );
+            }
             Ok(())
         }
         Command::Relight {
@@ -145,6 +152,7 @@ pub fn dispatch(cmd: Command) -> CliResult {
             coefficients,
             clip_aware,
             no_clip_aware,
+            clip_eta,
             sum,
         } => {
             let source = if let Some(p) = probe_photo {
@@ -168,6 +176,7 @@ pub fn dispatch(cmd: Command) -> CliResult {
             let s = Session::open_read_only(&session)?;
             let mut trained = Trained::load(&s)?;
             trained.clip_mode = if no_clip_aware { relight::ClipMode::Off } else { clip_aware };
+            trained.clip_eta_choice = clip_eta;
             trained.sum_choice = sum;
             let choice = eta;
             if let Some(p) = second_pass {
@@ -196,9 +205,10 @@ pub fn dispatch(cmd: Command) -> CliResult {
             }
             if let Some(c) = relit.written.clip {
                 println!(
-                    "{} pixels that clipped in some captures relit without them ({} restricted solves{})",
+                    "{} pixels that clipped in some captures relit without them ({} restricted solves at η = {:.2e} σ₁²{})",
                     c.pixels,
                     c.solves,
+                    c.eta_relative,
                     if c.none_left > 0 { format!(", {} clipped in every capture", c.none_left) } else { String::new() }
                 );
             }
@@ -248,9 +258,9 @@ pub fn dispatch(cmd: Command) -> CliResult {
         Command::BenchPhase { phase, dir, captures, width, height, raw } => {
             super::bench::phase(&phase, &dir, captures, width, height, raw)
         }
-        Command::Synth { scene, captures, out, seed, width, height, bayer, ball, rig } => {
+        Command::Synth { scene, captures, out, seed, width, height, bayer, ball, rig, extra_truth } => {
             let bar = progress_bar("render");
-            let opts = SynthOptions { scene, captures, width, height, seed, bayer, ball, rig };
+            let opts = SynthOptions { scene, captures, width, height, seed, bayer, ball, rig, extra_truth };
             let o = synth::synthesize(&opts, &out, advance(&bar))?;
             bar.finish_and_clear();
             println!(

@@ -61,6 +61,20 @@ pub fn format_report(r: &EvalReport) -> String {
         }
         let _ = writeln!(s);
     }
+    if let Some(eta) = r.clip_eta {
+        let best = r.clip_curve.iter().map(|p| p.rms).fold(f64::INFINITY, f64::min);
+        let curve: Vec<String> = r
+            .clip_curve
+            .iter()
+            .step_by(2)
+            .map(|p| format!("{:.0e}: {:+.0} %", p.eta, 100.0 * (p.rms / best - 1.0)))
+            .collect();
+        let _ = writeln!(
+            s,
+            "Clipped values predicted at η = {eta:.1e} σ₁², the least RMS shortfall of the predictions below the clipped values (against the least, every other grid η: {}).\n",
+            curve.join(", ")
+        );
+    }
     let _ = writeln!(s, "## Leave-one-out over the {} captures ({} target pixels)\n", r.n, r.pixels);
     let _ = writeln!(s, "| method | mean PSNR (dB) | worst PSNR (dB) |\n|---|---|---|");
     for row in &r.loo {
@@ -136,6 +150,7 @@ pub fn run(
         bayer: false,
         ball: crate::probe::calibrate::BallPreset::Snooker,
         rig: Default::default(),
+        extra_truth: 0,
     };
     let out = synth::synthesize(&synth_opts, &capture, &mut progress)?;
     step("sweeping through the replay camera, as the box would");

@@ -5,11 +5,16 @@
 //! ([`super::clip_map`]) and each channel with captures `S` clipped there:
 //!
 //! * [`ClipMode::Restricted`]: `Σ λ'_i I_i` with `λ'` the MAP solve without `S`
-//!   ([`crate::solver::clipped`], same η, same prior). Equivalently, each `I_s` (s ∈ S) is
+//!   ([`crate::solver::clipped`], same prior). Equivalently, each `I_s` (s ∈ S) is
 //!   replaced by its prediction `Î_s = P_sᵀ I` from the captures outside S and the pixel relit
 //!   with λ: `Σ_{j∉S} λ_j I_j + Σ_{s∈S} λ_s Î_s`.
 //! * [`ClipMode::Censored`] (the default): the same with `max(Î_s, I_s)`, since a clipped value
 //!   is a lower bound of the light: a prediction below white is known to be wrong.
+//!
+//! The predictions are made at their own η, the one training chose for them by censored
+//! leave-group-out ([`super::clip_eta`], [`crate::solver::censored`]), not λ's: λ's η is judged
+//! over the whole target, these only where captures clipped. At λ's own η (`--clip-eta same`)
+//! `restricted` is exactly the MAP without S.
 //!
 //! The predictions depend on the captures and η only, not on the novel probe, so they apply to
 //! any λ: for a probe solved on the ball's cells alone (`--light`, `--envmap`), `restricted` is
@@ -76,6 +81,8 @@ pub struct ClipStats {
     pub solves: u64,
     /// Pixels that clipped in every capture (left as the factors relit them).
     pub none_left: u64,
+    /// The η (relative to σ₁², of the first channel) the clipped values were predicted at.
+    pub eta_relative: f64,
 }
 
 /// The clip-aware pass of one relight, fed band by band in row order.
@@ -93,15 +100,18 @@ pub struct ClipRelight {
 }
 
 impl ClipRelight {
-    /// The pass for `solutions` (one per channel, of `priors`), reading the session's clip map.
+    /// The pass for `solutions` (one per channel, of `priors`), reading the session's clip map;
+    /// clipped values are predicted at `eta` (relative to σ₁², [`super::clip_eta`]) or, for
+    /// `None`, at each solution's own η.
     pub fn new(
         session: &Session,
         meta: ClipMeta,
         priors: &[ChannelPrior],
         solutions: &[MapSolution],
         mode: ClipMode,
+        eta: Option<f64>,
     ) -> Result<Self, SessionError> {
-        Self::open(&session.dir.join(super::factors::DIR), meta, priors, solutions, mode)
+        Self::open(&session.dir.join(super::factors::DIR), meta, priors, solutions, mode, eta)
     }
 
     /// As [`ClipRelight::new`], reading the clip map in `dir`.
@@ -111,6 +121,7 @@ impl ClipRelight {
         priors: &[ChannelPrior],
         solutions: &[MapSolution],
         mode: ClipMode,
+        eta: Option<f64>,
     ) -> Result<Self, SessionError> {
         let n = priors[0].n;
         let reader = ClipReader::open(dir, meta, n)?;
@@ -118,11 +129,18 @@ impl ClipRelight {
             reader,
             n,
             lambdas: solutions.iter().zip(priors).map(|(s, p)| s.lambda(p)).collect(),
-            restrictions: solutions.iter().zip(priors).map(|(s, p)| Restriction::new(p, s.eta)).collect(),
+            restrictions: solutions
+                .iter()
+                .zip(priors)
+                .map(|(s, p)| Restriction::new(p, eta.map_or(s.eta, |rel| rel * p.sigma[0] * p.sigma[0])))
+                .collect(),
             cache: HashMap::new(),
             cache_bytes: 0,
             censored: mode == ClipMode::Censored,
-            stats: ClipStats::default(),
+            stats: ClipStats {
+                eta_relative: eta.or(solutions.first().map(|s| s.eta_relative)).unwrap_or(0.0),
+                ..ClipStats::default()
+            },
         })
     }
 

@@ -65,6 +65,9 @@ pub struct EvalReport {
     /// was given).
     pub rank: usize,
     pub rank_curve: Vec<crate::solver::loo::RankPoint>,
+    /// The η the clip-aware pass predicts clipped values at, and the curve training chose it on.
+    pub clip_eta: Option<f64>,
+    pub clip_curve: Vec<crate::solver::censored::ShortfallPoint>,
 }
 
 /// The method name of the synthetic-probe row of the truth table.
@@ -81,6 +84,8 @@ pub const NOT_CLIP_AWARE_ROW: &str = "probe photo relit, session η, Σλ = 1, -
 pub const DEFAULT_ROW: &str = "probe photo relit as `relight` does (session η, censored, --sum auto)";
 /// The start of the rows that relight the probe photo as `relight` does but at another η.
 pub const DEFAULT_AT: &str = "probe photo relit as `relight` does, at";
+/// The default route with the clipped values predicted at λ's η, as before training chose theirs.
+pub const SAME_CLIP_ETA_ROW: &str = "probe photo relit as `relight` does, --clip-eta same (clipped values at λ's η)";
 pub const FREE_ROW: &str = "probe photo relit, --sum free";
 pub const HALF_ROW: &str = "probe photo at half power, as `relight` does (×2 after)";
 pub const HALF_ONE_ROW: &str = "probe photo at half power, --sum one (×2 after)";
@@ -310,6 +315,11 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
             let solved = relight::solve_source(session, &t2, &source, grid, relight::EtaChoice::Session, None)?;
             scores
                 .push(single(name.into(), relit_psnr(&relight::relight_image(session, &t2, &solved.solutions)?, gain)));
+            if name == DEFAULT_ROW && trained.meta.clip_eta.is_some() {
+                let same = Trained { clip_eta_choice: relight::ClipEta::Same, ..t2 };
+                let relit = relight::relight_image(session, &same, &solved.solutions)?;
+                scores.push(single(SAME_CLIP_ETA_ROW.into(), relit_psnr(&relit, gain)));
+            }
         }
         // The default route at other η: what the leave-one-out choice of η is measured against.
         let t2 = Trained { clip_mode: ClipMode::default(), ..trained.clone() };
@@ -337,6 +347,8 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
         truth: truth_rows,
         rank: trained.meta.k,
         rank_curve: trained.meta.rank_curve.clone(),
+        clip_eta: trained.meta.clip_eta,
+        clip_curve: trained.meta.clip_curve.clone(),
     })
 }
 

@@ -70,6 +70,13 @@ pub struct FactorMeta {
     /// ([`crate::solver::loo::choose_rank_eta`]); empty when the rank was given.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub rank_curve: Vec<crate::solver::loo::RankPoint>,
+    /// η (relative to σ₁²) at which the clip-aware pass predicts clipped values, chosen by
+    /// [`super::clip_eta::choose`]; factors trained before it predict at λ's η.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clip_eta: Option<f64>,
+    /// The criterion's curve that choice was made on.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub clip_curve: Vec<crate::solver::censored::ShortfallPoint>,
 }
 
 pub fn meta_path(session: &Path) -> PathBuf {
@@ -380,6 +387,8 @@ mod tests {
             session_eta: Some(1e-3),
             clip: None,
             rank_curve: Vec::new(),
+            clip_eta: None,
+            clip_curve: Vec::new(),
         }
     }
 

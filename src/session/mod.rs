@@ -17,6 +17,7 @@
 
 pub mod atomic;
 pub mod calib;
+pub mod clip_eta;
 pub mod clip_map;
 pub mod clip_relight;
 pub mod codec;

@@ -1,6 +1,7 @@
 //! Relighting a trained session for a novel probe, streaming the factors band by band.
 
 use super::calib::{self, SessionCalibration};
+pub use super::clip_eta::ClipEta;
 use super::clip_map::ClipDamaged;
 pub use super::clip_relight::{ClipMode, ClipRelight, ClipStats};
 use super::factors::{self, FactorMeta};
@@ -141,6 +142,8 @@ pub struct Trained {
     pub clip_mode: ClipMode,
     /// Whether a probe photo keeps `Σλ = 1` ([`sum_rule`]).
     pub sum_choice: SumChoice,
+    /// The η the clip-aware pass predicts clipped values at ([`ClipEta`]).
+    pub clip_eta_choice: ClipEta,
 }
 
 impl Trained {
@@ -155,7 +158,13 @@ impl Trained {
             calibration,
             clip_mode: ClipMode::default(),
             sum_choice: SumChoice::default(),
+            clip_eta_choice: ClipEta::default(),
         })
+    }
+
+    /// The relative η for the clip-aware pass's predictions, `None` for λ's own.
+    pub fn clip_eta(&self) -> Option<f64> {
+        self.clip_eta_choice.resolve(self.meta.clip_eta)
     }
 
     /// Per element of the channel probe vectors, whether it lies on the ball as the calibration
@@ -309,7 +318,9 @@ pub fn relight_stream(
     let relighter = Relighter::new(&basis, solutions);
     let mut reader = factors::FactorReader::open(&session.dir, meta)?;
     let mut clip = match meta.clip.filter(|_| trained.clip_mode != ClipMode::Off) {
-        Some(cm) => Some(ClipRelight::new(session, cm, &trained.priors, solutions, trained.clip_mode)?),
+        Some(cm) => {
+            Some(ClipRelight::new(session, cm, &trained.priors, solutions, trained.clip_mode, trained.clip_eta())?)
+        }
         None => None,
     };
     let clip_damaged = |d: ClipDamaged| RelightError::Session(SessionError::ClipMap(d));

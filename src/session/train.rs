@@ -3,6 +3,7 @@
 //! band: `rows × width × 3 × (n + k + 1) × 4` bytes plus the prior, whatever the frame count or size.
 
 use super::calib::{self, CalibrateError, SessionCalibration};
+use super::clip_eta;
 use super::clip_map::{self, ClipWriter};
 use super::factors::{FactorMeta, FactorWriter};
 use super::{Session, SessionError};
@@ -101,6 +102,8 @@ pub struct TrainReport {
     pub eta_seconds: f64,
     /// The largest rank tried (or the rank asked for).
     pub rank_cap: usize,
+    /// Seconds the clip-aware pass's η took to choose ([`clip_eta::choose`]; in `factor_seconds`).
+    pub clip_eta_seconds: f64,
 }
 
 /// Learns the prior for the three channels from the probe grids (in parallel, one thread each).
@@ -229,6 +232,13 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
     // The band buffers and each reader's decoded band are let go before the η pass reads again.
     drop((readers, halves, rgb, clipped_at));
     let clip = clip_writer.finish()?;
+    let t3 = Instant::now();
+    let clip_choice = clip_eta::choose(&writer.dir(), clip, &priors)?;
+    let clip_eta_seconds = t3.elapsed().as_secs_f64();
+    let (clip_eta, clip_curve) = match clip_choice {
+        Some((best, curve)) => (Some(best.eta), curve),
+        None => (None, Vec::new()),
+    };
     let meta = FactorMeta {
         n,
         k,
@@ -245,6 +255,8 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
         session_eta: Some(session_eta),
         clip: Some(clip),
         rank_curve,
+        clip_eta,
+        clip_curve,
     };
     let factor_seconds = t1.elapsed().as_secs_f64();
     let meta = writer.commit(&priors, meta)?;
@@ -257,5 +269,6 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
         session_eta,
         eta_seconds,
         rank_cap: cap,
+        clip_eta_seconds,
     })
 }

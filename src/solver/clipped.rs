@@ -140,6 +140,29 @@ impl Restriction {
         }
         Ok(())
     }
+    /// The excluded captures' values less their predictions from the others, without forming
+    /// the predictors: with `P` as in [`Restriction::predictors`], `v_S − Pᵀv = G⁻¹ (αM v)_S`,
+    /// `G = E_Sᵀ αM E_S` (the rows of `αM v` outside S carry the prediction, those in S the
+    /// held-out values; the leave-group-out residual `(I − H)_SS⁻¹ e_S` of [`super::loo`] in
+    /// this form). `O(|S| n + |S|³)` per call against `O(|S|² n)` for the predictors.
+    pub fn shortfall(&self, excluded: &[u16], values: &[f32], out: &mut Vec<f64>) -> Result<(), RestrictError> {
+        let n = self.n;
+        assert_eq!(values.len(), n);
+        let q = excluded.len();
+        if q >= n {
+            return Err(RestrictError::NoneLeft);
+        }
+        let mut g: Vec<f64> = Vec::with_capacity(q * q);
+        out.clear();
+        for &a in excluded {
+            let row = &self.m[usize::from(a) * n..(usize::from(a) + 1) * n];
+            g.extend(excluded.iter().map(|&b| row[usize::from(b)]));
+            out.push(row.iter().zip(values).map(|(m, &v)| m * f64::from(v)).sum());
+        }
+        chol::factor(&mut g, q, MIN_PIVOT).ok_or(RestrictError::Singular)?;
+        chol::apply(&g, out, q);
+        Ok(())
+    }
 }
 
 /// Pivots below this make a restricted system singular: `αM`'s entries lie in [−1, 1].
@@ -269,5 +292,28 @@ mod tests {
         let r = Restriction::new(&prior, 0.0);
         let mut out = vec![0.0; 8];
         assert_eq!(r.restrict(&lambda, &[1, 2], &mut out), Err(RestrictError::Singular));
+    }
+
+    #[test]
+    fn the_shortfall_is_the_value_less_its_prediction() {
+        let (prior, _) = setup(12, 7, 5, 6);
+        let r = Restriction::new(&prior, 1e-3 * prior.sigma[0] * prior.sigma[0]);
+        let mut rng = Lcg::new(78);
+        let values: Vec<f32> = (0..12).map(|_| rng.uniform() as f32).collect();
+        let mut got = Vec::new();
+        for excluded in [vec![4u16], vec![0, 3, 9], vec![1, 2, 5, 6, 7]] {
+            let q = excluded.len();
+            let mut p = vec![0.0; 12 * q];
+            r.predictors(&excluded, &mut p).unwrap();
+            r.shortfall(&excluded, &values, &mut got).unwrap();
+            assert_eq!(got.len(), q);
+            for (a, &s) in excluded.iter().enumerate() {
+                let pred: f64 = p[a * 12..(a + 1) * 12].iter().zip(&values).map(|(w, &v)| w * f64::from(v)).sum();
+                let want = f64::from(values[usize::from(s)]) - pred;
+                assert!((got[a] - want).abs() < 1e-10, "S={excluded:?} capture {s}: {} vs {want}", got[a]);
+            }
+        }
+        let all: Vec<u16> = (0..12).collect();
+        assert_eq!(r.shortfall(&all, &values, &mut got), Err(RestrictError::NoneLeft));
     }
 }

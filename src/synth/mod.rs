@@ -12,6 +12,7 @@
 //!   timestamp) per capture, `scene.json`, and `truth/` with `lights.json`, for each novel light a
 //!   frame as the camera sees it, the noise-free target (`.exr`) and the clean probe image.
 
+mod extra_truth;
 pub mod render;
 pub mod rig;
 pub mod scene;
@@ -69,6 +70,8 @@ pub struct SynthOptions {
     pub ball: BallPreset,
     /// How the captures are lit.
     pub rig: rig::LightRig,
+    /// Truth lights after the eight built-in ones ([`extra_truth::lights`]).
+    pub extra_truth: usize,
 }
 
 /// `scene.json`: what an import needs to know.
@@ -140,12 +143,12 @@ pub(crate) fn wall_direction(rng: &mut Rng) -> Vec3 {
     Vec3::new(elev.cos() * az.sin(), elev.sin(), elev.cos() * az.cos())
 }
 
-fn add(a: &[[f32; 3]], b: &[[f32; 3]]) -> Vec<[f32; 3]> {
+pub(crate) fn add(a: &[[f32; 3]], b: &[[f32; 3]]) -> Vec<[f32; 3]> {
     a.iter().zip(b).map(|(x, y)| [x[0] + y[0], x[1] + y[1], x[2] + y[2]]).collect()
 }
 
 /// A novel light: name, radiance, the environment map it came from (name, gain), its light spec.
-type NovelLight = (String, Vec<[f32; 3]>, Option<(String, f64)>, Option<LightSpec>);
+pub(crate) type NovelLight = (String, Vec<[f32; 3]>, Option<(String, f64)>, Option<LightSpec>);
 
 /// The material of a probe ball preset (`auto`: the snooker ball).
 pub fn ball_material(ball: BallPreset) -> Material {
@@ -212,7 +215,7 @@ pub fn synthesize(
     let lp = out.join("lights.lp");
     std::fs::write(&lp, rig::lp_text(&names, &directions)).map_err(io_err(&lp))?;
     let lights: Vec<Vec<[f32; 3]>> = rigged.into_iter().map(|l| l.radiance).collect();
-    let total = opts.captures + 8;
+    let total = opts.captures + 8 + opts.extra_truth;
     // Novel lights carry, at the ball, the median power the sweep's lights brought there: what
     // `relight` puts a synthetic probe at.
     let visible = probe_visibility(&scene, &set);
@@ -308,6 +311,7 @@ pub fn synthesize(
         let (scaled, gain) = at_capture_power(raw);
         novel.push((name.to_string(), scaled, Some((name.to_string(), gain)), None));
     }
+    novel.extend(extra_truth::lights(&set, &ambient, opts.extra_truth, opts.seed, at_capture_power));
     let mut truth = Vec::new();
     for (j, (name, light, env, spec)) in novel.into_iter().enumerate() {
         let clean = prepared.render(&light);
