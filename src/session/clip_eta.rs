@@ -30,8 +30,7 @@ pub fn choose(
     reader.until(u32::MAX, |e| {
         if index.is_multiple_of(stride) {
             for c in 0..CHANNELS {
-                let excluded: Vec<u16> =
-                    e.clipped.iter().zip(&e.channels).filter(|(_, &m)| m & (1 << c) != 0).map(|(&i, _)| i).collect();
+                let excluded: Vec<u16> = e.clipped_in(c).collect();
                 if !excluded.is_empty() {
                     samples.push(CensoredSample {
                         channel: c,

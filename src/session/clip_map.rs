@@ -145,6 +145,13 @@ pub struct ClipEntry {
     pub scale: [f32; CHANNELS],
 }
 
+impl ClipEntry {
+    /// The captures that clipped here in channel `c`, in stored order.
+    pub fn clipped_in(&self, c: usize) -> impl Iterator<Item = u16> + '_ {
+        self.clipped.iter().zip(&self.channels).filter(move |(_, &m)| m & (1 << c) != 0).map(|(&i, _)| i)
+    }
+}
+
 /// Streams the clip map back in pixel order.
 pub struct ClipReader {
     path: PathBuf,

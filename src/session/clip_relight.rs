@@ -158,7 +158,7 @@ impl ClipRelight {
             let mut relit = false;
             for c in 0..CHANNELS {
                 pattern.clear();
-                pattern.extend(e.clipped.iter().zip(&e.channels).filter(|(_, &m)| m & (1 << c) != 0).map(|(&i, _)| i));
+                pattern.extend(e.clipped_in(c));
                 if pattern.is_empty() {
                     continue;
                 }
