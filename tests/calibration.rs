@@ -145,10 +145,12 @@ fn a_synthetic_sweep_calibrates_its_ball_and_relights_synthetic_lights() {
     assert_eq!(cal.exposure() == g, d2.sqrt() < calib::EXPOSURE_MISFIT, "exposure {} gain {g}", cal.exposure());
     let table = eval::evaluate(&session, &trained, probelight::solver::Eta::Auto).unwrap();
     for light in &table.truth {
-        let synthetic = light.scores.iter().find(|s| s.method == eval::SYNTHETIC_ROW).unwrap().psnr;
         let is_synthetic = out.truth.iter().any(|t| t.name == light.light && (t.light.is_some() || t.envmap.is_some()));
-        assert_eq!(!synthetic.is_nan(), is_synthetic, "{}", light.light);
-        assert!(!is_synthetic || synthetic.is_finite(), "{}", light.light);
+        for row in [eval::SYNTHETIC_ROW, eval::SYNTHETIC_DEFAULT_ROW] {
+            let synthetic = light.scores.iter().find(|s| s.method == row).unwrap().psnr;
+            assert_eq!(!synthetic.is_nan(), is_synthetic, "{}: {row}", light.light);
+            assert!(!is_synthetic || synthetic.is_finite(), "{}: {row}", light.light);
+        }
     }
 
     // In probe space the calibrated ball, seen from where the camera sees it, matches a photo of

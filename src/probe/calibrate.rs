@@ -25,6 +25,12 @@
 //! 2. material for fixed lights: `a_c, b_c ≥ 0` in closed form (a 2 × 2 non-negative least squares
 //!    per channel on `X_D = D L`, `X_G = G L`), `e` and `ior` by golden-section search in log.
 //!
+//! A cell the camera clipped (at [`super::model::CENSOR_LEVEL`] of white or above) recorded a
+//! lower bound: it enters both steps as `max(0, v − Ŝ)²` (censored least squares). The light
+//! step has it in its gradient at every iteration (`model::solve_grey_lights`); the
+//! material step sees the clipped entries raised to the current model where it lies above them
+//! (`model::Data::uncensor`), as does the walk towards the preset's exponent below.
+//!
 //! It runs on an even subset of the captures (`fit_captures`), then estimates every capture's
 //! light once: its power, its dominant direction and spread (the densest 10° cap of `L_i`, then
 //! the weighted mean and RMS angle within 25° of it), its colour (per-channel gains of the fitted
@@ -75,6 +81,10 @@ pub struct CalibOptions {
     pub rounds: usize,
     /// Projected-gradient iterations per light solve.
     pub light_iterations: usize,
+    /// Whether probe cells at white ([`super::model::CENSOR_LEVEL`]) are fitted as lower bounds
+    /// (true) or as values. A highlight the camera clipped carries less than the light; fitted
+    /// as a value it shrinks the lobe's weight against the diffuse one.
+    pub censor: bool,
 }
 
 impl Default for CalibOptions {
@@ -85,6 +95,7 @@ impl Default for CalibOptions {
             fit_captures: 48,
             rounds: 3,
             light_iterations: 150,
+            censor: true,
         }
     }
 }
@@ -195,7 +206,7 @@ pub fn calibrate(grids: &[Vec<f32>], view: &BallView, opts: &CalibOptions) -> Re
     let set = &problem.set;
     let subset = even_subset(n, opts.fit_captures.max(3));
     let sub: Vec<&[f32]> = subset.iter().map(|&i| grids[i].as_slice()).collect();
-    let data = Data::new(&sub, &mask);
+    let captured = Data::new(&sub, &mask, opts.censor);
 
     // The Fresnel curve cannot be told from light behind the ball (only the rim sees either),
     // nor a varnished black ball from a mirror by the probes alone: `auto` fits the dielectric
@@ -215,23 +226,26 @@ pub fn calibrate(grids: &[Vec<f32>], view: &BallView, opts: &CalibOptions) -> Re
             ior: start.ior,
             matte: start.preset == BallPreset::Gray,
         };
+        // Each start sees the probes as captured: the clipped entries are raised to its own
+        // model's values as it goes.
+        let mut data = captured.clone();
         let mut l = Mat::<f32>::zeros(set.len(), data.n());
-        let resid = rounds(&problem, &data, &mut params, &mut l, opts.rounds.max(1), opts.light_iterations);
-        (params, resid, l)
+        let resid = rounds(&problem, &mut data, &mut params, &mut l, opts.rounds.max(1), opts.light_iterations);
+        (params, resid, l, data)
     };
     let mut start = starts[0];
-    let (mut params, mut resid, mut l) = fit(&start);
+    let (mut params, mut resid, mut l, mut data) = fit(&start);
     if opts.preset == BallPreset::Auto {
         let lobe = params.b.iter().sum::<f64>() * fresnel_dielectric(1.0, params.ior);
         let diffuse = params.a.iter().sum::<f64>();
         // A matte ball is explained as well without any lobe.
         let gray = BallPreset::Gray.starts()[0];
-        let (m_params, m_resid, m_l) = fit(&gray);
+        let (m_params, m_resid, m_l, m_data) = fit(&gray);
         if m_resid <= resid + MATTE_TOLERANCE * energy {
-            (start, params, resid, l) = (gray, m_params, m_resid, m_l);
+            (start, params, resid, l, data) = (gray, m_params, m_resid, m_l, m_data);
         } else if diffuse < CLASS_RATIO * lobe {
             start = starts[1];
-            (params, resid, l) = fit(&start);
+            (params, resid, l, data) = fit(&start);
         }
     }
     let preset = start.preset;
@@ -240,21 +254,31 @@ pub fn calibrate(grids: &[Vec<f32>], view: &BallView, opts: &CalibOptions) -> Re
     // the lights solved again, stays within tolerance of the best. The preset is the prior.
     let target = start.exponent;
     if !params.matte && target > params.exponent * 1.2 {
+        // The residual where the walk starts, on the probes as the last round left them (their
+        // clipped entries raised to its model).
+        let xd = product(problem.d.as_ref(), l.as_ref());
+        let resid = problem.scales(&data, &xd, &l, params.exponent, params.ior, false).1.min(resid);
         let tolerance = resid * (1.0 + PRIOR_TOLERANCE) + 1e-6 * energy;
         let steps = 4;
         for j in 1..=steps {
             let e = (params.exponent.ln() + (target.ln() - params.exponent.ln()) * j as f64 / steps as f64).exp();
             let mut cand_l = l.clone();
             let mut cand = Params { exponent: e, ..params };
-            // Lights, then scales, then lights again with the new scales, at the fixed exponent.
+            let mut cand_data = data.clone();
+            let g = lobe_matrix(&problem.px, set, e, cand.ior);
+            // Lights, then scales, then lights again with the new scales, at the fixed exponent;
+            // the clipped entries follow the candidate's model.
             for _ in 0..2 {
-                let g = lobe_matrix(&problem.px, set, e, cand.ior);
-                problem.lights(&data, &cand, &g, &mut cand_l, opts.light_iterations / 2 + 1);
+                problem.lights(&cand_data, &cand, &g, &mut cand_l, opts.light_iterations / 2 + 1);
                 let xd = product(problem.d.as_ref(), cand_l.as_ref());
-                cand = problem.scales(&data, &xd, &cand_l, e, cand.ior, false).0;
+                cand = problem.scales(&cand_data, &xd, &cand_l, e, cand.ior, false).0;
+                if cand_data.censored() > 0 {
+                    let xg = product(g.as_ref(), cand_l.as_ref());
+                    cand_data.uncensor(cand.a, cand.b, &xd, &xg, None);
+                }
             }
             let xd = product(problem.d.as_ref(), cand_l.as_ref());
-            let (scaled, r) = problem.scales(&data, &xd, &cand_l, e, cand.ior, false);
+            let (scaled, r) = problem.scales(&cand_data, &xd, &cand_l, e, cand.ior, false);
             if r > tolerance {
                 break;
             }
@@ -262,6 +286,7 @@ pub fn calibrate(grids: &[Vec<f32>], view: &BallView, opts: &CalibOptions) -> Re
             normalise(&mut cand, &mut cand_l, set.solid_angle);
             params = cand;
             l = cand_l;
+            data = cand_data;
         }
     }
 
@@ -270,13 +295,13 @@ pub fn calibrate(grids: &[Vec<f32>], view: &BallView, opts: &CalibOptions) -> Re
     // region was tried: it moved the lights' power by −3.5 % on a clean matte ball, whose power
     // the whole-sphere fit gets to 0.3 %, so it is not done.)
     let all: Vec<&[f32]> = grids.iter().map(|g| g.as_slice()).collect();
-    let data = Data::new(&all, &mask);
+    let mut data = Data::new(&all, &mask, opts.censor);
     let g = lobe_matrix(&problem.px, set, params.exponent, params.ior);
     let Problem { set: dirs, d, dtd, .. } = problem;
     let model = BallModel::with_gram(mask.clone(), dirs, d, dtd, g, params.a, params.b);
     let set = &model.set;
     let neighbours = neighbourhoods(set, 10f64.to_radians());
-    let fit = model.fit_data(&data, opts.light_iterations);
+    let fit = model.fit_data(&mut data, opts.light_iterations);
     let (l, xd, xg) = (&fit.lights, &fit.xd, &fit.xg);
     let powers: Vec<f64> =
         (0..n).map(|i| l.col_as_slice(i).iter().map(|&x| f64::from(x)).sum::<f64>() * set.solid_angle).collect();
@@ -336,7 +361,7 @@ pub fn calibrate(grids: &[Vec<f32>], view: &BallView, opts: &CalibOptions) -> Re
 /// Alternates lights and material `count` times; returns the last residual.
 fn rounds(
     problem: &Problem,
-    data: &Data,
+    data: &mut Data,
     params: &mut Params,
     l: &mut Mat<f32>,
     count: usize,
@@ -350,6 +375,11 @@ fn rounds(
         *params = next;
         resid = r;
         normalise(params, l, problem.set.solid_angle);
+        if data.censored() > 0 {
+            let g = lobe_matrix(&problem.px, &problem.set, params.exponent, params.ior);
+            let (xd, xg) = (product(problem.d.as_ref(), l.as_ref()), product(g.as_ref(), l.as_ref()));
+            data.uncensor(params.a, params.b, &xd, &xg, None);
+        }
     }
     resid
 }

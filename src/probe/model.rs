@@ -17,7 +17,7 @@ use super::calibrate::Calibration;
 use super::directions::DirectionSet;
 use super::geometry::BallView;
 use super::mask_indices;
-use super::nnls::{fista, gemm_acc, product};
+use super::nnls::{fista, fista_adjusted, gemm_acc, product};
 use faer::{Accum, Mat};
 
 const CHANNELS: usize = 3;
@@ -88,28 +88,77 @@ pub(crate) fn lobe_matrix(px: &Pixels, set: &DirectionSet, exponent: f64, ior: f
     g
 }
 
-/// The probes of some captures, per channel, as m × n matrices (rows: the model's cells).
+/// A probe cell at or above this (linear, white = 1) is taken as clipped: the camera recorded
+/// white or most of the cell's pixels at white, so the value is a lower bound of the light, not
+/// the light. (A cell is the area mean of a few pixels; a partly clipped one below the level is
+/// kept as it is.)
+pub const CENSOR_LEVEL: f32 = 0.98;
+
+/// The probes of some captures, per channel, as m × n matrices (rows: the model's cells), and
+/// which entries were clipped.
+#[derive(Clone)]
 pub(crate) struct Data {
     pub(crate) s: [Mat<f32>; CHANNELS],
+    /// The clipped entries (channel, cell row, capture) with their captured values: each stands
+    /// in the fit for `max(captured, model)`, so a model above white costs nothing there
+    /// ([`Data::uncensor`]).
+    censored: Vec<(u8, u32, u32, f32)>,
 }
 
 impl Data {
-    pub(crate) fn new(grids: &[&[f32]], mask: &[usize]) -> Self {
+    /// The probes on `mask`; with `censor`, the entries at [`CENSOR_LEVEL`] or above are lower
+    /// bounds, otherwise every entry is a value.
+    pub(crate) fn new(grids: &[&[f32]], mask: &[usize], censor: bool) -> Self {
         let ch = |c: usize| Mat::from_fn(mask.len(), grids.len(), |p, i| grids[i][mask[p] * CHANNELS + c]);
-        Data { s: [ch(0), ch(1), ch(2)] }
+        let mut censored = Vec::new();
+        for (i, g) in grids.iter().enumerate().filter(|_| censor) {
+            for (p, &cell) in mask.iter().enumerate() {
+                for c in 0..CHANNELS {
+                    let v = g[cell * CHANNELS + c];
+                    if v >= CENSOR_LEVEL {
+                        censored.push((c as u8, p as u32, i as u32, v));
+                    }
+                }
+            }
+        }
+        Data { s: [ch(0), ch(1), ch(2)], censored }
     }
     pub(crate) fn n(&self) -> usize {
         self.s[0].ncols()
+    }
+    /// How many entries were clipped.
+    pub(crate) fn censored(&self) -> usize {
+        self.censored.len()
     }
     /// `Σ_c w_c S_c`.
     pub(crate) fn combine(&self, w: [f64; 3]) -> Mat<f32> {
         let (m, n) = (self.s[0].nrows(), self.n());
         Mat::from_fn(m, n, |p, i| (0..CHANNELS).map(|c| w[c] as f32 * self.s[c][(p, i)]).sum())
     }
+    /// Sets each clipped entry to `max(captured, κ (a_c X_D + b_c X_G))`, the model's value
+    /// where it lies above what the camera could record (an EM step for a lower bound: the
+    /// least-squares fit then sees no residual where the model is brighter than white, and the
+    /// full residual where it is darker). `kappa` scales capture `i`'s channels (1 when absent).
+    pub(crate) fn uncensor(
+        &mut self,
+        a: [f64; 3],
+        b: [f64; 3],
+        xd: &Mat<f32>,
+        xg: &Mat<f32>,
+        kappa: Option<&[[f64; 3]]>,
+    ) {
+        for &(c, p, i, v) in &self.censored {
+            let (c, p, i) = (c as usize, p as usize, i as usize);
+            let k = kappa.map_or(1.0, |k| k[i][c]);
+            let model = k * (a[c] * f64::from(xd[(p, i)]) + b[c] * f64::from(xg[(p, i)]));
+            self.s[c][(p, i)] = v.max(model as f32);
+        }
+    }
 }
 
 /// Grey lights for the material `M_c = a_c D + b_c G`: `min Σ_c ‖S_c − M_c L‖²`, `L ≥ 0`, by
-/// FISTA warm-started from `l`.
+/// FISTA warm-started from `l`. A clipped entry of `data` counts only where the model lies
+/// below it (`max(0, v − m·L)²`, censored least squares).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn solve_grey_lights(
     d: &Mat<f32>,
@@ -140,7 +189,29 @@ pub(crate) fn solve_grey_lights(
     let rhs_d = product(d.transpose(), data.combine(a).as_ref());
     let rhs_g = product(g.transpose(), data.combine(b).as_ref());
     let rhs = Mat::<f32>::from_fn(nd, data.n(), |k, i| rhs_d[(k, i)] + rhs_g[(k, i)]);
-    fista(&q, &rhs, l, iterations);
+    if data.censored.is_empty() {
+        fista(&q, &rhs, l, iterations);
+        return;
+    }
+    // Censored entries: the data there is `max(captured, M_c y)`, so `Σ_c M_cᵀ S_c` moves by
+    // `(max(v, m·y) − s) m` with `m = a_c D_p + b_c G_p`, the entry's model row.
+    // The rows of D and G as contiguous columns (N × m each), for the clipped entries' products.
+    let (dt, gt) = (d.transpose().to_owned(), g.transpose().to_owned());
+    fista_adjusted(&q, &rhs, l, iterations, |y, r| {
+        for &(c, p, i, v) in &data.censored {
+            let (c, p, i) = (c as usize, p as usize, i as usize);
+            let (ac, bc) = (a[c] as f32, b[c] as f32);
+            let (dp, gp, yi) = (dt.col_as_slice(p), gt.col_as_slice(p), y.col_as_slice(i));
+            let dot: f32 = dp.iter().zip(gp).zip(yi).map(|((x, z), w)| (ac * x + bc * z) * w).sum();
+            let delta = v.max(dot) - data.s[c][(p, i)];
+            if delta != 0.0 {
+                let ri = r.col_as_slice_mut(i);
+                for k in 0..nd {
+                    ri[k] += delta * (ac * dp[k] + bc * gp[k]);
+                }
+            }
+        }
+    });
 }
 
 /// Lights fitted through a [`BallModel`]: grey `L_i` (directions × captures), `X_D = D L`,
@@ -225,13 +296,19 @@ impl BallModel {
 
     /// Grey lights and per-channel gains for the probe grids (64 × 64 × 3 each), from zero.
     pub fn fit(&self, grids: &[&[f32]], iterations: usize) -> LightFit {
-        self.fit_data(&Data::new(grids, &self.cells), iterations)
+        self.fit_data(&mut Data::new(grids, &self.cells, true), iterations)
     }
 
-    /// As [`Self::fit`], for probes already gathered on the model's cells.
-    pub(crate) fn fit_data(&self, data: &Data, iterations: usize) -> LightFit {
+    /// As [`Self::fit`], for probes already gathered on the model's cells. Clipped entries are
+    /// lower bounds in the light fit ([`solve_grey_lights`]); `data` keeps them raised to the
+    /// fitted model where it lies above them ([`Data::uncensor`]).
+    pub(crate) fn fit_data(&self, data: &mut Data, iterations: usize) -> LightFit {
         let mut l = Mat::<f32>::zeros(self.set.len(), data.n());
         solve_grey_lights(&self.d, &self.dtd, &self.g, self.a, self.b, data, &mut l, iterations);
+        if data.censored() > 0 {
+            let (xd, xg) = (product(self.d.as_ref(), l.as_ref()), product(self.g.as_ref(), l.as_ref()));
+            data.uncensor(self.a, self.b, &xd, &xg, None);
+        }
         self.gains(data, l)
     }
 
@@ -303,5 +380,51 @@ mod tests {
             n += f64::from(theirs[cell * 3 + 1]).powi(2);
         }
         assert!(e < 1e-3 * n, "refit misses {}", (e / n).sqrt());
+    }
+
+    /// A light fitted through probes whose highlight clipped gives the highlight back above
+    /// white when the clipped cells are lower bounds; fitted as values, the highlight is cut
+    /// flat and the light spread to match.
+    #[test]
+    fn a_fit_through_clipped_probes_takes_white_as_a_lower_bound() {
+        let view = BallView::orthographic();
+        let set = DirectionSet::fibonacci(512);
+        let m = Material { diffuse: [0.1; 3], specular: Specular::Dielectric { ior: 1.5 }, exponent: 30.0 };
+        let cells = fit_cells(&view);
+        let px = Pixels::new(&view, &cells);
+        let model = BallModel::from_parts(
+            cells.clone(),
+            set.clone(),
+            diffuse_matrix(&px, &set),
+            lobe_matrix(&px, &set, m.exponent, 1.5),
+            m.diffuse,
+            [1.0; 3],
+        );
+        let l = set.disc_light(Vec3::new(-0.2, 0.5, 0.8), 12f64.to_radians(), [1.0; 3], 1.0);
+        let mut truth = render_view(&m, &view, &set, &l);
+        let top = truth.iter().cloned().fold(0.0f32, f32::max);
+        truth.iter_mut().for_each(|x| *x *= 4.0 / top);
+        let clipped: Vec<f32> = truth.iter().map(|x| x.min(1.0)).collect();
+        let at_white: Vec<usize> = (0..cells.len()).filter(|&p| clipped[cells[p] * 3 + 1] >= 1.0).collect();
+        assert!(at_white.len() >= 4, "{} cells clip", at_white.len());
+        // Error of the fitted probe against the unclipped truth, relative to the truth.
+        let error = |censor: bool| {
+            let mut data = Data::new(&[clipped.as_slice()], &cells, censor);
+            assert_eq!(data.censored() > 0, censor);
+            let fit = model.fit_data(&mut data, 400);
+            let back = fit.probe(&model, 0, 1);
+            let (mut e, mut n) = (0.0, 0.0);
+            for (p, &cell) in cells.iter().enumerate() {
+                e += (back[p] - f64::from(truth[cell * 3 + 1])).powi(2);
+                n += f64::from(truth[cell * 3 + 1]).powi(2);
+            }
+            let peak = at_white.iter().map(|&p| back[p]).fold(0.0, f64::max);
+            ((e / n).sqrt(), peak)
+        };
+        let (censored, censored_peak) = error(true);
+        let (as_values, values_peak) = error(false);
+        assert!(censored_peak > 2.0, "the highlight comes back to {censored_peak:.2} (truth 4)");
+        assert!(values_peak < 1.5, "fitted as values the highlight stays near white: {values_peak:.2}");
+        assert!(censored < 0.5 * as_values, "relative error {censored:.3} censored, {as_values:.3} as values");
     }
 }

@@ -89,8 +89,26 @@ pub(crate) fn golden(mut lo: f64, mut hi: f64, iterations: usize, mut f: impl Fn
     }
 }
 
-/// `min ½ xᵀQx − rhsᵀx` over `x ≥ 0`, every column at once (FISTA with step `1/λ_max(Q)`).
+/// `min ½ xᵀQx − rhsᵀx` over `x ≥ 0`, every column at once (FISTA with step `1/λ_max(Q)`),
+/// with the gradient restart of O'Donoghue and Candès (2015): a column whose step went uphill
+/// against its momentum, `(y − x_new)ᵀ(x_new − x_old) > 0`, starts its momentum again. On these
+/// ill-conditioned light fits plain FISTA oscillates; restarted, it converges several times
+/// faster, and a light fit left short of convergence is too smooth (its highlights too broad,
+/// which the fit then makes up with a stronger lobe).
 pub(crate) fn fista(q: &Mat<f32>, rhs: &Mat<f32>, x: &mut Mat<f32>, iterations: usize) {
+    fista_adjusted(q, rhs, x, iterations, |_, _| {});
+}
+
+/// As [`fista`], with the linear term depending on the point: `adjust(y, r)` turns `r = rhs`
+/// into the one at `y` before each step (a censored least-squares fit raises the data where the
+/// model at `y` lies above a lower bound, which moves `Mᵀs` by the rows of those entries).
+pub(crate) fn fista_adjusted(
+    q: &Mat<f32>,
+    rhs: &Mat<f32>,
+    x: &mut Mat<f32>,
+    iterations: usize,
+    mut adjust: impl FnMut(&Mat<f32>, &mut Mat<f32>),
+) {
     let (nd, n) = (q.nrows(), rhs.ncols());
     // λ_max by power iteration.
     let mut v = Mat::<f32>::from_fn(nd, 1, |i, _| 1.0 + (i % 7) as f32 * 0.01);
@@ -107,21 +125,32 @@ pub(crate) fn fista(q: &Mat<f32>, rhs: &Mat<f32>, x: &mut Mat<f32>, iterations: 
     let step = (1.0 / (1.05 * lmax)) as f32;
     let mut y = x.clone();
     let mut grad = Mat::<f32>::zeros(nd, n);
-    let mut t = 1.0f64;
+    let mut t = vec![1.0f64; n];
+    let mut r = rhs.clone();
     for _ in 0..iterations {
         gemm(grad.as_mut(), q.as_ref(), y.as_ref());
-        let t_next = (1.0 + (1.0 + 4.0 * t * t).sqrt()) / 2.0;
-        let momentum = ((t - 1.0) / t_next) as f32;
-        for j in 0..n {
+        r.copy_from(rhs);
+        adjust(&y, &mut r);
+        for (j, tj) in t.iter_mut().enumerate() {
             let (xc, yc, gc, rc) =
-                (x.col_as_slice_mut(j), y.col_as_slice_mut(j), grad.col_as_slice(j), rhs.col_as_slice(j));
+                (x.col_as_slice_mut(j), y.col_as_slice_mut(j), grad.col_as_slice(j), r.col_as_slice(j));
+            let mut uphill = 0.0f64;
             for k in 0..nd {
                 let new = (yc[k] - step * (gc[k] - rc[k])).max(0.0);
+                // `y − x_new` is the step times the gradient mapping (the gradient where no
+                // bound is active).
+                uphill += f64::from(yc[k] - new) * f64::from(new - xc[k]);
+                yc[k] = new;
+            }
+            let t_next = if uphill > 0.0 { 1.0 } else { (1.0 + (1.0 + 4.0 * *tj * *tj).sqrt()) / 2.0 };
+            let momentum = if uphill > 0.0 { 0.0 } else { ((*tj - 1.0) / t_next) as f32 };
+            for k in 0..nd {
+                let new = yc[k];
                 yc[k] = new + momentum * (new - xc[k]);
                 xc[k] = new;
             }
+            *tj = t_next;
         }
-        t = t_next;
     }
 }
 

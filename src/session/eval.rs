@@ -73,6 +73,9 @@ pub struct EvalReport {
 /// The method name of the synthetic-probe row of the truth table.
 pub const SYNTHETIC_ROW: &str = "probelight synthetic probe (--light / --envmap), session η";
 
+/// The synthetic probe relit as `relight --light / --envmap` does (session η, Σλ = 1, the
+/// clip-aware pass, output clipped at white): compared with [`DEFAULT_ROW`].
+pub const SYNTHETIC_DEFAULT_ROW: &str = "synthetic probe relit as `relight` does (--light / --envmap)";
 /// The truth table's rows of the probe photo relit through the factors at the session's η, in
 /// each [`ClipMode`] with `Σλ = 1`, output clipped at white.
 pub const CLIP_AWARE_ROW: &str = "probe photo relit, session η, Σλ = 1, clip-aware (censored, the default)";
@@ -262,17 +265,16 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
             scores.push(single(format!("probelight η={rel:.0e}"), err(&solve(Eta::Relative(rel), None)?)));
         }
         scores.push(single("η=0 (pseudo-inverse)".into(), err(&solve(Eta::Relative(0.0), None)?)));
-        let synthetic = match (&e.light, &e.envmap, trained.calibration.as_ref()) {
-            (Some(spec), _, Some(_)) => Some(relight::probe_grid(
-                session,
-                trained,
-                &ProbeSource::Light { direction: spec.direction, spread_deg: spec.spread_deg },
-            )?),
-            (None, Some((name, _)), Some(_)) if crate::probe::envmap::BUILTIN.iter().any(|(n, _)| n == name) => Some(
-                relight::probe_grid(session, trained, &ProbeSource::BuiltinEnvmap { name: name.clone(), yaw: 0.0 })?,
-            ),
+        let synthetic_source = match (&e.light, &e.envmap, trained.calibration.as_ref()) {
+            (Some(spec), _, Some(_)) => {
+                Some(ProbeSource::Light { direction: spec.direction, spread_deg: spec.spread_deg })
+            }
+            (None, Some((name, _)), Some(_)) if crate::probe::envmap::BUILTIN.iter().any(|(n, _)| n == name) => {
+                Some(ProbeSource::BuiltinEnvmap { name: name.clone(), yaw: 0.0 })
+            }
             _ => None,
         };
+        let synthetic = synthetic_source.as_ref().map(|src| relight::probe_grid(session, trained, src)).transpose()?;
         let session_eta = trained.meta.session_eta.unwrap_or(loo_eta);
         let synthetic_at = |eta: Option<f64>| -> Result<f64, EvalError> {
             Ok(match &synthetic {
@@ -303,6 +305,17 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
                 scores.push(single(name.into(), relit_psnr(&relight::relight_image(session, &t2, &sols)?, 1.0)));
             }
         }
+        // The rendered probe relit as `relight --light / --envmap` does: against the photo's
+        // default route below, the comparison issue 8's bar is about.
+        let t2 = Trained { clip_mode: ClipMode::default(), ..trained.clone() };
+        let synthetic_relit = match (&synthetic_source, &synthetic) {
+            (Some(src), Some(g)) => {
+                let solved = relight::solve_source(session, &t2, src, g, relight::EtaChoice::Session, None)?;
+                relit_psnr(&relight::relight_image(session, &t2, &solved.solutions)?, 1.0)
+            }
+            _ => f64::NAN,
+        };
+        scores.push(single(SYNTHETIC_DEFAULT_ROW.into(), synthetic_relit));
         let source = ProbeSource::Photo(base.join(&e.frame));
         let half: Vec<f32> = grid_l.iter().map(|v| 0.5 * v).collect();
         for (name, sum, grid, gain) in [
@@ -322,7 +335,6 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
             }
         }
         // The default route at other η: what the leave-one-out choice of η is measured against.
-        let t2 = Trained { clip_mode: ClipMode::default(), ..trained.clone() };
         let sweep =
             ETA_SWEEP[1..4].iter().map(|&rel| (format!("{DEFAULT_AT} η={rel:.0e}"), relight::EtaChoice::Given(rel)));
         for (name, eta) in sweep.chain([(format!("{DEFAULT_AT} --eta auto (GCV per probe)"), relight::EtaChoice::Auto)])

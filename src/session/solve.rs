@@ -10,9 +10,10 @@ use crate::solver::{Eta, MapSolution};
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum EtaChoice {
     /// The session's leave-one-out η (chosen at train time), for every probe source. Rendered
-    /// probes take it too: over the lights and maps of the synthetic gray, snooker and chrome
-    /// scenes it scored 1.25 dB better on average than the discrepancy rule (`auto`), which won
-    /// for the 20° light on the glossy balls and for the chrome ball's maps.
+    /// probes take it too: over 16 lights and maps per scene, relit as `relight` writes them, it
+    /// beat the discrepancy rule (`auto`) by 0.3–1.2 dB on three snooker scenes and 1.1 dB on
+    /// the gray ball; the discrepancy rule won by 2.4 dB on the chrome ball
+    /// (docs/rendered-probes.md).
     Session,
     /// Generalised cross-validation per probe photo; a rendered probe is noise-free, so GCV
     /// would drive it to the bottom of its range: lights and maps use the discrepancy principle

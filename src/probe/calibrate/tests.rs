@@ -31,7 +31,7 @@ fn captures(m: &Material, set: &DirectionSet, dirs: &[Vec3], radius: f64) -> Vec
 }
 
 fn small_opts(preset: BallPreset) -> CalibOptions {
-    CalibOptions { preset, directions: 512, fit_captures: 16, rounds: 3, light_iterations: 120 }
+    CalibOptions { preset, directions: 512, fit_captures: 16, rounds: 3, light_iterations: 120, censor: true }
 }
 
 #[test]
@@ -91,4 +91,40 @@ fn rendering_with_the_calibration_reproduces_a_capture() {
     assert!(err < 0.02 * norm, "relative error {}: {}", err / norm, cal.summary());
     // Powers are about equal in this sweep, so the scale is right to within 15 %.
     assert!((ratio - 1.0).abs() < 0.15, "scale {ratio}");
+}
+
+#[test]
+fn a_glossy_ball_whose_highlights_clipped_is_recovered() {
+    // A varnished ball with the preset's lobe, exposed so that its highlights reach twice white
+    // while the diffuse part stays below it (as a sweep exposed for its target does): the
+    // clipped cells are lower bounds, and the albedo comes back. Fitted as values, they take
+    // the lobe's share of the light and the albedo comes out low (here 43 % off, against 10 %
+    // censored). Limits, in docs/rendered-probes.md: with highlights at 4× white on this coarse
+    // set the censored albedo is 45 % high, and a lobe much broader than the preset's is not
+    // recovered once its cores clip.
+    let truth = Material { diffuse: [0.05, 0.03, 0.02], specular: Specular::Dielectric { ior: 1.5 }, exponent: 400.0 };
+    let set = DirectionSet::fibonacci(512);
+    let dirs = random_directions(16, 3);
+    let mut grids = captures(&truth, &set, &dirs, 14f64.to_radians());
+    let top = grids.iter().flat_map(|g| g.iter()).cloned().fold(0.0f32, f32::max);
+    let mut clipped = 0;
+    for g in &mut grids {
+        for x in g.iter_mut() {
+            *x = (*x * 2.0 / top).min(1.0);
+            clipped += usize::from(*x >= 1.0);
+        }
+    }
+    assert!(clipped > 16 * 3, "{clipped} values clip");
+    let albedo_error = |censor: bool| {
+        let opts = CalibOptions { censor, ..small_opts(BallPreset::Snooker) };
+        let cal = calibrate(&grids, &BallView::orthographic(), &opts).unwrap();
+        let albedo = cal.albedo().unwrap();
+        let worst = (0..3).map(|c| (albedo[c] / truth.diffuse[c] - 1.0).abs()).fold(0.0, f64::max);
+        (worst, cal)
+    };
+    let (censored, cal) = albedo_error(true);
+    let (as_values, values) = albedo_error(false);
+    assert!(censored < 0.25, "{}", cal.summary());
+    assert!(censored < as_values, "censored {censored:.3}, as values {as_values:.3}: {}", values.summary());
+    assert!((cal.exponent / 400.0 - 1.0).abs() < 0.35, "{}", cal.summary());
 }
