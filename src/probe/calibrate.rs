@@ -274,7 +274,7 @@ pub fn calibrate(grids: &[Vec<f32>], view: &BallView, opts: &CalibOptions) -> Re
                 cand = problem.scales(&cand_data, &xd, &cand_l, e, cand.ior, false).0;
                 if cand_data.censored() > 0 {
                     let xg = product(g.as_ref(), cand_l.as_ref());
-                    cand_data.uncensor(cand.a, cand.b, &xd, &xg, None);
+                    cand_data.uncensor(cand.a, cand.b, &xd, &xg);
                 }
             }
             let xd = product(problem.d.as_ref(), cand_l.as_ref());
@@ -378,7 +378,7 @@ fn rounds(
         if data.censored() > 0 {
             let g = lobe_matrix(&problem.px, &problem.set, params.exponent, params.ior);
             let (xd, xg) = (product(problem.d.as_ref(), l.as_ref()), product(g.as_ref(), l.as_ref()));
-            data.uncensor(params.a, params.b, &xd, &xg, None);
+            data.uncensor(params.a, params.b, &xd, &xg);
         }
     }
     resid

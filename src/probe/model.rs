@@ -135,22 +135,14 @@ impl Data {
         let (m, n) = (self.s[0].nrows(), self.n());
         Mat::from_fn(m, n, |p, i| (0..CHANNELS).map(|c| w[c] as f32 * self.s[c][(p, i)]).sum())
     }
-    /// Sets each clipped entry to `max(captured, κ (a_c X_D + b_c X_G))`, the model's value
-    /// where it lies above what the camera could record (an EM step for a lower bound: the
-    /// least-squares fit then sees no residual where the model is brighter than white, and the
-    /// full residual where it is darker). `kappa` scales capture `i`'s channels (1 when absent).
-    pub(crate) fn uncensor(
-        &mut self,
-        a: [f64; 3],
-        b: [f64; 3],
-        xd: &Mat<f32>,
-        xg: &Mat<f32>,
-        kappa: Option<&[[f64; 3]]>,
-    ) {
+    /// Sets each clipped entry to `max(captured, a_c X_D + b_c X_G)`, the model's value where it
+    /// lies above what the camera could record (an EM step for a lower bound: the least-squares
+    /// fit then sees no residual where the model is brighter than white, and the full residual
+    /// where it is darker).
+    pub(crate) fn uncensor(&mut self, a: [f64; 3], b: [f64; 3], xd: &Mat<f32>, xg: &Mat<f32>) {
         for &(c, p, i, v) in &self.censored {
             let (c, p, i) = (c as usize, p as usize, i as usize);
-            let k = kappa.map_or(1.0, |k| k[i][c]);
-            let model = k * (a[c] * f64::from(xd[(p, i)]) + b[c] * f64::from(xg[(p, i)]));
+            let model = a[c] * f64::from(xd[(p, i)]) + b[c] * f64::from(xg[(p, i)]);
             self.s[c][(p, i)] = v.max(model as f32);
         }
     }
@@ -307,7 +299,7 @@ impl BallModel {
         solve_grey_lights(&self.d, &self.dtd, &self.g, self.a, self.b, data, &mut l, iterations);
         if data.censored() > 0 {
             let (xd, xg) = (product(self.d.as_ref(), l.as_ref()), product(self.g.as_ref(), l.as_ref()));
-            data.uncensor(self.a, self.b, &xd, &xg, None);
+            data.uncensor(self.a, self.b, &xd, &xg);
         }
         self.gains(data, l)
     }
@@ -344,6 +336,14 @@ mod tests {
     use crate::probe::ball::render_view;
     use crate::probe::brdf::{Material, Specular};
 
+    /// The model of a dielectric ball of material `m` (lobe weight 1) as `view` sees it.
+    fn model_of(m: &Material, view: &BallView, set: &DirectionSet) -> (Vec<usize>, BallModel) {
+        let cells = fit_cells(view);
+        let px = Pixels::new(view, &cells);
+        let (d, g) = (diffuse_matrix(&px, set), lobe_matrix(&px, set, m.exponent, 1.5));
+        (cells.clone(), BallModel::from_parts(cells, set.clone(), d, g, m.diffuse, [1.0; 3]))
+    }
+
     /// The model renders what the scene renderer renders (same material, same view), and a
     /// fit through it gives the probe back.
     #[test]
@@ -351,16 +351,7 @@ mod tests {
         let view = BallView::orthographic();
         let set = DirectionSet::fibonacci(512);
         let m = Material { diffuse: [0.3, 0.2, 0.1], specular: Specular::Dielectric { ior: 1.5 }, exponent: 30.0 };
-        let cells = fit_cells(&view);
-        let px = Pixels::new(&view, &cells);
-        let model = BallModel::from_parts(
-            cells.clone(),
-            set.clone(),
-            diffuse_matrix(&px, &set),
-            lobe_matrix(&px, &set, m.exponent, 1.5),
-            m.diffuse,
-            [1.0; 3],
-        );
+        let (cells, model) = model_of(&m, &view, &set);
         let l = set.disc_light(Vec3::new(0.3, 0.6, 0.7), 25f64.to_radians(), [1.0, 0.8, 0.6], 1.0);
         let ours = model.render(&l);
         let theirs = render_view(&m, &view, &set, &l);
@@ -390,16 +381,7 @@ mod tests {
         let view = BallView::orthographic();
         let set = DirectionSet::fibonacci(512);
         let m = Material { diffuse: [0.1; 3], specular: Specular::Dielectric { ior: 1.5 }, exponent: 30.0 };
-        let cells = fit_cells(&view);
-        let px = Pixels::new(&view, &cells);
-        let model = BallModel::from_parts(
-            cells.clone(),
-            set.clone(),
-            diffuse_matrix(&px, &set),
-            lobe_matrix(&px, &set, m.exponent, 1.5),
-            m.diffuse,
-            [1.0; 3],
-        );
+        let (cells, model) = model_of(&m, &view, &set);
         let l = set.disc_light(Vec3::new(-0.2, 0.5, 0.8), 12f64.to_radians(), [1.0; 3], 1.0);
         let mut truth = render_view(&m, &view, &set, &l);
         let top = truth.iter().cloned().fold(0.0f32, f32::max);
