@@ -61,6 +61,30 @@ fn outputs_are_what_common_readers_take_and_errors_name_the_users_paths() {
 }
 
 #[test]
+fn a_light_from_below_the_table_is_left_out_and_said_so() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    trained(dir);
+    let mean = |name: &str| {
+        let img = probelight::image_io::load(&dir.join(name), probelight::base::transfer::Transfer::Linear).unwrap();
+        img.data.iter().map(|&x| f64::from(x)).sum::<f64>() / img.data.len() as f64
+    };
+    // From above, in the sweep: relit, and nothing said about it.
+    let out = probelight(dir, &["relight", "s", "--light", "-0.3,0.7,0.6", "--out", "above.exr"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(!stderr(&out).contains("left out"), "{}", stderr(&out));
+    // From under the table the ball rests on: no capture was lit from there. The light is cut,
+    // the probe written beside the output is black, the object is left dark, and the user is told.
+    let out = probelight(dir, &["relight", "s", "--light", "0.2,-1,0.3", "--out", "below.exr"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let err = stderr(&out);
+    assert!(err.contains("100 % of this light") && err.contains("left out"), "{err}");
+    assert_eq!(mean("below.probe.png"), 0.0);
+    let (above, below) = (mean("above.exr"), mean("below.exr"));
+    assert!(above > 0.01 && below < 0.02 * above, "{above} {below}");
+}
+
+#[test]
 fn bad_arguments_are_refused_with_what_to_give() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();

@@ -72,6 +72,12 @@ fn the_box_page_follows_a_sweep_takes_actions_only_with_the_token_and_relights()
     assert!(sum_by.is_ascii() && sum_by.contains("%CE%A3%CE%BB"), "{sum_by}");
     let bb = get(&addr, "/api/sessions/default/relight?light=0.5,0.5,0.7&spread=5");
     assert_ne!(a.body, bb.body, "another light, another image");
+    assert!(a.header("x-light-cut").is_none(), "a light in the sweep is not cut");
+    // A light from under the table is cut, and the page is told why the object went dark.
+    let below = get(&addr, "/api/sessions/default/relight?light=0.2,-1,0.3");
+    assert_eq!(below.status, 200, "{}", below.text());
+    assert_eq!(below.header("x-light-cut"), Some("1.000"));
+    assert!(below.header("x-warning").is_some_and(|w| w.contains("left out")), "{:?}", below.header("x-warning"));
     let dim = get(&addr, "/api/sessions/default/relight?light=0.5,0.5,0.7&spread=5&power=0.25&format=exr");
     let bright = get(&addr, "/api/sessions/default/relight?light=0.5,0.5,0.7&spread=5&power=1&format=exr");
     let mean = |r: &webutil::Reply| {

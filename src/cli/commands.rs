@@ -89,6 +89,13 @@ pub fn dispatch(cmd: Command) -> CliResult {
                 if let Some(w) = relight::span_warning(d.worst_outside) {
                     eprintln!("warning: the lowest dome lights: {w}");
                 }
+                if d.cut > 0 {
+                    eprintln!(
+                        "warning: {} of the {} dome lights come mostly from where no captured light reached the ball (below the table or where the sweep never went); their images show the object dark",
+                        d.cut,
+                        d.images.len()
+                    );
+                }
             }
             Ok(())
         }

@@ -31,7 +31,14 @@ pub fn lit_region(directions: &[Vec3]) -> Vec<Vec3> {
 
 /// Whether `d` lies in the region bounded by `normals` ([`lit_region`]).
 pub fn in_region(normals: &[Vec3], d: Vec3) -> bool {
-    normals.iter().all(|n| d.dot(n) >= 0.0)
+    near_region(normals, d, 0.0)
+}
+
+/// Whether `d` lies in the region bounded by `normals` widened by `margin` radians: `d·n ≥
+/// −sin(margin)` for every `n`, no further than `margin` past any of its bounding great circles.
+pub fn near_region(normals: &[Vec3], d: Vec3, margin: f64) -> bool {
+    let slack = margin.sin();
+    normals.iter().all(|n| d.dot(n) >= -slack)
 }
 
 pub(crate) fn median_of(v: &[f64]) -> f64 {

@@ -186,24 +186,57 @@ pub(crate) fn solve_grey_lights(
         return;
     }
     // Censored entries: the data there is `max(captured, M_c y)`, so `Σ_c M_cᵀ S_c` moves by
-    // `(max(v, m·y) − s) m` with `m = a_c D_p + b_c G_p`, the entry's model row.
+    // `(max(v, m·y) − s) m` with `m = a_c D_p + b_c G_p`, the entry's model row. The channels
+    // of one cell and capture share `D_p·y_i` and `G_p·y_i`, and their moves add up to
+    // `(Σ_c δ_c a_c) D_p + (Σ_c δ_c b_c) G_p`: one pair of row products per cell and capture,
+    // not per channel (a white highlight clips all three).
+    let groups = censored_by_cell(&data.censored);
     // The rows of D and G as contiguous columns (N × m each), for the clipped entries' products.
     let (dt, gt) = (d.transpose().to_owned(), g.transpose().to_owned());
     fista_adjusted(&q, &rhs, l, iterations, |y, r| {
-        for &(c, p, i, v) in &data.censored {
-            let (c, p, i) = (c as usize, p as usize, i as usize);
-            let (ac, bc) = (a[c] as f32, b[c] as f32);
+        for &ClippedCell { p, i, ref channels } in &groups {
             let (dp, gp, yi) = (dt.col_as_slice(p), gt.col_as_slice(p), y.col_as_slice(i));
-            let dot: f32 = dp.iter().zip(gp).zip(yi).map(|((x, z), w)| (ac * x + bc * z) * w).sum();
-            let delta = v.max(dot) - data.s[c][(p, i)];
-            if delta != 0.0 {
+            let (mut yd, mut yg) = (0.0f32, 0.0f32);
+            for ((x, z), w) in dp.iter().zip(gp).zip(yi) {
+                yd += x * w;
+                yg += z * w;
+            }
+            let (mut move_d, mut move_g) = (0.0f32, 0.0f32);
+            for &(c, v) in channels {
+                let (ac, bc) = (a[c] as f32, b[c] as f32);
+                let delta = v.max(ac * yd + bc * yg) - data.s[c][(p, i)];
+                move_d += delta * ac;
+                move_g += delta * bc;
+            }
+            if move_d != 0.0 || move_g != 0.0 {
                 let ri = r.col_as_slice_mut(i);
                 for k in 0..nd {
-                    ri[k] += delta * (ac * dp[k] + bc * gp[k]);
+                    ri[k] += move_d * dp[k] + move_g * gp[k];
                 }
             }
         }
     });
+}
+
+/// The clipped channels of one cell `p` in one capture `i`, with their captured values.
+struct ClippedCell {
+    p: usize,
+    i: usize,
+    channels: Vec<(usize, f32)>,
+}
+
+/// The censored entries `(c, p, i, v)` grouped by cell and capture, in capture order.
+fn censored_by_cell(censored: &[(u8, u32, u32, f32)]) -> Vec<ClippedCell> {
+    let mut sorted: Vec<_> = censored.iter().map(|&(c, p, i, v)| (i as usize, p as usize, c as usize, v)).collect();
+    sorted.sort_by_key(|&(i, p, c, _)| (i, p, c));
+    let mut groups: Vec<ClippedCell> = Vec::new();
+    for (i, p, c, v) in sorted {
+        match groups.last_mut() {
+            Some(g) if g.p == p && g.i == i => g.channels.push((c, v)),
+            _ => groups.push(ClippedCell { p, i, channels: vec![(c, v)] }),
+        }
+    }
+    groups
 }
 
 /// Lights fitted through a [`BallModel`]: grey `L_i` (directions × captures), `X_D = D L`,

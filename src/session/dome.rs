@@ -38,6 +38,10 @@ pub struct Dome {
     pub images: Vec<PathBuf>,
     /// The largest share of a light's probe outside the captured span.
     pub worst_outside: f64,
+    /// How many lights were more than [`relight::LIGHT_CUT_WARNING`] left out
+    /// ([`relight::light_cut`]): below the table or where the sweep never went, so their
+    /// images show the object (partly) dark, as a real dome light there would.
+    pub cut: usize,
 }
 
 /// Relights `session` under `n` dome lights into `out` (`dome_NNN.jpg` and [`LP_NAME`]).
@@ -60,11 +64,13 @@ pub fn export(
     let mut lp = format!("{n}\n");
     let mut images = Vec::new();
     let mut worst_outside = 0f64;
+    let mut cut = 0;
     for (i, d) in directions(n).into_iter().enumerate() {
         progress(i, n);
         let source = ProbeSource::Light { direction: [d.x, d.y, d.z], spread_deg: 0.0 };
         let grid = relight::probe_grid(session, trained, &source)?;
         worst_outside = worst_outside.max(trained.outside_span(&grid));
+        cut += usize::from(relight::light_cut(trained, &source) > relight::LIGHT_CUT_WARNING);
         let solutions = relight::solve_source(session, trained, &source, &grid, EtaChoice::Session, None)?.solutions;
         let img = relight::relight_image(session, trained, &solutions)?;
         let name = format!("dome_{:03}.jpg", i + 1);
@@ -78,7 +84,7 @@ pub fn export(
     progress(n, n);
     let lp_path = out.join(LP_NAME);
     atomic::write_bytes(&lp_path, lp.as_bytes()).map_err(|e| io(&lp_path, e))?;
-    Ok(Dome { lp: lp_path, images, worst_outside })
+    Ok(Dome { lp: lp_path, images, worst_outside, cut })
 }
 
 #[cfg(test)]

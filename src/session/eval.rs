@@ -279,7 +279,8 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
         let synthetic_at = |eta: Option<f64>| -> Result<f64, EvalError> {
             Ok(match &synthetic {
                 Some(g) => {
-                    let sols = trained.solve_synthetic(session, g, eta, session_eta)?;
+                    let power = synthetic_source.as_ref().map_or(1.0, |src| 1.0 - relight::light_cut(trained, src));
+                    let sols = trained.solve_synthetic(session, g, eta, session_eta, power)?;
                     err(&sols.iter().zip(&trained.priors).map(|(s, p)| s.lambda(p)).collect::<Vec<_>>())
                 }
                 None => f64::NAN,

@@ -243,11 +243,14 @@ pub fn evaluate(
         let check = super::typed_light::check(session, &fold, &rest_grids);
         fold.typed_light_misfit = check.map(|c| c.misfit);
         fold.typed_light_gain = check.map(|c| c.gain);
-        // As `relight --light` renders and solves it: at the fold's exposure and η.
-        let radiance = set.disc_light(dirs[j], 0.0, [1.0; 3], fold.exposure());
+        // As `relight --light` renders and solves it: at the fold's exposure and η, cut to where
+        // the other captures' lights reached, `Σλ` the share kept.
+        let (radiance, kept) = fold.ball.reached(&set, &set.disc_light(dirs[j], 0.0, [1.0; 3], fold.exposure()));
         let grid = relight::synthetic_grid(session, &fold, &set, &radiance, false);
         let keep = super::calib::ball_rows(session, &fold);
-        let light = relight::solve_on_ball(&priors, &trained.mask, &keep, &grid, Some(eta), 0.0, eta)?;
+        let light = relight::solve_at_power(&grid, kept, |unit| {
+            relight::solve_on_ball(&priors, &trained.mask, &keep, unit, Some(eta), 0.0, eta)
+        })?;
         psnr[1].push(score(&lambdas(&light)));
         // PTM, the nearest light and the mean.
         let rest_dirs: Vec<Vec3> = rest.iter().map(|&i| dirs[i]).collect();

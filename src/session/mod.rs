@@ -43,6 +43,7 @@ pub mod synthetic;
 pub mod train;
 pub mod truth;
 pub mod typed_light;
+pub mod warnings;
 
 use crate::base::LinearImage;
 use crate::base::{Rect, Transfer};

@@ -7,22 +7,19 @@ pub use super::clip_relight::{ClipMode, ClipRelight, ClipStats};
 use super::factors::{self, FactorMeta};
 pub use super::solve::{solve_source, EtaChoice, Solved};
 use super::sum_rule::SumChoice;
-pub use super::synthetic::{envmap_grid, solve_on_ball, synthetic_grid};
+use super::synthetic::typed_light;
+pub use super::synthetic::{envmap_grid, light_cut, solve_at_power, solve_on_ball, synthetic_grid};
+pub use super::warnings::{probe_warning, span_warning, LIGHT_CUT_WARNING, OUTSIDE_SPAN_WARNING};
 use super::{Session, SessionError};
 use crate::base::LinearImage;
 use crate::image_io::{self, ImageIoError};
-use crate::probe::calibrate::RENDER_DIRECTIONS;
-use crate::probe::{self, directions::DirectionSet, ProbeError};
+use crate::probe::{self, ProbeError};
 use crate::solver::factors::{FactorBasis, Relighter, CHANNELS};
 use crate::solver::map::{self, MapOptions, MapWorkspace, SumRule};
 use crate::solver::{ChannelPrior, MapSolution, SolverError};
 use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-
-/// Above this share of a probe outside the captured span ([`Trained::outside_span`]) relighting
-/// warns that the light was never captured.
-pub const OUTSIDE_SPAN_WARNING: f64 = 0.5;
 
 /// One relight carried out: what `relight` on the command line and on the console both print.
 #[derive(Debug, Clone)]
@@ -38,29 +35,22 @@ pub struct Relit {
     pub sum_by: String,
     /// Share of the probe outside what the captures span ([`Trained::outside_span`]).
     pub outside: f64,
+    /// Share of a typed light's power left out, coming from where no captured light reached
+    /// the ball ([`light_cut`]).
+    pub cut: f64,
 }
 
 impl Relit {
-    /// The warning to show when the probe lies mostly outside the captured span.
+    /// The warning to show when the probe lies mostly outside the captured span, or a typed
+    /// light was partly cut.
     pub fn warning(&self) -> Option<String> {
-        span_warning(self.outside)
+        probe_warning(self.outside, self.cut)
     }
 
     /// η per channel, relative to σ₁², as `a/b/c`.
     pub fn etas(&self) -> String {
         etas(&self.solutions)
     }
-}
-
-/// The warning for a probe whose share `outside` lies outside the captured span, if over
-/// [`OUTSIDE_SPAN_WARNING`].
-pub fn span_warning(outside: f64) -> Option<String> {
-    (outside > OUTSIDE_SPAN_WARNING).then(|| {
-        format!(
-            "{:.0} % of this probe lies outside what the captures span: the light asked for was never captured, expect a poor relight",
-            100.0 * outside
-        )
-    })
 }
 
 /// η per channel, relative to σ₁², as `a/b/c`.
@@ -82,7 +72,8 @@ pub fn relight_grid(
     let Solved { solutions, eta_by, sum, sum_by } = solve_source(session, trained, source, grid, choice, second_pass)?;
     let written = relight_to_file(session, trained, &solutions, out)?;
     let probe = write_probe(out, grid)?;
-    Ok(Relit { written, probe, solutions, eta_by, sum, sum_by, outside: trained.outside_span(grid) })
+    let (outside, cut) = (trained.outside_span(grid), light_cut(trained, source));
+    Ok(Relit { written, probe, solutions, eta_by, sum, sum_by, outside, cut })
 }
 
 /// Where the novel illumination comes from.
@@ -182,21 +173,24 @@ impl Trained {
     /// only as right as a typed light's render of a captured one, relative misfit
     /// `δ² =` [`SessionCalibration::probe_misfit`] ([`super::typed_light`]), so it is fitted no
     /// closer than that, and never with a smaller η than the session's leave-one-out η (`floor`).
+    ///
+    /// `power` is the probe's light power relative to the captures' ([`solve_at_power`]).
     pub fn solve_synthetic(
         &self,
         session: &Session,
         grid: &[f32],
         eta_relative: Option<f64>,
         floor: f64,
+        power: f64,
     ) -> Result<Vec<MapSolution>, RelightError> {
         let keep = self.ball_rows(session);
         let delta2 = self.calibration.as_ref().map(SessionCalibration::probe_misfit);
-        match delta2 {
-            Some(d2) => solve_on_ball(&self.priors, &self.mask, &keep, grid, eta_relative, d2, floor),
+        solve_at_power(grid, power, |unit| match delta2 {
+            Some(d2) => solve_on_ball(&self.priors, &self.mask, &keep, unit, eta_relative, d2, floor),
             None => {
-                solve_on_ball(&self.priors, &self.mask, &keep, grid, Some(eta_relative.unwrap_or(floor)), 0.0, floor)
+                solve_on_ball(&self.priors, &self.mask, &keep, unit, Some(eta_relative.unwrap_or(floor)), 0.0, floor)
             }
-        }
+        })
     }
 
     /// Share of a probe's deviation from the mean probe `‖S − S̄‖²` that lies outside the span
@@ -256,14 +250,8 @@ pub fn probe_grid(session: &Session, trained: &Trained, source: &ProbeSource) ->
             probe::extract_whole(&img).map_err(|source| RelightError::Probe { path: path.clone(), source })
         }
         ProbeSource::Light { direction, spread_deg } => {
-            let len = direction.iter().map(|x| x * x).sum::<f64>().sqrt();
-            if !(len.is_finite() && len > 0.0 && spread_deg.is_finite() && (0.0..=90.0).contains(spread_deg)) {
-                return Err(RelightError::BadLight);
-            }
             let cal = calibrated()?;
-            let set = DirectionSet::fibonacci(RENDER_DIRECTIONS);
-            let radiance =
-                set.disc_light(crate::base::Vec3::from(*direction), spread_deg.to_radians(), [1.0; 3], cal.exposure());
+            let (set, radiance, _) = typed_light(cal, *direction, *spread_deg)?;
             Ok(synthetic_grid(session, cal, &set, &radiance, false))
         }
         ProbeSource::Envmap { path, yaw } => {

@@ -62,7 +62,8 @@ pub struct Solved {
 
 /// Solves a probe of `source` with the η `choice` gives and the sum rule of
 /// `trained.sum_choice`. Synthetic probes are solved on the ball's cells
-/// ([`Trained::solve_synthetic`]) with `Σλ = 1`: they are rendered at the captures' power.
+/// ([`Trained::solve_synthetic`]) with `Σλ = 1`: they are rendered at the captures' power (a
+/// typed light partly cut keeps `Σλ` = the share left, [`super::relight::light_cut`]).
 pub fn solve_source(
     session: &Session,
     trained: &Trained,
@@ -77,17 +78,22 @@ pub fn solve_source(
     let untrained = || RelightError::Session(SessionError::NotTrained { path: session.dir.clone() });
     if synthetic {
         let floor = meta.session_eta.ok_or_else(untrained)?;
+        let power = 1.0 - super::relight::light_cut(trained, source);
         let (solutions, eta_by) = match choice {
-            EtaChoice::Given(v) => (trained.solve_synthetic(session, grid, Some(v), floor)?, "given"),
+            EtaChoice::Given(v) => (trained.solve_synthetic(session, grid, Some(v), floor, power)?, "given"),
             EtaChoice::Session => {
-                (trained.solve_synthetic(session, grid, Some(floor), floor)?, "the session's leave-one-out η")
+                (trained.solve_synthetic(session, grid, Some(floor), floor, power)?, "the session's leave-one-out η")
             }
             EtaChoice::Auto => (
-                trained.solve_synthetic(session, grid, None, floor)?,
+                trained.solve_synthetic(session, grid, None, floor, power)?,
                 "the discrepancy principle at a typed light's misfit, at least the session's leave-one-out η",
             ),
         };
-        let sum_by = "Σλ = 1: a rendered probe has the captures' power".to_owned();
+        let sum_by = if power < 1.0 {
+            format!("Σλ = {power:.2}: the share of the light that comes from where the captured lights reached")
+        } else {
+            "Σλ = 1: a rendered probe has the captures' power".to_owned()
+        };
         return Ok(Solved { solutions, eta_by, sum: SumRule::One, sum_by });
     }
     let (eta, which) = match choice {

@@ -3,7 +3,7 @@
 //! ball's own cells with η by the discrepancy principle.
 
 use super::calib::SessionCalibration;
-use super::relight::RelightError;
+use super::relight::{ProbeSource, RelightError, Trained};
 use super::Session;
 use crate::base::LinearImage;
 use crate::probe::calibrate::RENDER_DIRECTIONS;
@@ -38,14 +38,33 @@ pub fn solve_on_ball(
         .collect()
 }
 
+/// Solves a rendered probe whose light carries `power` of the captures' (1 for a rendered
+/// light or map; less for a typed light cut where no captured light reached,
+/// [`super::relight::light_cut`]) by `solve` at unit power, with its `Σλ = 1`, and scales the
+/// solution by `power`: `Σλ = power`, the object lit as much as the light that is left. A light
+/// cut to nothing leaves the object dark, where `Σλ = 1` alone would bring back the mean image.
+pub fn solve_at_power(
+    grid: &[f32],
+    power: f64,
+    solve: impl FnOnce(&[f32]) -> Result<Vec<MapSolution>, RelightError>,
+) -> Result<Vec<MapSolution>, RelightError> {
+    let power = if power.is_finite() { power.clamp(0.0, 1.0) } else { 1.0 };
+    if power >= 1.0 {
+        return solve(grid);
+    }
+    let unit: Vec<f32> = grid.iter().map(|&x| if power > 0.0 { (f64::from(x) / power) as f32 } else { x }).collect();
+    Ok(solve(&unit)?.iter().map(|s| s.scaled(power)).collect())
+}
+
 /// A synthetic probe: the calibrated ball under `radiance` (unit power, on `set`) as the camera
 /// sees it. With `weigh`, the light is weighted by where the sweep lit the ball from (light from
 /// elsewhere is blocked, by the table for one, or was never captured), and what remains is
 /// brought to unit power, the median power the captures' lights brought the ball (by at most
 /// 4×): what an environment map needs, whose light comes from everywhere. A typed light is
-/// rendered as given (weighing a light between a dome's sparse lights would remove it; one the
-/// captures never came near is flagged by [`super::relight::Trained::outside_span`]). Values are clipped at
-/// sensor white, as the camera clips.
+/// rendered as given: the caller cuts it to the wider region the captured lights reached
+/// ([`crate::probe::calibration::Calibration::reached`]; the lit region itself would remove a
+/// light between a dome's sparse lights) and keeps its power. Values are clipped at sensor
+/// white, as the camera clips.
 pub fn synthetic_grid(
     session: &Session,
     cal: &SessionCalibration,
@@ -72,4 +91,35 @@ pub fn envmap_grid(session: &Session, cal: &SessionCalibration, map: &LinearImag
     let raw = envmap::to_directions(map, &set, yaw, 1.0);
     let (radiance, _) = envmap::scale_to_power(&raw, &set, 1.0);
     synthetic_grid(session, cal, &set, &radiance, true)
+}
+
+/// A typed light's radiance at the captured probes' exposure on the render set, cut to where
+/// the captured lights reached ([`Calibration::reached`](crate::probe::calibration::Calibration::reached)), and the
+/// share of its power kept.
+pub(super) fn typed_light(
+    cal: &SessionCalibration,
+    direction: [f64; 3],
+    spread_deg: f64,
+) -> Result<(DirectionSet, Vec<[f32; 3]>, f64), RelightError> {
+    let len = direction.iter().map(|x| x * x).sum::<f64>().sqrt();
+    if !(len.is_finite() && len > 0.0 && spread_deg.is_finite() && (0.0..=90.0).contains(&spread_deg)) {
+        return Err(RelightError::BadLight);
+    }
+    let set = DirectionSet::fibonacci(RENDER_DIRECTIONS);
+    let radiance =
+        set.disc_light(crate::base::Vec3::from(direction), spread_deg.to_radians(), [1.0; 3], cal.exposure());
+    let (reached, kept) = cal.ball.reached(&set, &radiance);
+    Ok((set, reached, kept))
+}
+
+/// The share of a typed light's power left out because no captured light reached the ball
+/// from there ([`typed_light`]); 0 for every other source, and for a session without a
+/// calibration.
+pub fn light_cut(trained: &Trained, source: &ProbeSource) -> f64 {
+    match (source, &trained.calibration) {
+        (ProbeSource::Light { direction, spread_deg }, Some(cal)) => {
+            typed_light(cal, *direction, *spread_deg).map_or(0.0, |(_, _, kept)| 1.0 - kept)
+        }
+        _ => 0.0,
+    }
 }

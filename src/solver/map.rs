@@ -96,6 +96,17 @@ pub struct MapSolution {
 }
 
 impl MapSolution {
+    /// The solution for the probe scaled by `k`: `λ → kλ` (`d`, `Σc̃` and the mean image's
+    /// weight all scale, so does the relit image `(1 − Σc̃) Ī + B d`); η is kept.
+    pub fn scaled(&self, k: f64) -> MapSolution {
+        MapSolution {
+            d: self.d.iter().map(|x| k * x).collect(),
+            c_sum: k * self.c_sum,
+            mean_weight: k * self.mean_weight,
+            ..*self
+        }
+    }
+
     /// `λ` (n values) from eq. 17: `λ = V_k d + mean_weight / n`.
     pub fn lambda(&self, prior: &ChannelPrior) -> Vec<f64> {
         let n = prior.n;
@@ -239,6 +250,26 @@ mod tests {
             let (lambda, _) = lambda_for(&prior, &probe, eta);
             let scale: f64 = lambda.iter().map(|l| l.abs()).sum();
             assert!((lambda.iter().sum::<f64>() - 1.0).abs() < 1e-13 * (1.0 + scale), "{eta:?}");
+        }
+    }
+
+    #[test]
+    fn a_scaled_solution_is_the_scaled_lambda_and_sums_to_the_scale() {
+        let (m, n) = (80, 15);
+        let mut rng = Lcg::new(11);
+        let s = random_probes(m, n, 6, &mut rng);
+        let prior = full_prior(&s, m, n);
+        let probe: Vec<f64> = (0..m).map(|_| rng.uniform()).collect();
+        let (lambda, sol) = lambda_for(&prior, &probe, Eta::Relative(0.01));
+        for k in [0.0, 0.3, 1.0] {
+            let scaled = sol.scaled(k);
+            let got = scaled.lambda(&prior);
+            for (a, b) in got.iter().zip(&lambda) {
+                assert!((a - k * b).abs() < 1e-12, "k={k}: {a} vs {}", k * b);
+            }
+            assert!((scaled.mean_weight + scaled.c_sum - k).abs() < 1e-12);
+            assert!((got.iter().sum::<f64>() - k).abs() < 1e-12);
+            assert_eq!(scaled.eta, sol.eta);
         }
     }
 

@@ -200,7 +200,11 @@ impl Cache {
                     format!("attachment; filename=\"{name}-relit.{}\"", spec.format.extension()),
                 );
             }
-            if let Some(w) = relight::span_warning(outside) {
+            let cut = relight::light_cut(trained, &source);
+            if cut > 0.0 {
+                r = r.with("X-Light-Cut", format!("{cut:.3}"));
+            }
+            if let Some(w) = relight::probe_warning(outside, cut) {
                 r = r.with("X-Warning", w);
             }
             Ok(r)
