@@ -1,9 +1,14 @@
 //! The ball's outline from the captures, as RTI tools fit the sphere outline.
 //!
 //! * [`fit_outline`] / [`Window`]: the mean (and the spread) of the frames around the ball, edge
-//!   points along 180 rays from the centre (the largest radial derivative, refined by a
-//!   parabola), then an algebraic circle fit `x² + y² + Dx + Ey + F = 0` with points beyond 2.5
-//!   median deviations dropped until none are.
+//!   points along 180 rays from the centre (the first strong radial derivative of the outline's
+//!   sign, refined by a parabola; `edges`), then an algebraic circle fit
+//!   `x² + y² + Dx + Ey + F = 0` with points beyond 2.5 median deviations dropped until none
+//!   are. The sign is the one that dominates over all rays, or each ray's own where that finds
+//!   no outline (a matte ball brighter than the backdrop and darker than the table). Then each
+//!   ray takes the edge nearest the circle, in narrowing bands: where the ball's edge is faint
+//!   (a black ball against a checkered table's dark squares), the first strong edge was the
+//!   table's.
 //! * [`fit_cone`]: under perspective an off-axis ball images as an ellipse, and no circle fits
 //!   it; the cone of rays tangent to the sphere does, exactly.
 //! * [`sphere_of`]: the ball rests on something. Where it meets its support, the contact shadow
@@ -19,6 +24,9 @@
 use super::geometry::{CameraModel, Circle, Cone};
 use crate::base::{LinearImage, Vec3};
 use nalgebra::Matrix3;
+
+mod edges;
+use edges::{edge_points, snapped_points, Polarity, SNAP_WINDOWS_PX};
 
 /// How far (pixels, mean over a 90° arc) an arc of the outline must lie outside the model fitted
 /// to the rest to be taken for the ball's contact with its support and dropped.
@@ -111,17 +119,6 @@ fn without_contact<M>(
     points.iter().zip(&sectors).filter(|(_, &s)| !in_arc(s, start, len)).map(|(p, _)| *p).collect()
 }
 
-/// Bilinear luminance look-up in a w × h buffer, clamped at the border.
-fn bilinear(v: &[f32], w: usize, h: usize, x: f64, y: f64) -> f64 {
-    let x = (x - 0.5).clamp(0.0, (w - 1) as f64);
-    let y = (y - 0.5).clamp(0.0, (h - 1) as f64);
-    let (x0, y0) = (x.floor() as usize, y.floor() as usize);
-    let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
-    let (fx, fy) = (x - x0 as f64, y - y0 as f64);
-    let at = |xx: usize, yy: usize| f64::from(v[yy * w + xx]);
-    (1.0 - fy) * ((1.0 - fx) * at(x0, y0) + fx * at(x1, y0)) + fy * ((1.0 - fx) * at(x0, y1) + fx * at(x1, y1))
-}
-
 /// Algebraic circle fit through points; `None` when they are degenerate.
 fn kasa(points: &[(f64, f64)]) -> Option<Circle> {
     if points.len() < 3 {
@@ -155,57 +152,8 @@ fn solve3(a: &Matrix3<f64>, b: &Vec3) -> Option<Vec3> {
     a.lu().solve(b)
 }
 
-/// Edge points of a statistic image around `c`: along each ray, the sub-pixel radius of the
-/// first strong derivative of the dominant sign between 0.7 r and 1.3 r.
-fn edge_points(v: &[f32], w: usize, h: usize, c: &Circle) -> Vec<(f64, f64)> {
-    const RAYS: usize = 180;
-    let steps = ((0.6 * c.r) / 0.25).ceil().max(8.0) as usize;
-    let profiles: Vec<(f64, f64, Vec<f64>)> = (0..RAYS)
-        .map(|i| {
-            let a = i as f64 / RAYS as f64 * std::f64::consts::TAU;
-            let (dx, dy) = (a.cos(), a.sin());
-            let prof: Vec<f64> = (0..=steps)
-                .map(|s| {
-                    let rr = c.r * (0.7 + 0.6 * s as f64 / steps as f64);
-                    bilinear(v, w, h, c.cx + rr * dx, c.cy + rr * dy)
-                })
-                .collect();
-            (dx, dy, prof.windows(2).map(|p| p[1] - p[0]).collect())
-        })
-        .collect();
-    // The ball is darker or brighter than its surroundings all round: the sign that carries the
-    // larger summed extreme derivative is the outline's.
-    let (mut pos, mut neg) = (0.0, 0.0);
-    for (_, _, d) in &profiles {
-        pos += d.iter().cloned().fold(0.0, f64::max);
-        neg += d.iter().cloned().fold(0.0, f64::min).abs();
-    }
-    let sign = if pos >= neg { 1.0 } else { -1.0 };
-    let dr = 0.6 * c.r / steps as f64;
-    profiles
-        .iter()
-        .filter_map(|(dx, dy, d)| {
-            let (_, peak) = d.iter().enumerate().map(|(k, &x)| (k, sign * x)).max_by(|a, b| a.1.total_cmp(&b.1))?;
-            if peak <= 0.0 {
-                return None;
-            }
-            // The first local maximum from the inside that reaches 40 % of the ray's largest: the
-            // ball's own edge, not a stronger one further out (its contact shadow's on the table).
-            let at = |k: usize| sign * d[k];
-            let k = (0..d.len()).find(|&k| {
-                at(k) >= 0.4 * peak && (k == 0 || at(k) >= at(k - 1)) && (k + 1 == d.len() || at(k) >= at(k + 1))
-            })?;
-            let best = at(k);
-            let (l, r) =
-                (if k > 0 { sign * d[k - 1] } else { best }, if k + 1 < d.len() { sign * d[k + 1] } else { best });
-            let den = l - 2.0 * best + r;
-            let off = if den < 0.0 { (0.5 * (l - r) / den).clamp(-0.5, 0.5) } else { 0.0 };
-            // Derivative k sits between samples k and k + 1.
-            let rr = c.r * 0.7 + (k as f64 + 0.5 + off) * dr;
-            Some((c.cx + rr * dx, c.cy + rr * dy))
-        })
-        .collect()
-}
+/// An outline whose points scatter by more than this share of the radius is no outline.
+const MAX_SCATTER: f64 = 0.05;
 
 /// Robust circle through edge points: fit, drop points beyond 2.5 median deviations (at least
 /// 0.3 px), refit, until nothing more is dropped. Returns the circle, the RMS distance of the
@@ -292,6 +240,22 @@ impl Window {
         self.count += 1;
     }
 
+    /// The per-pixel mean and standard deviation of luminance over the frames added.
+    pub fn statistics(&self) -> (Vec<f32>, Vec<f32>) {
+        let nf = self.count.max(1) as f32;
+        let mean: Vec<f32> = self.mean.iter().map(|m| m / nf).collect();
+        let std = self.sq.iter().zip(&mean).map(|(s, m)| (s / nf - m * m).max(0.0).sqrt()).collect();
+        (mean, std)
+    }
+
+    /// A window at (`x0`, `y0`) of `w` × `h` pixels with the given [`Window::statistics`].
+    pub fn from_statistics(x0: u32, y0: u32, w: usize, h: usize, mean: Vec<f32>, std: &[f32]) -> Option<Self> {
+        (mean.len() == w * h && std.len() == w * h).then(|| {
+            let sq = mean.iter().zip(std).map(|(m, s)| m * m + s * s).collect();
+            Window { x0, y0, w, h, mean, sq, count: 1 }
+        })
+    }
+
     /// Adds a whole frame.
     pub fn add_frame(&mut self, frame: &LinearImage) {
         let crop = frame.crop(self.x0, self.y0, self.w as u32, self.h as u32);
@@ -304,22 +268,27 @@ impl Window {
         if self.count == 0 || self.w < 8 || self.h < 8 {
             return None;
         }
-        let nf = self.count as f32;
-        let mean: Vec<f32> = self.mean.iter().map(|m| m / nf).collect();
-        let std: Vec<f32> = self.sq.iter().zip(&mean).map(|(s, m)| (s / nf - m * m).max(0.0).sqrt()).collect();
+        let (mean, std) = self.statistics();
         let local = Circle { cx: rough.cx - f64::from(self.x0), cy: rough.cy - f64::from(self.y0), r: rough.r };
-        let mut best: Option<(Outline, f64)> = None;
-        for stat in [&mean, &std] {
+        let mut best: Option<(Outline, f64, &Vec<f32>, Polarity)> = None;
+        let near_rough = |o: &Outline| {
+            (o.circle.cx - local.cx).hypot(o.circle.cy - local.cy) < 0.3 * local.r
+                && (o.circle.r / local.r - 1.0).abs() < 0.3
+        };
+        // Each ray's own sign only where one sign for the whole outline finds none: it also
+        // takes a shading edge inside the ball for the outline on some rays.
+        let candidates = [Polarity::Dominant, Polarity::PerRay].into_iter().flat_map(|p| [(&mean, p), (&std, p)]);
+        for (stat, polarity) in candidates {
+            if polarity == Polarity::PerRay && best.is_some() {
+                break;
+            }
             let mut c = local;
             let mut fit: Option<Outline> = None;
             for _ in 0..3 {
-                let pts = edge_points(stat, self.w, self.h, &c);
+                let pts = edge_points(stat, self.w, self.h, &c, polarity);
                 match robust_circle(&pts) {
                     // A refit must stay near the rough circle: it is a refinement, not a search.
-                    Some(o)
-                        if (o.circle.cx - local.cx).hypot(o.circle.cy - local.cy) < 0.3 * local.r
-                            && (o.circle.r / local.r - 1.0).abs() < 0.3 =>
-                    {
+                    Some(o) if near_rough(&o) => {
                         c = o.circle;
                         fit = Some(o);
                     }
@@ -328,15 +297,30 @@ impl Window {
             }
             if let Some(o) = fit {
                 let rel = o.rms / o.circle.r;
-                if best.as_ref().is_none_or(|(_, b)| rel < *b) {
-                    best = Some((o, rel));
+                if rel < MAX_SCATTER && best.as_ref().is_none_or(|(_, b, _, _)| rel < *b) {
+                    best = Some((o, rel, stat, polarity));
                 }
             }
         }
-        let (Outline { circle: c, points: kept, .. }, rel) = best?;
+        let (mut found, _, stat, polarity) = best?;
+        // Where the ball's own edge is faint (a black ball against a dark square of a checkered
+        // table) the first strong edge along the ray is the table's, and the fit keeps only
+        // the arc against the plain backdrop. Edges next to that arc's circle fill the rest in.
+        for window in SNAP_WINDOWS_PX {
+            let pts = snapped_points(stat, self.w, self.h, &found.circle, window, polarity);
+            match robust_circle(&pts) {
+                Some(o)
+                    if near_rough(&o) && o.points.len() > found.points.len() && o.rms < MAX_SCATTER * o.circle.r =>
+                {
+                    found = o
+                }
+                _ => break,
+            }
+        }
+        let rel = found.rms / found.circle.r;
+        let Outline { circle: c, points: kept, .. } = found;
         let (ox, oy) = (f64::from(self.x0), f64::from(self.y0));
-        // An outline whose points scatter by more than 5 % of the radius is no outline.
-        (rel < 0.05).then(|| Outline {
+        (rel < MAX_SCATTER).then(|| Outline {
             circle: Circle { cx: c.cx + ox, cy: c.cy + oy, r: c.r },
             rms: rel * c.r,
             points: kept.iter().map(|&(x, y)| (x + ox, y + oy)).collect(),
@@ -355,149 +339,4 @@ pub fn fit_outline(frames: &[LinearImage], rough: &Circle) -> Option<Outline> {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::base::Vec3;
-
-    fn disc_frames(c: Circle, w: u32, h: u32, count: usize) -> Vec<LinearImage> {
-        // A dark disc on a bright, varying background, anti-aliased by 4 × 4 supersampling.
-        (0..count)
-            .map(|i| {
-                let mut img = LinearImage::new(w, h);
-                for y in 0..h {
-                    for x in 0..w {
-                        let mut cover = 0.0;
-                        for s in 0..16 {
-                            let px = f64::from(x) + (f64::from(s % 4) + 0.5) / 4.0;
-                            let py = f64::from(y) + (f64::from(s / 4) + 0.5) / 4.0;
-                            if (px - c.cx).hypot(py - c.cy) <= c.r {
-                                cover += 1.0 / 16.0;
-                            }
-                        }
-                        let bg = 0.5 + 0.3 * ((x as f64 * 0.1 + i as f64).sin());
-                        let v = (1.0 - cover) * bg + cover * 0.03;
-                        img.set(x, y, [v as f32; 3]);
-                    }
-                }
-                img
-            })
-            .collect()
-    }
-
-    #[test]
-    fn the_outline_is_found_to_a_tenth_of_a_pixel() {
-        let truth = Circle { cx: 61.3, cy: 47.8, r: 21.7 };
-        let frames = disc_frames(truth, 120, 100, 4);
-        let rough = Circle { cx: 58.0, cy: 50.0, r: 19.0 };
-        let Outline { circle: fit, rms, .. } = fit_outline(&frames, &rough).unwrap();
-        assert!((fit.cx - truth.cx).abs() < 0.1 && (fit.cy - truth.cy).abs() < 0.1, "{fit:?}");
-        assert!((fit.r - truth.r).abs() < 0.15, "{fit:?}");
-        assert!(rms < 0.3, "{rms}");
-        assert!(fit.iou(&truth) > 0.99);
-    }
-
-    /// Outline points of the sphere seen as the cone (`axis`, `alpha`) by a 640 × 480 camera
-    /// of focal length 500 px.
-    fn cone_points(axis: Vec3, alpha: f64, count: usize) -> Vec<(f64, f64)> {
-        // An orthonormal frame (u, v) around the axis, by cross products.
-        let u = axis.cross(&Vec3::y()).normalize();
-        let v = axis.cross(&u);
-        (0..count)
-            .map(|i| {
-                let t = i as f64 / count as f64 * std::f64::consts::TAU;
-                let d: Vec3 = alpha.cos() * axis + alpha.sin() * (t.cos() * u + t.sin() * v);
-                // Back to pixels: x − W/2 = f d_x / (−d_z), H/2 − y = f d_y / (−d_z).
-                (320.0 + 500.0 * d[0] / -d[2], 240.0 - 500.0 * d[1] / -d[2])
-            })
-            .collect()
-    }
-
-    const CAM: CameraModel = CameraModel { width: 640, height: 480, focal_px: Some(500.0) };
-
-    #[test]
-    fn the_cone_through_a_spheres_outline_is_the_sphere() {
-        // Edge rays of a sphere seen off axis: the cone fit gives back its centre and radius.
-        let axis = Vec3::new(0.35, -0.2, -1.0).normalize();
-        let alpha = 0.08f64;
-        let points = cone_points(axis, alpha, 90);
-        let cone = fit_cone(&points, &CAM).unwrap();
-        assert!(cone.axis.dot(&axis) > 1.0 - 1e-10, "{cone:?}");
-        assert!((cone.alpha - alpha).abs() < 1e-9, "{cone:?}");
-        assert_eq!(fit_cone(&points, &CameraModel { focal_px: None, ..CAM }), None);
-    }
-
-    /// The points pushed outwards (from their mean) by `push` pixels where they lie within 40°
-    /// of straight down in the image, as a contact shadow pushes the edge found.
-    fn with_contact(points: &[(f64, f64)], push: f64) -> Vec<(f64, f64)> {
-        let n = points.len() as f64;
-        let (mx, my) = (points.iter().map(|p| p.0).sum::<f64>() / n, points.iter().map(|p| p.1).sum::<f64>() / n);
-        points
-            .iter()
-            .map(|&(x, y)| {
-                let (dx, dy) = (x - mx, y - my);
-                let len = dx.hypot(dy);
-                if dy / len > 40f64.to_radians().cos() {
-                    (x + push * dx / len, y + push * dy / len)
-                } else {
-                    (x, y)
-                }
-            })
-            .collect()
-    }
-
-    #[test]
-    fn the_arc_where_the_ball_meets_its_support_is_left_out_of_the_sphere() {
-        // Far off axis the outline is an ellipse whose long axis ends lie 2 px outside any
-        // circle: the exact cone model keeps every point of a clean outline.
-        let axis = Vec3::new(0.5, -0.3, -1.0).normalize();
-        let alpha = 0.1f64;
-        let clean = cone_points(axis, alpha, 180);
-        let outline = |points: Vec<(f64, f64)>| {
-            let circle = kasa(&points).unwrap();
-            Outline { circle, rms: 0.0, points }
-        };
-        let (_, cone) = sphere_of(&outline(clean.clone()), &CAM);
-        let cone = cone.unwrap();
-        assert!(cone.axis.dot(&axis) > 1.0 - 1e-10 && (cone.alpha - alpha).abs() < 1e-9, "{cone:?}");
-        // With the bottom 80° pushed out by 1.5 px the plain fit moves by about a pixel; the
-        // sphere without the contact arc stays within a twentieth of one.
-        let pushed = with_contact(&clean, 1.5);
-        let angle_px = |c: &Cone| c.axis.dot(&axis).clamp(-1.0, 1.0).acos() * 500.0;
-        let plain = fit_cone(&pushed, &CAM).unwrap();
-        assert!(angle_px(&plain) > 0.4, "the contact moves the plain fit by {} px", angle_px(&plain));
-        let (_, cone) = sphere_of(&outline(pushed), &CAM);
-        let cone = cone.unwrap();
-        assert!(angle_px(&cone) < 0.05, "{} px", angle_px(&cone));
-        assert!((cone.alpha - alpha).abs() * 500.0 < 0.05, "{cone:?}");
-        // Without a focal length the circle is the model: a circle's outline with its contact.
-        let truth = Circle { cx: 200.0, cy: 150.0, r: 40.0 };
-        let ring: Vec<(f64, f64)> = (0..180)
-            .map(|i| {
-                let t = i as f64 / 180.0 * std::f64::consts::TAU;
-                (truth.cx + truth.r * t.cos(), truth.cy + truth.r * t.sin())
-            })
-            .collect();
-        let pushed = with_contact(&ring, 1.5);
-        let plain = kasa(&pushed).unwrap();
-        assert!((plain.cy - truth.cy).abs() > 0.4, "{plain:?}");
-        let ortho = CameraModel { focal_px: None, ..CAM };
-        let (circle, none) = sphere_of(&outline(pushed), &ortho);
-        assert!(none.is_none());
-        assert!(
-            (circle.cx - truth.cx).hypot(circle.cy - truth.cy) < 0.05 && (circle.r - truth.r).abs() < 0.05,
-            "{circle:?}"
-        );
-    }
-
-    #[test]
-    fn a_flat_window_has_no_outline() {
-        let frames: Vec<LinearImage> = (0..3)
-            .map(|_| {
-                let mut f = LinearImage::new(80, 80);
-                f.data.iter_mut().for_each(|x| *x = 0.4);
-                f
-            })
-            .collect();
-        assert_eq!(fit_outline(&frames, &Circle { cx: 40.0, cy: 40.0, r: 15.0 }), None);
-    }
-}
+mod tests;
