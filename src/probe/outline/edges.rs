@@ -31,27 +31,9 @@ pub(super) enum Polarity {
 /// Edge points of a statistic image around `c`: along each ray, the sub-pixel radius of the
 /// first strong derivative of the outline's sign ([`Polarity`]) between 0.7 r and 1.3 r.
 pub(super) fn edge_points(v: &[f32], w: usize, h: usize, c: &Circle, polarity: Polarity) -> Vec<(f64, f64)> {
-    const RAYS: usize = 180;
     let steps = ((0.6 * c.r) / 0.25).ceil().max(8.0) as usize;
-    let profiles: Vec<(f64, f64, Vec<f64>)> = (0..RAYS)
-        .map(|i| {
-            let a = i as f64 / RAYS as f64 * std::f64::consts::TAU;
-            let (dx, dy) = (a.cos(), a.sin());
-            let prof: Vec<f64> = (0..=steps)
-                .map(|s| {
-                    let rr = c.r * (0.7 + 0.6 * s as f64 / steps as f64);
-                    bilinear(v, w, h, c.cx + rr * dx, c.cy + rr * dy)
-                })
-                .collect();
-            (dx, dy, prof.windows(2).map(|p| p[1] - p[0]).collect())
-        })
-        .collect();
-    let (mut pos, mut neg) = (0.0, 0.0);
-    for (_, _, d) in &profiles {
-        pos += d.iter().cloned().fold(0.0, f64::max);
-        neg += d.iter().cloned().fold(0.0, f64::min).abs();
-    }
-    let dominant = if pos >= neg { 1.0 } else { -1.0 };
+    let profiles = radial_derivatives(v, w, h, c, steps, |s| c.r * (0.7 + 0.6 * s as f64 / steps as f64));
+    let dominant = dominant_sign(&profiles);
     let dr = 0.6 * c.r / steps as f64;
     profiles
         .iter()
@@ -80,6 +62,40 @@ pub(super) fn edge_points(v: &[f32], w: usize, h: usize, c: &Circle, polarity: P
             Some((c.cx + rr * dx, c.cy + rr * dy))
         })
         .collect()
+}
+
+/// Rays sampled around `c`: per ray its direction and the differences between the luminance
+/// of `v` at the `steps + 1` radii `radius(0..=steps)`.
+fn radial_derivatives(
+    v: &[f32],
+    w: usize,
+    h: usize,
+    c: &Circle,
+    steps: usize,
+    radius: impl Fn(usize) -> f64,
+) -> Vec<(f64, f64, Vec<f64>)> {
+    const RAYS: usize = 180;
+    (0..RAYS)
+        .map(|i| {
+            let a = i as f64 / RAYS as f64 * std::f64::consts::TAU;
+            let (dx, dy) = (a.cos(), a.sin());
+            let prof: Vec<f64> =
+                (0..=steps).map(|s| bilinear(v, w, h, c.cx + radius(s) * dx, c.cy + radius(s) * dy)).collect();
+            (dx, dy, prof.windows(2).map(|p| p[1] - p[0]).collect())
+        })
+        .collect()
+}
+
+/// The sign that carries the larger summed extreme derivative over the rays.
+fn dominant_sign(profiles: &[(f64, f64, Vec<f64>)]) -> f64 {
+    let (pos, neg) = profiles.iter().fold((0.0, 0.0), |(p, n), (_, _, d)| {
+        (p + d.iter().cloned().fold(0.0, f64::max), n - d.iter().cloned().fold(0.0, f64::min))
+    });
+    if pos >= neg {
+        1.0
+    } else {
+        -1.0
+    }
 }
 
 /// The sign of a ray's largest derivative.
@@ -111,26 +127,11 @@ pub(super) fn snapped_points(
     window: f64,
     polarity: Polarity,
 ) -> Vec<(f64, f64)> {
-    const RAYS: usize = 180;
     const STEP_PX: f64 = 0.25;
     let steps = (2.0 * window / STEP_PX).ceil() as usize;
     let r0 = c.r - window;
-    let profiles: Vec<(f64, f64, Vec<f64>)> = (0..RAYS)
-        .map(|i| {
-            let a = i as f64 / RAYS as f64 * std::f64::consts::TAU;
-            let (dx, dy) = (a.cos(), a.sin());
-            let prof: Vec<f64> = (0..=steps)
-                .map(|s| {
-                    bilinear(v, w, h, c.cx + (r0 + s as f64 * STEP_PX) * dx, c.cy + (r0 + s as f64 * STEP_PX) * dy)
-                })
-                .collect();
-            (dx, dy, prof.windows(2).map(|p| p[1] - p[0]).collect::<Vec<f64>>())
-        })
-        .collect();
-    let (pos, neg) = profiles.iter().fold((0.0, 0.0), |(p, n), (_, _, d)| {
-        (p + d.iter().cloned().fold(0.0, f64::max), n - d.iter().cloned().fold(0.0, f64::min))
-    });
-    let dominant = if pos >= neg { 1.0 } else { -1.0 };
+    let profiles = radial_derivatives(v, w, h, c, steps, |s| r0 + s as f64 * STEP_PX);
+    let dominant = dominant_sign(&profiles);
     let profiles: Vec<(f64, f64, Vec<f64>)> = profiles
         .into_iter()
         .map(|(dx, dy, d)| {
