@@ -33,35 +33,56 @@ pub(super) enum Polarity {
 pub(super) fn edge_points(v: &[f32], w: usize, h: usize, c: &Circle, polarity: Polarity) -> Vec<(f64, f64)> {
     let steps = ((0.6 * c.r) / 0.25).ceil().max(8.0) as usize;
     let profiles = radial_derivatives(v, w, h, c, steps, |s| c.r * (0.7 + 0.6 * s as f64 / steps as f64));
-    let dominant = dominant_sign(&profiles);
     let dr = 0.6 * c.r / steps as f64;
-    profiles
+    signed(profiles, polarity)
         .iter()
         .filter_map(|(dx, dy, d)| {
-            let sign = match polarity {
-                Polarity::Dominant => dominant,
-                Polarity::PerRay => ray_sign(d),
-            };
-            let (_, peak) = d.iter().enumerate().map(|(k, &x)| (k, sign * x)).max_by(|a, b| a.1.total_cmp(&b.1))?;
+            let peak = d.iter().cloned().max_by(f64::total_cmp)?;
             if peak <= 0.0 {
                 return None;
             }
             // The first local maximum from the inside that reaches 40 % of the ray's largest: the
             // ball's own edge, not a stronger one further out (its contact shadow's on the table).
-            let at = |k: usize| sign * d[k];
-            let k = (0..d.len()).find(|&k| {
-                at(k) >= 0.4 * peak && (k == 0 || at(k) >= at(k - 1)) && (k + 1 == d.len() || at(k) >= at(k + 1))
-            })?;
-            let best = at(k);
-            let (l, r) =
-                (if k > 0 { sign * d[k - 1] } else { best }, if k + 1 < d.len() { sign * d[k + 1] } else { best });
-            let den = l - 2.0 * best + r;
-            let off = if den < 0.0 { (0.5 * (l - r) / den).clamp(-0.5, 0.5) } else { 0.0 };
+            let k = (0..d.len()).find(|&k| d[k] >= 0.4 * peak && is_local_max(d, k))?;
             // Derivative k sits between samples k and k + 1.
-            let rr = c.r * 0.7 + (k as f64 + 0.5 + off) * dr;
+            let rr = c.r * 0.7 + (k as f64 + 0.5 + peak_offset(d, k)) * dr;
             Some((c.cx + rr * dx, c.cy + rr * dy))
         })
         .collect()
+}
+
+/// The profiles' derivatives times the outline's sign ([`Polarity`]), so that the outline's
+/// edge is a positive peak.
+fn signed(profiles: Vec<(f64, f64, Vec<f64>)>, polarity: Polarity) -> Vec<(f64, f64, Vec<f64>)> {
+    let dominant = dominant_sign(&profiles);
+    profiles
+        .into_iter()
+        .map(|(dx, dy, d)| {
+            let sign = match polarity {
+                Polarity::Dominant => dominant,
+                Polarity::PerRay => ray_sign(&d),
+            };
+            (dx, dy, d.iter().map(|x| sign * x).collect())
+        })
+        .collect()
+}
+
+/// Whether `d[k]` is at least its neighbours.
+fn is_local_max(d: &[f64], k: usize) -> bool {
+    (k == 0 || d[k] >= d[k - 1]) && (k + 1 == d.len() || d[k] >= d[k + 1])
+}
+
+/// The sub-sample offset (within ±½) of the parabola through `d[k − 1]`, `d[k]`, `d[k + 1]`
+/// (a missing neighbour taken as `d[k]`); 0 where it does not open downwards.
+fn peak_offset(d: &[f64], k: usize) -> f64 {
+    let m = d[k];
+    let (l, r) = (if k > 0 { d[k - 1] } else { m }, if k + 1 < d.len() { d[k + 1] } else { m });
+    let den = l - 2.0 * m + r;
+    if den < 0.0 {
+        (0.5 * (l - r) / den).clamp(-0.5, 0.5)
+    } else {
+        0.0
+    }
 }
 
 /// Rays sampled around `c`: per ray its direction and the differences between the luminance
@@ -131,16 +152,9 @@ pub(super) fn snapped_points(
     let steps = (2.0 * window / STEP_PX).ceil() as usize;
     let r0 = c.r - window;
     let profiles = radial_derivatives(v, w, h, c, steps, |s| r0 + s as f64 * STEP_PX);
-    let dominant = dominant_sign(&profiles);
-    let profiles: Vec<(f64, f64, Vec<f64>)> = profiles
+    let profiles: Vec<(f64, f64, Vec<f64>)> = signed(profiles, polarity)
         .into_iter()
-        .map(|(dx, dy, d)| {
-            let sign = match polarity {
-                Polarity::Dominant => dominant,
-                Polarity::PerRay => ray_sign(&d),
-            };
-            (dx, dy, d.iter().map(|x| (sign * x).max(0.0)).collect())
-        })
+        .map(|(dx, dy, d)| (dx, dy, d.iter().map(|x| x.max(0.0)).collect()))
         .collect();
     let mut strongest: Vec<f64> = profiles.iter().map(|(_, _, d)| d.iter().cloned().fold(0.0, f64::max)).collect();
     strongest.sort_by(f64::total_cmp);
@@ -151,15 +165,8 @@ pub(super) fn snapped_points(
     profiles
         .iter()
         .filter_map(|(dx, dy, d)| {
-            let n = d.len();
-            let peaks =
-                (0..n).filter(|&k| d[k] >= floor && (k == 0 || d[k] >= d[k - 1]) && (k + 1 == n || d[k] >= d[k + 1]));
-            let radius = |k: usize| {
-                let (l, m, r) = (if k > 0 { d[k - 1] } else { d[k] }, d[k], if k + 1 < n { d[k + 1] } else { d[k] });
-                let den = l - 2.0 * m + r;
-                let off = if den < 0.0 { (0.5 * (l - r) / den).clamp(-0.5, 0.5) } else { 0.0 };
-                r0 + (k as f64 + 0.5 + off) * STEP_PX
-            };
+            let peaks = (0..d.len()).filter(|&k| d[k] >= floor && is_local_max(d, k));
+            let radius = |k: usize| r0 + (k as f64 + 0.5 + peak_offset(d, k)) * STEP_PX;
             let rr = peaks.map(radius).min_by(|a, b| (a - c.r).abs().total_cmp(&(b - c.r).abs()))?;
             Some((c.cx + rr * dx, c.cy + rr * dy))
         })
