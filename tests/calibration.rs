@@ -104,7 +104,7 @@ fn a_synthetic_sweep_calibrates_its_ball_and_relights_synthetic_lights() {
     assert_eq!(ball.lights.len(), 28);
     // The sweep lit the ball from the walls in front, above the table: the lit region holds
     // every capture's direction and none from below the table or behind the backdrop, and a
-    // map is cut to it.
+    // map is kept whole in it and fades out over the reach margin past it.
     use probelight::probe::light_estimate::in_region;
     assert!(!ball.region.is_empty(), "the lit region is bounded");
     assert!(ball.lights.iter().all(|l| in_region(&ball.region, l.direction)));
@@ -115,7 +115,16 @@ fn a_synthetic_sweep_calibrates_its_ball_and_relights_synthetic_lights() {
     let set = probelight::probe::directions::DirectionSet::fibonacci(512);
     let (cut, kept) = ball.covered(&set, &vec![[1.0f32; 3]; set.len()]);
     assert!(kept > 0.05 && kept < 0.5, "a uniform map keeps {kept} of its power");
-    assert!(set.dirs.iter().zip(&cut).all(|(d, r)| in_region(&ball.region, *d) || r[0] == 0.0));
+    let margin = ball.reach_margin();
+    for (d, r) in set.dirs.iter().zip(&cut) {
+        if in_region(&ball.region, *d) {
+            assert_eq!(r[0], 1.0, "{d:?} lies in the lit region");
+        } else if !probelight::probe::light_estimate::near_region(&ball.region, *d, margin) {
+            assert_eq!(r[0], 0.0, "{d:?} lies past the reach margin");
+        } else {
+            assert!(r[0] < 1.0, "{d:?} lies past the lit region: {}", r[0]);
+        }
+    }
 
     // The `.lp` file lists every capture with a unit direction.
     let lp = tmp.path().join("s.lp");

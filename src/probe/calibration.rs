@@ -5,7 +5,7 @@ use super::ball_preset::BallPreset;
 use super::brdf::{fresnel_dielectric, Material, Specular, Vec3};
 use super::calibrate::VARNISH_F0;
 use super::directions::DirectionSet;
-use super::light_estimate::{in_region, median_of, near_region};
+use super::light_estimate::{angle_past_region, median_of, near_region};
 use serde::{Deserialize, Serialize};
 
 /// One capture's light as the fit sees it (camera space: +X right, +Y up, +Z towards the camera).
@@ -86,9 +86,18 @@ impl Calibration {
         fresnel_dielectric(1.0, self.ior)
     }
 
-    /// `radiance` (on `set`) cut to the lit region (`region`; a calibration older than it
-    /// falls back to its coverage of the nearest calibration direction), and the share of its
-    /// power kept.
+    /// `radiance` (on `set`) weighted by how surely the sweep lit the ball from each direction,
+    /// and the share of its power kept: 1 in the lit region (`region`), fading linearly to 0 at
+    /// [`Self::reach_margin`] past it, `w(d) = clamp(1 − θ(d)/margin, 0, 1)` with `θ(d)` the
+    /// angle by which `d` lies outside the region ([`angle_past_region`]). A calibration older
+    /// than the region falls back to its coverage of the nearest calibration direction.
+    ///
+    /// Why a fade: the region is the hull of the lights' centres, and the lights reached
+    /// further, so the edge of what lit the ball lies somewhere in the margin. On the texture
+    /// sweep the hull missed 90 of the 513 directions the table and backdrop leave open. A hard
+    /// cut 0–10° past the hull moved one map's relit target between 31.5 and 45.7 dB, as a
+    /// bright part of the map fell in or out. Over two maps on five synthetic sweeps the fade
+    /// beat the cut at the hull by 2.6 dB on average (docs/rendered-probes.md).
     pub fn covered(&self, set: &DirectionSet, radiance: &[[f32; 3]]) -> (Vec<[f32; 3]>, f64) {
         match self.region_weights(set) {
             Some(weights) => weighted(radiance, &weights),
@@ -143,7 +152,13 @@ impl Calibration {
     /// Per direction of `set`, 1 inside the lit region, 0 outside; `None` when nothing bounds it.
     fn region_weights(&self, set: &DirectionSet) -> Option<Vec<f32>> {
         if !self.region.is_empty() {
-            Some(set.dirs.iter().map(|&d| if in_region(&self.region, d) { 1.0 } else { 0.0 }).collect())
+            let margin = self.reach_margin();
+            Some(
+                set.dirs
+                    .iter()
+                    .map(|&d| (1.0 - angle_past_region(&self.region, d) / margin).clamp(0.0, 1.0) as f32)
+                    .collect(),
+            )
         } else if self.coverage.len() == self.directions && !self.coverage.is_empty() {
             let own = DirectionSet::fibonacci(self.directions);
             Some(set.dirs.iter().map(|&d| self.coverage[own.nearest(d)]).collect())
@@ -270,7 +285,8 @@ mod tests {
         let (kept_light, kept) = cal.reached(&set, &light(dir(-7.0, 0.0), 25.0));
         assert!(kept > 0.2 && kept < 0.8, "kept {kept}");
         assert!((power(&kept_light, &set) - kept).abs() < 1e-3);
-        // Environment maps are cut to the hull itself: the same broad light loses more there.
+        // Environment maps fade out over the margin past the hull: the same broad light loses
+        // more there.
         let (_, in_hull) = cal.covered(&set, &light(dir(-7.0, 0.0), 25.0));
         assert!(in_hull < kept, "{in_hull} against {kept}");
         // A dome of 12 point lights, each held out in turn: the light it gave lies outside its
@@ -284,5 +300,34 @@ mod tests {
         // A calibration with no region cuts nothing.
         let whole = Calibration { region: Vec::new(), ..cal };
         assert_eq!(whole.reached(&set, &light(dir(-60.0, 0.0), 3.0)).1, 1.0);
+    }
+
+    #[test]
+    fn an_environment_map_fades_out_over_the_reach_margin_past_the_lit_region() {
+        let cal = swept();
+        let set = DirectionSet::fibonacci(4096);
+        let uniform = vec![[1.0f32; 3]; set.len()];
+        let (weights, kept) = cal.covered(&set, &uniform);
+        let weight = |d: Vec3| weights[set.nearest(d)][0];
+        // Inside the hull of the light centres: all of it.
+        for d in [dir(40.0, 0.0), dir(20.0, 60.0), dir(75.0, -30.0)] {
+            assert!((weight(d) - 1.0).abs() < 1e-6, "{d:?}: {}", weight(d));
+        }
+        // Down through the lowest centres (5° above the horizon) and on under the table: the
+        // weight falls steadily, about half at 5° past the hull, nothing from 10° past it.
+        let down: Vec<f32> = (0..=40).map(|k| weight(dir(15.0 - 0.75 * k as f64, 0.0))).collect();
+        assert!(down.windows(2).all(|w| w[1] <= w[0] + 1e-6), "{down:?}");
+        let at = |e: f64| weight(dir(e, 0.0));
+        assert!(at(0.0) > 0.3 && at(0.0) < 0.7, "5° past the hull: {}", at(0.0));
+        assert!(at(-3.0) > 0.0 && at(-3.0) < at(0.0), "8° past the hull: {}", at(-3.0));
+        assert_eq!(at(-7.0), 0.0);
+        assert_eq!(at(-12.0), 0.0);
+        assert_eq!(weight(dir(30.0, 180.0)), 0.0);
+        // The share kept is the weights' mean power: more than the hull's own share of the sphere,
+        // less than the reach's.
+        let (_, reach) = cal.reached(&set, &uniform);
+        let hull = set.dirs.iter().filter(|&&d| crate::probe::light_estimate::in_region(&cal.region, d)).count() as f64
+            / set.len() as f64;
+        assert!(kept > hull && kept < reach, "hull {hull}, fade {kept}, reach {reach}");
     }
 }

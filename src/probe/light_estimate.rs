@@ -41,6 +41,13 @@ pub fn near_region(normals: &[Vec3], d: Vec3, margin: f64) -> bool {
     normals.iter().all(|n| d.dot(n) >= -slack)
 }
 
+/// How far `d` lies outside the region bounded by `normals` ([`lit_region`]), radians: the
+/// largest `asin(−d·n)` over its bounding great circles, negative inside (then minus the
+/// distance to the nearest of them); `−π/2` for the whole sphere (no normals).
+pub fn angle_past_region(normals: &[Vec3], d: Vec3) -> f64 {
+    normals.iter().map(|n| -d.dot(n)).fold(-1.0f64, f64::max).clamp(-1.0, 1.0).asin()
+}
+
 pub(crate) fn median_of(v: &[f64]) -> f64 {
     let mut s = v.to_vec();
     s.sort_by(f64::total_cmp);

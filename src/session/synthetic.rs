@@ -58,7 +58,8 @@ pub fn solve_at_power(
 
 /// A synthetic probe: the calibrated ball under `radiance` (unit power, on `set`) as the camera
 /// sees it. With `weigh`, the light is weighted by where the sweep lit the ball from (light from
-/// elsewhere is blocked, by the table for one, or was never captured), and what remains is
+/// elsewhere is blocked, by the table for one, or was never captured; the weight fades out past
+/// the lit region, [`crate::probe::calibration::Calibration::covered`]), and what remains is
 /// brought to unit power, the median power the captures' lights brought the ball (by at most
 /// 4×): what an environment map needs, whose light comes from everywhere. A typed light is
 /// rendered as given: the caller cuts it to the wider region the captured lights reached
