@@ -1,10 +1,12 @@
 //! Tests of [`super`]: round trips, crops, previews, damage.
 
 use super::*;
-use crate::base::transfer::srgb_encode;
+use crate::base::transfer::{srgb8_table, srgb_encode};
 use crate::camera::decode::demosaic;
 use crate::camera::sensor_profile::Cfa;
 use crate::rng::Rng;
+use crate::session::frame::FrameError;
+use std::path::PathBuf;
 
 fn raw(w: u32, h: u32, seed: u64) -> RawMosaic {
     let mut rng = Rng::new(seed);

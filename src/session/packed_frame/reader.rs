@@ -1,0 +1,298 @@
+//! Reading a packed frame: the header checked against itself and the file, then rectangles
+//! decoded band by band (CRC-checked, a raw mosaic demosaiced with its neighbour rows), with
+//! the sites at sensor white marked for the clip map.
+
+use super::{Band, Header, Layout, MAGIC, MAX_HEADER, MAX_PIXELS};
+use crate::base::transfer::srgb8_table;
+use crate::base::{LinearImage, Rect};
+use crate::camera::decode::demosaic_window;
+use crate::session::codec::{self, CodecError};
+use crate::session::frame::FrameError;
+use crate::session::frame_preview;
+use std::fs::File;
+use std::io::{self, Read, Seek, SeekFrom};
+use std::path::{Path, PathBuf};
+
+/// A packed frame open for reads of rectangles inside its stored regions.
+pub struct PackedReader {
+    path: PathBuf,
+    file: File,
+    pub header: Header,
+    data_offset: u64,
+    /// The last decoded band: (region, band) and its samples; training reads bands of its own
+    /// height, so neighbouring reads share bands. (The rows a read gathers from it are not kept:
+    /// 272 readers kept 5.6 MB of them at 2592 wide.)
+    cache: Option<((usize, usize), Vec<u16>)>,
+}
+
+impl PackedReader {
+    /// Opens a frame; `crc` is the header's CRC from the log (`None`: not checked).
+    pub fn open(path: &Path, crc: Option<u32>) -> Result<Self, FrameError> {
+        let io_err = |source| FrameError::Io { path: path.to_owned(), source };
+        let fmt_err = |why: String| FrameError::Format { path: path.to_owned(), why };
+        let mut file = File::open(path).map_err(io_err)?;
+        let len = file.seek(SeekFrom::End(0)).map_err(io_err)?;
+        file.seek(SeekFrom::Start(0)).map_err(io_err)?;
+        let mut head = [0u8; 12];
+        file.read_exact(&mut head).map_err(|_| fmt_err("shorter than its header".into()))?;
+        if &head[..8] != MAGIC {
+            return Err(fmt_err("not a probelight frame (no PLFRAME1 mark)".into()));
+        }
+        let hlen = u32::from_le_bytes([head[8], head[9], head[10], head[11]]);
+        if hlen > MAX_HEADER || u64::from(hlen) + 16 > len {
+            return Err(fmt_err(format!("header length {hlen} does not fit the file of {len} bytes (truncated?)")));
+        }
+        let mut json = vec![0u8; hlen as usize + 4];
+        file.read_exact(&mut json).map_err(io_err)?;
+        let stored = u32::from_le_bytes([
+            json[hlen as usize],
+            json[hlen as usize + 1],
+            json[hlen as usize + 2],
+            json[hlen as usize + 3],
+        ]);
+        json.truncate(hlen as usize);
+        let got = crc32fast::hash(&json);
+        if got != stored || crc.is_some_and(|c| c != got) {
+            return Err(FrameError::Checksum { path: path.to_owned(), row0: 0, row1: 0 });
+        }
+        let header: Header = serde_json::from_slice(&json).map_err(|e| fmt_err(format!("bad header: {e}")))?;
+        let data_offset = 12 + u64::from(hlen) + 4;
+        validate(&header, len - data_offset).map_err(fmt_err)?;
+        Ok(PackedReader { path: path.to_owned(), file, header, data_offset, cache: None })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Reads rows `y0..y1`, columns `x0..x0+w`, as linear RGB into `out` (w × rows × 3). The
+    /// rectangle must lie inside one stored region.
+    pub fn read_rows(&mut self, y0: u32, y1: u32, x0: u32, w: u32, out: &mut [f32]) -> Result<(), FrameError> {
+        self.read_rows_clipped(y0, y1, x0, w, out, None)
+    }
+
+    /// As [`PackedReader::read_rows`], marking in `clipped` the pixels the sensor clipped (see
+    /// [`super::frame::FrameReader::read_rows_clipped`]).
+    pub fn read_rows_clipped(
+        &mut self,
+        y0: u32,
+        y1: u32,
+        x0: u32,
+        w: u32,
+        out: &mut [f32],
+        clipped: Option<&mut [u8]>,
+    ) -> Result<(), FrameError> {
+        let want = Rect { x: x0, y: y0, w, h: y1 - y0 };
+        assert_eq!(out.len(), want.w as usize * want.h as usize * 3);
+        let Some(ri) = self.header.regions.iter().position(|r| contains(&r.rect, &want)) else {
+            return Err(FrameError::NotStored {
+                path: self.path.clone(),
+                rect: want,
+                stored: self.header.regions.iter().map(|r| r.rect).collect(),
+            });
+        };
+        let rect = self.header.regions[ri].rect;
+        match self.header.layout.clone() {
+            layout @ (Layout::Rgb { .. } | Layout::Srgb8) => {
+                let mut window = Vec::new();
+                self.samples(ri, y0, y1, &mut window)?;
+                let row_len = rect.w as usize * 3;
+                let rows = out.chunks_exact_mut(w as usize * 3).enumerate();
+                let src = |r: usize| &window[r * row_len + (x0 - rect.x) as usize * 3..][..w as usize * 3];
+                if let Layout::Rgb { bits } = layout {
+                    let scale = 1.0 / ((1u32 << bits) - 1) as f32;
+                    for (r, dst) in rows {
+                        dst.iter_mut().zip(src(r)).for_each(|(d, &s)| *d = f32::from(s) * scale);
+                    }
+                } else {
+                    let table = srgb8_table();
+                    for (r, dst) in rows {
+                        dst.iter_mut().zip(src(r)).for_each(|(d, &s)| *d = table[usize::from(s).min(255)]);
+                    }
+                }
+                if let Some(clipped) = clipped {
+                    crate::session::frame::mark_clipped(out, clipped);
+                }
+            }
+            Layout::Bayer { profile, gains } => {
+                // The rows a demosaic reads: one beyond each side, inside the region.
+                let ya = y0.saturating_sub(1).max(rect.y);
+                let yb = (y1 + 1).min(rect.y + rect.h);
+                let mut window = Vec::new();
+                self.samples(ri, ya, yb, &mut window)?;
+                let win = Rect { x: rect.x, y: ya, w: rect.w, h: yb - ya };
+                demosaic_window(&window, win, want, &profile, gains, out);
+                if let Some(clipped) = clipped {
+                    mark_clipped_sites(&window, win, want, profile.white_level, clipped);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The samples of rows `y0..y1` of region `ri`, all its columns, into `out`.
+    fn samples(&mut self, ri: usize, y0: u32, y1: u32, out: &mut Vec<u16>) -> Result<(), FrameError> {
+        let rect = self.header.regions[ri].rect;
+        let lay = self.header.layout.codec(rect.w);
+        out.clear();
+        let band_rows = self.header.band_rows;
+        let (b0, b1) = ((y0 - rect.y) / band_rows, (y1 - rect.y).div_ceil(band_rows));
+        for b in b0..b1 {
+            let band_y0 = rect.y + b * band_rows;
+            let rows = band_rows.min(rect.y + rect.h - band_y0);
+            let decoded = self.band(ri, b as usize, rows, &lay)?;
+            let from = y0.max(band_y0) - band_y0;
+            let to = y1.min(band_y0 + rows) - band_y0;
+            out.extend_from_slice(&decoded[from as usize * lay.row_len..to as usize * lay.row_len]);
+        }
+        Ok(())
+    }
+
+    /// Band `b` of region `ri`, decoded (from the cache when it was the last one).
+    fn band(&mut self, ri: usize, b: usize, rows: u32, lay: &codec::Layout) -> Result<&[u16], FrameError> {
+        if self.cache.as_ref().is_none_or(|(key, _)| *key != (ri, b)) {
+            let band = self.header.regions[ri].bands[b];
+            // Read, checked and decoded, then let go: only the decoded band is kept.
+            let rect = self.header.regions[ri].rect;
+            let row0 = rect.y + b as u32 * self.header.band_rows;
+            let bytes = self.band_bytes(band).map_err(|e| match e {
+                BandRead::Io(source) => FrameError::Io { path: self.path.clone(), source },
+                BandRead::Crc => FrameError::Checksum { path: self.path.clone(), row0, row1: row0 + rows },
+            })?;
+            let mut samples = self.cache.take().map(|(_, v)| v).unwrap_or_default();
+            samples.resize(rows as usize * lay.row_len, 0);
+            codec::decode(&bytes, lay, &mut samples).map_err(|e: CodecError| FrameError::Format {
+                path: self.path.clone(),
+                why: format!("rows {row0}..{}: {e}", row0 + rows),
+            })?;
+            self.cache = Some(((ri, b), samples));
+        }
+        Ok(self.cache.as_ref().map(|(_, v)| v.as_slice()).unwrap_or(&[]))
+    }
+
+    /// A band's bytes, checked against its CRC.
+    fn band_bytes(&mut self, band: Band) -> Result<Vec<u8>, BandRead> {
+        let mut bytes = vec![0u8; band.len as usize];
+        self.file.seek(SeekFrom::Start(self.data_offset + band.offset)).map_err(BandRead::Io)?;
+        self.file.read_exact(&mut bytes).map_err(BandRead::Io)?;
+        if crc32fast::hash(&bytes) != band.crc {
+            return Err(BandRead::Crc);
+        }
+        Ok(bytes)
+    }
+
+    fn damaged(&self, e: BandRead, what: &str) -> FrameError {
+        match e {
+            BandRead::Io(source) => FrameError::Io { path: self.path.clone(), source },
+            BandRead::Crc => FrameError::Format { path: self.path.clone(), why: format!("{what} fails its checksum") },
+        }
+    }
+
+    /// The whole frame: its stored regions, and elsewhere its preview (black without one).
+    pub fn read_all(&mut self) -> Result<LinearImage, FrameError> {
+        let (width, height) = (self.header.width, self.header.height);
+        let mut img = match self.header.preview {
+            Some(p) => {
+                let (pw, ph) = frame_preview::size(width, height, p.scale);
+                let lay = codec::Layout { bits: 8, row_len: pw as usize * 3, left: 3, up: 1 };
+                let bytes = self.band_bytes(p.band).map_err(|e| self.damaged(e, "the preview"))?;
+                let mut codes = vec![0u16; lay.row_len * ph as usize];
+                codec::decode(&bytes, &lay, &mut codes)
+                    .map_err(|e| FrameError::Format { path: self.path.clone(), why: format!("the preview: {e}") })?;
+                frame_preview::expand(&codes, width, height, p.scale)
+            }
+            None => LinearImage::new(width, height),
+        };
+        let rects: Vec<Rect> = self.header.regions.iter().map(|r| r.rect).collect();
+        for r in rects {
+            let mut px = vec![0.0f32; r.w as usize * r.h as usize * 3];
+            self.read_rows(r.y, r.y + r.h, r.x, r.w, &mut px)?;
+            for (row, src) in px.chunks_exact(r.w as usize * 3).enumerate() {
+                let start = ((r.y as usize + row) * img.width as usize + r.x as usize) * 3;
+                img.data[start..start + src.len()].copy_from_slice(src);
+            }
+        }
+        Ok(img)
+    }
+}
+
+/// Why a band could not be read.
+enum BandRead {
+    Io(io::Error),
+    Crc,
+}
+
+fn contains(outer: &Rect, inner: &Rect) -> bool {
+    inner.x >= outer.x
+        && inner.y >= outer.y
+        && inner.x + inner.w <= outer.x + outer.w
+        && inner.y + inner.h <= outer.y + outer.h
+}
+
+/// Checks a header against itself and the `data_len` bytes that follow it.
+fn validate(h: &Header, data_len: u64) -> Result<(), String> {
+    let bits = h.layout.bits();
+    if !(1..=16).contains(&bits) {
+        return Err(format!("bit depth {bits} outside 1..16"));
+    }
+    if h.band_rows == 0 {
+        return Err("zero rows a band".into());
+    }
+    if u64::from(h.width) * u64::from(h.height) > MAX_PIXELS {
+        return Err(format!("{}x{} is larger than any sensor", h.width, h.height));
+    }
+    for (i, r) in h.regions.iter().enumerate() {
+        let rect = r.rect;
+        if rect.w == 0
+            || rect.h == 0
+            || u64::from(rect.x) + u64::from(rect.w) > u64::from(h.width)
+            || u64::from(rect.y) + u64::from(rect.h) > u64::from(h.height)
+        {
+            return Err(format!("region {i} ({rect:?}) lies outside the {}x{} frame", h.width, h.height));
+        }
+        if r.bands.len() as u64 != u64::from(rect.h.div_ceil(h.band_rows)) {
+            return Err(format!("region {i} has {} bands for {} rows", r.bands.len(), rect.h));
+        }
+        if let Some(b) = r.bands.iter().find(|b| b.offset + u64::from(b.len) > data_len) {
+            return Err(format!(
+                "region {i}: a band ends at byte {} of {data_len} (truncated?)",
+                b.offset + u64::from(b.len)
+            ));
+        }
+    }
+    if let Some(p) = h.preview {
+        if p.scale == 0 || p.scale > h.width.max(h.height).max(2) {
+            return Err(format!("preview scale {} for a {}x{} frame", p.scale, h.width, h.height));
+        }
+        if p.band.offset + u64::from(p.band.len) > data_len {
+            return Err(format!(
+                "the preview ends at byte {} of {data_len} (truncated?)",
+                p.band.offset + u64::from(p.band.len)
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// `clipped[p]` for each pixel of `want`: all three channels (0b111) when some code of its 3 × 3
+/// neighbourhood inside `win` (the sites its demosaic reads) is at or above `white`, else 0.
+fn mark_clipped_sites(codes: &[u16], win: Rect, want: Rect, white: f64, clipped: &mut [u8]) {
+    // Most windows hold no code at white: one scan for the largest code settles them.
+    if codes.iter().copied().max().is_none_or(|m| f64::from(m) < white) {
+        clipped.iter_mut().for_each(|c| *c = 0);
+        return;
+    }
+    let stride = win.w as usize;
+    let at_white: Vec<bool> = codes.iter().map(|&c| f64::from(c) >= white).collect();
+    for (row, y) in (want.y..want.y + want.h).enumerate() {
+        let (ya, yb) = (y.saturating_sub(1).max(win.y), (y + 2).min(win.y + win.h));
+        for (col, x) in (want.x..want.x + want.w).enumerate() {
+            let (xa, xb) = (x.saturating_sub(1).max(win.x), (x + 2).min(win.x + win.w));
+            let any = (ya..yb).any(|sy| {
+                let base = (sy - win.y) as usize * stride;
+                (xa..xb).any(|sx| at_white[base + (sx - win.x) as usize])
+            });
+            clipped[row * want.w as usize + col] = if any { 0b111 } else { 0 };
+        }
+    }
+}
