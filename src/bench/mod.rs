@@ -67,7 +67,7 @@ pub fn train_three(data: &[f64], m: usize, n: usize, method: PcaMethod, rank: us
     })
 }
 
-/// Read bandwidth in bytes/s over `buf` with `threads` threads (best of [`REPS`]).
+/// Read bandwidth in bytes/s over `buf` with `threads` threads (best of `REPS`).
 pub fn read_bandwidth(buf: &[u64], threads: usize) -> f64 {
     let chunk = buf.len().div_ceil(threads);
     let t = sorted_seconds(REPS, || {

@@ -1,4 +1,4 @@
-//! The serial console: bytes in ([`line`]), commands parsed ([`command`]), one reply line out.
+//! The serial console: bytes in ([`line`](mod@line)), commands parsed ([`command`]), one reply line out.
 //!
 //! Replies are a single line, `ok …` or `err CODE message`; asynchronous events are lines that
 //! start with `evt`. Lines end in CRLF so that picocom and minicom show them right; a script

@@ -44,7 +44,8 @@ pub struct Calibration {
     #[serde(default)]
     pub coverage: Vec<f32>,
     /// The region the sweep lit the ball from, as the normals of its bounding half-spaces
-    /// ([`lit_region`]): environment maps are cut to it. Empty: the whole sphere.
+    /// ([`lit_region`](super::light_estimate::lit_region)): environment maps are weighted by it
+    /// ([`Self::covered`]). Empty: the whole sphere.
     #[serde(default)]
     pub region: Vec<Vec3>,
 }
@@ -105,9 +106,9 @@ impl Calibration {
         }
     }
 
-    /// How far past the lit region ([`lit_region`], the hull of the captures' dominant
+    /// How far past the lit region ([`lit_region`](super::light_estimate::lit_region), the hull of the captures' dominant
     /// directions) the captured lights still reached the ball, radians: the larger of
-    /// [`MIN_REACH_MARGIN_DEG`] (the hull is drawn through the lights' centres, their edges lie
+    /// `MIN_REACH_MARGIN_DEG` (the hull is drawn through the lights' centres, their edges lie
     /// further out) and twice the median angle between a light and its nearest neighbour (a
     /// sparse rig, a dome of a dozen lights, leaves gaps that wide, and a light one spacing past
     /// its outermost ones is still the captures' to relight). The lights' fitted spreads are

@@ -109,7 +109,7 @@ fn save(session: &Session, cal: &SessionCalibration) -> Result<(), SessionError>
     atomic::write_bytes(&path, &bytes).map_err(|e| SessionError::io(&path, e))
 }
 
-/// The ball's outline refined from up to [`OUTLINE_FRAMES`] frames; `None` without a probe box
+/// The ball's outline refined from up to `OUTLINE_FRAMES` frames; `None` without a probe box
 /// or when no consistent outline is found (the captured box is kept then).
 pub fn refine_outline(session: &Session) -> Result<Option<Outline>, SessionError> {
     let m = &session.manifest;

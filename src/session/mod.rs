@@ -42,6 +42,7 @@ pub mod store;
 pub mod sum_rule;
 pub mod synthetic;
 pub mod train;
+pub mod trained;
 pub mod truth;
 pub mod typed_light;
 pub mod warnings;

@@ -42,7 +42,7 @@ const MAX_HEADER: u32 = 1 << 22;
 pub enum Layout {
     /// Interleaved linear RGB, `bits` a sample, relative to white at `2^bits − 1`.
     Rgb { bits: u32 },
-    /// Interleaved 8-bit sRGB codes, decoded by [`srgb8_table`]: what an 8-bit camera gave,
+    /// Interleaved 8-bit sRGB codes, decoded by [`srgb8_table`](crate::base::transfer::srgb8_table): what an 8-bit camera gave,
     /// stored without loss in half the bits of [`Layout::Rgb`].
     Srgb8,
     /// One code a pixel in the sensor's colour filter pattern, turned into RGB by `profile` and

@@ -1,22 +1,21 @@
 //! Relighting a trained session for a novel probe, streaming the factors band by band.
 
-use super::calib::{self, SessionCalibration};
 pub use super::clip_eta::ClipEta;
 use super::clip_map::ClipDamaged;
 pub use super::clip_relight::{ClipMode, ClipRelight, ClipStats};
-use super::factors::{self, FactorMeta};
+use super::factors;
 pub use super::solve::{solve_source, EtaChoice, Solved};
-use super::sum_rule::SumChoice;
 use super::synthetic::typed_light;
 pub use super::synthetic::{envmap_grid, light_cut, solve_at_power, solve_on_ball, synthetic_grid};
+pub use super::trained::Trained;
 pub use super::warnings::{probe_warning, span_warning, LIGHT_CUT_WARNING, OUTSIDE_SPAN_WARNING};
 use super::{Session, SessionError};
 use crate::base::LinearImage;
 use crate::image_io::{self, ImageIoError};
 use crate::probe::{self, ProbeError};
 use crate::solver::factors::{FactorBasis, Relighter, CHANNELS};
-use crate::solver::map::{self, MapOptions, MapWorkspace, SumRule};
-use crate::solver::{ChannelPrior, MapSolution, SolverError};
+use crate::solver::map::SumRule;
+use crate::solver::{MapSolution, SolverError};
 use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -118,113 +117,6 @@ pub enum RelightError {
     BadLight,
     #[error("session {path} has no probe calibration: run `probelight calibrate {path}` (or train it again)")]
     NotCalibrated { path: PathBuf },
-}
-
-/// A trained session, ready to relight.
-#[derive(Clone)]
-pub struct Trained {
-    pub meta: FactorMeta,
-    pub priors: Vec<ChannelPrior>,
-    pub mask: Vec<usize>,
-    pub calibration: Option<SessionCalibration>,
-    /// How pixels that clipped in some captures are relit ([`ClipMode`]; `relight
-    /// --no-clip-aware` is [`ClipMode::Off`]). Without a clip map every mode relights them
-    /// through the factors.
-    pub clip_mode: ClipMode,
-    /// Whether a probe photo keeps `Σλ = 1` ([`sum_rule`]).
-    pub sum_choice: SumChoice,
-    /// The η the clip-aware pass predicts clipped values at ([`ClipEta`]).
-    pub clip_eta_choice: ClipEta,
-}
-
-impl Trained {
-    pub fn load(session: &Session) -> Result<Self, SessionError> {
-        let meta = factors::load_meta(&session.dir)?;
-        let priors = factors::load_priors(&session.dir, &meta)?;
-        let calibration = calib::load(session)?;
-        Ok(Trained {
-            meta,
-            priors,
-            mask: probe::mask_indices(),
-            calibration,
-            clip_mode: ClipMode::default(),
-            sum_choice: SumChoice::default(),
-            clip_eta_choice: ClipEta::default(),
-        })
-    }
-
-    /// The relative η for the clip-aware pass's predictions, `None` for λ's own.
-    pub fn clip_eta(&self) -> Option<f64> {
-        self.clip_eta_choice.resolve(self.meta.clip_eta)
-    }
-
-    /// Per element of the channel probe vectors, whether it lies on the ball as the calibration
-    /// sees it (the cells a synthetic probe is fitted on); all true without a calibration.
-    pub fn ball_rows(&self, session: &Session) -> Vec<bool> {
-        match &self.calibration {
-            Some(cal) => calib::ball_rows(session, cal),
-            None => vec![true; self.mask.len()],
-        }
-    }
-
-    /// MAP solutions for a synthetic probe: fitted on the ball's cells only (a photo's rim shows
-    /// background there, a rendered ball does not), at `eta_relative` if given. Otherwise η
-    /// follows the discrepancy principle ([`masked::discrepancy_eta`]): a rendered probe is
-    /// only as right as a typed light's render of a captured one, relative misfit
-    /// `δ² =` [`SessionCalibration::probe_misfit`] ([`super::typed_light`]), so it is fitted no
-    /// closer than that, and never with a smaller η than the session's leave-one-out η (`floor`).
-    ///
-    /// `power` is the probe's light power relative to the captures' ([`solve_at_power`]).
-    pub fn solve_synthetic(
-        &self,
-        session: &Session,
-        grid: &[f32],
-        eta_relative: Option<f64>,
-        floor: f64,
-        power: f64,
-    ) -> Result<Vec<MapSolution>, RelightError> {
-        let keep = self.ball_rows(session);
-        let delta2 = self.calibration.as_ref().map(SessionCalibration::probe_misfit);
-        solve_at_power(grid, power, |unit| match delta2 {
-            Some(d2) => solve_on_ball(&self.priors, &self.mask, &keep, unit, eta_relative, d2, floor),
-            None => {
-                solve_on_ball(&self.priors, &self.mask, &keep, unit, Some(eta_relative.unwrap_or(floor)), 0.0, floor)
-            }
-        })
-    }
-
-    /// Share of a probe's deviation from the mean probe `‖S − S̄‖²` that lies outside the span
-    /// the prior keeps (`‖(I − U_kU_kᵀ)(S − S̄)‖²`), over all channels: near 0 for a light like
-    /// the captured ones, near 1 for one the captures never saw.
-    pub fn outside_span(&self, grid: &[f32]) -> f64 {
-        let (mut out, mut total) = (0.0, 0.0);
-        for (c, prior) in self.priors.iter().enumerate() {
-            let s = probe::channel_vector(grid, &self.mask, c);
-            let mut centred = vec![0.0; prior.m];
-            let mut p = vec![0.0; prior.rank()];
-            if let Ok(r0) = prior.project(&s, &mut centred, &mut p) {
-                total += r0;
-                out += (r0 - p.iter().map(|x| x * x).sum::<f64>()).max(0.0);
-            }
-        }
-        if total > 0.0 {
-            out / total
-        } else {
-            0.0
-        }
-    }
-
-    /// MAP solutions for a probe grid, one per channel.
-    pub fn solve(&self, grid: &[f32], opts: &MapOptions) -> Result<Vec<MapSolution>, RelightError> {
-        (0..CHANNELS)
-            .map(|c| {
-                let s = probe::channel_vector(grid, &self.mask, c);
-                let mut ws = MapWorkspace::new(&self.priors[c]);
-                map::solve(&self.priors[c], &s, opts, &mut ws)
-                    .map_err(|source| RelightError::Solver { channel: c, source })
-            })
-            .collect()
-    }
 }
 
 /// The probe grid (64 × 64 × 3) for a source. Photos are cropped with the probe box; lights and

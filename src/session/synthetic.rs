@@ -59,11 +59,11 @@ pub fn solve_at_power(
 /// A synthetic probe: the calibrated ball under `radiance` (unit power, on `set`) as the camera
 /// sees it. With `weigh`, the light is weighted by where the sweep lit the ball from (light from
 /// elsewhere is blocked, by the table for one, or was never captured; the weight fades out past
-/// the lit region, [`crate::probe::calibration::Calibration::covered`]), and what remains is
+/// the lit region, [`crate::probe::calibrate::Calibration::covered`]), and what remains is
 /// brought to unit power, the median power the captures' lights brought the ball (by at most
 /// 4×): what an environment map needs, whose light comes from everywhere. A typed light is
 /// rendered as given: the caller cuts it to the wider region the captured lights reached
-/// ([`crate::probe::calibration::Calibration::reached`]; the lit region itself would remove a
+/// ([`crate::probe::calibrate::Calibration::reached`]; the lit region itself would remove a
 /// light between a dome's sparse lights) and keeps its power. Values are clipped at sensor
 /// white, as the camera clips.
 pub fn synthetic_grid(
@@ -95,7 +95,7 @@ pub fn envmap_grid(session: &Session, cal: &SessionCalibration, map: &LinearImag
 }
 
 /// A typed light's radiance at the captured probes' exposure on the render set, cut to where
-/// the captured lights reached ([`Calibration::reached`](crate::probe::calibration::Calibration::reached)), and the
+/// the captured lights reached ([`Calibration::reached`](crate::probe::calibrate::Calibration::reached)), and the
 /// share of its power kept.
 pub(super) fn typed_light(
     cal: &SessionCalibration,
@@ -114,7 +114,7 @@ pub(super) fn typed_light(
 }
 
 /// The share of a typed light's power left out because no captured light reached the ball
-/// from there ([`typed_light`]); 0 for every other source, and for a session without a
+/// from there (`typed_light`); 0 for every other source, and for a session without a
 /// calibration.
 pub fn light_cut(trained: &Trained, source: &ProbeSource) -> f64 {
     match (source, &trained.calibration) {

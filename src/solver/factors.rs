@@ -8,7 +8,7 @@
 //! `(channel, j / 2, lane, j % 2)`, so relighting reads a block's k values together, its vector
 //! lanes are pixels (no horizontal reduction, which made the plain `(pixel, channel, j)` dot
 //! latency-bound), and each lane holds two components side by side: the pair `(B_j, B_{j+1})` of
-//! a pixel is what an integer multiply-add of pairs (x86 `pmaddwd`, [`super::avx2`]) takes in one
+//! a pixel is what an integer multiply-add of pairs (x86 `pmaddwd`, `super::avx2`) takes in one
 //! step. The rank is stored padded to an even `k` ([`stored_rank`]) and a row's last block to 8
 //! lanes, both with zeros.
 //! `B` is kept as i16 with one scale per (channel, component): frames are relative to white, so
@@ -164,7 +164,7 @@ impl BandWorkspace {
 
 /// Per-channel weights for one relight: `e_cj = s_cj d_cj` and the weight of `Ī`.
 ///
-/// The weights are also kept as integers for the x86 loop ([`super::avx2`]): `e_cj ≈ t_c q_cj`
+/// The weights are also kept as integers for the x86 loop (`super::avx2`): `e_cj ≈ t_c q_cj`
 /// with `q_cj` an i16 and `t_c = max_j |e_cj| / 32767`, so that `Σ_j B_j q_j` is summed two
 /// components at a time in i32 (a pair sums to at most `2 · 32767²`, below `2³¹`) and converted
 /// once per pair. That rounding moves a relit value by at most `32767 Σ_j |e_cj − t_c q_cj|`, which

@@ -70,7 +70,7 @@ pub struct SynthOptions {
     pub ball: BallPreset,
     /// How the captures are lit.
     pub rig: rig::LightRig,
-    /// Truth lights after the eight built-in ones ([`extra_truth::lights`]).
+    /// Truth lights after the eight built-in ones (`extra_truth::lights`).
     pub extra_truth: usize,
 }
 

@@ -72,7 +72,7 @@ impl PackedReader {
     }
 
     /// As [`PackedReader::read_rows`], marking in `clipped` the pixels the sensor clipped (see
-    /// [`super::frame::FrameReader::read_rows_clipped`]).
+    /// [`crate::session::frame::FrameReader::read_rows_clipped`]).
     pub fn read_rows_clipped(
         &mut self,
         y0: u32,
