@@ -70,8 +70,9 @@ pub fn export(
         let source = ProbeSource::Light { direction: [d.x, d.y, d.z], spread_deg: 0.0 };
         let grid = relight::probe_grid(session, trained, &source)?;
         worst_outside = worst_outside.max(trained.outside_span(&grid));
-        cut += usize::from(relight::light_cut(trained, &source) > relight::LIGHT_CUT_WARNING);
-        let solutions = relight::solve_source(session, trained, &source, &grid, EtaChoice::Session, None)?.solutions;
+        let solved = relight::solve_source(session, trained, &source, &grid, EtaChoice::Session, None)?;
+        cut += usize::from(solved.cut > relight::LIGHT_CUT_WARNING);
+        let solutions = solved.solutions;
         let img = relight::relight_image(session, trained, &solutions)?;
         let name = format!("dome_{:03}.jpg", i + 1);
         let path = out.join(&name);

@@ -68,10 +68,11 @@ pub fn relight_grid(
     second_pass: Option<f64>,
     out: &Path,
 ) -> Result<Relit, RelightError> {
-    let Solved { solutions, eta_by, sum, sum_by } = solve_source(session, trained, source, grid, choice, second_pass)?;
+    let Solved { solutions, eta_by, sum, sum_by, cut } =
+        solve_source(session, trained, source, grid, choice, second_pass)?;
     let written = relight_to_file(session, trained, &solutions, out)?;
     let probe = write_probe(out, grid)?;
-    let (outside, cut) = (trained.outside_span(grid), light_cut(trained, source));
+    let outside = trained.outside_span(grid);
     Ok(Relit { written, probe, solutions, eta_by, sum, sum_by, outside, cut })
 }
 

@@ -58,6 +58,9 @@ pub struct Solved {
     pub sum: SumRule,
     /// Why the sum rule is what it is ([`sum_rule::explain`]).
     pub sum_by: String,
+    /// Share of a typed light's power left out, coming from where no captured light reached
+    /// the ball ([`super::relight::light_cut`]); 0 for photos and maps.
+    pub cut: f64,
 }
 
 /// Solves a probe of `source` with the η `choice` gives and the sum rule of
@@ -78,7 +81,8 @@ pub fn solve_source(
     let untrained = || RelightError::Session(SessionError::NotTrained { path: session.dir.clone() });
     if synthetic {
         let floor = meta.session_eta.ok_or_else(untrained)?;
-        let power = 1.0 - super::relight::light_cut(trained, source);
+        let cut = super::relight::light_cut(trained, source);
+        let power = 1.0 - cut;
         let (solutions, eta_by) = match choice {
             EtaChoice::Given(v) => (trained.solve_synthetic(session, grid, Some(v), floor, power)?, "given"),
             EtaChoice::Session => {
@@ -94,7 +98,7 @@ pub fn solve_source(
         } else {
             "Σλ = 1: a rendered probe has the captures' power".to_owned()
         };
-        return Ok(Solved { solutions, eta_by, sum: SumRule::One, sum_by });
+        return Ok(Solved { solutions, eta_by, sum: SumRule::One, sum_by, cut });
     }
     let (eta, which) = match choice {
         EtaChoice::Given(v) => (Eta::Relative(v), "given"),
@@ -118,5 +122,5 @@ pub fn solve_source(
         }
     };
     let sum_by = sum_rule::explain(trained.sum_choice, sum, fitted);
-    Ok(Solved { solutions, eta_by: which, sum, sum_by })
+    Ok(Solved { solutions, eta_by: which, sum, sum_by, cut: 0.0 })
 }

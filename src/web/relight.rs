@@ -174,7 +174,7 @@ impl Cache {
                 let bytes = images::png8(&probe::grid_image(&grid)).map_err(RelightError::Builtin)?;
                 return Ok(Response::new(200, "image/png", bytes));
             }
-            let relight::Solved { solutions, eta_by, sum_by, .. } =
+            let relight::Solved { solutions, eta_by, sum_by, cut, .. } =
                 relight::solve_source(session, trained, &source, &grid, spec.eta, None)?;
             let img = match spec.size {
                 Size::Preview => loaded.preview.relight(&solutions),
@@ -200,7 +200,6 @@ impl Cache {
                     format!("attachment; filename=\"{name}-relit.{}\"", spec.format.extension()),
                 );
             }
-            let cut = relight::light_cut(trained, &source);
             if cut > 0.0 {
                 r = r.with("X-Light-Cut", format!("{cut:.3}"));
             }
