@@ -106,13 +106,14 @@ impl Calibration {
         }
     }
 
-    /// How far past the lit region ([`lit_region`](super::light_estimate::lit_region), the hull of the captures' dominant
-    /// directions) the captured lights still reached the ball, radians: the larger of
-    /// `MIN_REACH_MARGIN_DEG` (the hull is drawn through the lights' centres, their edges lie
-    /// further out) and twice the median angle between a light and its nearest neighbour (a
-    /// sparse rig, a dome of a dozen lights, leaves gaps that wide, and a light one spacing past
-    /// its outermost ones is still the captures' to relight). The lights' fitted spreads are
-    /// not used: a matte ball blurs them to 15° and more whatever the light.
+    /// How far past the lit region ([`lit_region`](super::light_estimate::lit_region), the
+    /// hull of the captures' dominant directions) the captured lights still reached the ball,
+    /// radians: the larger of `MIN_REACH_MARGIN_DEG` (the hull is drawn through the lights'
+    /// centres, their edges lie further out) and twice the median angle between a light and
+    /// its nearest neighbour (a sparse rig, a dome of a dozen lights, leaves gaps that wide, and
+    /// a light one spacing past its outermost ones is still the captures' to relight). The
+    /// lights' fitted spreads are not used: a matte ball blurs them to 15° and more whatever
+    /// the light.
     ///
     /// Measured (docs/rendered-probes.md): on 150-capture sweeps the margin is 10° and a light
     /// 1.5° under the table's horizon lies 15–18° past the hull; on domes of 12, 24 and 48
@@ -150,7 +151,8 @@ impl Calibration {
         weighted(radiance, &weights)
     }
 
-    /// Per direction of `set`, 1 inside the lit region, 0 outside; `None` when nothing bounds it.
+    /// Per direction of `set`, the weight [`Self::covered`] gives it (1 inside the lit region,
+    /// fading to 0 at the reach margin past it); `None` when nothing bounds the region.
     fn region_weights(&self, set: &DirectionSet) -> Option<Vec<f32>> {
         if !self.region.is_empty() {
             let margin = self.reach_margin();
