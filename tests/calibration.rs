@@ -208,9 +208,10 @@ fn a_synthetic_sweep_calibrates_its_ball_and_relights_synthetic_lights() {
     // `relight --light` writes the probe it used, rendered with the calibrated ball.
     let source = ProbeSource::Light { direction: [-0.5, 0.7, 0.5], spread_deg: 0.0 };
     let grid = relight::probe_grid(&session, &trained, &source).unwrap();
-    // By default it takes the session's leave-one-out η; under `auto`, the discrepancy
-    // principle, never below the session's.
-    let floor = trained.meta.session_eta.unwrap();
+    // By default it takes the session's leave-one-out η (photos take the two-fold one); under
+    // `auto`, the discrepancy principle, never below leave-one-out's.
+    let floor = trained.meta.rendered_eta().unwrap();
+    assert_eq!(trained.meta.loo_eta, Some(floor));
     let relight::Solved { solutions: auto, eta_by: which, sum, .. } =
         relight::solve_source(&session, &trained, &source, &grid, EtaChoice::Auto, None).unwrap();
     assert_eq!(sum, probelight::solver::SumRule::One, "a rendered probe keeps Σλ = 1");

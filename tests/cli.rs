@@ -167,6 +167,11 @@ fn a_capture_repeated_in_a_small_session_scores_finite_and_eta_stays_on_the_grid
     assert!(out.status.success(), "{}", stderr(&out));
     let out = probelight(dir, &["train", "s", "--rank", "8"]);
     assert!(out.status.success(), "{}", stderr(&out));
+    let session_eta = || {
+        let s = probelight::session::Session::open_read_only(&dir.join("s")).unwrap();
+        probelight::session::trained::Trained::load(&s).unwrap().meta.session_eta
+    };
+    let trained_eta = session_eta();
     let out = probelight(dir, &["eval", "s"]);
     assert!(out.status.success(), "{}", stderr(&out));
     let text = String::from_utf8_lossy(&out.stdout);
@@ -174,6 +179,16 @@ fn a_capture_repeated_in_a_small_session_scores_finite_and_eta_stays_on_the_grid
     let chosen = text.lines().find(|l| l.contains("(LOO-chosen)")).expect("a chosen η");
     let eta: f64 = chosen.split("η=").nth(1).unwrap().split_whitespace().next().unwrap().parse().unwrap();
     assert!((1e-6..=1.0).contains(&eta), "η {eta} outside the grid the table shows: {text}");
+    // `eval` keeps the η training chose for `relight`; a given one replaces it.
+    assert_eq!(session_eta(), trained_eta);
+    let out = probelight(dir, &["eval", "s", "--eta", "0.02"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains("recorded η = 2.00e-2"),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    assert_eq!(session_eta(), Some(0.02));
 }
 
 #[test]

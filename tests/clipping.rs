@@ -95,13 +95,38 @@ fn a_pixel_clipped_in_k_captures_is_relit_as_the_solve_over_the_other_n_minus_k(
     assert!(clip.fraction() > 0.05, "this exposure clips the bright parts: {}", clip.fraction());
 
     let photo = cap.join(&out.truth[1].frame);
-    let grid = relight::probe_grid(&session, &trained, &ProbeSource::Photo(photo)).unwrap();
+    let grid = relight::probe_grid(&session, &trained, &ProbeSource::Photo(photo.clone())).unwrap();
     let eta = trained.meta.session_eta.unwrap();
     let sols = trained.solve(&grid, &MapOptions { eta: Eta::Relative(eta), ..MapOptions::default() }).unwrap();
     // Training chose the η the clipped values are predicted at; the restricted solve is checked at
     // λ's own η (where it is exactly the MAP without S), the censored pass at the chosen one.
     let clip_eta = trained.meta.clip_eta.expect("training chooses the clip η");
     assert!(trained.meta.clip_curve.iter().any(|p| p.eta == clip_eta), "the choice lies on its curve");
+    // λ's η is the two-fold choice along the route, the best point of its curve, with
+    // leave-one-out's choice recorded beside it.
+    let best =
+        probelight::solver::twofold::choose(&trained.meta.eta_curve).expect("training records the two-fold curve");
+    assert_eq!(trained.meta.session_eta, Some(best.eta));
+    assert_eq!(trained.meta.eta_curve.len(), probelight::solver::loo::session_grid().len());
+    assert!(trained.meta.loo_eta.is_some_and(|e| (1e-6..=1.0).contains(&e)), "{:?}", trained.meta.loo_eta);
+    // Under `--eta session` a photo takes the two-fold η and a rendered light leave-one-out's
+    // (set apart here, as the two may coincide on a small scene).
+    let apart = Trained {
+        meta: probelight::session::factors::FactorMeta {
+            session_eta: Some(2e-3),
+            loo_eta: Some(3e-2),
+            ..trained.meta.clone()
+        },
+        ..trained.clone()
+    };
+    let session_eta_of = |source: &ProbeSource| {
+        let g = relight::probe_grid(&session, &apart, source).unwrap();
+        let solved = relight::solve_source(&session, &apart, source, &g, relight::EtaChoice::Session, None).unwrap();
+        solved.solutions.iter().map(|s| s.eta_relative).collect::<Vec<_>>()
+    };
+    assert_eq!(session_eta_of(&ProbeSource::Photo(photo.clone())), vec![2e-3; 3]);
+    let light = ProbeSource::Light { direction: [0.3, 0.6, 0.7], spread_deg: 10.0 };
+    assert_eq!(session_eta_of(&light), vec![3e-2; 3]);
     let relit = |mode: ClipMode, clip_eta_choice: ClipEta| {
         let t = Trained { clip_mode: mode, clip_eta_choice, ..trained.clone() };
         let path = tmp.path().join(format!("{mode}.exr"));

@@ -144,8 +144,9 @@ pub enum Command {
         /// Turn the environment map about +Y, in degrees.
         #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
         yaw: f64,
-        /// η relative to σ₁², `session` (the leave-one-out η chosen at train time, or recorded
-        /// by `probelight eval`), or `auto` (generalised cross-validation per probe photo).
+        /// η relative to σ₁², `session` (chosen at train time: by two-fold cross-validation along
+        /// this route for photos, by leave-one-out for --light and --envmap; or given to
+        /// `probelight eval --eta`), or `auto` (generalised cross-validation per probe photo).
         #[arg(long, default_value = "session")]
         eta: probelight::session::relight::EtaChoice,
         /// Run the negative-pixel second pass with η₂ = FACTOR · η (a finite factor > 0).

@@ -10,6 +10,7 @@ use probelight::session::relight::{self, ProbeSource, Trained};
 use probelight::session::train::{self, TrainOptions};
 use probelight::session::Session;
 use probelight::session::{eval, known_lights};
+use probelight::solver::twofold;
 use probelight::synth::{self, SynthOptions};
 
 pub fn dispatch(cmd: Command) -> CliResult {
@@ -108,8 +109,8 @@ pub fn dispatch(cmd: Command) -> CliResult {
             let m = &report.meta;
             if m.rank_curve.is_empty() {
                 println!(
-                    "session η = {:.2e} σ₁² (leave-one-out over the captures, {:.2} s)",
-                    report.session_eta, report.eta_seconds
+                    "η = {:.2e} σ₁² by leave-one-out over the captures ({:.2} s)",
+                    report.loo_eta, report.eta_seconds
                 );
             } else {
                 let best = m.rank_curve.iter().map(|p| p.loo).fold(f64::INFINITY, f64::min);
@@ -121,7 +122,7 @@ pub fn dispatch(cmd: Command) -> CliResult {
                 println!(
                     "rank {} and η = {:.2e} σ₁² chosen by leave-one-out over the captures (ranks up to {}; error against the best rank: {}; {:.2} s)",
                     m.k,
-                    report.session_eta,
+                    report.loo_eta,
                     report.rank_cap,
                     curve.join(", "),
                     report.eta_seconds
@@ -142,6 +143,20 @@ pub fn dispatch(cmd: Command) -> CliResult {
                 println!(
                     "clipped values ({clip:.1} % of pixels clip in some capture) predicted at η = {eta:.2e} σ₁² (least shortfall below the clipped values, {:.2} s)",
                     report.clip_eta_seconds
+                );
+            }
+            if let Some(best) = twofold::choose(&m.eta_curve).map(|p| p.psnr) {
+                println!(
+                    "session η = {:.2e} σ₁² for `relight`, by two-fold cross-validation along its route (each half of the captures relit from the other: mean PSNR {best:.2} dB; leave-one-out's η {:.2e} scores {:.2} dB; {:.2} s)",
+                    report.session_eta,
+                    report.loo_eta,
+                    twofold::psnr_near(&m.eta_curve, report.loo_eta).unwrap_or(f64::NAN),
+                    report.fold_seconds
+                );
+            } else {
+                println!(
+                    "session η = {:.2e} σ₁² for `relight` (leave-one-out: too few captures to split)",
+                    report.session_eta
                 );
             }
             Ok(())
@@ -293,9 +308,12 @@ pub fn dispatch(cmd: Command) -> CliResult {
                 return Ok(());
             }
             let report = eval::evaluate(&s, &trained, eta)?;
-            eval::record_session_eta(&s, report.loo_eta)?;
             print!("{}", demo::format_report(&report));
-            println!("\nrecorded η = {:.2e} for `relight --eta session`", report.loo_eta);
+            // Training chose the session's η; a given one replaces it.
+            if let probelight::solver::Eta::Relative(given) = eta {
+                eval::record_session_eta(&s, given)?;
+                println!("\nrecorded η = {given:.2e} for `relight --eta session`");
+            }
             Ok(())
         }
         Command::Demo { out, captures } => {

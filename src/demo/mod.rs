@@ -75,6 +75,22 @@ pub fn format_report(r: &EvalReport) -> String {
             curve.join(", ")
         );
     }
+    if let (Some(eta), false) = (r.session_eta, r.eta_curve.is_empty()) {
+        let best = r.eta_curve.iter().map(|p| p.psnr).fold(f64::NEG_INFINITY, f64::max);
+        let curve: Vec<String> = r
+            .eta_curve
+            .iter()
+            .step_by(2)
+            .filter(|p| p.eta <= 0.1)
+            .map(|p| format!("{:.0e}: {:+.2}", p.eta, p.psnr - best))
+            .collect();
+        let _ = writeln!(
+            s,
+            "λ's η = {eta:.1e} σ₁², chosen by two-fold cross-validation along the route `relight` takes: each half of the captures relit from the other, clipped values filled, output clipped; mean PSNR {best:.2} dB over the held-out captures (dB against it, every other grid η: {}). Leave-one-out chose {}.\n",
+            curve.join(", "),
+            r.loo_eta_trained.map_or("no η".to_owned(), |e| format!("{e:.1e}"))
+        );
+    }
     let _ = writeln!(s, "## Leave-one-out over the {} captures ({} target pixels)\n", r.n, r.pixels);
     let _ = writeln!(s, "| method | mean PSNR (dB) | worst PSNR (dB) |\n|---|---|---|");
     for row in &r.loo {
@@ -166,7 +182,6 @@ pub fn run(
     let trained = Trained::load(&session)?;
     step("evaluating against the ground truth");
     let eval = eval::evaluate(&session, &trained, Eta::Auto)?;
-    eval::record_session_eta(&session, eval.loo_eta)?;
     let table = opts.out.join("fidelity.md");
     std::fs::write(&table, format_report(&eval))?;
 

@@ -68,6 +68,12 @@ pub struct EvalReport {
     /// The η the clip-aware pass predicts clipped values at, and the curve training chose it on.
     pub clip_eta: Option<f64>,
     pub clip_curve: Vec<crate::solver::censored::ShortfallPoint>,
+    /// λ's η that `relight --eta session` takes, and the two-fold curve training chose it on
+    /// (empty when leave-one-out chose it: fewer captures, or a session trained before).
+    pub session_eta: Option<f64>,
+    pub eta_curve: Vec<crate::solver::twofold::FoldPoint>,
+    /// The η leave-one-out chose at train time beside the two-fold one.
+    pub loo_eta_trained: Option<f64>,
 }
 
 /// The method name of the synthetic-probe row of the truth table.
@@ -276,17 +282,18 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
         };
         let synthetic = synthetic_source.as_ref().map(|src| relight::probe_grid(session, trained, src)).transpose()?;
         let session_eta = trained.meta.session_eta.unwrap_or(loo_eta);
+        let rendered_eta = trained.meta.rendered_eta().unwrap_or(loo_eta);
         let synthetic_at = |eta: Option<f64>| -> Result<f64, EvalError> {
             Ok(match &synthetic {
                 Some(g) => {
                     let power = synthetic_source.as_ref().map_or(1.0, |src| 1.0 - relight::light_cut(trained, src));
-                    let sols = trained.solve_synthetic(session, g, eta, session_eta, power)?;
+                    let sols = trained.solve_synthetic(session, g, eta, rendered_eta, power)?;
                     err(&sols.iter().zip(&trained.priors).map(|(s, p)| s.lambda(p)).collect::<Vec<_>>())
                 }
                 None => f64::NAN,
             })
         };
-        let synthetic_psnr = synthetic_at(Some(session_eta))?;
+        let synthetic_psnr = synthetic_at(Some(rendered_eta))?;
         scores.push(single(SYNTHETIC_ROW.into(), synthetic_psnr));
         scores.push(single("synthetic probe, discrepancy η (--eta auto)".into(), synthetic_at(None)?));
         for &rel in &ETA_SWEEP[1..4] {
@@ -362,6 +369,9 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
         rank_curve: trained.meta.rank_curve.clone(),
         clip_eta: trained.meta.clip_eta,
         clip_curve: trained.meta.clip_curve.clone(),
+        session_eta: trained.meta.session_eta,
+        eta_curve: trained.meta.eta_curve.clone(),
+        loo_eta_trained: trained.meta.loo_eta,
     })
 }
 
@@ -401,7 +411,8 @@ pub fn strided_gram(session: &Session, n: usize, max_pixels: usize) -> Result<Ve
     target_gram(session, n, stride)
 }
 
-/// Records the leave-one-out η in the session's factors, for `relight --eta session`.
+/// Records `eta_relative` as the session's η in its factors, for `relight --eta session`
+/// (`eval --eta VALUE`).
 pub fn record_session_eta(session: &Session, eta_relative: f64) -> Result<(), SessionError> {
     let mut meta = super::factors::load_meta(&session.dir)?;
     meta.session_eta = Some(eta_relative);

@@ -59,9 +59,18 @@ pub struct FactorMeta {
     /// How `b.i16` is laid out ([`B_LAYOUT`]); factors of another layout must be retrained.
     #[serde(default)]
     pub b_layout: String,
-    /// η (relative to σ_1²) picked for the session by `eval`, used by `--eta session`.
+    /// λ's η (relative to σ_1²) for probe photos under `--eta session`: chosen by `train`
+    /// (two-fold, or leave-one-out below 24 captures), or given to `eval --eta VALUE`.
     #[serde(default)]
     pub session_eta: Option<f64>,
+    /// The η closed-form leave-one-out chose with the rank, when `session_eta` is the two-fold
+    /// choice (recorded for `eval`; absent in sessions trained before it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loo_eta: Option<f64>,
+    /// The two-fold criterion's curve ([`crate::solver::twofold`]): mean PSNR of the held-out
+    /// captures per η. Empty when leave-one-out chose `session_eta`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub eta_curve: Vec<crate::solver::twofold::FoldPoint>,
     /// Where the captures clipped (`clip.bin`, [`super::clip_map`]); factors trained before it
     /// have none and relight every pixel through the factors.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -77,6 +86,17 @@ pub struct FactorMeta {
     /// The criterion's curve that choice was made on.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub clip_curve: Vec<crate::solver::censored::ShortfallPoint>,
+}
+
+impl FactorMeta {
+    /// The η rendered probes (`--light`, `--envmap`) take under `--eta session`, relative to
+    /// σ₁²: leave-one-out's. The two-fold η is measured on probe photos; on still-life it cost the
+    /// rendered lights and maps 0.15 dB (22.75 against 22.90 over 15), so they keep the η their
+    /// route was measured at (docs/fidelity.md). Sessions trained before the two-fold choice
+    /// have only `session_eta`, which was leave-one-out's.
+    pub fn rendered_eta(&self) -> Option<f64> {
+        self.loo_eta.or(self.session_eta)
+    }
 }
 
 pub fn meta_path(session: &Path) -> PathBuf {

@@ -5,7 +5,7 @@
 //! relit from the other captures `r` by four routes, each a combination `Σ_{i∈r} λ_i I_i`:
 //!
 //! * **probe photo**: the MAP estimate for capture `j`'s own probe, with the prior learnt again
-//!   without `j`, at the session's leave-one-out η;
+//!   without `j`, at the session's η;
 //! * **`--light`**: the ball calibrated again from the other captures' probes alone, rendered
 //!   under a small light at `j`'s known direction, solved as `relight --light` solves;
 //! * **PTM** (Malzbender et al. 2001): per pixel the biquadratic
@@ -192,6 +192,7 @@ pub fn evaluate(
         .as_ref()
         .ok_or_else(|| relight::RelightError::NotCalibrated { path: session.dir.clone() })?;
     let eta = trained.meta.session_eta.ok_or_else(|| SessionError::NotTrained { path: session.dir.clone() })?;
+    let rendered_eta = trained.meta.rendered_eta().unwrap_or(eta);
     let grids = (0..n).map(|i| session.probe(i)).collect::<Result<Vec<_>, _>>()?;
     let raw = super::eval::target_gram(session, n, 1)?;
     let region = session.manifest.region();
@@ -249,7 +250,7 @@ pub fn evaluate(
         let grid = relight::synthetic_grid(session, &fold, &set, &radiance, false);
         let keep = super::calib::ball_rows(session, &fold);
         let light = relight::solve_at_power(&grid, kept, |unit| {
-            relight::solve_on_ball(&priors, &trained.mask, &keep, unit, Some(eta), 0.0, eta)
+            relight::solve_on_ball(&priors, &trained.mask, &keep, unit, Some(rendered_eta), 0.0, rendered_eta)
         })?;
         psnr[1].push(score(&lambdas(&light)));
         // PTM, the nearest light and the mean.

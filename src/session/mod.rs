@@ -23,6 +23,7 @@ pub mod clip_relight;
 pub mod codec;
 pub mod dome;
 pub mod eval;
+pub mod fold_eta;
 
 pub mod factors;
 pub mod frame;

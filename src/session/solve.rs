@@ -9,11 +9,12 @@ use crate::solver::{Eta, MapSolution};
 /// How η is chosen for a relight.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum EtaChoice {
-    /// The session's leave-one-out η (chosen at train time), for every probe source. Rendered
-    /// probes take it too: over 16 lights and maps per scene, relit as `relight` writes them, it
-    /// beat the discrepancy rule (`auto`) by 0.3–1.2 dB on three snooker scenes and 1.1 dB on
-    /// the gray ball; the discrepancy rule won by 2.4 dB on the chrome ball
-    /// (docs/rendered-probes.md).
+    /// The session's η (chosen at train time): for probe photos the two-fold choice along the
+    /// route ([`crate::solver::twofold`]), for rendered probes leave-one-out's
+    /// ([`super::factors::FactorMeta::rendered_eta`]). Over 16 lights and maps per scene,
+    /// relit as `relight` writes them, leave-one-out's η beat the discrepancy rule (`auto`) by
+    /// 0.3–1.2 dB on three snooker scenes and 1.1 dB on the gray ball; the discrepancy rule won
+    /// by 2.4 dB on the chrome ball (docs/rendered-probes.md).
     Session,
     /// Generalised cross-validation per probe photo; a rendered probe is noise-free, so GCV
     /// would drive it to the bottom of its range: lights and maps use the discrepancy principle
@@ -42,7 +43,7 @@ impl std::str::FromStr for EtaChoice {
                 Ok(Eta::Auto) => Ok(EtaChoice::Auto),
                 Ok(Eta::Relative(v)) => Ok(EtaChoice::Given(v)),
                 Err(_) => Err(format!(
-                    "η must be `session` (the session's leave-one-out η), `auto` (GCV per probe photo) or a finite number ≥ 0 relative to σ₁², got `{other}`"
+                    "η must be `session` (the η chosen at train time), `auto` (GCV per probe photo) or a finite number ≥ 0 relative to σ₁², got `{other}`"
                 )),
             },
         }
@@ -53,7 +54,7 @@ impl std::str::FromStr for EtaChoice {
 #[derive(Debug, Clone)]
 pub struct Solved {
     pub solutions: Vec<MapSolution>,
-    /// How η was chosen ("the session's leave-one-out η", "GCV per probe", ...).
+    /// How η was chosen ("the session's two-fold η", "GCV per probe", ...).
     pub eta_by: &'static str,
     pub sum: SumRule,
     /// Why the sum rule is what it is ([`sum_rule::explain`]).
@@ -80,14 +81,15 @@ pub fn solve_source(
     let meta = &trained.meta;
     let untrained = || RelightError::Session(SessionError::NotTrained { path: session.dir.clone() });
     if synthetic {
-        let floor = meta.session_eta.ok_or_else(untrained)?;
+        let floor = meta.rendered_eta().ok_or_else(untrained)?;
         let cut = super::relight::light_cut(trained, source);
         let power = 1.0 - cut;
         let (solutions, eta_by) = match choice {
             EtaChoice::Given(v) => (trained.solve_synthetic(session, grid, Some(v), floor, power)?, "given"),
-            EtaChoice::Session => {
-                (trained.solve_synthetic(session, grid, Some(floor), floor, power)?, "the session's leave-one-out η")
-            }
+            EtaChoice::Session => (
+                trained.solve_synthetic(session, grid, Some(floor), floor, power)?,
+                "the session's leave-one-out η (rendered probes keep it)",
+            ),
             EtaChoice::Auto => (
                 trained.solve_synthetic(session, grid, None, floor, power)?,
                 "the discrepancy principle at a typed light's misfit, at least the session's leave-one-out η",
@@ -103,7 +105,14 @@ pub fn solve_source(
     let (eta, which) = match choice {
         EtaChoice::Given(v) => (Eta::Relative(v), "given"),
         EtaChoice::Auto => (Eta::Auto, "GCV per probe"),
-        EtaChoice::Session => (Eta::Relative(meta.session_eta.ok_or_else(untrained)?), "the session's leave-one-out η"),
+        EtaChoice::Session => (
+            Eta::Relative(meta.session_eta.ok_or_else(untrained)?),
+            if meta.eta_curve.is_empty() {
+                "the session's leave-one-out η"
+            } else {
+                "the session's two-fold η (cross-validated along relight's route)"
+            },
+        ),
     };
     let solve = |sum| trained.solve(grid, &MapOptions { eta, second_pass, sum });
     let (solutions, sum, fitted) = match trained.sum_choice {

@@ -6,6 +6,7 @@ use super::calib::{self, CalibrateError, SessionCalibration};
 use super::clip_eta;
 use super::clip_map::{self, ClipWriter};
 use super::factors::{FactorMeta, FactorWriter};
+use super::fold_eta::{self, FoldEtaError};
 use super::{Session, SessionError};
 use crate::base::bands;
 use crate::probe::calibrate::CalibOptions;
@@ -61,7 +62,7 @@ pub struct TrainOptions {
     pub band_budget: usize,
     /// The probe calibration run first (its refined outline crops the probes the prior learns).
     pub calibration: CalibOptions,
-    /// Target pixels the session's leave-one-out η is chosen on (a strided subset).
+    /// Target pixels the leave-one-out rank and η are chosen on (a strided subset).
     pub eta_pixels: usize,
 }
 
@@ -87,6 +88,8 @@ pub enum TrainError {
     Calibrate(#[from] CalibrateError),
     #[error("session has {got} captures; training takes at most 65535 (split the sweep into sessions)")]
     TooManyCaptures { got: usize },
+    #[error(transparent)]
+    FoldEta(#[from] FoldEtaError),
 }
 
 /// What training did, for the user.
@@ -97,9 +100,17 @@ pub struct TrainReport {
     pub factor_seconds: f64,
     pub band_rows: u32,
     pub calibration: SessionCalibration,
-    /// The session's leave-one-out η (relative to σ₁²), recorded for `relight`.
+    /// The session's η (relative to σ₁²), recorded for `relight`: the two-fold choice
+    /// ([`fold_eta`]), or the leave-one-out one below [`crate::solver::twofold::MIN_CAPTURES`]
+    /// captures.
     pub session_eta: f64,
+    /// The η closed-form leave-one-out chose with the rank.
+    pub loo_eta: f64,
+    /// Whether `session_eta` is the two-fold choice.
+    pub two_fold: bool,
     pub eta_seconds: f64,
+    /// Seconds the two-fold choice took (sampling the pixels included).
+    pub fold_seconds: f64,
     /// The largest rank tried (or the rank asked for).
     pub rank_cap: usize,
     /// Seconds the clip-aware pass's η took to choose ([`clip_eta::choose`]; in `factor_seconds`).
@@ -153,7 +164,7 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
     // before the factor pass (which writes `B` at the chosen rank).
     let t2 = Instant::now();
     let raw = super::eval::strided_gram(session, n, opts.eta_pixels)?;
-    let (priors, rank_curve, session_eta) = match opts.rank {
+    let (priors, rank_curve, loo_eta) = match opts.rank {
         Rank::Fixed(_) => {
             let eta = loo::session_eta(&priors, &raw);
             (priors, Vec::new(), eta)
@@ -239,6 +250,18 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
         Some((best, curve)) => (Some(best.eta), curve),
         None => (None, Vec::new()),
     };
+    // λ's η along the route `relight` takes, at the rank chosen above: the probes are read again
+    // (the prior let go of them before the factor pass).
+    let t4 = Instant::now();
+    let grids = (0..n).map(|i| session.probe(i)).collect::<Result<Vec<_>, _>>()?;
+    let fold = fold_eta::choose(session, &grids, k, clip_eta, &loo::session_grid())?;
+    drop(grids);
+    let fold_seconds = t4.elapsed().as_secs_f64();
+    let (session_eta, eta_curve) = match fold {
+        Some((best, curve)) => (best.eta, curve),
+        None => (loo_eta, Vec::new()),
+    };
+    let two_fold = !eta_curve.is_empty();
     let meta = FactorMeta {
         n,
         k,
@@ -253,6 +276,8 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
         energy: priors.iter().map(|p| p.sigma.iter().map(|s| s * s).sum::<f64>() / p.total_variance).collect(),
         b_layout: String::new(),
         session_eta: Some(session_eta),
+        loo_eta: Some(loo_eta),
+        eta_curve,
         clip: Some(clip),
         rank_curve,
         clip_eta,
@@ -267,7 +292,10 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
         band_rows,
         calibration,
         session_eta,
+        loo_eta,
+        two_fold,
         eta_seconds,
+        fold_seconds,
         rank_cap: cap,
         clip_eta_seconds,
     })

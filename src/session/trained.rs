@@ -67,7 +67,7 @@ impl Trained {
     /// follows the discrepancy principle ([`crate::solver::masked::discrepancy_eta`]): a rendered probe is
     /// only as right as a typed light's render of a captured one, relative misfit
     /// `δ² =` [`SessionCalibration::probe_misfit`] (`typed_light`), so it is fitted no
-    /// closer than that, and never with a smaller η than the session's leave-one-out η (`floor`).
+    /// closer than that, and never with a smaller η than leave-one-out's (`floor`, [`FactorMeta::rendered_eta`]).
     ///
     /// `power` is the probe's light power relative to the captures' ([`solve_at_power`]).
     pub fn solve_synthetic(

@@ -33,6 +33,7 @@ pub mod map;
 pub mod masked;
 pub mod prior;
 mod testutil;
+pub mod twofold;
 
 pub use map::{Eta, MapOptions, MapSolution, SumRule};
 pub use prior::{ChannelPrior, PcaMethod, PriorParams, PriorWorkspace};

@@ -23,6 +23,8 @@ fn meta(region: Rect, k: usize) -> FactorMeta {
         energy: vec![0.8; CHANNELS],
         b_layout: String::new(),
         session_eta: Some(1e-3),
+        loo_eta: None,
+        eta_curve: Vec::new(),
         clip: None,
         rank_curve: Vec::new(),
         clip_eta: None,

@@ -1,0 +1,86 @@
+//! λ's η for `relight --eta session`, chosen at train time by two-fold cross-validation along the
+//! route `relight` takes ([`crate::solver::twofold`]), from pixels sampled evenly over the relit
+//! region.
+
+use super::{Session, SessionError};
+use crate::probe;
+use crate::solver::factors::CHANNELS;
+use crate::solver::twofold::{self, ChannelProbes, FoldPoint, PixelSamples};
+use crate::solver::SolverError;
+
+/// Pixels the criterion samples at most. On the three synthetic scenes, 2450 and 5475 sampled
+/// pixels chose the same η (a quarter decade apart at most on still-life, whose curve is flat
+/// there: 34.882 and 34.884 dB).
+pub const SAMPLE_PIXELS: usize = 4096;
+
+/// The samples' bytes at most (values, clip bits and the filled half, `≈ 17 n` bytes a pixel):
+/// past about 350 captures fewer pixels are sampled.
+pub const SAMPLE_BYTES: usize = 24 << 20;
+
+/// The curve over `grid` and its choice, from the probe `grids` the prior was learnt from, at the
+/// session's rank and the clip-aware pass's η. `None` below [`twofold::MIN_CAPTURES`] captures.
+pub fn choose(
+    session: &Session,
+    grids: &[Vec<f32>],
+    rank: usize,
+    clip_eta: Option<f64>,
+    grid: &[f64],
+) -> Result<Option<(FoldPoint, Vec<FoldPoint>)>, FoldEtaError> {
+    let n = grids.len();
+    if n < twofold::MIN_CAPTURES {
+        return Ok(None);
+    }
+    let max_pixels = SAMPLE_PIXELS.min(SAMPLE_BYTES / (17 * n)).max(64);
+    let samples = sample_pixels(session, n, max_pixels)?;
+    let mask = probe::mask_indices();
+    let m = mask.len();
+    let vectors: Vec<Vec<f64>> =
+        (0..CHANNELS).map(|c| grids.iter().flat_map(|g| probe::channel_vector(g, &mask, c)).collect()).collect();
+    let channels = [
+        ChannelProbes { m, probes: &vectors[0] },
+        ChannelProbes { m, probes: &vectors[1] },
+        ChannelProbes { m, probes: &vectors[2] },
+    ];
+    let curve = twofold::curve(&channels, &samples, rank, clip_eta, grid)?;
+    Ok(twofold::choose(&curve).map(|best| (best, curve)))
+}
+
+/// Why the two-fold choice failed.
+#[derive(Debug, thiserror::Error)]
+pub enum FoldEtaError {
+    #[error(transparent)]
+    Session(#[from] SessionError),
+    /// A half's prior could not be learnt (its probes do not vary, say).
+    #[error("choosing η by two-fold cross-validation: {0}")]
+    Solver(#[from] SolverError),
+}
+
+/// The values of every capture at about `max_pixels` pixels of the relit region, on a square
+/// lattice (every `s`-th row and column), with the sensor's clip bits.
+pub fn sample_pixels(session: &Session, n: usize, max_pixels: usize) -> Result<PixelSamples, SessionError> {
+    let region = session.manifest.region();
+    let area = f64::from(region.w) * f64::from(region.h);
+    let stride = (area / max_pixels.max(1) as f64).sqrt().ceil().max(1.0) as usize;
+    let rows: Vec<u32> = (0..region.h).step_by(stride).collect();
+    let cols: Vec<usize> = (0..region.w as usize).step_by(stride).collect();
+    let px = rows.len() * cols.len();
+    let mut samples = PixelSamples::zeros(n, px);
+    let mut row = vec![0.0f32; region.w as usize * CHANNELS];
+    let mut bits = vec![0u8; region.w as usize];
+    for i in 0..n {
+        let mut reader = session.frame_reader(i)?;
+        for (a, &y) in rows.iter().enumerate() {
+            reader
+                .read_rows_clipped(region.y + y, region.y + y + 1, region.x, region.w, &mut row, &mut bits)
+                .map_err(SessionError::from)?;
+            for (b, &x) in cols.iter().enumerate() {
+                let p = a * cols.len() + b;
+                for c in 0..CHANNELS {
+                    samples.values[(c * px + p) * n + i] = row[x * CHANNELS + c];
+                }
+                samples.clipped[p * n + i] = bits[x];
+            }
+        }
+    }
+    Ok(samples)
+}

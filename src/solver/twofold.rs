@@ -1,0 +1,192 @@
+//! λ's η by two-fold cross-validation along the route `relight` takes (issue 9).
+//!
+//! The captures split into two interleaved halves, `F_0 = {i even}` and `F_1 = {i odd}`: a sweep
+//! stores its captures in the order the light moved, so each half covers the room as the whole
+//! does, at half the density. For each fold `f`, a prior is learnt from the probes of `F_f`
+//! alone (at the session's rank, at most `|F_f| − 1`), and each capture `j` of the other half is
+//! relit from `F_f` exactly as `relight` relights a probe photo:
+//!
+//! 1. λ over `F_f` by the MAP of [`super::map`] at η, with `Σλ = 1` (a capture has the captures'
+//!    power);
+//! 2. at each pixel, the captures of `F_f` that clipped there are replaced by their predictions
+//!    from the others of `F_f` at the clip-aware pass's η, kept at least at the stored value
+//!    (`max(v̂_s, v_s)`, the censored pass of [`super::clipped`]);
+//! 3. the relit value `Σ_{i∈F_f} λ_i z_i` is clipped to [0, 1], as the image `relight` writes.
+//!
+//! It is scored against capture `j`'s stored value (itself clipped by the sensor, as the truth
+//! of `eval` is clipped at white), `PSNR_j(η) = −10 log₁₀(mean over pixels and channels of the
+//! squared error)`, and the curve is the mean of `PSNR_j(η)` over all n held-out captures of
+//! both folds: the mean of a per-light PSNR, the figure issue 9 judges by.
+//!
+//! Closed-form leave-one-out ([`super::loo`]) scores the stored values through the whole linear
+//! route: the clipped values count at their clipped level, the clip-aware pass and the output's
+//! clip are not seen, and every held-out capture keeps its neighbours on the sweep. Along the
+//! route the truth of the synthetic scenes wants a smaller η on the scenes with glossy objects,
+//! which this criterion follows (docs/fidelity.md, "Two-fold cross-validation along the route").
+//!
+//! Cost: two priors of n/2 captures, one small Cholesky per clipped pixel and channel for the
+//! fills, then `|grid| × n × 3` MAP solves and `|grid| × n × 3 × P × n/2` multiply-adds over the
+//! `P` sampled pixels.
+
+use super::clipped::Restriction;
+use super::map::{self, MapOptions, MapWorkspace, SumRule};
+use super::{ChannelPrior, Eta, PriorParams, PriorWorkspace, SolverError};
+
+/// The target values of n captures at P sampled pixels, and where the sensor clipped them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PixelSamples {
+    pub n: usize,
+    pub pixels: usize,
+    /// `values[(c · P + x) · n + i]`: channel c of pixel x in capture i (linear, white = 1).
+    pub values: Vec<f32>,
+    /// `clipped[x · n + i]`: bit c set where channel c of pixel x clipped in capture i.
+    pub clipped: Vec<u8>,
+}
+
+impl PixelSamples {
+    /// Room for `pixels` pixels of `n` captures, all zero and unclipped.
+    pub fn zeros(n: usize, pixels: usize) -> Self {
+        PixelSamples { n, pixels, values: vec![0.0; 3 * pixels * n], clipped: vec![0; pixels * n] }
+    }
+
+    fn value(&self, c: usize, x: usize, i: usize) -> f32 {
+        self.values[(c * self.pixels + x) * self.n + i]
+    }
+
+    fn is_clipped(&self, c: usize, x: usize, i: usize) -> bool {
+        self.clipped[x * self.n + i] >> c & 1 == 1
+    }
+}
+
+/// The criterion at one η (relative to σ₁²): the mean PSNR of the held-out captures, dB.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FoldPoint {
+    pub eta: f64,
+    pub psnr: f64,
+}
+
+/// The probes of the n captures for one channel: `probes[i · m .. (i + 1) · m]`.
+pub struct ChannelProbes<'a> {
+    pub m: usize,
+    pub probes: &'a [f64],
+}
+
+/// Fewer captures than this, and each half holds too few to learn a prior worth scoring.
+pub const MIN_CAPTURES: usize = 24;
+
+/// The curve over `grid` (relative η): three channels of probes, the sampled targets, the
+/// session's rank and the clip-aware pass's relative η (`None`: no fills, as when no capture
+/// clipped). The two folds run on two threads.
+pub fn curve(
+    channels: &[ChannelProbes; 3],
+    samples: &PixelSamples,
+    rank: usize,
+    clip_eta: Option<f64>,
+    grid: &[f64],
+) -> Result<Vec<FoldPoint>, SolverError> {
+    let n = samples.n;
+    if n < MIN_CAPTURES {
+        return Err(SolverError::TooFewCaptures { got: n, min: MIN_CAPTURES });
+    }
+    let folds: Vec<Result<Vec<f64>, SolverError>> = std::thread::scope(|scope| {
+        let handles: Vec<_> =
+            (0..2).map(|fold| scope.spawn(move || fold_sums(channels, samples, rank, clip_eta, grid, fold))).collect();
+        handles.into_iter().map(|h| h.join().expect("two-fold thread panicked")).collect()
+    });
+    let mut total = vec![0.0; grid.len()];
+    for f in folds {
+        total.iter_mut().zip(f?).for_each(|(t, s)| *t += s);
+    }
+    Ok(grid.iter().zip(total).map(|(&eta, s)| FoldPoint { eta, psnr: s / n as f64 }).collect())
+}
+
+/// The point of highest mean PSNR (the larger η on a tie); `None` for an empty curve.
+pub fn choose(curve: &[FoldPoint]) -> Option<FoldPoint> {
+    curve.iter().copied().filter(|p| p.psnr.is_finite()).fold(None, |best, p| match best {
+        Some(b) if b.psnr > p.psnr => Some(b),
+        _ => Some(p),
+    })
+}
+
+/// The curve's PSNR at the grid point nearest `eta` (in log), e.g. at leave-one-out's choice.
+pub fn psnr_near(curve: &[FoldPoint], eta: f64) -> Option<f64> {
+    let gap = |p: &FoldPoint| (p.eta.ln() - eta.ln()).abs();
+    curve.iter().min_by(|a, b| gap(a).total_cmp(&gap(b))).map(|p| p.psnr)
+}
+
+/// Σ over the held-out half of `PSNR_j(η)`, per η of `grid`, for the fold that trains on the
+/// captures `i ≡ fold (mod 2)`.
+fn fold_sums(
+    channels: &[ChannelProbes; 3],
+    samples: &PixelSamples,
+    rank: usize,
+    clip_eta: Option<f64>,
+    grid: &[f64],
+    fold: usize,
+) -> Result<Vec<f64>, SolverError> {
+    let (n, px) = (samples.n, samples.pixels);
+    let train: Vec<usize> = (0..n).filter(|i| i % 2 == fold).collect();
+    let held: Vec<usize> = (0..n).filter(|i| i % 2 != fold).collect();
+    let nt = train.len();
+    let params = PriorParams { max_rank: rank.clamp(1, nt - 1), ..PriorParams::default() };
+    let mut priors = Vec::with_capacity(3);
+    for ch in channels {
+        let m = ch.m;
+        let fill = |a: usize, col: &mut [f64]| col.copy_from_slice(&ch.probes[train[a] * m..(train[a] + 1) * m]);
+        priors.push(ChannelPrior::train_with(fill, m, nt, &params, &mut PriorWorkspace::new(m, nt))?);
+    }
+    // z[(c · P + x) · nt + a]: the training half's values with its clipped ones filled.
+    let mut z = vec![0.0f64; 3 * px * nt];
+    let mut values = vec![0.0f32; nt];
+    let mut short = Vec::new();
+    for (c, prior) in priors.iter().enumerate() {
+        let restriction = clip_eta.map(|rel| Restriction::new(prior, rel * prior.sigma[0] * prior.sigma[0]));
+        for x in 0..px {
+            values.iter_mut().zip(&train).for_each(|(v, &i)| *v = samples.value(c, x, i));
+            let row = &mut z[(c * px + x) * nt..(c * px + x + 1) * nt];
+            row.iter_mut().zip(&values).for_each(|(z, &v)| *z = f64::from(v));
+            let Some(r) = &restriction else { continue };
+            let clipped: Vec<u16> = (0..nt).filter(|&a| samples.is_clipped(c, x, train[a])).map(|a| a as u16).collect();
+            // A pixel clipped in the whole half, or a singular system, keeps its stored values.
+            if clipped.is_empty() || r.shortfall(&clipped, &values, &mut short).is_err() {
+                continue;
+            }
+            for (&a, d) in clipped.iter().zip(&short) {
+                let a = usize::from(a);
+                row[a] = (row[a] - d).max(row[a]);
+            }
+        }
+    }
+    let mut sums = vec![0.0; grid.len()];
+    let mut workspaces: Vec<MapWorkspace> = priors.iter().map(MapWorkspace::new).collect();
+    for &j in &held {
+        for (g, &rel) in grid.iter().enumerate() {
+            let opts = MapOptions { eta: Eta::Relative(rel), second_pass: None, sum: SumRule::One };
+            let mut err = 0.0;
+            for (c, (prior, ws)) in priors.iter().zip(workspaces.iter_mut()).enumerate() {
+                let m = channels[c].m;
+                let lambda = map::solve(prior, &channels[c].probes[j * m..(j + 1) * m], &opts, ws)?.lambda(prior);
+                for x in 0..px {
+                    let row = &z[(c * px + x) * nt..(c * px + x + 1) * nt];
+                    let relit = super::dot(&lambda, row).clamp(0.0, 1.0);
+                    err += (relit - f64::from(samples.value(c, x, j))).powi(2);
+                }
+            }
+            sums[g] += psnr(err / (3 * px) as f64);
+        }
+    }
+    Ok(sums)
+}
+
+/// `−10 log₁₀ mse`, at most 100 dB (an exact fit scores the cap, so means stay finite).
+fn psnr(mse: f64) -> f64 {
+    if mse > 0.0 {
+        (-10.0 * mse.log10()).min(100.0)
+    } else {
+        100.0
+    }
+}
+
+#[cfg(test)]
+#[path = "twofold/tests.rs"]
+mod tests;
