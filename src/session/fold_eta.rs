@@ -13,9 +13,13 @@ use crate::solver::SolverError;
 /// there: 34.882 and 34.884 dB).
 pub const SAMPLE_PIXELS: usize = 4096;
 
-/// The samples' bytes at most (values, clip bits and the filled half, `≈ 17 n` bytes a pixel):
-/// past about 350 captures fewer pixels are sampled.
+/// The samples' bytes at most: the values (12 n bytes a pixel), the clip bits (n) and the two
+/// folds' filled halves (2 × 3 × n/2 × 8 = 24 n), `BYTES_PER_PIXEL · n` in all; past about 165
+/// captures fewer pixels are sampled (1400 at n = 480).
 pub const SAMPLE_BYTES: usize = 24 << 20;
+
+/// Bytes a sampled pixel takes per capture (see [`SAMPLE_BYTES`]).
+const BYTES_PER_PIXEL: usize = 37;
 
 /// The curve over `grid` and its choice, from the probe `grids` the prior was learnt from, at the
 /// session's rank and the clip-aware pass's η. `None` below [`twofold::MIN_CAPTURES`] captures.
@@ -30,7 +34,7 @@ pub fn choose(
     if n < twofold::MIN_CAPTURES {
         return Ok(None);
     }
-    let max_pixels = SAMPLE_PIXELS.min(SAMPLE_BYTES / (17 * n)).max(64);
+    let max_pixels = SAMPLE_PIXELS.min(SAMPLE_BYTES / (BYTES_PER_PIXEL * n)).max(64);
     let samples = sample_pixels(session, n, max_pixels)?;
     let mask = probe::mask_indices();
     let m = mask.len();
