@@ -8,6 +8,7 @@ use probelight::probe;
 use probelight::session::import::{self, ImportOptions, ProbeLocation};
 use probelight::session::relight::{self, ClipEta, ClipMode, ProbeSource, Trained};
 use probelight::session::train::{self, TrainOptions};
+use probelight::session::Session;
 use probelight::solver::{ChannelPrior, Eta, MapOptions};
 use probelight::synth::{self, SynthOptions};
 
@@ -53,10 +54,10 @@ fn bordered_solve(prior: &ChannelPrior, b: &[f64], alpha: f64, excluded: &[usize
     lambda
 }
 
-#[test]
-fn a_pixel_clipped_in_k_captures_is_relit_as_the_solve_over_the_other_n_minus_k() {
-    let tmp = tempfile::tempdir().unwrap();
-    let cap = tmp.path().join("cap");
+/// A still-life sweep of 24 captures at 120 × 90 rendered into `dir/cap`, changed there by
+/// `edit`, and imported into `dir/s`.
+fn synth_session(dir: &std::path::Path, edit: impl FnOnce(&std::path::Path)) -> (synth::SynthOutput, Session) {
+    let cap = dir.join("cap");
     let opts = SynthOptions {
         scene: "still-life".into(),
         captures: 24,
@@ -69,6 +70,7 @@ fn a_pixel_clipped_in_k_captures_is_relit_as_the_solve_over_the_other_n_minus_k(
         extra_truth: 0,
     };
     let out = synth::synthesize(&opts, &cap, |_, _| {}).unwrap();
+    edit(&cap);
     let iopts = ImportOptions {
         probe: ProbeLocation::InFrame(out.info.probe_box),
         target_box: Some(out.info.target_box),
@@ -76,7 +78,37 @@ fn a_pixel_clipped_in_k_captures_is_relit_as_the_solve_over_the_other_n_minus_k(
         focal_px: out.info.focal_px,
         white: None,
     };
-    let session = import::import(&cap, &tmp.path().join("s"), &iopts, |_, _| {}).unwrap().session;
+    let session = import::import(&cap, &dir.join("s"), &iopts, |_, _| {}).unwrap().session;
+    (out, session)
+}
+
+#[test]
+fn a_half_whose_probes_do_not_vary_leaves_the_session_with_leave_one_outs_eta() {
+    // Every odd capture (zero-based) is the same frame: the whole set varies, the odd half does
+    // not, so the two-fold criterion has no prior to learn from it.
+    let tmp = tempfile::tempdir().unwrap();
+    let (_, session) = synth_session(tmp.path(), |cap| {
+        for i in (4..=24).step_by(2) {
+            std::fs::copy(cap.join("frame_0002.ppm"), cap.join(format!("frame_{i:04}.ppm"))).unwrap();
+        }
+    });
+    let report =
+        train::train(&session, &TrainOptions { rank: train::Rank::Fixed(8), ..TrainOptions::default() }).unwrap();
+    match &report.eta_by {
+        train::SessionEtaBy::HalvesUnusable(why) => assert!(why.contains("do not vary"), "{why}"),
+        other => panic!("expected leave-one-out's η for lack of a half's prior, got {other:?}"),
+    }
+    assert_eq!(report.session_eta, report.loo_eta);
+    let trained = Trained::load(&session).unwrap();
+    assert_eq!(trained.meta.session_eta, Some(report.loo_eta));
+    assert!(trained.meta.eta_curve.is_empty(), "no two-fold curve is recorded");
+}
+
+#[test]
+fn a_pixel_clipped_in_k_captures_is_relit_as_the_solve_over_the_other_n_minus_k() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cap = tmp.path().join("cap");
+    let (out, session) = synth_session(tmp.path(), |_| {});
     train::train(&session, &TrainOptions { rank: train::Rank::Fixed(12), ..TrainOptions::default() }).unwrap();
     let trained = Trained::load(&session).unwrap();
     let clip = trained.meta.clip.expect("training records the clip map");

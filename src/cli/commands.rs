@@ -7,7 +7,7 @@ use probelight::probe::calibrate::CalibOptions;
 use probelight::session::calib::{self, SessionCalibration};
 use probelight::session::import::{self, ImportOptions, ProbeLocation};
 use probelight::session::relight::{self, ProbeSource, Trained};
-use probelight::session::train::{self, TrainOptions};
+use probelight::session::train::{self, SessionEtaBy, TrainOptions};
 use probelight::session::Session;
 use probelight::session::{eval, known_lights};
 use probelight::solver::twofold;
@@ -154,10 +154,13 @@ pub fn dispatch(cmd: Command) -> CliResult {
                     report.fold_seconds
                 );
             } else {
-                println!(
-                    "session η = {:.2e} σ₁² for `relight` (leave-one-out: too few captures to split)",
-                    report.session_eta
-                );
+                let why = match &report.eta_by {
+                    SessionEtaBy::HalvesUnusable(e) => {
+                        format!("two-fold cross-validation could not learn a half's prior: {e}")
+                    }
+                    _ => "too few captures to split".to_owned(),
+                };
+                println!("session η = {:.2e} σ₁² for `relight` (leave-one-out: {why})", report.session_eta);
             }
             Ok(())
         }

@@ -86,7 +86,7 @@ pub fn format_report(r: &EvalReport) -> String {
             .collect();
         let _ = writeln!(
             s,
-            "λ's η = {eta:.1e} σ₁², chosen by two-fold cross-validation along the route `relight` takes: each half of the captures relit from the other, clipped values filled, output clipped; mean PSNR {best:.2} dB over the held-out captures (dB against it, every other grid η: {}). Leave-one-out chose {}.\n",
+            "λ's η = {eta:.1e} σ₁², chosen by two-fold cross-validation along the route `relight` takes: each half of the captures relit from the other under relight's sum rule, clipped values filled, output clipped; mean PSNR {best:.2} dB over the held-out captures (dB against it, every other grid η: {}). Leave-one-out chose {}.\n",
             curve.join(", "),
             r.loo_eta_trained.map_or("no η".to_owned(), |e| format!("{e:.1e}"))
         );

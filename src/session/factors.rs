@@ -60,7 +60,8 @@ pub struct FactorMeta {
     #[serde(default)]
     pub b_layout: String,
     /// λ's η (relative to σ_1²) for probe photos under `--eta session`: chosen by `train`
-    /// (two-fold, or leave-one-out below 24 captures), or given to `eval --eta VALUE`.
+    /// (two-fold; leave-one-out below 24 captures or when a half's probes do not vary), or given
+    /// to `eval --eta VALUE`.
     #[serde(default)]
     pub session_eta: Option<f64>,
     /// The η closed-form leave-one-out chose with the rank, when `session_eta` is the two-fold

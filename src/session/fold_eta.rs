@@ -5,7 +5,7 @@
 use super::{Session, SessionError};
 use crate::probe;
 use crate::solver::factors::CHANNELS;
-use crate::solver::twofold::{self, ChannelProbes, FoldPoint, PixelSamples};
+use crate::solver::twofold::{self, ChannelProbes, FoldPoint, PixelSamples, Route};
 use crate::solver::SolverError;
 
 /// Pixels the criterion samples at most. On the three synthetic scenes, 2450 and 5475 sampled
@@ -21,13 +21,13 @@ pub const SAMPLE_BYTES: usize = 24 << 20;
 /// Bytes a sampled pixel takes per capture (see [`SAMPLE_BYTES`]).
 const BYTES_PER_PIXEL: usize = 37;
 
-/// The curve over `grid` and its choice, from the probe `grids` the prior was learnt from, at the
-/// session's rank and the clip-aware pass's η. `None` below [`twofold::MIN_CAPTURES`] captures.
+/// The curve over `grid` and its choice, from the probe `grids` the prior was learnt from, along
+/// `route` (the session's rank, the clip-aware pass's η, relight's sum rule). `None` below
+/// [`twofold::MIN_CAPTURES`] captures.
 pub fn choose(
     session: &Session,
     grids: &[Vec<f32>],
-    rank: usize,
-    clip_eta: Option<f64>,
+    route: &Route,
     grid: &[f64],
 ) -> Result<Option<(FoldPoint, Vec<FoldPoint>)>, FoldEtaError> {
     let n = grids.len();
@@ -45,7 +45,7 @@ pub fn choose(
         ChannelProbes { m, probes: &vectors[1] },
         ChannelProbes { m, probes: &vectors[2] },
     ];
-    let curve = twofold::curve(&channels, &samples, rank, clip_eta, grid)?;
+    let curve = twofold::curve(&channels, &samples, route, grid)?;
     Ok(twofold::choose(&curve).map(|best| (best, curve)))
 }
 

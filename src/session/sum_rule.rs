@@ -56,13 +56,13 @@ impl std::str::FromStr for SumChoice {
 
 /// `Σλ` of a solve, averaged over the channels.
 pub fn mean_sum(solutions: &[MapSolution]) -> f64 {
-    solutions.iter().map(|s| s.mean_weight + s.c_sum).sum::<f64>() / solutions.len().max(1) as f64
+    crate::solver::map::mean_sum(solutions)
 }
 
 /// Whether [`SumChoice::Auto`] keeps a free solve whose mean `Σλ` is `fitted` (a NaN sum is
 /// kept free: the constrained solve would not make it sound).
 pub fn keeps_free(fitted: f64) -> bool {
-    (fitted - 1.0).abs() > TOLERANCE || fitted.is_nan()
+    crate::solver::map::keeps_free(fitted, TOLERANCE)
 }
 
 /// Why the rule is what it is, for the user.

@@ -7,11 +7,13 @@ use super::clip_eta;
 use super::clip_map::{self, ClipWriter};
 use super::factors::{FactorMeta, FactorWriter};
 use super::fold_eta::{self, FoldEtaError};
+use super::sum_rule;
 use super::{Session, SessionError};
 use crate::base::bands;
 use crate::probe::calibrate::CalibOptions;
 use crate::probe::mask_indices;
 use crate::solver::factors::{b_len, FactorBasis, CHANNELS};
+use crate::solver::twofold::Route;
 use crate::solver::{loo, ChannelPrior, PcaMethod, PriorParams, PriorWorkspace, SolverError, MIN_CAPTURES};
 use std::time::Instant;
 
@@ -92,6 +94,17 @@ pub enum TrainError {
     FoldEta(#[from] FoldEtaError),
 }
 
+/// What chose the session's η.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SessionEtaBy {
+    /// Two-fold cross-validation along relight's route ([`fold_eta`]).
+    TwoFold,
+    /// Leave-one-out: fewer than [`crate::solver::twofold::MIN_CAPTURES`] captures to split.
+    TooFewCaptures,
+    /// Leave-one-out: a half's prior could not be learnt (the reason).
+    HalvesUnusable(String),
+}
+
 /// What training did, for the user.
 #[derive(Debug, Clone)]
 pub struct TrainReport {
@@ -106,8 +119,8 @@ pub struct TrainReport {
     pub session_eta: f64,
     /// The η closed-form leave-one-out chose with the rank.
     pub loo_eta: f64,
-    /// Whether `session_eta` is the two-fold choice.
-    pub two_fold: bool,
+    /// What chose `session_eta`.
+    pub eta_by: SessionEtaBy,
     pub eta_seconds: f64,
     /// Seconds the two-fold choice took (sampling the pixels included).
     pub fold_seconds: f64,
@@ -254,14 +267,21 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
     // (the prior let go of them before the factor pass).
     let t4 = Instant::now();
     let grids = (0..n).map(|i| session.probe(i)).collect::<Result<Vec<_>, _>>()?;
-    let fold = fold_eta::choose(session, &grids, k, clip_eta, &loo::session_grid())?;
+    let route = Route { rank: k, clip_eta, free_sum_beyond: Some(sum_rule::TOLERANCE) };
+    let fold = fold_eta::choose(session, &grids, &route, &loo::session_grid());
     drop(grids);
     let fold_seconds = t4.elapsed().as_secs_f64();
-    let (session_eta, eta_curve) = match fold {
-        Some((best, curve)) => (best.eta, curve),
-        None => (loo_eta, Vec::new()),
+    let (session_eta, eta_curve, eta_by) = match fold {
+        Ok(Some((best, curve))) => (best.eta, curve, SessionEtaBy::TwoFold),
+        Ok(None) => (loo_eta, Vec::new(), SessionEtaBy::TooFewCaptures),
+        // A half whose probes do not vary (every odd capture the same, say) has no prior to
+        // learn, though the whole set does: leave-one-out's η stands, and the user is told why.
+        Err(FoldEtaError::Solver(e)) => {
+            tracing::warn!("two-fold cross-validation failed ({e}); the session keeps leave-one-out's η");
+            (loo_eta, Vec::new(), SessionEtaBy::HalvesUnusable(e.to_string()))
+        }
+        Err(e) => return Err(e.into()),
     };
-    let two_fold = !eta_curve.is_empty();
     let meta = FactorMeta {
         n,
         k,
@@ -293,7 +313,7 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
         calibration,
         session_eta,
         loo_eta,
-        two_fold,
+        eta_by,
         eta_seconds,
         fold_seconds,
         rank_cap: cap,

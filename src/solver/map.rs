@@ -159,13 +159,44 @@ pub fn solve(
         SumRule::One => 1.0,
         SumRule::Free => free_sum(prior, &ws.centred, eta, &mut ws.p),
     };
-    let mut d = vec![0.0; prior.rank()];
-    d_from_projection(prior, &ws.p, eta, &mut d);
+    let mut solution = from_projection(prior, &ws.p, eta_relative, sum);
     if let Some(factor) = opts.second_pass {
-        second_pass(prior, eta, factor, &mut d, ws);
+        second_pass(prior, eta, factor, &mut solution.d, ws);
+        solution.c_sum = solution.d.iter().zip(&prior.v_sum).map(|(d, v)| d * v).sum();
+        solution.mean_weight = sum - solution.c_sum;
     }
+    Ok(solution)
+}
+
+/// Eqs. 16–17 for a probe already projected (`p = U_kᵀ(S − S̄)`, [`ChannelPrior::project`]) at
+/// `η = eta_relative · σ₁²`, with `Σλ = sum`: what [`solve`] does after the projection, for a
+/// caller that solves one probe at many η (the projection, m·k multiply-adds, is done once).
+pub fn from_projection(prior: &ChannelPrior, p: &[f64], eta_relative: f64, sum: f64) -> MapSolution {
+    let eta = eta_relative * (prior.sigma[0] * prior.sigma[0]);
+    let mut d = vec![0.0; prior.rank()];
+    d_from_projection(prior, p, eta, &mut d);
     let c_sum: f64 = d.iter().zip(&prior.v_sum).map(|(d, v)| d * v).sum();
-    Ok(MapSolution { d, c_sum, mean_weight: sum - c_sum, eta, eta_relative })
+    MapSolution { d, c_sum, mean_weight: sum - c_sum, eta, eta_relative }
+}
+
+/// [`from_projection`] with the sum rule dropped (`SumRule::Free`): `centred = S − S̄` is the
+/// probe, `p` its projection, taken as scratch (it becomes the adjusted projection eq. 16 uses).
+pub fn from_projection_free(prior: &ChannelPrior, centred: &[f64], p: &mut [f64], eta_relative: f64) -> MapSolution {
+    let eta = eta_relative * (prior.sigma[0] * prior.sigma[0]);
+    let sum = free_sum(prior, centred, eta, p);
+    from_projection(prior, p, eta_relative, sum)
+}
+
+/// `Σλ` of a solve, averaged over the channels.
+pub fn mean_sum(solutions: &[MapSolution]) -> f64 {
+    solutions.iter().map(|s| s.mean_weight + s.c_sum).sum::<f64>() / solutions.len().max(1) as f64
+}
+
+/// Whether a free solve whose `Σλ` (the mean over the channels) is `fitted` is kept under the
+/// rule "fit `Σλ` when it lies more than `tolerance` from 1, else `Σλ = 1`" (a NaN sum is kept
+/// free: the constrained solve would not make it sound).
+pub fn keeps_free(fitted: f64, tolerance: f64) -> bool {
+    (fitted - 1.0).abs() > tolerance || fitted.is_nan()
 }
 
 /// `s = Σλ` with the sum rule dropped, for the probe `centred = S − S̄` whose projection is `p`;

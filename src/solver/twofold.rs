@@ -6,8 +6,10 @@
 //! alone (at the session's rank, at most `|F_f| − 1`), and each capture `j` of the other half is
 //! relit from `F_f` exactly as `relight` relights a probe photo:
 //!
-//! 1. λ over `F_f` by the MAP of [`super::map`] at η, with `Σλ = 1` (a capture has the captures'
-//!    power);
+//! 1. λ over `F_f` by the MAP of [`super::map`] at η, under `relight`'s sum rule: `Σλ` fitted
+//!    when the free fit puts it (the mean over the channels) more than the tolerance from 1,
+//!    `Σλ = 1` otherwise ([`Route::free_sum_beyond`]; a held-out capture has the captures'
+//!    power, but its half-density fit need not say so, and `relight` would act on what it says);
 //! 2. at each pixel, the captures of `F_f` that clipped there are replaced by their predictions
 //!    from the others of `F_f` at the clip-aware pass's η, kept at least at the stored value
 //!    (`max(v̂_s, v_s)`, the censored pass of [`super::clipped`]);
@@ -25,12 +27,13 @@
 //! which this criterion follows (docs/fidelity.md, "Two-fold cross-validation along the route").
 //!
 //! Cost: two priors of n/2 captures, one small Cholesky per clipped pixel and channel for the
-//! fills, then `|grid| × n × 3` MAP solves and `|grid| × n × 3 × P × n/2` multiply-adds over the
-//! `P` sampled pixels.
+//! fills, one projection per held-out capture and channel (m·k), then `|grid| × n × 3` MAP
+//! solves from it (two under the sum rule: free, then `Σλ = 1` where the fit is within the
+//! tolerance) and `|grid| × n × 3 × P × n/2` multiply-adds over the `P` sampled pixels.
 
 use super::clipped::Restriction;
-use super::map::{self, MapOptions, MapWorkspace, SumRule};
-use super::{ChannelPrior, Eta, PriorParams, PriorWorkspace, SolverError};
+use super::map;
+use super::{ChannelPrior, PriorParams, PriorWorkspace, SolverError};
 
 /// The target values of n captures at P sampled pixels, and where the sensor clipped them.
 #[derive(Debug, Clone, PartialEq)]
@@ -71,17 +74,28 @@ pub struct ChannelProbes<'a> {
     pub probes: &'a [f64],
 }
 
+/// What `relight` does that the criterion follows: the session's rank, the clip-aware pass's η
+/// and the sum rule.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Route {
+    /// The prior's rank (at most `|F_f| − 1` is used).
+    pub rank: usize,
+    /// The clip-aware pass's relative η; `None`: no fills, as when no capture clipped.
+    pub clip_eta: Option<f64>,
+    /// `Some(t)`: `Σλ` fitted where the free fit puts it more than `t` from 1
+    /// ([`map::keeps_free`], `relight --sum auto`); `None`: `Σλ = 1` always (`--sum one`).
+    pub free_sum_beyond: Option<f64>,
+}
+
 /// Fewer captures than this, and each half holds too few to learn a prior worth scoring.
 pub const MIN_CAPTURES: usize = 24;
 
-/// The curve over `grid` (relative η): three channels of probes, the sampled targets, the
-/// session's rank and the clip-aware pass's relative η (`None`: no fills, as when no capture
-/// clipped). The two folds run on two threads.
+/// The curve over `grid` (relative η): three channels of probes, the sampled targets and the
+/// route. The two folds run on two threads.
 pub fn curve(
     channels: &[ChannelProbes; 3],
     samples: &PixelSamples,
-    rank: usize,
-    clip_eta: Option<f64>,
+    route: &Route,
     grid: &[f64],
 ) -> Result<Vec<FoldPoint>, SolverError> {
     let n = samples.n;
@@ -90,7 +104,7 @@ pub fn curve(
     }
     let folds: Vec<Result<Vec<f64>, SolverError>> = std::thread::scope(|scope| {
         let handles: Vec<_> =
-            (0..2).map(|fold| scope.spawn(move || fold_sums(channels, samples, rank, clip_eta, grid, fold))).collect();
+            (0..2).map(|fold| scope.spawn(move || fold_sums(channels, samples, route, grid, fold))).collect();
         handles.into_iter().map(|h| h.join().expect("two-fold thread panicked")).collect()
     });
     let mut total = vec![0.0; grid.len()];
@@ -119,8 +133,7 @@ pub fn psnr_near(curve: &[FoldPoint], eta: f64) -> Option<f64> {
 fn fold_sums(
     channels: &[ChannelProbes; 3],
     samples: &PixelSamples,
-    rank: usize,
-    clip_eta: Option<f64>,
+    route: &Route,
     grid: &[f64],
     fold: usize,
 ) -> Result<Vec<f64>, SolverError> {
@@ -128,7 +141,7 @@ fn fold_sums(
     let train: Vec<usize> = (0..n).filter(|i| i % 2 == fold).collect();
     let held: Vec<usize> = (0..n).filter(|i| i % 2 != fold).collect();
     let nt = train.len();
-    let params = PriorParams { max_rank: rank.clamp(1, nt - 1), ..PriorParams::default() };
+    let params = PriorParams { max_rank: route.rank.clamp(1, nt - 1), ..PriorParams::default() };
     let mut priors = Vec::with_capacity(3);
     for ch in channels {
         let m = ch.m;
@@ -140,7 +153,7 @@ fn fold_sums(
     let mut values = vec![0.0f32; nt];
     let mut short = Vec::new();
     for (c, prior) in priors.iter().enumerate() {
-        let restriction = clip_eta.map(|rel| Restriction::new(prior, rel * prior.sigma[0] * prior.sigma[0]));
+        let restriction = route.clip_eta.map(|rel| Restriction::new(prior, rel * prior.sigma[0] * prior.sigma[0]));
         for x in 0..px {
             values.iter_mut().zip(&train).for_each(|(v, &i)| *v = samples.value(c, x, i));
             let row = &mut z[(c * px + x) * nt..(c * px + x + 1) * nt];
@@ -158,14 +171,37 @@ fn fold_sums(
         }
     }
     let mut sums = vec![0.0; grid.len()];
-    let mut workspaces: Vec<MapWorkspace> = priors.iter().map(MapWorkspace::new).collect();
+    let mut centred: Vec<Vec<f64>> = priors.iter().map(|p| vec![0.0; p.m]).collect();
+    let mut projected: Vec<Vec<f64>> = priors.iter().map(|p| vec![0.0; p.rank()]).collect();
+    let mut scratch = Vec::new();
     for &j in &held {
+        // The projection does not depend on η: once per capture and channel.
+        for (c, prior) in priors.iter().enumerate() {
+            let m = channels[c].m;
+            prior.project(&channels[c].probes[j * m..(j + 1) * m], &mut centred[c], &mut projected[c])?;
+        }
         for (g, &rel) in grid.iter().enumerate() {
-            let opts = MapOptions { eta: Eta::Relative(rel), second_pass: None, sum: SumRule::One };
+            // MAP after the projection (map::solve's route), under relight's sum rule.
+            let one = || priors.iter().zip(&projected).map(|(prior, p)| map::from_projection(prior, p, rel, 1.0));
+            let solutions: Vec<map::MapSolution> = match route.free_sum_beyond {
+                None => one().collect(),
+                Some(tolerance) => {
+                    let free: Vec<map::MapSolution> = (0..priors.len())
+                        .map(|c| {
+                            scratch.clone_from(&projected[c]);
+                            map::from_projection_free(&priors[c], &centred[c], &mut scratch, rel)
+                        })
+                        .collect();
+                    if map::keeps_free(map::mean_sum(&free), tolerance) {
+                        free
+                    } else {
+                        one().collect()
+                    }
+                }
+            };
             let mut err = 0.0;
-            for (c, (prior, ws)) in priors.iter().zip(workspaces.iter_mut()).enumerate() {
-                let m = channels[c].m;
-                let lambda = map::solve(prior, &channels[c].probes[j * m..(j + 1) * m], &opts, ws)?.lambda(prior);
+            for (c, (prior, solution)) in priors.iter().zip(&solutions).enumerate() {
+                let lambda = solution.lambda(prior);
                 for x in 0..px {
                     let row = &z[(c * px + x) * nt..(c * px + x + 1) * nt];
                     let relit = super::dot(&lambda, row).clamp(0.0, 1.0);
