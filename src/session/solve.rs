@@ -107,10 +107,13 @@ pub fn solve_source(
         EtaChoice::Auto => (Eta::Auto, "GCV per probe"),
         EtaChoice::Session => (
             Eta::Relative(meta.session_eta.ok_or_else(untrained)?),
-            if meta.eta_curve.is_empty() {
-                "the session's leave-one-out η"
-            } else {
-                "the session's two-fold η (cross-validated along relight's route)"
+            // `eval --eta VALUE` records over the trained choice and keeps its curve.
+            match crate::solver::twofold::choose(&meta.eta_curve) {
+                None => "the session's leave-one-out η",
+                Some(best) if Some(best.eta) == meta.session_eta => {
+                    "the session's two-fold η (cross-validated along relight's route)"
+                }
+                Some(_) => "the session's η, as `eval --eta` recorded it",
             },
         ),
     };
