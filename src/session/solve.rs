@@ -107,13 +107,14 @@ pub fn solve_source(
         EtaChoice::Auto => (Eta::Auto, "GCV per probe"),
         EtaChoice::Session => (
             Eta::Relative(meta.session_eta.ok_or_else(untrained)?),
-            // `eval --eta VALUE` records over the trained choice and keeps its curve.
+            // `eval --eta VALUE` records over the trained choice and keeps the curve and
+            // leave-one-out's η, so a session η that is neither's was recorded by it.
             match crate::solver::twofold::choose(&meta.eta_curve) {
-                None => "the session's leave-one-out η",
                 Some(best) if Some(best.eta) == meta.session_eta => {
                     "the session's two-fold η (cross-validated along relight's route)"
                 }
-                Some(_) => "the session's η, as `eval --eta` recorded it",
+                None if meta.loo_eta.is_none() || meta.loo_eta == meta.session_eta => "the session's leave-one-out η",
+                _ => "the session's η, as `eval --eta` recorded it",
             },
         ),
     };
