@@ -2,7 +2,8 @@
 //!
 //! These tests need the drivers loaded, so they are `#[ignore]`d in a plain `cargo test`;
 //! `scripts/hil` boots a kernel in a virtual machine, loads `vivid` and `vimc` and runs them
-//! with `--ignored` (see its log for the result). Both drivers draw the 75 % colour-bar test
+//! with `--ignored` (see its log for the result). The tests that are not ignored expect no
+//! camera at all: `scripts/hil` runs them in the build root, where libcamera and V4L2 find none. Both drivers draw the 75 % colour-bar test
 //! pattern by default: eight vertical bars, white, yellow, cyan, green, magenta, red, blue,
 //! black, each an eighth of the width. Every frame is checked against it bar by bar, and
 //! against a frame the drivers' own tools (`v4l2-ctl`, `cam`) capture as independent clients.
@@ -67,6 +68,42 @@ fn assert_colour_bars(img: &LinearImage, what: &str, on: f64, off: f64) {
                 m[c],
                 if lit[c] { "lit" } else { "dark" }
             );
+        }
+    }
+}
+
+/// On a machine without cameras (set PROBELIGHT_HAVE_CAMERA=1 on one that has one, to skip).
+mod without_a_camera {
+    use super::*;
+
+    fn camera_present() -> bool {
+        std::env::var_os("PROBELIGHT_HAVE_CAMERA").is_some()
+    }
+
+    #[cfg(feature = "libcamera")]
+    #[test]
+    fn libcamera_says_no_camera_found_and_where_to_look() {
+        if camera_present() {
+            return;
+        }
+        match camera::open(&CameraSpec::Libcamera { id: None }, &SensorProfile::generic()) {
+            Err(CameraError::NoCamera { backend: "libcamera", hint }) => {
+                assert!(hint.contains("config.txt") && hint.contains("video"), "{hint}")
+            }
+            other => panic!("unexpected: {:?}", other.map(|c| c.describe())),
+        }
+        let id = CameraSpec::Libcamera { id: Some("/base/soc/i2c0mux/i2c@1/imx477@1a".into()) };
+        let text = camera::open(&id, &SensorProfile::generic()).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(text.contains("no camera found") && text.contains("imx477@1a"), "{text}");
+    }
+
+    #[cfg(feature = "v4l")]
+    #[test]
+    fn v4l_says_no_camera_found() {
+        let spec = CameraSpec::V4l { device: "/dev/video-probelight-none".into(), format: None };
+        match camera::open(&spec, &SensorProfile::generic()) {
+            Err(CameraError::NoCamera { backend: "v4l", .. }) => {}
+            other => panic!("unexpected: {:?}", other.map(|c| c.describe())),
         }
     }
 }

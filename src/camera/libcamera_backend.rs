@@ -1,26 +1,37 @@
-//! libcamera sensors through the `libcamera` crate (0.3, against libcamera 0.3.x).
+//! libcamera sensors through the `libcamera` crate (0.7, against libcamera 0.4 to 0.7; the
+//! `libcamera-rpi` feature for Raspberry Pi OS's fork adds its vendor controls).
 //!
 //! libcamera's camera borrows its manager, so one thread owns both for the camera's whole life
 //! and hands decoded frames over a channel. The sweep asks for the raw stream where the sensor
-//! offers one and sets AeEnable off, a fixed ExposureTime and AnalogueGain, AwbEnable off and fixed
-//! ColourGains in every request; each completed request's metadata reports what the sensor did.
+//! offers one, in the unpacked form of the sensor's format ([`raw_format::unpacked_request`]),
+//! reads back what the pipeline granted after `configure`, logs it, and refuses a compressed
+//! grant there, never per frame ([`raw_format::check_granted`]). Every request carries the
+//! locked exposure: `ExposureTimeMode` and `AnalogueGainMode` manual (libcamera ≥ 0.5) or
+//! `AeEnable` off (0.4), a fixed `ExposureTime` and `AnalogueGain`, `AwbEnable` off and fixed
+//! `ColourGains`, each only where the camera lists the control; each completed request's
+//! metadata reports what the sensor did.
 //!
-//! libcamera 0.3's Rust binding cannot list a camera's controls, so whether the exposure can be
-//! locked is read from the first completed request: a pipeline that controls exposure reports
-//! `ExposureTime` in its metadata. One that does not (the kernel's `vimc`) is refused with
-//! [`CameraError::NoExposureControl`] unless the settings allow an unlocked exposure.
+//! A camera whose control list has no `ExposureTime` (the kernel's `vimc`) cannot lock its
+//! exposure and is refused with [`CameraError::NoExposureControl`] unless the settings allow an
+//! unlocked exposure.
 
-use super::decode::{self, RawPacking};
-use super::sensor_profile::{Cfa, SensorProfile};
+use super::decode;
+use super::raw_format::{self, RawFormat};
+use super::sensor_profile::SensorProfile;
 use super::{Camera, CameraError, CameraSettings, Frame, FrameMeta, Pixels, RawMosaic};
+use libcamera::camera::{ActiveCamera, CameraConfiguration};
 use libcamera::camera_manager::CameraManager;
+use libcamera::control::ControlInfoMap;
+use libcamera::control_value::ControlValue;
 use libcamera::controls;
 use libcamera::framebuffer::AsFrameBuffer;
 use libcamera::framebuffer_allocator::{FrameBuffer, FrameBufferAllocator};
 use libcamera::framebuffer_map::MemoryMappedFrameBuffer;
 use libcamera::geometry::Size;
-use libcamera::request::ReuseFlag;
-use libcamera::stream::StreamRole;
+use libcamera::pixel_format::PixelFormat;
+use libcamera::request::{Request, RequestStatus, ReuseFlag};
+use libcamera::stream::{Stream, StreamRole};
+use std::collections::HashMap;
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender, SyncSender};
 use std::time::Duration;
 
@@ -44,7 +55,7 @@ pub struct LibcameraCamera {
 /// How long the first frame may take after streaming starts.
 const FIRST_FRAME: Duration = Duration::from_secs(5);
 
-const HINT: &str = "libcamera lists no cameras: check the ribbon cable, `camera_auto_detect=1` (or the sensor's dtoverlay) in /boot/firmware/config.txt, and that the service user is in the `video` group";
+const HINT: &str = "libcamera lists no cameras: check the ribbon cable, `camera_auto_detect=1` (or the sensor's dtoverlay) in /boot/firmware/config.txt, that `rpicam-hello --list-cameras` sees it, and that the service user is in the `video` group";
 
 impl LibcameraCamera {
     pub fn open(id: Option<String>, profile: SensorProfile) -> Result<Self, CameraError> {
@@ -54,7 +65,7 @@ impl LibcameraCamera {
         let thread = std::thread::Builder::new()
             .name("libcamera".into())
             .spawn(move || camera_thread(id, profile, init_tx, cmd_rx, frame_tx))
-            .map_err(|e| CameraError::Device(e.to_string().into()))?;
+            .map_err(|e| CameraError::Device(e.into()))?;
         let chosen = match init_rx.recv() {
             Ok(Ok(id)) => id,
             Ok(Err(e)) => {
@@ -124,26 +135,104 @@ impl Drop for LibcameraCamera {
     }
 }
 
-/// (packing, bits, CFA) of a Bayer fourcc, e.g. `RG10`; `None` for other formats.
-fn bayer_format(fourcc: u32, modifier: u64) -> Option<(RawPacking, u32, Cfa)> {
-    let b = fourcc.to_le_bytes();
-    let cfa = match &b[..2] {
-        b"RG" => Cfa::Rggb,
-        b"BG" => Cfa::Bggr,
-        b"GR" => Cfa::Grbg,
-        b"GB" => Cfa::Gbrg,
-        _ => return None,
+fn device(why: String) -> CameraError {
+    CameraError::Device(why.into())
+}
+
+/// The camera's controls by name (the names are the same in every libcamera version; their
+/// numbers and the set of them are not).
+fn control_ids(map: &ControlInfoMap) -> HashMap<String, u32> {
+    map.into_iter().filter_map(|(id, _)| Some((controls::ControlId::from_id(id)?.name(), id))).collect()
+}
+
+/// What the configured stream delivers.
+struct Configured {
+    /// Kept for the stream's life, as libcamera's own applications keep it.
+    _config: CameraConfiguration,
+    stream: Stream,
+    size: Size,
+    stride: usize,
+    /// libcamera's name of the granted format.
+    format: String,
+    /// `Some` for a raw stream.
+    raw: Option<RawFormat>,
+}
+
+/// Generates the raw (else still) stream at the sweep's size, asks a raw stream for the
+/// unpacked form of its format, configures, and checks what was granted.
+fn configure(active: &mut ActiveCamera<'_>, settings: &CameraSettings) -> Result<Configured, CameraError> {
+    let (mut cfgs, raw_role) = match active.generate_configuration(&[StreamRole::Raw]) {
+        Some(c) => (c, true),
+        None => (
+            active
+                .generate_configuration(&[StreamRole::StillCapture])
+                .ok_or_else(|| device("the camera offers no raw or still stream".into()))?,
+            false,
+        ),
     };
-    let packed = modifier == 0x0a00_0000_0000_0001; // MIPI_FORMAT_MOD_CSI2_PACKED
-    match (&b[2..], packed) {
-        (b"GB", _) | (b"BG", _) | (b"RG", _) | (b"GR", _) => Some((RawPacking::Eight, 8, cfa)),
-        (b"10", false) => Some((RawPacking::Sixteen, 10, cfa)),
-        (b"10", true) => Some((RawPacking::Csi2P10, 10, cfa)),
-        (b"12", false) => Some((RawPacking::Sixteen, 12, cfa)),
-        (b"12", true) => Some((RawPacking::Csi2P12, 12, cfa)),
-        (b"16", _) => Some((RawPacking::Sixteen, 16, cfa)),
-        _ => None,
+    let mut asked = None;
+    if let Some(mut sc) = cfgs.get_mut(0) {
+        sc.set_size(Size { width: settings.width, height: settings.height });
+        let default = sc.get_pixel_format().to_string();
+        let offered: Vec<String> = sc.formats().pixel_formats().into_iter().map(|f| f.to_string()).collect();
+        if raw_role {
+            if let Some(name) = raw_format::unpacked_request(&default, &offered) {
+                if let Some(format) = PixelFormat::parse(&name) {
+                    sc.set_pixel_format(format);
+                }
+                asked = Some(name);
+            }
+        }
     }
+    if cfgs.validate().is_invalid() {
+        return Err(CameraError::Settings(
+            format!("{}x{} is not a valid configuration", settings.width, settings.height).into(),
+        ));
+    }
+    active.configure(&mut cfgs).map_err(|e| CameraError::Settings(e.into()))?;
+    let missing = || device("the configured stream is missing".into());
+    let (format, size, stride, stream) = {
+        let sc = cfgs.get(0).ok_or_else(missing)?;
+        (sc.get_pixel_format().to_string(), sc.get_size(), sc.get_stride() as usize, sc.stream().ok_or_else(missing)?)
+    };
+    let asked = asked.unwrap_or_else(|| format.clone());
+    let raw = raw_format::check_granted(&asked, &format)?;
+    tracing::info!(asked, granted = %format, width = size.width, height = size.height, stride, "libcamera stream");
+    Ok(Configured { _config: cfgs, stream, size, stride, format, raw })
+}
+
+/// The locked exposure, set in `req` where the camera lists each control. Returns whether the
+/// exposure can be locked at all (the camera lists `ExposureTime`).
+fn lock_exposure(req: &mut Request, ids: &HashMap<String, u32>, settings: &CameraSettings) -> bool {
+    const MANUAL: i32 = 1; // ExposureTimeMode and AnalogueGainMode: 0 auto, 1 manual
+    let has = |name: &str| ids.get(name).copied();
+    let c = req.controls_mut();
+    let mut refused = false;
+    for mode in ["ExposureTimeMode", "AnalogueGainMode"] {
+        if let Some(id) = has(mode) {
+            refused |= c.set_raw(id, ControlValue::from(MANUAL)).is_err();
+        }
+    }
+    if has("AeEnable").is_some() {
+        refused |= c.set(controls::AeEnable(false)).is_err();
+    }
+    if has("ExposureTime").is_some() {
+        refused |= c.set(controls::ExposureTime(settings.exposure_us.round() as i32)).is_err();
+    }
+    if has("AnalogueGain").is_some() {
+        refused |= c.set(controls::AnalogueGain(settings.analogue_gain as f32)).is_err();
+    }
+    if has("AwbEnable").is_some() {
+        refused |= c.set(controls::AwbEnable(false)).is_err();
+    }
+    if has("ColourGains").is_some() {
+        let gains = [settings.colour_gains[0] as f32, settings.colour_gains[1] as f32];
+        refused |= c.set(controls::ColourGains(gains)).is_err();
+    }
+    if refused {
+        tracing::warn!("the camera refused some exposure controls; the frame check will reject drifting frames");
+    }
+    has("ExposureTime").is_some()
 }
 
 fn camera_thread(
@@ -156,10 +245,8 @@ fn camera_thread(
     let mgr = match CameraManager::new() {
         Ok(m) => m,
         Err(e) => {
-            let _ = init.send(Err(CameraError::NoCamera {
-                backend: "libcamera",
-                hint: format!("cannot start the camera manager ({e}); {HINT}"),
-            }));
+            let hint = format!("cannot start the camera manager ({e}); {HINT}");
+            let _ = init.send(Err(CameraError::NoCamera { backend: "libcamera", hint }));
             return;
         }
     };
@@ -168,188 +255,158 @@ fn camera_thread(
         (0..cameras.len()).filter_map(|i| cameras.get(i)).find(|c| id.as_deref().is_none_or(|want| c.id() == want));
     let Some(cam) = cam else {
         let hint = match &id {
-            Some(want) => format!("no camera with id `{want}` among {} found", cameras.len()),
+            Some(want) => format!("no camera with id `{want}` among the {} libcamera lists (`cam -l`)", cameras.len()),
             None => HINT.to_owned(),
         };
         let _ = init.send(Err(CameraError::NoCamera { backend: "libcamera", hint }));
         return;
     };
+    tracing::info!(version = mgr.version(), camera = cam.id(), "libcamera");
     let _ = init.send(Ok(cam.id().to_owned()));
     let Ok(Command::Start(settings, started)) = commands.recv() else { return };
-    let fail = |why: String| CameraError::Device(why.into());
+    let ids = control_ids(cam.controls());
+    let lockable = ids.contains_key("ExposureTime");
+    if !lockable && !settings.allow_unlocked {
+        let camera = format!("libcamera {}", cam.id());
+        let _ = started.send(Err(CameraError::NoExposureControl { camera, control: "ExposureTime" }));
+        return;
+    }
     let mut active = match cam.acquire() {
         Ok(a) => a,
         Err(e) => {
-            let _ = started.send(Err(fail(format!("cannot acquire {} (in use by another program?): {e}", cam.id()))));
+            let why = format!("cannot acquire {} (in use by another program, such as rpicam-apps?): {e}", cam.id());
+            let _ = started.send(Err(device(why)));
             return;
         }
     };
-    let Some(mut cfgs) = active
-        .generate_configuration(&[StreamRole::Raw])
-        .or_else(|| active.generate_configuration(&[StreamRole::StillCapture]))
-    else {
-        let _ = started.send(Err(fail("the camera offers no raw or still stream".into())));
-        return;
-    };
-    if let Some(mut sc) = cfgs.get_mut(0) {
-        sc.set_size(Size { width: settings.width, height: settings.height });
-    }
-    if cfgs.validate().is_invalid() {
-        let _ = started.send(Err(CameraError::Settings(
-            format!("{}x{} is not a valid configuration", settings.width, settings.height).into(),
-        )));
-        return;
-    }
-    if let Err(e) = active.configure(&mut cfgs) {
-        let _ = started.send(Err(CameraError::Settings(e.into())));
-        return;
-    }
-    let Some(sc) = cfgs.get(0) else { return };
-    let (format, size, stride) = (sc.get_pixel_format(), sc.get_size(), sc.get_stride() as usize);
-    let Some(stream) = sc.stream() else {
-        let _ = started.send(Err(fail("configured stream is missing".into())));
-        return;
-    };
-    let mut alloc = FrameBufferAllocator::new(&active);
-    let buffers = match alloc.alloc(&stream) {
-        Ok(b) => b,
+    match start_streaming(&mut active, &ids, &settings) {
+        Ok((configured, completed)) => {
+            let _ = started.send(Ok(lockable));
+            stream_frames(&active, &configured, &completed, &commands, &frames, &profile, settings.colour_gains);
+        }
         Err(e) => {
-            let _ = started.send(Err(fail(format!("cannot allocate frame buffers: {e}"))));
-            return;
+            let _ = started.send(Err(e));
         }
-    };
-    let mut requests = Vec::new();
-    for buf in buffers {
-        let Ok(mapped) = MemoryMappedFrameBuffer::new(buf) else {
-            let _ = started.send(Err(fail("cannot map a frame buffer".into())));
-            return;
-        };
-        let Some(mut req) = active.create_request(None) else { return };
-        if req.add_buffer(&stream, mapped).is_err() {
-            return;
-        }
-        let c = req.controls_mut();
-        let set = [
-            c.set(controls::AeEnable(false)).is_ok(),
-            c.set(controls::ExposureTime(settings.exposure_us.round() as i32)).is_ok(),
-            c.set(controls::AnalogueGain(settings.analogue_gain as f32)).is_ok(),
-            c.set(controls::AwbEnable(false)).is_ok(),
-            c.set(controls::ColourGains([settings.colour_gains[0] as f32, settings.colour_gains[1] as f32])).is_ok(),
-        ];
-        if set.iter().any(|ok| !ok) {
-            tracing::warn!("the camera refused some exposure controls; the frame check will reject drifting frames");
-        }
+    }
+    let _ = active.stop();
+}
+
+/// Configures the stream, allocates and maps its buffers, queues one request for each with
+/// the locked controls, and starts; completed requests arrive on the returned channel.
+fn start_streaming(
+    active: &mut ActiveCamera<'_>,
+    ids: &HashMap<String, u32>,
+    settings: &CameraSettings,
+) -> Result<(Configured, Receiver<Request>), CameraError> {
+    let configured = configure(active, settings)?;
+    let mut alloc = FrameBufferAllocator::new(active);
+    let buffers = alloc.alloc(&configured.stream).map_err(|e| device(format!("cannot allocate frame buffers: {e}")))?;
+    let mut requests = Vec::with_capacity(buffers.len());
+    for (i, buf) in buffers.into_iter().enumerate() {
+        let mapped =
+            MemoryMappedFrameBuffer::new(buf).map_err(|e| device(format!("cannot map a frame buffer: {e}")))?;
+        let mut req = active.create_request(Some(i as u64)).ok_or_else(|| device("cannot create a request".into()))?;
+        req.add_buffer(&configured.stream, mapped).map_err(|e| device(format!("cannot add a buffer: {e}")))?;
+        lock_exposure(&mut req, ids, settings);
         requests.push(req);
     }
-    let (done_tx, done_rx) = mpsc::channel();
-    active.on_request_completed(move |req| {
-        let _ = done_tx.send(req);
-    });
-    if let Err(e) = active.start(None) {
-        let _ = started.send(Err(fail(format!("cannot start streaming: {e}"))));
-        return;
-    }
+    let completed = active.subscribe_request_completed();
+    active.start(None).map_err(|e| device(format!("cannot start streaming: {e}")))?;
     for req in requests {
-        if active.queue_request(req).is_err() {
-            let _ = started.send(Err(fail("cannot queue a request".into())));
-            return;
-        }
+        active.queue_request(req).map_err(|(_, e)| device(format!("cannot queue a request: {e}")))?;
     }
-    // The first completed request tells whether the pipeline controls exposure.
-    let mut first = match done_rx.recv_timeout(FIRST_FRAME) {
-        Ok(r) => Some(r),
-        Err(_) => {
-            let _ = started.send(Err(CameraError::Timeout(FIRST_FRAME)));
-            let _ = active.stop();
-            return;
-        }
-    };
-    let reports_exposure = first.as_ref().is_some_and(|r| r.metadata().get::<controls::ExposureTime>().is_ok());
-    if !reports_exposure && !settings.allow_unlocked {
-        let _ = started.send(Err(CameraError::NoExposureControl {
-            camera: format!("libcamera {}", cam.id()),
-            control: "ExposureTime",
-        }));
-        let _ = active.stop();
-        return;
-    }
-    let _ = started.send(Ok(reports_exposure));
-    let bayer = bayer_format(format.fourcc(), format.modifier());
+    Ok((configured, completed))
+}
+
+/// Hands over one decoded frame per completed request until told to stop, the receiver is
+/// gone, or the camera stops completing requests.
+fn stream_frames(
+    active: &ActiveCamera<'_>,
+    configured: &Configured,
+    completed: &Receiver<Request>,
+    commands: &Receiver<Command>,
+    frames: &SyncSender<Result<Frame, CameraError>>,
+    profile: &SensorProfile,
+    gains: [f64; 2],
+) {
     let mut delivered = 0u64;
+    let mut waited = Duration::ZERO;
     loop {
         if let Ok(Command::Stop) = commands.try_recv() {
-            break;
+            return;
         }
-        let next = match first.take() {
-            Some(r) => Ok(r),
-            None => done_rx.recv_timeout(Duration::from_millis(200)),
-        };
-        let mut req = match next {
+        let wait = Duration::from_millis(200);
+        let mut req = match completed.recv_timeout(wait) {
             Ok(r) => r,
-            Err(RecvTimeoutError::Timeout) => continue,
+            Err(RecvTimeoutError::Timeout) => {
+                // A camera unplugged mid-sweep stops completing requests.
+                waited += wait;
+                if delivered == 0 && waited >= FIRST_FRAME {
+                    let _ = frames.send(Err(CameraError::Timeout(FIRST_FRAME)));
+                    return;
+                }
+                continue;
+            }
             Err(RecvTimeoutError::Disconnected) => {
                 let _ = frames.send(Err(CameraError::Vanished { after: delivered }));
-                break;
+                return;
             }
         };
-        let md = req.metadata();
-        let meta = FrameMeta {
-            sequence: u64::from(req.sequence()),
-            timestamp_ns: md.get::<controls::SensorTimestamp>().map_or(0, |t| t.0.max(0) as u64),
-            exposure_us: md.get::<controls::ExposureTime>().ok().map(|e| f64::from(e.0)),
-            analogue_gain: md.get::<controls::AnalogueGain>().ok().map(|g| f64::from(g.0)),
-            colour_gains: md.get::<controls::ColourGains>().ok().map(|g| [f64::from(g.0[0]), f64::from(g.0[1])]),
-        };
-        let decoded = req.buffer::<MemoryMappedFrameBuffer<FrameBuffer>>(&stream).and_then(|fb| {
-            let planes = fb.data();
-            let used = fb.metadata().and_then(|m| m.planes().get(0)).map_or(usize::MAX, |p| p.bytes_used as usize);
-            let data = planes.first()?;
-            let data = &data[..used.min(data.len())];
-            match bayer {
-                Some((packing, bits, cfa)) => {
-                    let raw = decode::unpack_raw(data, size.width, size.height, stride, packing)?;
-                    let scale = f64::from(1u32 << bits) / f64::from(1u32 << profile.bits);
-                    let p = SensorProfile {
-                        cfa,
-                        bits,
-                        black_level: profile.black_level * scale,
-                        white_level: profile.white_level * scale,
-                        ..profile.clone()
-                    };
-                    Some(Pixels::Raw(RawMosaic {
-                        width: size.width,
-                        height: size.height,
-                        codes: raw,
-                        profile: p,
-                        gains: settings.colour_gains,
-                    }))
-                }
-                None if format.fourcc() == u32::from_le_bytes(*b"YUYV") => {
-                    decode::yuyv(data, size.width, size.height).map(Pixels::Rgb)
-                }
-                None if format.fourcc() == u32::from_le_bytes(*b"MJPG") => decode::mjpeg(data).ok().map(Pixels::Rgb),
-                // DRM's BGR888 is R, G, B in memory; RGB888 is B, G, R.
-                None if format.fourcc() == u32::from_le_bytes(*b"BG24") => {
-                    decode::rgb24(data, size.width, size.height, stride, false).map(Pixels::Rgb)
-                }
-                None if format.fourcc() == u32::from_le_bytes(*b"RG24") => {
-                    decode::rgb24(data, size.width, size.height, stride, true).map(Pixels::Rgb)
-                }
-                None => None,
-            }
-        });
-        let result = decoded
-            .map(|pixels| Frame { pixels, meta })
-            .ok_or_else(|| CameraError::Device(format!("cannot decode pixel format {:08x}", format.fourcc()).into()));
+        waited = Duration::ZERO;
+        if req.status() == RequestStatus::Cancelled {
+            let _ = frames.send(Err(CameraError::Vanished { after: delivered }));
+            return;
+        }
+        let result = decode_request(&req, configured, profile, gains);
         delivered += 1;
         if frames.send(result).is_err() {
-            break;
+            return;
         }
         req.reuse(ReuseFlag::REUSE_BUFFERS);
         if active.queue_request(req).is_err() {
             let _ = frames.send(Err(CameraError::Vanished { after: delivered }));
-            break;
+            return;
         }
     }
-    let _ = active.stop();
+}
+
+/// A completed request's frame and the metadata the sensor reported.
+fn decode_request(
+    req: &Request,
+    configured: &Configured,
+    profile: &SensorProfile,
+    gains: [f64; 2],
+) -> Result<Frame, CameraError> {
+    let md = req.metadata();
+    let meta = FrameMeta {
+        sequence: u64::from(req.sequence()),
+        timestamp_ns: md.get::<controls::SensorTimestamp>().map_or(0, |t| t.0.max(0) as u64),
+        exposure_us: md.get::<controls::ExposureTime>().ok().map(|e| f64::from(e.0)),
+        analogue_gain: md.get::<controls::AnalogueGain>().ok().map(|g| f64::from(g.0)),
+        colour_gains: md.get::<controls::ColourGains>().ok().map(|g| [f64::from(g.0[0]), f64::from(g.0[1])]),
+    };
+    let Configured { size, stride, raw, format, .. } = configured;
+    let pixels = req.buffer::<MemoryMappedFrameBuffer<FrameBuffer>>(&configured.stream).and_then(|fb| {
+        let planes = fb.data();
+        let used = fb.metadata().and_then(|m| m.planes().get(0)).map_or(usize::MAX, |p| p.bytes_used as usize);
+        let data = planes.first()?;
+        let data = &data[..used.min(data.len())];
+        let (w, h) = (size.width, size.height);
+        match (raw, format.as_str()) {
+            (Some(raw), _) => {
+                let codes = decode::unpack_raw(data, w, h, *stride, raw.packing)?;
+                Some(Pixels::Raw(RawMosaic { width: w, height: h, codes, profile: raw.profile(profile), gains }))
+            }
+            (None, "YUYV") => decode::yuyv(data, w, h).map(Pixels::Rgb),
+            (None, "MJPEG") => decode::mjpeg(data).ok().map(Pixels::Rgb),
+            // libcamera's BGR888 is R, G, B in memory (DRM's little-endian naming); RGB888 is B, G, R.
+            (None, "BGR888") => decode::rgb24(data, w, h, *stride, false).map(Pixels::Rgb),
+            (None, "RGB888") => decode::rgb24(data, w, h, *stride, true).map(Pixels::Rgb),
+            (None, _) => None,
+        }
+    });
+    let pixels = pixels.ok_or_else(|| {
+        device(format!("cannot decode a {format} frame of {}x{} (stride {stride})", size.width, size.height))
+    })?;
+    Ok(Frame { pixels, meta })
 }

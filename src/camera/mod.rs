@@ -13,6 +13,7 @@ pub mod decode;
 #[cfg(feature = "libcamera")]
 mod libcamera_backend;
 pub mod lock;
+pub mod raw_format;
 pub mod replay;
 pub mod sensor_profile;
 #[cfg(feature = "v4l")]
@@ -170,6 +171,8 @@ pub enum CameraError {
         "{camera} has no {control} control, so its exposure cannot be locked and the captures' brightness may drift; to capture anyway set `allow_unlocked_exposure = true` under [camera] in the board profile (or pass --allow-unlocked-exposure); the session is then recorded as unlocked"
     )]
     NoExposureControl { camera: String, control: &'static str },
+    #[error(transparent)]
+    RawFormat(#[from] raw_format::RawFormatError),
     #[error("the camera refused the settings: {0}")]
     Settings(#[source] crate::hw::BoxError),
     #[error("camera device error: {0}")]
@@ -326,44 +329,23 @@ mod tests {
         }
     }
 
-    // These expect a machine without cameras (CI, the development machines); set
-    // PROBELIGHT_HAVE_CAMERA=1 on a box that has one.
-    fn camera_present() -> bool {
-        std::env::var_os("PROBELIGHT_HAVE_CAMERA").is_some()
-    }
-
+    /// Without its feature, a hardware backend says how to build it in (with it, tests/hil.rs
+    /// checks the "no camera found" answers against the real libraries).
+    #[cfg(not(feature = "libcamera"))]
     #[test]
-    fn libcamera_without_a_camera_says_no_camera_found() {
-        if camera_present() {
-            return;
-        }
+    fn libcamera_not_built_in_says_which_feature_builds_it() {
         let r = open(&CameraSpec::Libcamera { id: None }, &sensor_profile::SensorProfile::generic());
-        match r {
-            #[cfg(feature = "libcamera")]
-            Err(CameraError::NoCamera { backend: "libcamera", ref hint }) => {
-                assert!(hint.contains("config.txt"), "{hint}")
-            }
-            #[cfg(not(feature = "libcamera"))]
-            Err(CameraError::NotBuilt { feature: "libcamera", .. }) => {}
-            other => panic!("unexpected: {:?}", other.map(|c| c.describe())),
-        }
-        let msg = r.err().map(|e| e.to_string()).unwrap_or_default();
-        assert!(msg.contains("no camera found") || msg.contains("--features libcamera"), "{msg}");
+        let err = r.err().expect("libcamera is not built in");
+        assert!(matches!(err, CameraError::NotBuilt { feature: "libcamera", .. }), "{err:?}");
+        assert!(err.to_string().contains("--features libcamera"), "{err}");
     }
 
+    #[cfg(not(feature = "v4l"))]
     #[test]
-    fn v4l_without_a_device_says_no_camera_found() {
-        let r = open(
-            &CameraSpec::V4l { device: "/dev/video-probelight-none".into(), format: None },
-            &sensor_profile::SensorProfile::generic(),
-        );
-        match r {
-            #[cfg(feature = "v4l")]
-            Err(CameraError::NoCamera { backend: "v4l", .. }) => {}
-            #[cfg(not(feature = "v4l"))]
-            Err(CameraError::NotBuilt { feature: "v4l", .. }) => {}
-            other => panic!("unexpected: {:?}", other.map(|c| c.describe())),
-        }
+    fn v4l_not_built_in_says_which_feature_builds_it() {
+        let spec = CameraSpec::V4l { device: "/dev/video-probelight-none".into(), format: None };
+        let err = open(&spec, &sensor_profile::SensorProfile::generic()).err().expect("v4l is not built in");
+        assert!(matches!(err, CameraError::NotBuilt { feature: "v4l", .. }), "{err:?}");
     }
 
     #[test]
