@@ -1,5 +1,9 @@
 //! Board profiles, `board/NAME.toml`: camera backend and settings, the sweep, the indicator,
-//! storage and memory budget. Validated when loaded; every error names the key and the fix.
+//! storage and memory budget. Validated when loaded; every error names the key and the fix. A
+//! board file may instead name a shipped profile, or `auto` for the Raspberry Pi it runs on,
+//! with overrides ([`select`]).
+
+pub mod select;
 
 use crate::camera::sensor_profile::{ProfileError, SensorProfile};
 use crate::camera::{CameraSettings, CameraSpec};
@@ -123,6 +127,13 @@ pub struct Board {
     pub storage: StorageSection,
     #[serde(default)]
     pub web: WebSection,
+    /// The folder relative paths in the profile (sensor, replay recording) are relative to:
+    /// the profile's own, also when a selector file named it.
+    #[serde(skip)]
+    pub dir: PathBuf,
+    /// How a selector file chose this profile (`board auto: Raspberry Pi 5 … → rpi5 (…)`).
+    #[serde(skip)]
+    pub chosen: Option<String>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -133,15 +144,46 @@ pub enum BoardError {
     Parse { path: PathBuf, source: toml::de::Error },
     #[error("board profile {path}: `{key}` {why}")]
     Invalid { path: PathBuf, key: &'static str, why: String },
+    #[error("board file {path}: {source}")]
+    Select { path: PathBuf, source: select::SelectError },
     #[error(transparent)]
     Sensor(#[from] ProfileError),
 }
 
 impl Board {
+    /// Loads a profile, or the shipped profile a selector file names (`board = "auto"` reads
+    /// the machine's model from [`select::MODEL_PATH`]).
     pub fn load(path: &Path) -> Result<Self, BoardError> {
-        let text = std::fs::read_to_string(path).map_err(|source| BoardError::Io { path: path.to_owned(), source })?;
-        let board: Board =
-            toml::from_str(&text).map_err(|source| BoardError::Parse { path: path.to_owned(), source })?;
+        Self::load_with_model(path, || std::fs::read_to_string(select::MODEL_PATH))
+    }
+
+    /// [`Board::load`] with the device-tree model read by `model`.
+    pub fn load_with_model(path: &Path, model: impl FnOnce() -> std::io::Result<String>) -> Result<Self, BoardError> {
+        let mut table = read_table(path)?;
+        let folder = path.parent().unwrap_or(Path::new(".")).to_owned();
+        let (profile_path, chosen) = match table.remove("board") {
+            None => (path.to_owned(), None),
+            Some(name) => {
+                let select_err = |source| BoardError::Select { path: path.to_owned(), source };
+                let name = name
+                    .as_str()
+                    .map(str::to_owned)
+                    .ok_or_else(|| select_err(select::SelectError::BadName { name: name.to_string() }))?;
+                let profiles = match table.remove("profiles") {
+                    Some(p) => folder.join(p.as_str().unwrap_or_default()),
+                    None => folder.clone(),
+                };
+                let choice = select::choose(&name, &profiles, model).map_err(select_err)?;
+                let mut base = read_table(&choice.path)?;
+                select::overlay(&mut base, table);
+                table = base;
+                (choice.path, Some(choice.how))
+            }
+        };
+        let mut board: Board =
+            toml::Table::try_into(table).map_err(|source| BoardError::Parse { path: profile_path.clone(), source })?;
+        board.dir = profile_path.parent().unwrap_or(Path::new(".")).to_owned();
+        board.chosen = chosen;
         board.validate(path)?;
         Ok(board)
     }
@@ -203,12 +245,12 @@ impl Board {
         Ok(())
     }
 
-    /// The camera backend; a relative replay folder is relative to the board file's folder.
-    pub fn camera_spec(&self, board_path: &Path) -> Result<CameraSpec, crate::camera::CameraError> {
+    /// The camera backend; a relative replay folder is relative to the profile's folder.
+    pub fn camera_spec(&self) -> Result<CameraSpec, crate::camera::CameraError> {
         let spec: CameraSpec = self.camera.backend.parse()?;
         Ok(match spec {
             CameraSpec::Replay { dir, looping } if dir.is_relative() => {
-                CameraSpec::Replay { dir: board_path.parent().unwrap_or(Path::new(".")).join(dir), looping }
+                CameraSpec::Replay { dir: self.dir.join(dir), looping }
             }
             other => other,
         })
@@ -227,13 +269,18 @@ impl Board {
         }
     }
 
-    /// The sensor profile (generic if the board names none), relative to the board file.
-    pub fn sensor_profile(&self, board_path: &Path) -> Result<SensorProfile, BoardError> {
+    /// The sensor profile (generic if the board names none), relative to the profile's folder.
+    pub fn sensor_profile(&self) -> Result<SensorProfile, BoardError> {
         match &self.camera.sensor {
             None => Ok(SensorProfile::generic()),
-            Some(p) => Ok(SensorProfile::load(&board_path.parent().unwrap_or(Path::new(".")).join(p))?),
+            Some(p) => Ok(SensorProfile::load(&self.dir.join(p))?),
         }
     }
+}
+
+fn read_table(path: &Path) -> Result<toml::Table, BoardError> {
+    let text = std::fs::read_to_string(path).map_err(|source| BoardError::Io { path: path.to_owned(), source })?;
+    toml::from_str(&text).map_err(|source| BoardError::Parse { path: path.to_owned(), source })
 }
 
 #[cfg(test)]
@@ -249,8 +296,36 @@ mod tests {
         for name in ["rpi4.toml", "rpi5.toml", "zero2w.toml", "sim.toml"] {
             let path = shipped(name);
             let b = Board::load(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
-            b.sensor_profile(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
+            b.sensor_profile().unwrap_or_else(|e| panic!("{name}: {e}"));
         }
+    }
+
+    /// The package's `/etc/probelight/board.toml`: `auto` picks the Pi's profile from the
+    /// device tree, and the file's own keys replace the profile's.
+    #[test]
+    fn a_selector_file_loads_the_named_profile_with_its_overrides() {
+        let dir = tempfile::tempdir().unwrap();
+        let sel = dir.path().join("board.toml");
+        let profiles = shipped("rpi5.toml").parent().unwrap().to_owned();
+        let text = format!("board = \"auto\"\nprofiles = {:?}\n[button]\npin = 27\n", profiles.display().to_string());
+        std::fs::write(&sel, text).unwrap();
+        let b = Board::load_with_model(&sel, || Ok("Raspberry Pi 5 Model B Rev 1.0\0".into())).unwrap();
+        assert_eq!(b.name, "rpi5");
+        assert!(matches!(b.button, ButtonSpec::Gpio { pin: 27, debounce_ms: 30, .. }), "{:?}", b.button);
+        assert_eq!(b.sensor_profile().unwrap().name, "imx477", "the sensor is the profile's, beside it");
+        assert!(b.chosen.as_deref().is_some_and(|c| c.contains("rpi5")), "{:?}", b.chosen);
+        let b = Board::load_with_model(&sel, || Ok("Raspberry Pi 4 Model B Rev 1.4".into())).unwrap();
+        assert_eq!(b.name, "rpi4");
+        let err = Board::load_with_model(&sel, || Err(std::io::ErrorKind::NotFound.into())).unwrap_err().to_string();
+        assert!(err.contains("not a Raspberry Pi") && err.contains(&sel.display().to_string()), "{err}");
+        // A key the profile does not have is refused by name, as in a whole profile.
+        std::fs::write(
+            &sel,
+            format!("board = \"rpi4\"\nprofiles = {:?}\n[button]\nspeed = 3\n", profiles.display().to_string()),
+        )
+        .unwrap();
+        let err = Board::load(&sel).unwrap_err().to_string();
+        assert!(err.contains("speed"), "{err}");
     }
 
     #[test]

@@ -1,7 +1,9 @@
 //! The appliance end to end: `probelight serve` with the replay camera, the sim button (signals)
-//! and its console on a pseudo-terminal driven by a real serial client. A button press starts a
-//! sweep, captures arrive, `train` and `relight` over the console write an image; SIGKILL in the
-//! middle of a sweep and a restart lose nothing acknowledged; SIGTERM stops it cleanly.
+//! and its console on a pseudo-terminal driven by a real serial client. On an empty store, with
+//! a recording that says nothing of where the ball is (as a real camera says nothing), a button
+//! press alone starts a sweep into a new dated session and finds the ball; captures arrive,
+//! `train` and `relight` over the console write an image; SIGKILL in the middle of a sweep and a
+//! restart lose nothing acknowledged; SIGTERM stops it cleanly.
 
 use probelight::session::Session;
 use serialport::{SerialPort, TTYPort};
@@ -25,12 +27,25 @@ struct Box_ {
     pending: String,
 }
 
+/// The fixture's frames without its `scene.json` (boxes, truth), as a camera would give them.
+fn hintless_recording(dir: &Path) -> PathBuf {
+    let rec = dir.join("camera");
+    std::fs::create_dir_all(&rec).unwrap();
+    for entry in std::fs::read_dir(root().join("tests/fixtures/still-life-16")).unwrap() {
+        let path = entry.unwrap().path();
+        if path.file_name().unwrap().to_string_lossy().starts_with("frame_") {
+            std::fs::copy(&path, rec.join(path.file_name().unwrap())).unwrap();
+        }
+    }
+    rec
+}
+
 fn board(dir: &Path) -> PathBuf {
     let text = std::fs::read_to_string(root().join("board/sim.toml"))
         .unwrap()
         .replace(
             "replay:../tests/fixtures/still-life-16",
-            &format!("replay-loop:{}", root().join("tests/fixtures/still-life-16").display()),
+            &format!("replay-loop:{}", hintless_recording(dir).display()),
         )
         .replace("interval_ms = 250", "interval_ms = 20")
         .replace("captures = 120", "captures = 6");
@@ -41,6 +56,14 @@ fn board(dir: &Path) -> PathBuf {
 
 impl Box_ {
     fn start(board: &Path, sessions: &Path) -> Self {
+        let mut b = Self::start_silent(board, sessions);
+        b.send("config set echo off");
+        b.wait_for("ok echo=off", Duration::from_secs(5));
+        b
+    }
+
+    /// Started, and nothing typed on its console.
+    fn start_silent(board: &Path, sessions: &Path) -> Self {
         let (mut master, slave) = TTYPort::pair().expect("pty pair");
         master.set_timeout(Duration::from_millis(50)).unwrap();
         let tty = slave.name().unwrap();
@@ -59,8 +82,6 @@ impl Box_ {
             .unwrap();
         let mut b = Box_ { child, master, _slave: slave, pending: String::new() };
         b.wait_for("evt ready", Duration::from_secs(20));
-        b.send("config set echo off");
-        b.wait_for("ok echo=off", Duration::from_secs(5));
         b
     }
 
@@ -105,12 +126,20 @@ fn the_appliance_captures_trains_relights_and_survives_sigkill() {
     let board = board(tmp.path());
     let sessions = tmp.path().join("sessions");
     std::fs::create_dir_all(tmp.path().join("tmp")).unwrap();
-    let mut app = Box_::start(&board, &sessions);
+    let mut app = Box_::start_silent(&board, &sessions);
 
-    // A short button press starts a sweep with the board's settings (6 captures).
+    // On the empty store a short button press, and nothing else, starts a sweep with the
+    // board's settings (6 captures) into a new session named by the date and time.
     app.signal("-USR1");
     let lines = app.wait_for("evt sweep done", LIVENESS);
     assert_eq!(captured(&lines), vec![1, 2, 3, 4, 5, 6], "{lines:?}");
+    let names = probelight::session::store::Store::new(sessions.clone()).unwrap().list().unwrap();
+    let [name] = &names[..] else { panic!("one session: {names:?}") };
+    assert!(name.len() == 15 && name.as_bytes()[8] == b'-', "named by date and time: {name}");
+    let session = sessions.join(name);
+    assert!(Session::open(&session).unwrap().manifest.probe_box.is_some(), "the ball was found");
+    app.send("config set echo off");
+    app.wait_for("ok echo=off", Duration::from_secs(5));
 
     app.send("train rank 5");
     let lines = app.wait_for("ok trained", LIVENESS);
@@ -119,12 +148,12 @@ fn the_appliance_captures_trains_relights_and_survives_sigkill() {
     let lines = app.wait_for("ok wrote", LIVENESS);
     // `ok wrote PATH`, then a warning when the light lies outside what six captures span.
     let rel = lines.last().unwrap().trim_start_matches("ok wrote ").split_whitespace().next().unwrap().to_owned();
-    assert!(sessions.join("default").join(&rel).exists(), "{rel}");
+    assert!(session.join(&rel).exists(), "{rel}");
     // A built-in map is decoded from memory: nothing is written to the temporary directory.
     app.send("relight envmap venice-sunset");
     let lines = app.wait_for("ok wrote", LIVENESS);
     let rel = lines.last().unwrap().trim_start_matches("ok wrote ").split_whitespace().next().unwrap().to_owned();
-    assert!(rel.contains("envmap-venice-sunset") && sessions.join("default").join(&rel).exists(), "{rel}");
+    assert!(rel.contains("envmap-venice-sunset") && session.join(&rel).exists(), "{rel}");
     assert_eq!(std::fs::read_dir(tmp.path().join("tmp")).unwrap().count(), 0, "files left in TMPDIR");
     app.send("relight envmap ../../etc/passwd");
     assert!(app.wait_for("err", Duration::from_secs(5)).last().unwrap().starts_with("err name"));
@@ -135,14 +164,14 @@ fn the_appliance_captures_trains_relights_and_survives_sigkill() {
     let acked = *captured(&lines).last().unwrap();
     app.child.kill().unwrap();
     app.child.wait().unwrap();
-    let kept = Session::open(&sessions.join("default")).unwrap().captures.len();
+    let kept = Session::open(&session).unwrap().captures.len();
     assert!(kept as u32 >= acked, "acknowledged {acked}, kept {kept}");
 
     // Restarted, it resumes the session and answers; SIGTERM stops it cleanly.
     let mut again = Box_::start(&board, &sessions);
     again.send("status");
     let status = again.wait_for("ok state=", Duration::from_secs(5));
-    assert!(status.last().unwrap().contains("session=default"));
+    assert!(status.last().unwrap().contains(&format!("session={name}")), "the last session is current: {status:?}");
     again.send("sweep start continuous 20 n 3");
     let lines = again.wait_for("evt sweep done", LIVENESS);
     assert_eq!(captured(&lines).first().copied(), Some(kept as u32 + 1), "numbering continues: {lines:?}");
@@ -150,5 +179,5 @@ fn the_appliance_captures_trains_relights_and_survives_sigkill() {
     again.wait_for("evt stopped", Duration::from_secs(10));
     let status = again.child.wait().unwrap();
     assert!(status.success(), "{status}");
-    assert_eq!(Session::open(&sessions.join("default")).unwrap().captures.len(), kept + 3);
+    assert_eq!(Session::open(&session).unwrap().captures.len(), kept + 3);
 }

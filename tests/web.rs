@@ -42,6 +42,10 @@ fn the_box_page_follows_a_sweep_takes_actions_only_with_the_token_and_relights()
     let started = b.post("/api/sweep/start", Some(&token));
     assert_eq!(started.status, 200, "{}", started.text());
     b.wait_for(|l| l.starts_with("evt web ok state="), Duration::from_secs(10));
+    // The store was empty: the sweep made a session named by the date and time.
+    let name =
+        b.status_until(|s| s["session"] != "(new)", Duration::from_secs(10))["session"].as_str().unwrap().to_owned();
+    assert!(name.len() == 15 && name.as_bytes()[8] == b'-', "{name}");
 
     // The count rises while the replay runs; coverage and the last capture follow it.
     let early = b.status_until(|s| s["taken"].as_u64().is_some_and(|t| t >= 2), Duration::from_secs(60));
@@ -49,7 +53,7 @@ fn the_box_page_follows_a_sweep_takes_actions_only_with_the_token_and_relights()
     assert_eq!((last.status, last.header("content-type")), (200, Some("image/jpeg")));
     assert_eq!(get(&addr, "/api/coverage.png").header("content-type"), Some("image/png"));
     // The session being captured cannot be deleted.
-    assert_eq!(b.post("/api/sessions/default/delete", Some(&token)).status, 409);
+    assert_eq!(b.post(&format!("/api/sessions/{name}/delete"), Some(&token)).status, 409);
     let done = b.status_until(|s| s["state"] == "done", Duration::from_secs(120));
     assert!(done["taken"].as_u64() > early["taken"].as_u64(), "{early} then {done}");
     assert_eq!(done["stored"], 16, "the recording has 16 frames");
@@ -59,27 +63,27 @@ fn the_box_page_follows_a_sweep_takes_actions_only_with_the_token_and_relights()
     assert!(events.iter().any(|e| e.starts_with("web http://") && e.ends_with("token …")), "{events:?}");
 
     // Relighting an untrained session says what to do; train over the page, then relight.
-    let untrained = get(&addr, "/api/sessions/default/relight?light=0,0,1");
+    let untrained = get(&addr, &format!("/api/sessions/{name}/relight?light=0,0,1"));
     assert_eq!(untrained.status, 409, "{}", untrained.text());
     assert!(untrained.text().contains("train"), "{}", untrained.text());
     let trained = b.post("/api/train", Some(&token));
     assert_eq!(trained.status, 200, "{}", trained.text());
     assert!(trained.text().contains("trained n=16"), "{}", trained.text());
-    let a = get(&addr, "/api/sessions/default/relight?light=-0.5,0.5,0.7&spread=5");
+    let a = get(&addr, &format!("/api/sessions/{name}/relight?light=-0.5,0.5,0.7&spread=5"));
     assert_eq!((a.status, a.header("content-type")), (200, Some("image/jpeg")), "{}", a.text());
     assert!(a.header("x-eta").is_some() && a.header("x-eta-by").is_some());
     let sum_by = a.header("x-sum-by").expect("the sum rule is reported");
     assert!(sum_by.is_ascii() && sum_by.contains("%CE%A3%CE%BB"), "{sum_by}");
-    let bb = get(&addr, "/api/sessions/default/relight?light=0.5,0.5,0.7&spread=5");
+    let bb = get(&addr, &format!("/api/sessions/{name}/relight?light=0.5,0.5,0.7&spread=5"));
     assert_ne!(a.body, bb.body, "another light, another image");
     assert!(a.header("x-light-cut").is_none(), "a light in the sweep is not cut");
     // A light from under the table is cut, and the page is told why the object went dark.
-    let below = get(&addr, "/api/sessions/default/relight?light=0.2,-1,0.3");
+    let below = get(&addr, &format!("/api/sessions/{name}/relight?light=0.2,-1,0.3"));
     assert_eq!(below.status, 200, "{}", below.text());
     assert_eq!(below.header("x-light-cut"), Some("1.000"));
     assert!(below.header("x-warning").is_some_and(|w| w.contains("left out")), "{:?}", below.header("x-warning"));
-    let dim = get(&addr, "/api/sessions/default/relight?light=0.5,0.5,0.7&spread=5&power=0.25&format=exr");
-    let bright = get(&addr, "/api/sessions/default/relight?light=0.5,0.5,0.7&spread=5&power=1&format=exr");
+    let dim = get(&addr, &format!("/api/sessions/{name}/relight?light=0.5,0.5,0.7&spread=5&power=0.25&format=exr"));
+    let bright = get(&addr, &format!("/api/sessions/{name}/relight?light=0.5,0.5,0.7&spread=5&power=1&format=exr"));
     let mean = |r: &webutil::Reply| {
         let img = probelight::image_io::decode(
             std::path::Path::new("x.exr"),
@@ -91,48 +95,50 @@ fn the_box_page_follows_a_sweep_takes_actions_only_with_the_token_and_relights()
         img.data.iter().map(|&x| f64::from(x)).sum::<f64>() / img.data.len() as f64
     };
     assert!(mean(&dim) < 0.6 * mean(&bright), "a quarter of the power is darker: {} vs {}", mean(&dim), mean(&bright));
-    let full = get(&addr, "/api/sessions/default/relight?envmap=venice-sunset&yaw=45&size=full&format=png");
+    let full = get(&addr, &format!("/api/sessions/{name}/relight?envmap=venice-sunset&yaw=45&size=full&format=png"));
     assert_eq!(full.status, 200, "{}", full.text());
-    assert!(full.header("content-disposition").unwrap().contains("default-relit.png"));
-    let probe = get(&addr, "/api/sessions/default/relight?light=0,0,1&what=probe");
+    assert!(full.header("content-disposition").unwrap().contains(&format!("{name}-relit.png")));
+    let probe = get(&addr, &format!("/api/sessions/{name}/relight?light=0,0,1&what=probe"));
     assert_eq!(probe.header("content-type"), Some("image/png"));
 
     // A probe photo upload: a frame of the recording relights; junk and a wrong size are refused.
     let frame = std::fs::read(root().join("tests/fixtures/still-life-16/frame_0003.ppm")).unwrap();
-    let up = request(&addr, "POST", "/api/sessions/default/relight?kind=photo", &[], &frame);
+    let up = request(&addr, "POST", &format!("/api/sessions/{name}/relight?kind=photo"), &[], &frame);
     assert_eq!(up.status, 200, "{}", up.text());
-    let junk = request(&addr, "POST", "/api/sessions/default/relight?kind=photo", &[], b"P6\n96 72\n65535\n\x00\x01");
+    let junk =
+        request(&addr, "POST", &format!("/api/sessions/{name}/relight?kind=photo"), &[], b"P6\n96 72\n65535\n\x00\x01");
     assert_eq!(junk.status, 422, "{}", junk.text());
     let small = std::fs::read(root().join("tests/bad-inputs/truncated.jpg")).unwrap();
-    assert_eq!(request(&addr, "POST", "/api/sessions/default/relight?kind=photo", &[], &small).status, 422);
+    assert_eq!(request(&addr, "POST", &format!("/api/sessions/{name}/relight?kind=photo"), &[], &small).status, 422);
 
     // Sessions list and detail, with each capture's fitted light.
     let list = get(&addr, "/api/sessions").json();
-    assert_eq!(list[0]["name"], "default");
-    let detail = get(&addr, "/api/sessions/default").json();
+    assert_eq!(list[0]["name"], name.as_str());
+    let detail = get(&addr, &format!("/api/sessions/{name}")).json();
     assert_eq!(detail["lights"].as_array().map(Vec::len), Some(16));
-    assert_eq!(get(&addr, "/api/sessions/default/thumb.jpg?i=3").status, 200);
-    assert_eq!(get(&addr, "/api/sessions/default/thumb.jpg?i=99").status, 404);
+    assert_eq!(get(&addr, &format!("/api/sessions/{name}/thumb.jpg?i=3")).status, 200);
+    assert_eq!(get(&addr, &format!("/api/sessions/{name}/thumb.jpg?i=99")).status, 404);
     let envmaps = get(&addr, "/api/envmaps").json();
     assert!(envmaps.as_array().unwrap().iter().any(|m| m == "royal-esplanade"));
 
     // Refusals: bounded heads and bodies, no path outside the store.
     assert_eq!(get(&addr, "/api/sessions/..%2f..%2fetc").status, 404);
     assert_eq!(get(&addr, "/api/sessions/nope/relight?light=0,0,1").status, 404);
-    assert_eq!(get(&addr, "/api/sessions/default/relight?light=0,0,1&spread=500").status, 400);
+    assert_eq!(get(&addr, &format!("/api/sessions/{name}/relight?light=0,0,1&spread=500")).status, 400);
     let huge_head = format!("GET / HTTP/1.1\r\nX-Pad: {}\r\n\r\n", "a".repeat(20_000));
     assert_eq!(raw(&addr, huge_head.as_bytes()).status, 431);
-    let too_big = "POST /api/sessions/default/relight?kind=photo HTTP/1.1\r\nContent-Length: 999999999\r\n\r\n";
+    let too_big =
+        &format!("POST /api/sessions/{name}/relight?kind=photo HTTP/1.1\r\nContent-Length: 999999999\r\n\r\n");
     assert_eq!(raw(&addr, too_big.as_bytes()).status, 413);
     assert_eq!(raw(&addr, b"POST /api/train HTTP/1.1\r\nContent-Length: 5\r\n\r\nhello").status, 413);
     assert_eq!(raw(&addr, b"BREW /pot HTTP/1.1\r\n\r\n").status, 405);
 
     // Selecting and deleting over the page, as on the console.
     assert_eq!(b.post("/api/sessions/other/select", Some(&token)).status, 200);
-    assert_eq!(b.post("/api/sessions/default/delete", Some(&token)).status, 200);
-    assert_eq!(get(&addr, "/api/sessions/default").status, 404);
+    assert_eq!(b.post(&format!("/api/sessions/{name}/delete"), Some(&token)).status, 200);
+    assert_eq!(get(&addr, &format!("/api/sessions/{name}")).status, 404);
     let seen = b.stop();
-    assert!(seen.iter().any(|l| l.starts_with("evt web ok deleted default")), "{seen:#?}");
+    assert!(seen.iter().any(|l| l == &format!("evt web ok deleted {name}")), "{seen:#?}");
     assert_eq!(
         std::fs::read_dir(tmp.path()).unwrap().filter(|e| e.as_ref().unwrap().file_name() != "sessions").count(),
         0,

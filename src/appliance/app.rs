@@ -18,7 +18,7 @@ use crate::session::store::Store;
 use crate::session::train::{self, TrainOptions};
 use crate::session::Session;
 use crate::session::SessionError;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Duration;
 
 /// The appliance's state behind the console and the button.
@@ -27,7 +27,11 @@ pub struct Appliance {
     camera_spec: CameraSpec,
     profile: SensorProfile,
     pub(super) store: Store,
-    current: String,
+    /// The session sweeps, train and relight use; `None` until one exists or is chosen.
+    current: Option<String>,
+    /// The next button press starts a new session rather than adding to the current one: at
+    /// start and after every sweep, until a session is chosen on the console.
+    press_starts_new: bool,
     session: Option<Session>,
     camera: Option<Box<dyn Camera>>,
     indicator: Box<dyn Indicator>,
@@ -50,19 +54,20 @@ pub(super) fn io_reply(e: impl std::fmt::Display) -> Reply {
 impl Appliance {
     pub fn new(
         board: Board,
-        board_path: &Path,
         sessions_root: PathBuf,
         camera_spec: CameraSpec,
         indicator: Box<dyn Indicator>,
     ) -> Result<Self, Box<dyn std::error::Error + Send + Sync>> {
-        let profile = board.sensor_profile(board_path)?;
+        let profile = board.sensor_profile()?;
         let store = Store::new(sessions_root)?;
+        let current = store.newest()?;
         Ok(Appliance {
             board,
             camera_spec,
             profile,
             store,
-            current: "default".into(),
+            current,
+            press_starts_new: true,
             session: None,
             camera: None,
             indicator,
@@ -93,8 +98,16 @@ impl Appliance {
         self.sweep.as_ref().is_some_and(|s| !s.finished())
     }
 
-    fn session_dir(&self) -> PathBuf {
-        self.store.path(&self.current)
+    /// The current session's name, a new dated one if there is none yet.
+    fn current_name(&mut self) -> String {
+        let name = self.current.clone().unwrap_or_else(|| self.store.dated_name(unix_now()));
+        self.current = Some(name.clone());
+        name
+    }
+
+    fn session_dir(&mut self) -> PathBuf {
+        let name = self.current_name();
+        self.store.path(&name)
     }
 
     fn open_camera(&mut self) -> Result<&mut Box<dyn Camera>, Reply> {
@@ -107,10 +120,17 @@ impl Appliance {
         self.camera.as_mut().ok_or_else(|| Reply::err(Code::Camera, "no camera"))
     }
 
-    /// The current session, opened or created (a new one needs a probe box).
+    /// The current session, opened or created. A new one takes `probe_box`, else the
+    /// recording's, else the ball found in the camera's view (the indicator says when it is
+    /// not found).
     fn session(&mut self, probe_box: Option<Rect>) -> Result<&mut Session, Reply> {
         if self.session.is_none() {
             let dir = self.session_dir();
+            let new = !crate::session::store::is_session(&dir);
+            let probe_box = match probe_box {
+                None if new && self.camera_spec.hints().probe_box.is_none() => Some(self.locate_ball()?),
+                given => given,
+            };
             let s = super::setup::open_or_create(
                 &dir,
                 (self.board.camera.width, self.board.camera.height),
@@ -128,6 +148,33 @@ impl Appliance {
             self.session = Some(s);
         }
         self.session.as_mut().ok_or_else(|| Reply::err(Code::State, "no session"))
+    }
+
+    /// The current session if it exists (train and relight never create one).
+    fn existing_session(&mut self) -> Result<&mut Session, Reply> {
+        let exists = self.session.is_some() || self.current.as_deref().is_some_and(|n| self.store.exists(n));
+        if !exists {
+            return Err(Reply::err(Code::State, "no session yet: press the button or type `sweep start`"));
+        }
+        self.session(None)
+    }
+
+    /// The ball in the camera's next frames, for a new session; when it is not there the
+    /// indicator shows [`Signal::NoBall`] and the reply says what to do.
+    fn locate_ball(&mut self) -> Result<Rect, Reply> {
+        let timeout = Duration::from_millis(self.board.camera.frame_timeout_ms);
+        let cam = self.open_camera()?;
+        match super::setup::locate_probe(cam.as_mut(), timeout) {
+            Ok(Some(found)) => Ok(found),
+            Ok(None) => {
+                let _ = Carrier::signal(self, Signal::NoBall);
+                Err(Reply::err(
+                    Code::Probe,
+                    "ball not found in the camera's view: put the whole ball in the frame and press again, or give `probe box X Y W H`",
+                ))
+            }
+            Err(e) => Err(Reply::err(Code::Camera, e.to_string())),
+        }
     }
 
     /// Feeds the sweep one event and carries out what it asks for.
@@ -224,10 +271,12 @@ impl Appliance {
         }
     }
 
-    /// Short press: start a sweep, or take a capture in step mode. Long press: stop and train.
+    /// Short press: start a sweep (into a new session named by the date and time, unless one
+    /// was chosen on the console since the last sweep), or take a capture in step mode. Long
+    /// press: stop and train.
     pub fn on_press(&mut self, press: Press) {
         let reply = match (press, self.sweeping()) {
-            (Press::Short, false) => self.start_sweep(None, false, None),
+            (Press::Short, false) => self.start_new_sweep(),
             (Press::Short, true) => self.apply(Event::Trigger),
             (Press::Long, running) => {
                 if running {
@@ -239,12 +288,34 @@ impl Appliance {
         self.events.push(format!("button {press:?} {reply}").to_lowercase());
     }
 
+    fn start_new_sweep(&mut self) -> Reply {
+        if !self.press_starts_new && self.current.is_some() {
+            return self.start_sweep(None, false, None);
+        }
+        let before = self.current.replace(self.store.dated_name(unix_now()));
+        self.forget_session();
+        let reply = self.start_sweep(None, false, None);
+        if matches!(reply, Reply::Err { .. }) {
+            // Nothing was created: the previous session stays the current one.
+            self.current = before;
+            self.forget_session();
+        }
+        reply
+    }
+
+    /// Drops what belongs to the current session (it is opened again when next used).
+    fn forget_session(&mut self) {
+        self.session = None;
+        self.sweep = None;
+        self.coverage = Coverage::default();
+    }
+
     pub(super) fn train(&mut self, rank: Option<u32>) -> Reply {
         if self.sweeping() {
             return Reply::err(Code::State, "a sweep is running; `sweep stop` first");
         }
         let budget = self.board.storage.band_budget_mib << 20;
-        let session = match self.session(None) {
+        let session = match self.existing_session() {
             Ok(s) => s,
             Err(r) => return r,
         };
@@ -275,7 +346,7 @@ impl Appliance {
     pub(super) fn relight(&mut self, source: ProbeSource, kind: &str) -> Reply {
         let choice = self.eta;
         let number = self.relit + 1;
-        let session = match self.session(None) {
+        let session = match self.existing_session() {
             Ok(s) => s,
             Err(r) => return r,
         };
@@ -317,9 +388,11 @@ impl Appliance {
 
     /// `probe box [X Y W H]`: the new session's probe box, given or found in a frame.
     pub(super) fn set_probe_box(&mut self, b: Option<[u32; 4]>) -> Reply {
-        if self.session.as_ref().is_some_and(|s| !s.captures.is_empty()) || self.store.exists(&self.current) {
+        let name = self.current_name();
+        if self.session.as_ref().is_some_and(|s| !s.captures.is_empty()) || self.store.exists(&name) {
             return Reply::err(Code::State, "this session already has its probe box; select a new session");
         }
+        self.press_starts_new = false;
         let bx = match b {
             Some([x, y, w, h]) => Rect { x, y, w, h },
             None => {
@@ -346,24 +419,24 @@ impl Appliance {
         if self.sweeping() {
             return Reply::err(Code::State, "a sweep is running");
         }
-        self.current = name;
-        self.session = None;
-        self.sweep = None;
-        self.coverage = Coverage::default();
-        Reply::ok(format!("session={}", self.current))
+        self.current = Some(name.clone());
+        self.press_starts_new = false;
+        self.forget_session();
+        Reply::ok(format!("session={name}"))
     }
 
     /// `session delete NAME`.
     pub(super) fn delete(&mut self, name: String) -> Reply {
-        if name == self.current && self.sweeping() {
+        let is_current = self.current.as_deref() == Some(name.as_str());
+        if is_current && self.sweeping() {
             return Reply::err(Code::State, "cannot delete the session being captured");
         }
         if !self.store.exists(&name) {
             return Reply::err(Code::Name, format!("no session `{name}`"));
         }
-        if name == self.current {
-            self.session = None;
-            self.sweep = None;
+        if is_current {
+            self.current = None;
+            self.forget_session();
         }
         match self.store.delete(&name) {
             Ok(()) => Reply::ok(format!("deleted {name}")),
@@ -372,10 +445,17 @@ impl Appliance {
     }
 
     pub(super) fn write_coverage(&mut self) -> Result<PathBuf, Reply> {
-        let dir = self.session_dir();
-        let path = dir.join("coverage.png");
+        let Some(name) = self.current.as_deref().filter(|n| self.store.exists(n)) else {
+            return Err(Reply::err(Code::State, "no session yet: press the button or type `sweep start`"));
+        };
+        let path = self.store.path(name).join("coverage.png");
         crate::image_io::save_preview(&path, &self.coverage.figure(), 1.0).map_err(io_reply)?;
         Ok(path)
+    }
+
+    /// The current session's name as `status` shows it (`(new)` before there is one).
+    fn current_label(&self) -> &str {
+        self.current.as_deref().unwrap_or("(new)")
     }
 
     pub(super) fn status_line(&self) -> String {
@@ -384,7 +464,7 @@ impl Appliance {
             "state={} captures={taken}/{target} rejected={} session={} eta={} lit={:.0}%",
             format!("{state:?}").to_lowercase(),
             self.rejected,
-            self.current,
+            self.current_label(),
             self.eta,
             100.0 * self.coverage.lit_share()
         )
@@ -399,7 +479,7 @@ impl Appliance {
             taken,
             target,
             rejected: self.rejected,
-            session: self.current.clone(),
+            session: self.current_label().to_owned(),
             stored: self.session.as_ref().map_or(0, |s| s.captures.len()),
             lit_share: self.coverage.lit_share(),
             indicator: self.shown,
@@ -424,6 +504,11 @@ impl Appliance {
     }
 }
 
+/// Seconds since 1970 (0 on a clock set before it).
+fn unix_now() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs())
+}
+
 impl Carrier for Appliance {
     fn signal(&mut self, s: Signal) -> Result<(), super::ApplianceError> {
         // The console keeps working when the light does not: warn, go on.
@@ -440,6 +525,7 @@ impl Carrier for Appliance {
 
     fn finished(&mut self, state: State, taken: usize) {
         self.events.push(format!("sweep {} {taken}", format!("{state:?}").to_lowercase()));
+        self.press_starts_new = true;
         let _ = self.write_coverage();
     }
 }

@@ -410,7 +410,7 @@ fn serve(
     let board = probelight::board::Board::load(board_path)?;
     let spec = match camera {
         Some(c) => c.parse()?,
-        None => board.camera_spec(board_path)?,
+        None => board.camera_spec()?,
     };
     let sessions = sessions.unwrap_or_else(|| board.storage.sessions.clone());
     let device = console.unwrap_or_else(|| board.console.device.clone());
@@ -435,7 +435,7 @@ fn serve(
         given => given.to_vec(),
     };
     let token = board.web.token.clone();
-    let mut app = Appliance::new(board, board_path, sessions.clone(), spec, indicator)?;
+    let mut app = Appliance::new(board, sessions.clone(), spec, indicator)?;
     let (mut live, page) = super::web::start_for_serve(&mut app, &sessions, &listen, token)?;
     let mut notifier = Notifier::from_env();
     let result = serve::run(&mut app, io.as_mut(), button.as_mut(), &mut notifier, &stop, live.as_mut());

@@ -37,10 +37,10 @@ pub fn run(a: SweepArgs) -> CliResult {
     let board = Board::load(&a.board)?;
     let spec: CameraSpec = match &a.camera {
         Some(c) => c.parse()?,
-        None => board.camera_spec(&a.board)?,
+        None => board.camera_spec()?,
     };
     let hints = spec.hints();
-    let profile = board.sensor_profile(&a.board)?;
+    let profile = board.sensor_profile()?;
     let mut cam = camera::open(&spec, &profile)?;
     let mut settings = board.camera_settings();
     settings.allow_unlocked |= a.allow_unlocked_exposure;

@@ -3,7 +3,8 @@
 //! The button is wired to ground with the internal pull-up: pressed reads low. Edges arrive
 //! through rppal's asynchronous interrupt with its debounce; a press lasting `long_press` or more
 //! is long. The indicator is an LED: steady on while holding still, off to move on, software-PWM
-//! blinking for paused (1 Hz), done (0.5 Hz, short flashes) and error (4 Hz).
+//! blinking for paused (1 Hz), done (0.5 Hz, short flashes), error (4 Hz) and ball not found
+//! (1 Hz, mostly on with a short dark gap).
 
 use super::{Button, HwError, Indicator, Press, Signal};
 use rppal::gpio::{Gpio, InputPin, OutputPin, Trigger};
@@ -84,6 +85,7 @@ impl Indicator for GpioIndicator {
             Signal::Paused => blink(&mut self.led, 1.0, 0.5),
             Signal::Done => blink(&mut self.led, 0.5, 0.1),
             Signal::Error => blink(&mut self.led, 4.0, 0.5),
+            Signal::NoBall => blink(&mut self.led, 1.0, 0.85),
         };
         result
             .map_err(|e| HwError::Indicator { name: format!("gpio{}", self.pin), source: gpio_err(self.pin, e).into() })

@@ -29,6 +29,9 @@ pub enum Signal {
     Done,
     /// Something went wrong; see status.
     Error,
+    /// A new session could not find the ball in the camera's view: put it in view and press
+    /// again.
+    NoBall,
     /// Nothing to do.
     Idle,
 }

@@ -63,6 +63,30 @@ impl Store {
         Ok(Session::open(&self.path(name))?)
     }
 
+    /// The session last added to (its capture log, else its manifest, written last), if any.
+    pub fn newest(&self) -> Result<Option<String>, SessionError> {
+        let written = |name: &String| {
+            let dir = self.path(name);
+            [dir.join(super::LOG), dir.join(MANIFEST)]
+                .iter()
+                .find_map(|p| std::fs::metadata(p).and_then(|m| m.modified()).ok())
+        };
+        Ok(self.list()?.into_iter().max_by_key(|n| (written(n), n.clone())))
+    }
+
+    /// A name for a new session started at `unix_secs` (UTC): `YYYYMMDD-HHMMSS`, with `-2`,
+    /// `-3`, … when that is taken. Such names sort as their sessions were started.
+    pub fn dated_name(&self, unix_secs: u64) -> String {
+        let (days, secs) = (unix_secs / 86_400, unix_secs % 86_400);
+        let (y, m, d) = civil_from_days(days);
+        let base = format!("{y:04}{m:02}{d:02}-{:02}{:02}{:02}", secs / 3600, secs / 60 % 60, secs % 60);
+        let taken = |n: &str| self.path(n).exists();
+        if !taken(&base) {
+            return base;
+        }
+        (2u32..).map(|i| format!("{base}-{i}")).find(|n| !taken(n)).unwrap_or(base)
+    }
+
     /// Deletes the session `name` and everything in it.
     pub fn delete(&self, name: &str) -> Result<(), StoreError> {
         if !self.exists(name) {
@@ -71,6 +95,21 @@ impl Store {
         let dir = self.path(name);
         std::fs::remove_dir_all(&dir).map_err(|e| StoreError::Session(SessionError::io(&dir, e)))
     }
+}
+
+/// The proleptic Gregorian (year, month, day) of `days` since 1970-01-01 (Howard Hinnant's
+/// `civil_from_days`, for days ≥ 0).
+fn civil_from_days(days: u64) -> (u64, u64, u64) {
+    let z = days + 719_468;
+    let era = z / 146_097;
+    let doe = z % 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + u64::from(m <= 2);
+    (y, m, d)
 }
 
 #[cfg(test)]
@@ -102,5 +141,33 @@ mod tests {
         assert_eq!(store.list().unwrap(), vec!["b".to_string()]);
         let e = store.delete("a").unwrap_err().to_string();
         assert!(e.contains("no session `a`"), "{e}");
+    }
+
+    #[test]
+    fn dated_names_follow_the_calendar_and_never_collide() {
+        let tmp = tempfile::tempdir().unwrap();
+        let store = Store::new(tmp.path().to_owned()).unwrap();
+        assert_eq!(store.dated_name(0), "19700101-000000");
+        // 2000-02-29 (a leap day of a century year) at 23:59:59, and 2026-12-20 20:03:55.
+        assert_eq!(store.dated_name(951_868_799), "20000229-235959");
+        assert_eq!(store.dated_name(1_797_797_035), "20261220-200355");
+        // Every day of 1970-2100 follows the one before: the day count matches a walk of the
+        // calendar month by month.
+        let mut days = 0u64;
+        for y in 1970..2100u64 {
+            for m in 1..=12u64 {
+                let leap = (y % 4 == 0 && y % 100 != 0) || y % 400 == 0;
+                let len = [31, if leap { 29 } else { 28 }, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31][m as usize - 1];
+                for d in 1..=len {
+                    assert_eq!(civil_from_days(days), (y, m, d));
+                    days += 1;
+                }
+            }
+        }
+        let bx = Rect { x: 10, y: 10, w: 32, h: 32 };
+        let first = store.dated_name(60);
+        Session::create(&store.path(&first), Manifest::for_camera(64, 64, bx, None, "t".into())).unwrap();
+        assert_eq!(store.dated_name(60), format!("{first}-2"));
+        assert_eq!(store.newest().unwrap().as_deref(), Some(first.as_str()));
     }
 }
