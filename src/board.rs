@@ -3,6 +3,7 @@
 //! board file may instead name a shipped profile, or `auto` for the Raspberry Pi it runs on,
 //! with overrides ([`select`]).
 
+pub mod devices;
 pub mod select;
 
 use crate::camera::sensor_profile::{ProfileError, SensorProfile};

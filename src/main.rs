@@ -34,6 +34,9 @@ fn main() -> ExitCode {
     match cli::run() {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
+            // A board file that does not load is a configuration error (sysexits' EX_CONFIG):
+            // the service does not restart on it (the unit's RestartPreventExitStatus=78).
+            let code = if e.downcast_ref::<probelight::board::BoardError>().is_some() { 78 } else { 1 };
             eprintln!("probelight: {e}");
             let mut source = std::error::Error::source(&*e);
             while let Some(s) = source {
@@ -43,7 +46,7 @@ fn main() -> ExitCode {
                 }
                 source = s.source();
             }
-            ExitCode::from(1)
+            ExitCode::from(code)
         }
     }
 }

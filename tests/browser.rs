@@ -159,23 +159,8 @@ impl Drop for Driver {
 }
 
 fn decode_base64(s: &str) -> Vec<u8> {
-    let val = |c: u8| match c {
-        b'A'..=b'Z' => c - b'A',
-        b'a'..=b'z' => c - b'a' + 26,
-        b'0'..=b'9' => c - b'0' + 52,
-        b'+' => 62,
-        b'/' => 63,
-        _ => panic!("not base64: {c}"),
-    };
-    let bytes: Vec<u8> = s.bytes().filter(|&c| c != b'=' && !c.is_ascii_whitespace()).map(val).collect();
-    bytes
-        .chunks(4)
-        .flat_map(|q| {
-            let n = q.iter().enumerate().fold(0u32, |acc, (i, &v)| acc | (u32::from(v) << (18 - 6 * i)));
-            let full = [(n >> 16) as u8, (n >> 8) as u8, n as u8];
-            full[..q.len() - 1].to_vec()
-        })
-        .collect()
+    use base64::Engine;
+    base64::engine::general_purpose::STANDARD.decode(s).expect("base64 from the WebDriver")
 }
 
 #[test]

@@ -271,3 +271,34 @@ fn bench_capture_reports_the_stored_bytes_of_a_raw_capture_and_the_rate_they_all
     assert!(text.contains("measured over 6"), "{text}");
     assert!(!tmp.path().join("scratch/bench-capture.plf").exists(), "the scratch frame is removed");
 }
+
+/// The package's board file on a machine that is no Raspberry Pi (this one, CI's): `board` says
+/// so and how to mend it, with the exit status the service unit does not restart on.
+#[test]
+fn board_auto_off_a_raspberry_pi_is_a_configuration_error_that_says_what_to_do() {
+    if std::path::Path::new(probelight::board::select::MODEL_PATH).exists() {
+        return; // a device tree: this machine may be a Pi, whose profile `auto` would pick
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let conf = std::fs::read_to_string(root.join("debian/board.toml"))
+        .unwrap()
+        .replace("/usr/share/probelight/board", &root.join("board").display().to_string());
+    std::fs::write(tmp.path().join("board.toml"), conf).unwrap();
+    let out = probelight(tmp.path(), &["board", "--board", "board.toml"]);
+    assert_eq!(out.status.code(), Some(78), "{}", stderr(&out));
+    let err = stderr(&out);
+    assert!(err.contains("not a Raspberry Pi") && err.contains("board = \"rpi5\""), "{err}");
+    std::fs::write(
+        tmp.path().join("board.toml"),
+        std::fs::read_to_string(tmp.path().join("board.toml")).unwrap().replace("\"auto\"", "\"rpi4\""),
+    )
+    .unwrap();
+    let out = probelight(tmp.path(), &["board", "--board", "board.toml"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.starts_with("board rpi4") && text.contains("/dev/gpiomem ") && text.contains("DeviceAllow=char-gpiochip"),
+        "{text}"
+    );
+}

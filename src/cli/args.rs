@@ -241,6 +241,13 @@ pub enum Command {
         #[arg(long)]
         allow_unlocked_exposure: bool,
     },
+    /// What a board file sets up: the profile it chose (for `board = "auto"`, from the
+    /// Raspberry Pi's model), its camera, button, light, console and page, and the device nodes
+    /// they open (which the service unit must allow).
+    Board {
+        #[arg(long, default_value = "/etc/probelight/board.toml")]
+        board: PathBuf,
+    },
     /// The appliance: button, console, indicator, camera and store, until SIGTERM.
     Serve {
         #[arg(long)]

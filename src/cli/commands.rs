@@ -268,6 +268,7 @@ pub fn dispatch(cmd: Command) -> CliResult {
                 allow_unlocked_exposure,
             })
         }
+        Command::Board { board } => super::board::show(&board),
         Command::Serve { board, console, sessions, camera, listen } => serve(&board, console, sessions, camera, listen),
         Command::Bench { store, clip: true, .. } => super::bench::clip(&store.unwrap_or_else(std::env::temp_dir)),
         Command::Bench { store, capture: true, width, height, .. } => {
@@ -424,10 +425,14 @@ fn serve(
     let mut io: Box<dyn ConsoleIo> = if device == "stdin" {
         Box::new(StdioConsole::default())
     } else {
-        Box::new(
-            SerialConsole::open(&device, baud)
-                .map_err(|e| format!("console {device}: {e} (is the service user in the `dialout` group?)"))?,
-        )
+        let (console, err) = SerialConsole::open(&device, baud);
+        if let Some(e) = err {
+            tracing::warn!(
+                "console {device}: {e} (is the service user in the `dialout` group?); running without it, trying again every {} s",
+                probelight::console::transport::REOPEN.as_secs()
+            );
+        }
+        Box::new(console)
     };
     let listen = match &listen[..] {
         [] => board.web.listen.clone(),

@@ -2,6 +2,7 @@
 
 mod args;
 mod bench;
+mod board;
 mod commands;
 mod sweep;
 mod web;
