@@ -46,15 +46,21 @@ mod tests {
 
     #[test]
     fn signals_become_the_configured_lines_on_a_pty() {
-        let (mut master, slave) = serialport::TTYPort::pair().expect("a pseudo-terminal pair");
+        // qemu-user does not emulate every terminal ioctl serialport uses, and says so
+        // differently by version (7.2: ENOSYS, 10.0: ENOTTY), and under `qemu-aarch64 -L ROOT`
+        // /dev/ptmx is the root's, with no devpts behind it (ENODEV); the cross run sets
+        // PROBELIGHT_EMULATED, and any failure to make or open the pty is skipped there. On
+        // real hardware (and on the host) this must work.
+        let emulated = std::env::var_os("PROBELIGHT_EMULATED").is_some();
+        let (mut master, slave) = match serialport::TTYPort::pair() {
+            Ok(p) => p,
+            Err(e) if emulated => return eprintln!("skipped under emulation: {e}"),
+            Err(e) => panic!("a pseudo-terminal pair: {e}"),
+        };
         let path = slave.name().expect("the pty has a name");
         let lines = BTreeMap::from([(Signal::HoldStill, "HOLD".to_owned()), (Signal::Done, "DONE".to_owned())]);
         let mut ind = match SerialIndicator::open(Path::new(&path), 115_200, lines) {
-            // qemu-user does not emulate every terminal ioctl serialport uses, and says so
-            // differently by version (7.2: ENOSYS, 10.0: ENOTTY); the cross run under qemu sets
-            // PROBELIGHT_EMULATED, and any failure to open the pty is skipped there. On real
-            // hardware (and on the host) this must work.
-            Err(e) if std::env::var_os("PROBELIGHT_EMULATED").is_some() => {
+            Err(e) if emulated => {
                 eprintln!("skipped under emulation: {e}");
                 return;
             }
