@@ -8,7 +8,7 @@ use probelight::session::calib;
 use probelight::session::import::{self, ImportOptions, ProbeLocation};
 use probelight::session::relight::{self, EtaChoice, ProbeSource, Trained};
 use probelight::session::train::{self, TrainOptions};
-use probelight::session::{eval, known_lights};
+use probelight::session::{eval, known_lights, rti};
 use probelight::synth::{self, scene::Scene, SynthOptions};
 
 fn options() -> TrainOptions {
@@ -126,20 +126,42 @@ fn a_synthetic_sweep_calibrates_its_ball_and_relights_synthetic_lights() {
         }
     }
 
-    // The `.lp` file lists every capture with a unit direction.
-    let lp = tmp.path().join("s.lp");
-    calib::write_lp(&session, cal, &lp).unwrap();
+    // The captures for RTI tools, read as they read them: the count, then `filename x y z` with
+    // the file beside the `.lp`; each names an image that opens at the session's size, in
+    // capture order, with a unit direction.
+    let lp = tmp.path().join("rti/s.lp");
+    let export = rti::export(&session, cal, &lp, rti::ImageFormat::Jpg, |_, _| {}).unwrap();
     let text = std::fs::read_to_string(&lp).unwrap();
     let mut lines = text.lines();
-    assert_eq!(lines.next(), Some("28"));
+    let count: usize = lines.next().unwrap().trim().parse().unwrap();
     let rows: Vec<&str> = lines.collect();
-    assert_eq!(rows.len(), 28);
-    for (row, rec) in rows.iter().zip(&session.captures) {
+    assert_eq!((count, rows.len(), export.images.len()), (28, 28, 28));
+    for (i, row) in rows.iter().enumerate() {
         let parts: Vec<&str> = row.split_whitespace().collect();
-        assert!(parts[0].ends_with(&rec.frame), "{row}");
+        assert_eq!(parts.len(), 4, "{row}");
+        assert_eq!(parts[0], format!("s_{:04}.jpg", i + 1));
+        let img = image::open(lp.parent().unwrap().join(parts[0])).unwrap();
+        assert_eq!((img.width(), img.height()), (session.manifest.width, session.manifest.height));
         let d: Vec<f64> = parts[1..].iter().map(|x| x.parse().unwrap()).collect();
         assert!((d.iter().map(|x| x * x).sum::<f64>() - 1.0).abs() < 1e-4, "{row}");
+        assert!(d.iter().zip(cal.ball.lights[i].direction.iter()).all(|(a, b)| (a - b).abs() < 1e-5), "{row}");
     }
+    // Exporting there again refuses, naming what it would overwrite, and changes nothing.
+    let err = rti::export(&session, cal, &lp, rti::ImageFormat::Jpg, |_, _| {}).unwrap_err().to_string();
+    assert!(err.contains("s.lp exists"), "{err}");
+    assert_eq!(std::fs::read_to_string(&lp).unwrap(), text);
+    // 16-bit linear for fitting on linear data: the pixels are the frame's own, to 1/65535.
+    let png = tmp.path().join("rti16/s.lp");
+    let export16 = rti::export(&session, cal, &png, rti::ImageFormat::Png, |_, _| {}).unwrap();
+    let img = image::open(&export16.images[3]).unwrap().to_rgb16();
+    let frame = session.frame_reader(3).unwrap().read_all().unwrap();
+    let worst = img
+        .as_raw()
+        .iter()
+        .zip(&frame.data)
+        .map(|(&c, &v)| (c as f32 / 65535.0 - v.clamp(0.0, 1.0)).abs())
+        .fold(0f32, f32::max);
+    assert!(worst <= 0.5 / 65535.0 + 1e-6, "a 16-bit export differs from the frame by {worst}");
 
     // Synthetic lights and maps against the truth: scored (the demo's fidelity table has them).
     let trained = Trained::load(&session).unwrap();

@@ -302,3 +302,37 @@ fn board_auto_off_a_raspberry_pi_is_a_configuration_error_that_says_what_to_do()
         "{text}"
     );
 }
+
+/// The ball's box on the command line is a square by its side, or found: `--probe-box auto` on
+/// frames without their scene.json finds the ball where the recording put it.
+#[test]
+fn import_takes_the_balls_box_by_its_side_or_finds_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let cap = dir.join("cap");
+    std::fs::create_dir(&cap).unwrap();
+    for e in std::fs::read_dir(root().join("tests/fixtures/still-life-16")).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "ppm") {
+            std::fs::copy(&p, cap.join(p.file_name().unwrap())).unwrap();
+        }
+    }
+    let out = probelight(dir, &["import", "cap", "--session", "found", "--probe-box", "auto"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    let line = text.lines().find(|l| l.starts_with("found the ball at ")).unwrap_or_else(|| panic!("{text}"));
+    let b: Vec<i64> =
+        line["found the ball at ".len()..].split(' ').next().unwrap().split(',').map(|v| v.parse().unwrap()).collect();
+    // The recording's ball: the box (71, 37) with side 23 (its scene.json, which import never saw).
+    let (cx, cy) = (b[0] as f64 + b[2] as f64 / 2.0, b[1] as f64 + b[3] as f64 / 2.0);
+    assert!((cx - 82.5).abs() <= 3.0 && (cy - 48.5).abs() <= 3.0 && b[2] == b[3], "{line}");
+
+    let out = probelight(dir, &["import", "cap", "--session", "given", "--probe-box", "71,37,23"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let manifest = std::fs::read_to_string(dir.join("given/manifest.json")).unwrap();
+    let m: serde_json::Value = serde_json::from_str(&manifest).unwrap();
+    assert_eq!(m["probe_box"], serde_json::json!({"x": 71, "y": 37, "w": 23, "h": 23}));
+
+    let out = probelight(dir, &["import", "cap", "--session", "bad", "--probe-box", "71,37"]);
+    assert!(!out.status.success() && stderr(&out).contains("X,Y,SIZE"), "{}", stderr(&out));
+}

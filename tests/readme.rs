@@ -49,7 +49,8 @@ fn the_readme_example_runs_as_printed() {
         "light.probe.png",
         "wide-light.jpg",
         "venice.exr",
-        "s1.lp",
+        "rti/s1.lp",
+        "rti/s1_0001.jpg",
     ] {
         assert!(tmp.path().join(written).exists(), "{written} was not written");
     }

@@ -138,7 +138,7 @@ impl Appliance {
                 probe_box,
                 None,
                 format!("probelight serve on {}", self.board.name),
-                "`probe box X Y W H` or `probe box auto`",
+                "`probe box X Y SIZE` or `probe box auto`",
             )
             .map_err(|e| match e {
                 super::setup::SetupError::Session(e) => io_reply(e),
@@ -170,7 +170,7 @@ impl Appliance {
                 let _ = Carrier::signal(self, Signal::NoBall);
                 Err(Reply::err(
                     Code::Probe,
-                    "ball not found in the camera's view: put the whole ball in the frame and press again, or give `probe box X Y W H`",
+                    "ball not found in the camera's view: put the whole ball in the frame and press again, or give `probe box X Y SIZE`",
                 ))
             }
             Err(e) => Err(Reply::err(Code::Camera, e.to_string())),
@@ -386,7 +386,7 @@ impl Appliance {
         }
     }
 
-    /// `probe box [X Y W H]`: the new session's probe box, given or found in a frame.
+    /// `probe box [X Y SIZE]`: the new session's probe box, given or found in a frame.
     pub(super) fn set_probe_box(&mut self, b: Option<[u32; 4]>) -> Reply {
         let name = self.current_name();
         if self.session.as_ref().is_some_and(|s| !s.captures.is_empty()) || self.store.exists(&name) {
@@ -403,7 +403,7 @@ impl Appliance {
                 };
                 match super::setup::locate_probe(cam.as_mut(), timeout) {
                     Ok(Some(found)) => found,
-                    Ok(None) => return Reply::err(Code::Probe, "could not find the ball; give `probe box X Y W H`"),
+                    Ok(None) => return Reply::err(Code::Probe, "could not find the ball; give `probe box X Y SIZE`"),
                     Err(e) => return Reply::err(Code::Camera, e.to_string()),
                 }
             }

@@ -11,7 +11,7 @@ mod rect;
 pub mod transfer;
 
 pub use image::LinearImage;
-pub use rect::{BadRect, Rect};
+pub use rect::{BadRect, BadSquare, Rect};
 pub use transfer::Transfer;
 
 /// A point, direction or normal in camera space (x right, y up, z towards the camera):

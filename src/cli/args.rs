@@ -58,11 +58,12 @@ pub enum Command {
     Import {
         /// The folder of frames (PNG, TIFF, JPEG, EXR, HDR, PPM, TGA; sorted by name).
         dir: PathBuf,
-        /// Where the ball is in every frame (or, with --probe-dir, in every probe picture),
-        /// X,Y,S,S in pixels, square, a little larger than the ball (default for a `probelight
-        /// synth` recording: the box in its scene.json; with --probe-dir: found in the pictures).
-        #[arg(long, value_parser = parse_box)]
-        probe_box: Option<Rect>,
+        /// Where the ball is in every frame (or, with --probe-dir, in every probe picture):
+        /// X,Y,SIZE in pixels, a square a little larger than the ball, or `auto` to find it in
+        /// the first frames (default for a `probelight synth` recording: the box in its
+        /// scene.json; with --probe-dir: found in the pictures).
+        #[arg(long)]
+        probe_box: Option<String>,
         /// Probe shot in separate pictures, matched to the frames by sorted name.
         #[arg(long)]
         probe_dir: Option<PathBuf>,
@@ -109,9 +110,14 @@ pub enum Command {
     /// Export what the calibration learnt (`--lp`), or a virtual dome for RTI tools (`--dome`).
     Export {
         session: PathBuf,
-        /// A RelightLab / RTIBuilder light-position file: N, then `filename x y z` per capture.
+        /// A RelightLab / RTIBuilder light-position file (N, then `filename x y z` per capture),
+        /// with every capture written beside it as an image those tools open (`NAME_0001.jpg`
+        /// for `NAME.lp`); its folder is made if missing and nothing in it is overwritten.
         #[arg(long, required_unless_present = "dome")]
         lp: Option<PathBuf>,
+        /// The captures' format with --lp: jpg (8-bit sRGB), png or tif (16-bit linear).
+        #[arg(long, default_value = "jpg", requires = "lp")]
+        images: probelight::session::rti::ImageFormat,
         /// Relight the target under N distant lights spread over the hemisphere facing the
         /// camera and write the images plus `dome.lp` into --out (for RelightLab / RTIBuilder
         /// to fit PTM, HSH or RBF).
@@ -224,7 +230,7 @@ pub enum Command {
         /// Overrides the board's camera: replay:DIR, v4l:/dev/videoN, libcamera[:ID].
         #[arg(long)]
         camera: Option<String>,
-        /// Where the ball is in the frame: X,Y,W,H, or `auto` to find it in the first frames
+        /// Where the ball is in the frame: X,Y,SIZE, or `auto` to find it in the first frames
         /// (default: the session's, or a replayed recording's scene.json).
         #[arg(long)]
         probe_box: Option<String>,

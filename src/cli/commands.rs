@@ -2,6 +2,7 @@
 
 use super::args::{parse_light, Command};
 use super::CliResult;
+use probelight::base::Rect;
 use probelight::demo::{self, DemoOptions};
 use probelight::probe::calibrate::CalibOptions;
 use probelight::session::calib::{self, SessionCalibration};
@@ -18,9 +19,15 @@ pub fn dispatch(cmd: Command) -> CliResult {
         Command::Import { dir, probe_box, probe_dir, session, target_box, transfer, white } => {
             let hints = probelight::camera::replay::hints(&dir);
             let recorded = hints.probe_box.zip(hints.target_box);
+            let probe_box = match probe_box.as_deref() {
+                None => None,
+                Some("auto") => Some(None),
+                Some(text) => Some(Some(Rect::parse_square(text)?)),
+            };
             let (probe, target_box) = match (probe_box, probe_dir, recorded) {
-                (b, Some(d), _) => (ProbeLocation::Separate { dir: d, probe_box: b }, target_box),
-                (Some(b), None, _) => (ProbeLocation::InFrame(b), target_box),
+                (b, Some(d), _) => (ProbeLocation::Separate { dir: d, probe_box: b.flatten() }, target_box),
+                (Some(Some(b)), None, _) => (ProbeLocation::InFrame(b), target_box),
+                (Some(None), None, _) => (ProbeLocation::FindInFrames, target_box),
                 (None, None, Some((recorded_probe, recorded_target))) => {
                     let target = target_box.unwrap_or(recorded_target);
                     println!(
@@ -29,10 +36,12 @@ pub fn dispatch(cmd: Command) -> CliResult {
                     );
                     (ProbeLocation::InFrame(recorded_probe), Some(target))
                 }
-                (None, None, None) => {
-                    return Err("give --probe-box X,Y,W,H (where the ball is in the frames) or --probe-dir DIR".into())
-                }
+                (None, None, None) => return Err(
+                    "give --probe-box X,Y,SIZE (where the ball is in the frames), --probe-box auto or --probe-dir DIR"
+                        .into(),
+                ),
             };
+            let finding = probe == ProbeLocation::FindInFrames;
             let bar = progress_bar("import");
             let imported = import::import(
                 &dir,
@@ -49,6 +58,9 @@ pub fn dispatch(cmd: Command) -> CliResult {
                 s.manifest.height,
                 session.display()
             );
+            if let (true, Some(bx)) = (finding, s.manifest.probe_box) {
+                println!("found the ball at {bx} (X,Y,W,H; correct it with --probe-box X,Y,SIZE if it is off)");
+            }
             if let Some(p) = imported.plateau {
                 println!(
                     "note: {} samples of {} sit at code {}, its largest, below the format's 65535; if the sensor clips there, import again with --white {} so those pixels are relit as clipped",
@@ -68,14 +80,20 @@ pub fn dispatch(cmd: Command) -> CliResult {
             println!("(retrain with `probelight train` so the prior uses the refined probe crop)");
             Ok(())
         }
-        Command::Export { session, lp, dome, out } => {
+        Command::Export { session, lp, images, dome, out } => {
             let s = Session::open_read_only(&session)?;
             if let Some(lp) = lp {
                 let cal = calib::load(&s)?.ok_or_else(|| {
                     format!("{} has no calibration: run `probelight calibrate` first", session.display())
                 })?;
-                calib::write_lp(&s, &cal, &lp)?;
-                println!("wrote {} ({} captures)", lp.display(), cal.ball.lights.len());
+                let bar = progress_bar("captures");
+                let e = probelight::session::rti::export(&s, &cal, &lp, images, advance(&bar))?;
+                bar.finish_and_clear();
+                println!(
+                    "wrote {} and {} images beside it (directions in camera space: x right, y up, z towards the camera)",
+                    e.lp.display(),
+                    e.images.len()
+                );
             }
             if let (Some(n), Some(out)) = (dome, out) {
                 let trained = Trained::load(&s)?;
@@ -255,7 +273,7 @@ pub fn dispatch(cmd: Command) -> CliResult {
             let probe_box = match probe_box.as_deref() {
                 None => super::sweep::BoxChoice::Default,
                 Some("auto") => super::sweep::BoxChoice::Auto,
-                Some(text) => super::sweep::BoxChoice::Given(text.parse()?),
+                Some(text) => super::sweep::BoxChoice::Given(Rect::parse_square(text)?),
             };
             super::sweep::run(super::sweep::SweepArgs {
                 board,

@@ -51,8 +51,8 @@ pub fn run(a: SweepArgs) -> CliResult {
         BoxChoice::Auto => {
             let timeout = Duration::from_millis(board.camera.frame_timeout_ms);
             let found = probelight::appliance::setup::locate_probe(cam.as_mut(), timeout)?
-                .ok_or("could not find the ball in the first frames: give --probe-box X,Y,W,H")?;
-            eprintln!("found the probe at {found} (correct it with --probe-box X,Y,W,H if it is off)");
+                .ok_or("could not find the ball in the first frames: give --probe-box X,Y,SIZE")?;
+            eprintln!("found the probe at {found} (correct it with --probe-box X,Y,SIZE if it is off)");
             Some(found)
         }
     };
@@ -73,7 +73,7 @@ pub fn run(a: SweepArgs) -> CliResult {
             chosen,
             a.target_box,
             format!("sweep on board {}", board.name),
-            "give --probe-box X,Y,W,H or --probe-box auto",
+            "give --probe-box X,Y,SIZE or --probe-box auto",
         )?
     };
     if probelight::appliance::setup::note_exposure(&mut session, cam.as_ref())? {

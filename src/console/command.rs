@@ -19,7 +19,11 @@ pub const COMMANDS: &[Spec] = &[
         help: "run a sweep",
     },
     Spec { name: "capture", usage: "capture", help: "take one capture (step mode)" },
-    Spec { name: "probe", usage: "probe box X Y W H | probe box auto", help: "set where the ball is in the frame" },
+    Spec {
+        name: "probe",
+        usage: "probe box X Y SIZE | probe box X,Y,SIZE | probe box auto",
+        help: "set where the ball is in the frame (a square, top-left corner and side in pixels)",
+    },
     Spec {
         name: "train",
         usage: "train [rank K]",
@@ -27,7 +31,7 @@ pub const COMMANDS: &[Spec] = &[
     },
     Spec {
         name: "relight",
-        usage: "relight light X Y Z [SPREAD_DEG] | relight envmap NAME | relight last-probe",
+        usage: "relight light X Y Z [SPREAD_DEG] | relight light X,Y,Z[:SPREAD_DEG] | relight envmap venice-sunset|royal-esplanade|NAME | relight last-probe",
         help: "relight the target; writes a file into the session",
     },
     Spec {
@@ -121,6 +125,40 @@ pub fn valid_name(s: &str) -> Result<String, ParseError> {
     }
 }
 
+/// The ball's box: `X Y SIZE` (a square), or the command line's `X,Y,SIZE`; `X Y W H` and
+/// `X,Y,W,H` as before. `None` when it has not 3 or 4 numbers.
+fn probe_box(args: &[&str]) -> Option<Result<Command, ParseError>> {
+    let parts: Vec<&str> = args.iter().flat_map(|a| a.split(',')).filter(|p| !p.is_empty()).collect();
+    let names = ["X", "Y", "SIZE", "H"];
+    let v = match parts.iter().zip(names).map(|(p, what)| count(p, what)).collect::<Result<Vec<u32>, _>>() {
+        Ok(v) => v,
+        Err(e) => return Some(Err(e)),
+    };
+    let (x, y, w, h) = match (parts.len(), v.as_slice()) {
+        (3, &[x, y, size]) => (x, y, size, size),
+        (4, &[x, y, w, h]) => (x, y, w, h),
+        _ => return None,
+    };
+    Some(if w == 0 || h == 0 {
+        Err(err(Code::Range, "the box needs a positive size"))
+    } else {
+        Ok(Command::Rect(Some([x, y, w, h])))
+    })
+}
+
+/// `relight light`: a direction that is not zero and a spread of 0 to 90 degrees.
+fn relight_light([x, y, z]: [&str; 3], spread: Option<&str>) -> Result<Command, ParseError> {
+    let direction = [number(x)?, number(y)?, number(z)?];
+    if direction.iter().all(|c| *c == 0.0) {
+        return Err(err(Code::Range, "the light direction must not be zero"));
+    }
+    let spread = spread.map(number).transpose()?;
+    if spread.is_some_and(|e| !(0.0..=90.0).contains(&e)) {
+        return Err(err(Code::Range, "the spread must be 0 to 90 degrees"));
+    }
+    Ok(Command::RelightLight { direction, spread_deg: spread })
+}
+
 pub fn parse(line: &str) -> Result<Command, ParseError> {
     let words: Vec<&str> = line.split_whitespace().collect();
     let usage = |name: &str| {
@@ -169,28 +207,23 @@ pub fn parse(line: &str) -> Result<Command, ParseError> {
             Ok(Command::Sweep(SweepCmd::Start { interval_ms, step, captures }))
         }
         ("probe", ["box", "auto"]) => Ok(Command::Rect(None)),
-        ("probe", ["box", x, y, w, h]) => {
-            let v = [count(x, "X")?, count(y, "Y")?, count(w, "W")?, count(h, "H")?];
-            if v[2] == 0 || v[3] == 0 {
-                return Err(err(Code::Range, "the box needs a positive width and height"));
-            }
-            Ok(Command::Rect(Some(v)))
-        }
+        ("probe", ["box", numbers @ ..]) => probe_box(numbers).ok_or_else(|| usage("probe"))?,
         ("train", []) => Ok(Command::Train { rank: None }),
         ("train", ["rank", k]) => match count(k, "the rank")? {
             0 => Err(err(Code::Range, "the rank must be at least 1")),
             k => Ok(Command::Train { rank: Some(k) }),
         },
-        ("relight", ["light", x, y, z, e @ ..]) if e.len() <= 1 => {
-            let direction = [number(x)?, number(y)?, number(z)?];
-            if direction.iter().all(|c| *c == 0.0) {
-                return Err(err(Code::Range, "the light direction must not be zero"));
+        ("relight", ["light", x, y, z, e @ ..]) if e.len() <= 1 => relight_light([x, y, z], e.first().copied()),
+        // The command line's spelling, X,Y,Z[:SPREAD].
+        ("relight", ["light", spec]) => {
+            let (dir, spread) = match spec.split_once(':') {
+                Some((d, e)) => (d, Some(e)),
+                None => (*spec, None),
+            };
+            match dir.split(',').collect::<Vec<_>>()[..] {
+                [x, y, z] => relight_light([x, y, z], spread),
+                _ => Err(usage("relight")),
             }
-            let spread = e.first().map(|e| number(e)).transpose()?;
-            if spread.is_some_and(|e| !(0.0..=90.0).contains(&e)) {
-                return Err(err(Code::Range, "the spread must be 0 to 90 degrees"));
-            }
-            Ok(Command::RelightLight { direction, spread_deg: spread })
         }
         ("relight", ["envmap", name]) => Ok(Command::RelightEnvmap(valid_name(name)?)),
         ("relight", ["last-probe"]) => Ok(Command::RelightLastProbe),
@@ -227,17 +260,45 @@ mod tests {
             parse("sweep start step"),
             Ok(Command::Sweep(SweepCmd::Start { interval_ms: None, step: true, captures: None }))
         );
+        assert_eq!(parse("probe box 1 2 30"), Ok(Command::Rect(Some([1, 2, 30, 30]))));
+        assert_eq!(parse("probe box 1,2,30"), Ok(Command::Rect(Some([1, 2, 30, 30]))));
+        assert_eq!(parse("probe box 1 2 30 30"), Ok(Command::Rect(Some([1, 2, 30, 30]))));
+        assert_eq!(parse("probe box 1,2,30,30"), Ok(Command::Rect(Some([1, 2, 30, 30]))));
         assert_eq!(parse("probe box 1 2 30 40"), Ok(Command::Rect(Some([1, 2, 30, 40]))));
+        assert!(matches!(parse("probe box 1 2 0"), Err(e) if e.message.contains("positive")));
+        assert!(matches!(parse("probe box 1 2"), Err(e) if e.message.contains("usage: probe box X Y SIZE")));
+        assert!(matches!(parse("probe box 1 2 3 4 5"), Err(e) if e.message.contains("usage")));
         assert_eq!(parse("probe box auto"), Ok(Command::Rect(None)));
         assert_eq!(
             parse("relight light 0 1 1 40"),
             Ok(Command::RelightLight { direction: [0.0, 1.0, 1.0], spread_deg: Some(40.0) })
         );
+        // The command line's spelling too, with the same checks.
+        assert_eq!(
+            parse("relight light 0,1,1:40"),
+            Ok(Command::RelightLight { direction: [0.0, 1.0, 1.0], spread_deg: Some(40.0) })
+        );
+        assert_eq!(
+            parse("relight light -0.5,0.7,0.5"),
+            Ok(Command::RelightLight { direction: [-0.5, 0.7, 0.5], spread_deg: None })
+        );
+        assert_eq!(parse("relight light 0,0,0").unwrap_err().code.as_str(), "range");
+        assert_eq!(parse("relight light 0,1,1:95").unwrap_err().code.as_str(), "range");
+        assert!(matches!(parse("relight light 0,1"), Err(e) if e.message.starts_with("usage: relight")));
         assert_eq!(parse("eta 1e-3"), Ok(Command::Eta(EtaChoice::Given(1e-3))));
         assert_eq!(parse("eta auto"), Ok(Command::Eta(EtaChoice::Auto)));
         assert_eq!(parse("eta session"), Ok(Command::Eta(EtaChoice::Session)));
         assert_eq!(parse("train rank 32"), Ok(Command::Train { rank: Some(32) }));
         assert_eq!(parse("session select kitchen-2"), Ok(Command::SessionSelect("kitchen-2".into())));
+    }
+
+    /// `help relight` names every map `relight envmap` takes without a file.
+    #[test]
+    fn the_relight_usage_names_the_built_in_maps() {
+        let usage = COMMANDS.iter().find(|s| s.name == "relight").map(|s| s.usage).unwrap_or_default();
+        for (name, _) in crate::probe::envmap::BUILTIN {
+            assert!(usage.contains(name), "{name} is missing from `{usage}`");
+        }
     }
 
     #[test]

@@ -33,13 +33,13 @@ pub const MIN_BOX_SIDE: u32 = 16;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ProbeError {
-    #[error("probe box {bx} lies outside the {width}x{height} frame; give X,Y,W,H inside it")]
+    #[error("probe box {bx} lies outside the {width}x{height} frame; give X,Y,SIZE inside it")]
     OutsideFrame { bx: Rect, width: u32, height: u32 },
     #[error("probe box {bx} is smaller than {MIN_BOX_SIDE}x{MIN_BOX_SIDE} pixels; frame the ball larger")]
     TooSmall { bx: Rect },
     #[error(transparent)]
     BadBox(#[from] BadRect),
-    #[error("target box {bx} lies outside the {width}x{height} frame or is empty; give X,Y,W,H inside it")]
+    #[error("target box {bx} lies outside the {width}x{height} frame or is empty; give X,Y,SIZE inside it")]
     TargetOutside { bx: Rect, width: u32, height: u32 },
 }
 

@@ -8,7 +8,7 @@ use crate::probe::calibrate::{self, CalibError, CalibOptions, Calibration};
 use crate::probe::geometry::{BallView, CameraModel, Circle, Cone};
 use crate::probe::outline::{sphere_of, Outline, Window};
 use serde::{Deserialize, Serialize};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 pub const FILE: &str = "calibration.json";
@@ -167,23 +167,6 @@ pub fn calibrate_session(
     cal.seconds = t0.elapsed().as_secs_f64();
     save(session, &cal)?;
     Ok((cal, grids))
-}
-
-/// Writes the captures' light directions as a RelightLab / RTIBuilder `.lp` file: the count,
-/// then `filename x y z` per capture (camera space, +Z towards the camera).
-pub fn write_lp(session: &Session, cal: &SessionCalibration, path: &Path) -> Result<(), CalibrateError> {
-    let mut text = format!("{}\n", cal.ball.lights.len());
-    for (rec, l) in session.captures.iter().zip(&cal.ball.lights) {
-        let name = session.dir.join(&rec.frame);
-        text.push_str(&format!(
-            "{} {:.6} {:.6} {:.6}\n",
-            name.display(),
-            l.direction[0],
-            l.direction[1],
-            l.direction[2]
-        ));
-    }
-    atomic::write_bytes(path, text.as_bytes()).map_err(|source| CalibrateError::Write { path: path.to_owned(), source })
 }
 
 /// Per element of the channel probe vectors, whether it lies on the calibrated ball (the cells

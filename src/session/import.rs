@@ -35,20 +35,24 @@ pub enum ImportError {
     TargetBox(ProbeError),
     #[error("cannot list {path}: {source}")]
     List { path: PathBuf, source: std::io::Error },
-    #[error("{path}: the probe box {bx} is not square, so the ball would be squashed; give a square box around the ball (--probe-box X,Y,S,S)")]
+    #[error("{path}: the probe box {bx} is not square, so the ball would be squashed; give a square box around the ball (--probe-box X,Y,SIZE)")]
     NotSquare { path: PathBuf, bx: Rect },
     #[error("{path}: --white {white} is given, but the file holds floating-point radiance (EXR, HDR), which has no white level; leave out --white")]
     WhiteOnFloat { path: PathBuf, white: u32 },
     #[error("{path}: --white {white} is above the file's largest code {largest}; give the code at which the sensor clips, 1 to {largest}")]
     WhiteTooLarge { path: PathBuf, white: u32, largest: u32 },
-    #[error("{path}: no ball found in the probe pictures, and they are {width}x{height}, not square; give the ball's box in them with --probe-box X,Y,S,S")]
+    #[error("{path}: no ball found in the probe pictures, and they are {width}x{height}, not square; give the ball's box in them with --probe-box X,Y,SIZE")]
     BallNotFound { path: PathBuf, width: u32, height: u32 },
+    #[error("{path}: no ball found in the first frames; give its box with --probe-box X,Y,SIZE (the top-left corner and side of a square around it)")]
+    NoBallInFrames { path: PathBuf },
 }
 
 /// Where the probe of each capture comes from.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ProbeLocation {
     InFrame(Rect),
+    /// In the frames, where the ball finder and the outline fit put it in the first few.
+    FindInFrames,
     /// Pictures of the probe in a folder, one per frame by sorted name, the ball in `probe_box`
     /// of each (found in the pictures when `None`).
     Separate {
@@ -57,7 +61,7 @@ pub enum ProbeLocation {
     },
 }
 
-/// Probe pictures the ball is looked for in, when no box is given.
+/// Frames (or probe pictures) the ball is looked for in, when no box is given.
 const LOCATE_PICTURES: usize = 8;
 
 /// A ball images as a circle: a box off square by more than this (pixels, or 2 % of its side)
@@ -187,7 +191,18 @@ pub fn import(
     if frames.len() < MIN_CAPTURES {
         return Err(ImportError::TooFew { path: dir.to_owned(), got: frames.len(), min: MIN_CAPTURES });
     }
-    let probes = match &opts.probe {
+    let located;
+    let probe = match &opts.probe {
+        ProbeLocation::FindInFrames => {
+            located = ProbeLocation::InFrame(
+                find_box(&frames, opts.transfer)?
+                    .ok_or_else(|| ImportError::NoBallInFrames { path: frames[0].clone() })?,
+            );
+            &located
+        }
+        given => given,
+    };
+    let probes = match probe {
         ProbeLocation::Separate { dir: pdir, probe_box } => {
             let p = list_images(pdir)?;
             if p.len() != frames.len() {
@@ -200,6 +215,7 @@ pub fn import(
             check_square(*bx, &frames[0])?;
             None
         }
+        ProbeLocation::FindInFrames => unreachable!("located above"),
     };
     if session_dir.exists()
         && std::fs::read_dir(session_dir).map_err(|e| SessionError::io(session_dir, e))?.next().is_some()
@@ -210,7 +226,7 @@ pub fn import(
     let largest = image_io::largest_code(&frames[0]);
     let mut first = image_io::load(&frames[0], opts.transfer)?;
     apply_white(&mut first, white);
-    if let ProbeLocation::InFrame(bx) = opts.probe {
+    if let ProbeLocation::InFrame(bx) = *probe {
         probe::check_probe_box(bx, first.width, first.height)
             .map_err(|source| ImportError::Probe { path: frames[0].clone(), source })?;
     }
@@ -222,9 +238,9 @@ pub fn import(
         format_version: FORMAT_VERSION,
         width: first.width,
         height: first.height,
-        probe_box: match opts.probe {
+        probe_box: match *probe {
             ProbeLocation::InFrame(b) => Some(b),
-            ProbeLocation::Separate { .. } => None,
+            ProbeLocation::Separate { .. } | ProbeLocation::FindInFrames => None,
         },
         target_box: opts.target_box,
         transfer: opts.transfer,
@@ -268,7 +284,7 @@ pub fn import(
                     }
                 }
             }
-            let grid = match (&opts.probe, &probes) {
+            let grid = match (probe, &probes) {
                 (ProbeLocation::InFrame(bx), _) => {
                     probe::extract(&img, *bx).map_err(|source| ImportError::Probe { path: path.clone(), source })?
                 }
@@ -277,8 +293,8 @@ pub fn import(
                     apply_white(&mut pimg, probe_white);
                     probe::extract(&pimg, *bx).map_err(|source| ImportError::Probe { path: p[i].clone(), source })?
                 }
-                (ProbeLocation::Separate { .. }, None) => {
-                    unreachable!("probe pictures were listed above")
+                (ProbeLocation::Separate { .. } | ProbeLocation::FindInFrames, _) => {
+                    unreachable!("probe pictures were listed and the box located above")
                 }
             };
             let meta = CaptureMeta { origin: path.display().to_string(), ..CaptureMeta::default() };
@@ -298,34 +314,34 @@ pub fn import(
     Ok(Imported { session: Session::open(session_dir)?, plateau: found })
 }
 
+/// The ball's square box in the first [`LOCATE_PICTURES`] of `images`: the ball finder's rough
+/// box, refined by the ball's outline fitted over them (`None`: no ball found).
+fn find_box(images: &[PathBuf], transfer: Transfer) -> Result<Option<Rect>, ImportError> {
+    let some: Vec<crate::base::LinearImage> =
+        images.iter().take(LOCATE_PICTURES).map(|p| image_io::load(p, transfer)).collect::<Result<_, _>>()?;
+    let Some(found) = probe::locate::locate(&some) else { return Ok(None) };
+    let (w, h) = (some[0].width, some[0].height);
+    let rough = crate::probe::geometry::Circle::inscribed(found);
+    Ok(Some(crate::probe::outline::fit_outline(&some, &rough).and_then(|o| o.circle.square_box(w, h)).unwrap_or(found)))
+}
+
 /// The ball's box in the probe pictures: the one given (checked against the first picture), else
 /// found in the first few, else the whole picture if it is square.
 fn picture_box(pictures: &[PathBuf], given: Option<Rect>, transfer: Transfer) -> Result<Rect, ImportError> {
     let first = image_io::load(&pictures[0], transfer)?;
     let bx = match given {
         Some(b) => b,
-        None => {
-            let some: Vec<crate::base::LinearImage> = std::iter::once(Ok(first.clone()))
-                .chain(pictures.iter().skip(1).take(LOCATE_PICTURES - 1).map(|p| image_io::load(p, transfer)))
-                .collect::<Result<_, _>>()?;
-            match probe::locate::locate(&some) {
-                // The finder's box is rough: the ball's outline, fitted over the pictures, gives it.
-                Some(found) => {
-                    let rough = crate::probe::geometry::Circle::inscribed(found);
-                    crate::probe::outline::fit_outline(&some, &rough)
-                        .and_then(|o| o.circle.square_box(first.width, first.height))
-                        .unwrap_or(found)
-                }
-                None if first.width == first.height => Rect { x: 0, y: 0, w: first.width, h: first.height },
-                None => {
-                    return Err(ImportError::BallNotFound {
-                        path: pictures[0].clone(),
-                        width: first.width,
-                        height: first.height,
-                    })
-                }
+        None => match find_box(pictures, transfer)? {
+            Some(found) => found,
+            None if first.width == first.height => Rect { x: 0, y: 0, w: first.width, h: first.height },
+            None => {
+                return Err(ImportError::BallNotFound {
+                    path: pictures[0].clone(),
+                    width: first.width,
+                    height: first.height,
+                })
             }
-        }
+        },
     };
     probe::check_probe_box(bx, first.width, first.height)
         .map_err(|source| ImportError::Probe { path: pictures[0].clone(), source })?;

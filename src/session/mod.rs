@@ -38,6 +38,7 @@ pub mod packed_frame;
 mod power_cut;
 pub mod preview;
 pub mod relight;
+pub mod rti;
 pub mod solve;
 pub mod store;
 pub mod sum_rule;
