@@ -174,7 +174,7 @@ fn a_synthetic_sweep_calibrates_its_ball_and_relights_synthetic_lights() {
     let g = cal.typed_light_gain.expect("measured at calibration");
     assert!(g > 0.5 && g < 2.0, "gain {g}");
     assert_eq!(cal.exposure() == g, d2.sqrt() < calib::EXPOSURE_MISFIT, "exposure {} gain {g}", cal.exposure());
-    let table = eval::evaluate(&session, &trained, probelight::solver::Eta::Auto).unwrap();
+    let table = eval::evaluate(&session, &trained, eval::LooEta::Chosen).unwrap();
     for light in &table.truth {
         let is_synthetic = out.truth.iter().any(|t| t.name == light.light && (t.light.is_some() || t.envmap.is_some()));
         for row in [eval::SYNTHETIC_ROW, eval::SYNTHETIC_DEFAULT_ROW] {
@@ -235,7 +235,7 @@ fn a_synthetic_sweep_calibrates_its_ball_and_relights_synthetic_lights() {
     let floor = trained.meta.rendered_eta().unwrap();
     assert_eq!(trained.meta.loo_eta, Some(floor));
     let relight::Solved { solutions: auto, eta_by: which, sum, .. } =
-        relight::solve_source(&session, &trained, &source, &grid, EtaChoice::Auto, None).unwrap();
+        relight::solve_source(&session, &trained, &source, &grid, EtaChoice::Gcv, None).unwrap();
     assert_eq!(sum, probelight::solver::SumRule::One, "a rendered probe keeps Σλ = 1");
     assert!(which.contains("discrepancy"), "{which}");
     assert!(auto.iter().all(|s| s.eta_relative >= floor && s.eta_relative <= 1.0), "η {}", auto[0].eta_relative);

@@ -95,7 +95,23 @@ fn bad_arguments_are_refused_with_what_to_give() {
     // An unknown η lists what is accepted, `session` first.
     let out = probelight(dir, &["relight", "s", "--light", "0,1,1", "--eta", "banana", "--out", "x.png"]);
     assert_eq!(out.status.code(), Some(2));
-    assert!(stderr(&out).contains("`session`") && stderr(&out).contains("`auto`"), "{}", stderr(&out));
+    assert!(stderr(&out).contains("`session`") && stderr(&out).contains("`gcv`"), "{}", stderr(&out));
+    // Options that contradict or do nothing are refused, naming both.
+    let out = probelight(dir, &["relight", "s", "--light", "0,1,1", "--yaw", "30", "--out", "x.png"]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("--yaw") && stderr(&out).contains("--envmap"), "{}", stderr(&out));
+    let clip = ["relight", "s", "--light", "0,1,1", "--clip-aware", "restricted", "--no-clip-aware", "--out", "x.png"];
+    let out = probelight(dir, &clip);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("--no-clip-aware") && stderr(&out).contains("--clip-aware"), "{}", stderr(&out));
+    // `auto` read as "the best the program can do" and was not: refused, naming what to say.
+    for args in
+        [&["relight", "s", "--light", "0,1,1", "--eta", "auto", "--out", "x.png"][..], &["eval", "s", "--eta", "auto"]]
+    {
+        let out = probelight(dir, args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", stderr(&out));
+        assert!(stderr(&out).contains("retired"), "{args:?}: {}", stderr(&out));
+    }
     // A target box outside the frame is called a target box.
     let fixture = root().join("tests/fixtures/still-life-16");
     let out = probelight(

@@ -9,7 +9,6 @@ use probelight::session::relight::{self, ClipMode, EtaChoice, ProbeSource, Train
 use probelight::session::sum_rule::SumChoice;
 use probelight::session::train::{self, TrainOptions};
 use probelight::session::Session;
-use probelight::solver::Eta;
 use probelight::solver::SumRule;
 use probelight::synth::{self, SceneInfo, SynthOptions};
 use std::path::{Path, PathBuf};
@@ -84,11 +83,11 @@ fn the_recorded_sweep_relights_better_than_the_baselines() {
     let session = trained_fixture();
     assert_eq!(session.manifest.truth.as_deref().map(|p| p.ends_with("truth")), Some(true));
     let trained = Trained::load(session).unwrap();
-    let report = eval::evaluate(session, &trained, Eta::Auto).unwrap();
+    let report = eval::evaluate(session, &trained, eval::LooEta::Chosen).unwrap();
     assert_eq!(report.truth.len(), 6);
     for light in &report.truth {
         let psnr = |prefix: &str| light.scores.iter().find(|s| s.method.starts_with(prefix)).unwrap().psnr;
-        let ours = psnr("probelight η=auto (GCV)");
+        let ours = psnr("probelight η by GCV");
         assert!(ours > psnr("mean image") + 3.0, "{}: {ours} vs the mean image", light.light);
         assert!(ours > 15.0, "{}: {ours} dB", light.light);
         for s in &light.scores {

@@ -150,7 +150,7 @@ fn the_console_answers_every_line_once_whatever_it_is_sent() {
 #[test]
 fn the_command_parser_refuses_or_accepts_any_line_without_panicking() {
     let mut rng = Rng::new(42);
-    let words: Vec<&str> = "relight light envmap probe box session select delete sweep start stop continuous n train rank eta auto help status config set echo on off 0 1 -1 1e-3 nan inf 1e400 4294967296 x ../ é"
+    let words: Vec<&str> = "relight light envmap probe box session select delete sweep start stop continuous n train rank eta auto gcv loo help status config set echo on off 0 1 -1 1e-3 nan inf 1e400 4294967296 x ../ é"
         .split(' ')
         .collect();
     for _ in 0..rounds(20_000) {

@@ -9,7 +9,7 @@ use probelight::session::import::{self, ImportError, ImportOptions, ProbeLocatio
 use probelight::session::relight::{self, ProbeSource, Trained};
 use probelight::session::train::{self, TrainOptions};
 use probelight::session::Session;
-use probelight::solver::{Eta, MapOptions};
+use probelight::solver::MapOptions;
 use probelight::synth::{self, SynthOptions};
 use std::path::Path;
 
@@ -69,12 +69,12 @@ fn sweep_imports_trains_relights_and_beats_the_baselines() {
 
     // Scores: probelight beats the mean image under leave-one-out and on a held-out light, and
     // the oracle bounds every method from above.
-    let r = eval::evaluate(&session, &trained, Eta::Auto).unwrap();
+    let r = eval::evaluate(&session, &trained, eval::LooEta::Chosen).unwrap();
     let loo = |prefix: &str| r.loo.iter().find(|s| s.method.starts_with(prefix)).unwrap().psnr;
     assert!(loo("probelight") > loo("mean of the other") + 3.0, "{:?}", r.loo);
     let wide = &r.truth[0];
     let score = |prefix: &str| wide.scores.iter().find(|s| s.method.starts_with(prefix)).unwrap().psnr;
-    assert!(score("probelight η=auto (GCV)") > score("mean image"), "{:?}", wide.scores);
+    assert!(score("probelight η by GCV") > score("mean image"), "{:?}", wide.scores);
     for s in &wide.scores {
         assert!(s.psnr.is_nan() || s.psnr <= score("oracle") + 1e-6, "{} beats the oracle", s.method);
     }
@@ -82,7 +82,7 @@ fn sweep_imports_trains_relights_and_beats_the_baselines() {
     let at: Vec<&str> =
         wide.scores.iter().map(|s| s.method.as_str()).filter(|m| m.starts_with(eval::DEFAULT_AT)).collect();
     assert_eq!(at.len(), 4, "{at:?}");
-    assert!(at.iter().any(|m| m.ends_with("--eta auto (GCV per probe)")));
+    assert!(at.iter().any(|m| m.ends_with("--eta gcv (GCV per probe)")));
     for m in &at {
         assert!(score(m).is_finite(), "{m}");
     }
@@ -296,6 +296,7 @@ fn white_marks_a_sensor_that_clips_below_the_files_largest_code() {
         (rgb, flags)
     };
     let plain = import::import(&cap, &tmp.path().join("plain"), &opts(None), |_, _| {}).unwrap();
+    assert_eq!(plain.white, None, "60000 is no shifted sensor's white: only noted");
     let p = plain.plateau.expect("the plateau at 60000 is noted");
     assert_eq!((p.code, p.samples), (white, 16 * 10 * 3));
     assert!(p.frame.ends_with("f1.ppm"), "{}", p.frame.display());
@@ -333,4 +334,94 @@ fn white_marks_a_sensor_that_clips_below_the_files_largest_code() {
     let err = refused(white, &exr).unwrap_err();
     assert!(matches!(err, ImportError::WhiteOnFloat { .. }), "{err}");
     assert!(!tmp.path().join("x").exists(), "a refused import leaves nothing behind");
+}
+
+/// Frames of a 12-bit sensor shifted into 16-bit files (codes × 16): where many pile up on 65520
+/// and none goes above, the import takes 65520 as the white by itself, marks what sits there as
+/// clipped and scales the rest by 65535/65520; `--white 65535` keeps the files' own white; one
+/// piled frame, or a frame the sample missed with a code above 65520, is not evidence enough.
+#[test]
+fn a_shifted_12_bit_sensors_white_is_taken_from_the_frames() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (w, h) = (64u32, 48u32);
+    // 26 frames: the white's sample (24 spread over them) leaves out frames 12 and 24.
+    let write = |name: &str, piled: &dyn Fn(usize) -> bool, above: Option<usize>| {
+        let cap = tmp.path().join(name);
+        std::fs::create_dir_all(&cap).unwrap();
+        for i in 0..26 {
+            let mut data = Vec::with_capacity((w * h * 3) as usize);
+            for y in 0..h {
+                for x in 0..w {
+                    for c in 0..3u32 {
+                        let code12 = if piled(i) && (40..56).contains(&x) && (30..40).contains(&y) {
+                            4095
+                        } else {
+                            (x * 37 + y * 91 + c * 13 + i as u32 * 797) % 3000 + 100
+                        };
+                        let code = if above == Some(i) && (x, y) == (1, 1) { 65535 } else { code12 * 16 };
+                        data.push(code as f32 / 65535.0);
+                    }
+                }
+            }
+            image_io::save_linear(&cap.join(format!("f{i:02}.png")), &LinearImage { width: w, height: h, data })
+                .unwrap();
+        }
+        cap
+    };
+    let opts = |white| ImportOptions {
+        probe: ProbeLocation::InFrame(probelight::base::Rect { x: 0, y: 0, w: 24, h: 24 }),
+        target_box: None,
+        transfer: Transfer::Linear,
+        focal_px: None,
+        white,
+    };
+    let frame = |session: &Session, i: usize| {
+        let mut rgb = vec![0.0f32; (w * h * 3) as usize];
+        let mut flags = vec![0u8; (w * h) as usize];
+        session.frame_reader(i).unwrap().read_rows_clipped(0, h, 0, w, &mut rgb, &mut flags).unwrap();
+        (rgb, flags)
+    };
+    let in_patch = |px: usize| (40..56).contains(&(px as u32 % w)) && (30..40).contains(&(px as u32 / w));
+    let every_third = |i: usize| i.is_multiple_of(3);
+    let cap = write("cap", &every_third, None);
+
+    let auto = import::import(&cap, &tmp.path().join("auto"), &opts(None), |_, _| {}).unwrap();
+    let found = auto.white.expect("seven of the 24 sampled frames pile up on 65520");
+    assert_eq!((found.code, found.bits, found.piled, found.sampled), (65520, 12, 7, 24));
+    assert_eq!(auto.plateau, None, "a white taken needs no note");
+    for i in [0, 1, 12, 25] {
+        let (rgb, flags) = frame(&auto.session, i);
+        for px in 0..(w * h) as usize {
+            let clipped = every_third(i) && in_patch(px);
+            assert_eq!(flags[px], if clipped { 0b111 } else { 0 }, "frame {i}, pixel {px}");
+            if !clipped {
+                let (x, y) = (px as u32 % w, px as u32 / w);
+                let want = ((x * 37 + y * 91 + i as u32 * 797) % 3000 + 100) as f32 * 16.0 / 65520.0;
+                assert!((rgb[px * 3] - want).abs() < 2e-5, "frame {i}, pixel {px}: {} vs {want}", rgb[px * 3]);
+            }
+        }
+    }
+
+    // --white 65535 keeps the files' own white: nothing clipped, the plateau only noted.
+    let kept = import::import(&cap, &tmp.path().join("kept"), &opts(Some(65535)), |_, _| {}).unwrap();
+    assert_eq!((kept.white, kept.plateau.as_ref().map(|p| p.code)), (None, None));
+    assert!(frame(&kept.session, 0).1.iter().all(|&f| f == 0));
+
+    // One piled frame is no evidence: noted, not taken.
+    let once = write("once", &|i| i == 5, None);
+    let one = import::import(&once, &tmp.path().join("one"), &opts(None), |_, _| {}).unwrap();
+    assert_eq!((one.white, one.plateau.as_ref().map(|p| p.code)), (None, Some(65520)));
+    assert!(frame(&one.session, 5).1.iter().all(|&f| f == 0));
+
+    // Frame 12, which the sample leaves out, holds 65535: the files use their whole range, and
+    // the import runs again at the format's white, scaling nothing.
+    let over = write("over", &every_third, Some(12));
+    let full = import::import(&over, &tmp.path().join("full"), &opts(None), |_, _| {}).unwrap();
+    assert_eq!(full.white, None);
+    assert_eq!(full.session.captures.len(), 26);
+    let (rgb, flags) = frame(&full.session, 0);
+    assert!(flags.iter().all(|&f| f == 0), "nothing is clipped below the format's white");
+    let want = 100.0 * 16.0 / 65535.0;
+    assert!((rgb[0] - want).abs() < 2e-5, "unscaled: {} vs {want}", rgb[0]);
+    assert!(!tmp.path().join("full.importing").exists());
 }

@@ -57,3 +57,68 @@ fn the_readme_example_runs_as_printed() {
     let jpeg = std::fs::read(tmp.path().join("wide-light.jpg")).unwrap();
     assert_eq!(&jpeg[..2], &[0xFF, 0xD8], "a JPEG");
 }
+
+/// The README's synopsis (`## The command line`): for each subcommand, its lines — the one that
+/// starts `probelight SUB` and the continuation lines indented under it.
+fn synopsis(readme: &str, sub: &str) -> String {
+    let start = readme.find("## The command line").expect("README has the command line");
+    let mut current = false;
+    let mut text = String::new();
+    for line in readme[start..].lines().take_while(|l| !l.starts_with("Example, by hand")) {
+        if let Some(rest) = line.strip_prefix("    probelight ") {
+            current = rest.split_whitespace().next() == Some(sub);
+        } else if !line.starts_with("          ") {
+            current = false;
+        }
+        if current {
+            text.push_str(line);
+            text.push('\n');
+        }
+    }
+    text
+}
+
+/// Every option `--help` lists for every subcommand is on that subcommand's lines of the README's
+/// synopsis, so the two cannot drift apart.
+#[test]
+fn every_option_of_the_help_is_in_the_readme() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    let help = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_probelight")).args(args).output().unwrap();
+        assert!(out.status.success(), "{args:?}");
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let top = help(&["--help"]);
+    let subs: Vec<String> = top
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next().map(str::to_owned))
+        .filter(|s| s != "help")
+        .collect();
+    assert!(subs.len() >= 12 && subs.iter().any(|s| s == "relight"), "{subs:?}");
+    let mut missing = Vec::new();
+    for sub in &subs {
+        let lines = synopsis(&readme, sub);
+        if lines.is_empty() {
+            missing.push(format!("probelight {sub}"));
+            continue;
+        }
+        let text = help(&[sub, "--help"]);
+        let options = text.lines().skip_while(|l| !l.starts_with("Options:")).filter_map(|l| {
+            let word = l.split_whitespace().find(|w| w.starts_with("--"))?;
+            Some(word.trim_end_matches(',').to_owned())
+        });
+        for option in options.filter(|o| o != "--help" && o != "--version") {
+            let named = lines
+                .match_indices(option.as_str())
+                .any(|(i, _)| !lines[i + option.len()..].starts_with(|c: char| c.is_ascii_alphanumeric() || c == '-'));
+            if !named {
+                missing.push(format!("{sub} {option}"));
+            }
+        }
+    }
+    assert!(missing.is_empty(), "in --help but not in the README's command line: {missing:?}");
+}

@@ -138,7 +138,7 @@ pub fn run_compute(mut report: impl FnMut(Figure)) {
     let probe: Vec<f64> =
         data[7 * m..8 * m].iter().zip(&data[90 * m..91 * m]).map(|(a, b)| 0.6 * a + 0.4 * b).collect();
     let mut ws: Vec<MapWorkspace> = priors.iter().map(MapWorkspace::new).collect();
-    let opts = MapOptions { eta: Eta::Auto, ..MapOptions::default() };
+    let opts = MapOptions { eta: Eta::Gcv, ..MapOptions::default() };
     let mut sols = Vec::new();
     let per = median_seconds(9, || {
         sols = (0..CHANNELS)

@@ -3,7 +3,6 @@
 use clap::{Parser, Subcommand};
 use probelight::base::{Rect, Transfer};
 use probelight::probe::calibrate::BallPreset;
-use probelight::solver::Eta;
 use std::path::PathBuf;
 
 #[derive(Parser)]
@@ -11,6 +10,32 @@ use std::path::PathBuf;
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
+}
+
+impl Cli {
+    /// The command line, with what clap's rules cannot state refused as a usage error (exit 2):
+    /// an option that means something only beside another.
+    pub fn parse_checked() -> Cli {
+        let cli = Cli::parse();
+        if let Err(e) = cli.command.check() {
+            e.exit();
+        }
+        cli
+    }
+}
+
+impl Command {
+    fn check(&self) -> Result<(), clap::Error> {
+        use clap::CommandFactory;
+        match self {
+            // `requires = "envmap"` on --yaw did not refuse this (clap 4.6): checked by hand.
+            Command::Relight { yaw: Some(_), envmap: None, .. } => Err(Cli::command().error(
+                clap::error::ErrorKind::MissingRequiredArgument,
+                "--yaw turns an environment map: give --envmap HDR with it, or leave --yaw out",
+            )),
+            _ => Ok(()),
+        }
+    }
 }
 
 #[derive(Subcommand)]
@@ -76,9 +101,10 @@ pub enum Command {
         /// How pixel values map to light: auto (8-bit files are sRGB, deeper ones linear), linear, srgb.
         #[arg(long, default_value = "auto")]
         transfer: Transfer,
-        /// The code at which the sensor clips, in the files' units (default: the format's largest,
-        /// 65535 or 255). A 12-bit sensor in 16-bit files clips at 65520 or 4095; samples at or
-        /// above it are relit as clipped.
+        /// The code at which the sensor clips, in the files' units; samples at or above it are
+        /// relit as clipped. Default: where a 10-, 12- or 14-bit sensor shifted into 16-bit files
+        /// clips (65472, 65520, 65532) when many frames pile up there, else the format's largest
+        /// (65535 or 255). A 12-bit sensor written unshifted clips at 4095.
         #[arg(long)]
         white: Option<u32>,
     },
@@ -147,12 +173,14 @@ pub enum Command {
         light: Option<String>,
         #[arg(long, group = "source")]
         envmap: Option<PathBuf>,
-        /// Turn the environment map about +Y, in degrees.
-        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
-        yaw: f64,
+        /// Turn the environment map about +Y, in degrees (only with --envmap; default 0).
+        #[arg(long, allow_hyphen_values = true)]
+        yaw: Option<f64>,
         /// η relative to σ₁², `session` (chosen at train time: by two-fold cross-validation along
         /// this route for photos, by leave-one-out for --light and --envmap; or given to
-        /// `probelight eval --eta`), or `auto` (generalised cross-validation per probe photo).
+        /// `probelight eval --eta`), or `gcv` (generalised cross-validation per probe photo; for
+        /// --light and --envmap the discrepancy principle), below the session's on every scene
+        /// measured.
         #[arg(long, default_value = "session")]
         eta: probelight::session::relight::EtaChoice,
         /// Run the negative-pixel second pass with η₂ = FACTOR · η (a finite factor > 0).
@@ -168,7 +196,7 @@ pub enum Command {
         #[arg(long, default_value = "censored")]
         clip_aware: probelight::session::relight::ClipMode,
         /// Same as `--clip-aware off`: every pixel through the factors, clipped values as they are.
-        #[arg(long)]
+        #[arg(long, conflicts_with = "clip_aware")]
         no_clip_aware: bool,
         /// η (relative to σ₁²) at which the clip-aware pass predicts the clipped values from the
         /// other captures: `session` (the one training chose by least shortfall below the clipped
@@ -275,8 +303,10 @@ pub enum Command {
     /// Leave-one-out table over the captures (and fidelity against ground truth, if known).
     Eval {
         session: PathBuf,
-        #[arg(long, default_value = "auto")]
-        eta: Eta,
+        /// η of the leave-one-out rows: `loo` (the one leave-one-out chooses) or a number
+        /// relative to σ₁², which is also recorded as the session's η for `relight --eta session`.
+        #[arg(long, default_value = "loo")]
+        eta: probelight::session::eval::LooEta,
         /// An RTI light file (`N`, then `filename x y z` per capture) with the captures' known
         /// directions: hold each capture out and compare its probe photo, `--light` at its
         /// direction, a PTM fit and the nearest light (instead of the usual table).

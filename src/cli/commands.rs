@@ -61,6 +61,12 @@ pub fn dispatch(cmd: Command) -> CliResult {
             if let (true, Some(bx)) = (finding, s.manifest.probe_box) {
                 println!("found the ball at {bx} (X,Y,W,H; correct it with --probe-box X,Y,SIZE if it is off)");
             }
+            if let Some(w) = imported.white {
+                println!(
+                    "white: code {}, where a {}-bit sensor written into 16-bit files clips (the largest code of {} of {} frames sampled, piled up in each); what sits there is relit as clipped (--white 65535 keeps the files' own)",
+                    w.code, w.bits, w.piled, w.sampled
+                );
+            }
             if let Some(p) = imported.plateau {
                 println!(
                     "note: {} samples of {} sit at code {}, its largest, below the format's 65535; if the sensor clips there, import again with --white {} so those pixels are relit as clipped",
@@ -212,7 +218,7 @@ pub fn dispatch(cmd: Command) -> CliResult {
                         p.display()
                     );
                 }
-                ProbeSource::Envmap { path: p, yaw: yaw.to_radians() }
+                ProbeSource::Envmap { path: p, yaw: yaw.unwrap_or(0.0).to_radians() }
             } else {
                 return Err("give one of --probe-photo, --probe-image, --light or --envmap".into());
             };
@@ -332,7 +338,7 @@ pub fn dispatch(cmd: Command) -> CliResult {
             let report = eval::evaluate(&s, &trained, eta)?;
             print!("{}", demo::format_report(&report));
             // Training chose the session's η; a given one replaces it.
-            if let probelight::solver::Eta::Relative(given) = eta {
+            if let eval::LooEta::Given(given) = eta {
                 eval::record_session_eta(&s, given)?;
                 println!("\nrecorded η = {given:.2e} for `relight --eta session`");
             }
@@ -380,7 +386,7 @@ fn print_calibration(cal: &SessionCalibration) {
     println!("{} ({:.1} s)", cal.ball.summary(), cal.seconds);
     if let Some(d2) = cal.typed_light_misfit {
         println!(
-            "a typed --light of a capture's estimated light misses {:.1} % of its probe (RMS); under --eta auto, --light and --envmap are fitted no closer",
+            "a typed --light of a capture's estimated light misses {:.1} % of its probe (RMS); under --eta gcv, --light and --envmap are fitted no closer",
             100.0 * d2.sqrt()
         );
     }

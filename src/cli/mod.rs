@@ -7,11 +7,9 @@ mod commands;
 mod sweep;
 mod web;
 
-use clap::Parser;
-
 pub type CliResult = Result<(), Box<dyn std::error::Error + Send + Sync>>;
 
 pub fn run() -> CliResult {
-    let cli = args::Cli::parse();
+    let cli = args::Cli::parse_checked();
     commands::dispatch(cli.command)
 }

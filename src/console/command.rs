@@ -36,8 +36,8 @@ pub const COMMANDS: &[Spec] = &[
     },
     Spec {
         name: "eta",
-        usage: "eta session|auto|V",
-        help: "η: the session's leave-one-out choice (default), GCV per probe, or V relative to σ₁²",
+        usage: "eta session|gcv|V",
+        help: "η: the one training chose (default: two-fold for photos, leave-one-out for lights and maps), GCV per probe, or V relative to σ₁²",
     },
     Spec { name: "sessions", usage: "sessions", help: "list the sessions" },
     Spec { name: "session", usage: "session select|delete NAME", help: "choose or remove a session" },
@@ -227,7 +227,8 @@ pub fn parse(line: &str) -> Result<Command, ParseError> {
         }
         ("relight", ["envmap", name]) => Ok(Command::RelightEnvmap(valid_name(name)?)),
         ("relight", ["last-probe"]) => Ok(Command::RelightLastProbe),
-        ("eta", ["auto"]) => Ok(Command::Eta(EtaChoice::Auto)),
+        ("eta", ["gcv"]) => Ok(Command::Eta(EtaChoice::Gcv)),
+        ("eta", ["auto"]) => Err(err(Code::Range, crate::solver::ETA_AUTO_RETIRED)),
         ("eta", ["session"]) => Ok(Command::Eta(EtaChoice::Session)),
         ("eta", [v]) => match number(v)? {
             v if v >= 0.0 => Ok(Command::Eta(EtaChoice::Given(v))),
@@ -286,7 +287,8 @@ mod tests {
         assert_eq!(parse("relight light 0,1,1:95").unwrap_err().code.as_str(), "range");
         assert!(matches!(parse("relight light 0,1"), Err(e) if e.message.starts_with("usage: relight")));
         assert_eq!(parse("eta 1e-3"), Ok(Command::Eta(EtaChoice::Given(1e-3))));
-        assert_eq!(parse("eta auto"), Ok(Command::Eta(EtaChoice::Auto)));
+        assert_eq!(parse("eta gcv"), Ok(Command::Eta(EtaChoice::Gcv)));
+        assert!(matches!(parse("eta auto"), Err(e) if e.message.contains("retired")));
         assert_eq!(parse("eta session"), Ok(Command::Eta(EtaChoice::Session)));
         assert_eq!(parse("train rank 32"), Ok(Command::Train { rank: Some(32) }));
         assert_eq!(parse("session select kitchen-2"), Ok(Command::SessionSelect("kitchen-2".into())));

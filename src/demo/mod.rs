@@ -19,7 +19,6 @@ use crate::session::eval::{self, EvalReport};
 use crate::session::relight::{self, ProbeSource, Trained};
 use crate::session::train::{self, TrainOptions};
 use crate::session::Session;
-use crate::solver::Eta;
 use crate::synth::{self, SynthOptions};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -181,7 +180,7 @@ pub fn run(
     ));
     let trained = Trained::load(&session)?;
     step("evaluating against the ground truth");
-    let eval = eval::evaluate(&session, &trained, Eta::Auto)?;
+    let eval = eval::evaluate(&session, &trained, eval::LooEta::Chosen)?;
     let table = opts.out.join("fidelity.md");
     std::fs::write(&table, format_report(&eval))?;
 

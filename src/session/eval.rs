@@ -115,8 +115,30 @@ pub(crate) fn psnr_of(mse: f64) -> f64 {
 /// The highest PSNR reported, dB (an error of 1e-5 of white, far below 16-bit quantisation).
 pub const PSNR_CAP: f64 = 100.0;
 
+/// The η of `eval`'s leave-one-out rows: the one leave-one-out chooses over the captures (`loo`,
+/// the default), or one given (which `eval --eta VALUE` also records as the session's).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LooEta {
+    Chosen,
+    Given(f64),
+}
+
+impl std::str::FromStr for LooEta {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "loo" => Ok(LooEta::Chosen),
+            "auto" => Err("`auto` is retired as eval's η: say `loo` (the default) for the η leave-one-out chooses, or a number to record".into()),
+            v => match v.parse::<f64>() {
+                Ok(v) if v.is_finite() && v >= 0.0 => Ok(LooEta::Given(v)),
+                _ => Err(format!("eval's η is `loo` or a finite number ≥ 0 relative to σ₁², got `{v}`")),
+            },
+        }
+    }
+}
+
 /// Evaluates a trained session.
-pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalReport, EvalError> {
+pub fn evaluate(session: &Session, trained: &Trained, eta: LooEta) -> Result<EvalReport, EvalError> {
     let n = trained.meta.n;
     let region = trained.meta.region;
     let pixels = region.w as usize * region.h as usize;
@@ -187,8 +209,8 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
     let chans: Vec<(&crate::solver::ChannelPrior, &[f64])> =
         trained.priors.iter().zip(&centred).map(|(p, g)| (p, g.as_slice())).collect();
     let loo_eta = match eta {
-        Eta::Relative(r) => r,
-        Eta::Auto => loo::choose_eta(&chans, &grid).0,
+        LooEta::Given(r) => r,
+        LooEta::Chosen => loo::choose_eta(&chans, &grid).0,
     };
     let loo_scores = |rel: f64| -> Vec<f64> {
         let per: Vec<Vec<f64>> = chans.iter().map(|(p, g)| loo::loo_errors(p, g, rel * p.sigma[0].powi(2))).collect();
@@ -200,7 +222,7 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
         worst: v.iter().cloned().fold(f64::INFINITY, f64::min),
     };
     let mut loo_rows = vec![summarise(
-        format!("probelight η={loo_eta:.1e} ({})", if eta == Eta::Auto { "LOO-chosen" } else { "given" }),
+        format!("probelight η={loo_eta:.1e} ({})", if eta == LooEta::Chosen { "LOO-chosen" } else { "given" }),
         loo_scores(loo_eta),
     )];
     for &rel in ETA_SWEEP {
@@ -261,8 +283,8 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
         };
         let mut scores = Vec::new();
         let single = |method: String, v: f64| Score { method, psnr: v, worst: v };
-        scores.push(single("probelight η=auto (GCV)".into(), err(&solve(Eta::Auto, None)?)));
-        scores.push(single("probelight η=auto + second pass".into(), err(&solve(Eta::Auto, Some(0.1))?)));
+        scores.push(single("probelight η by GCV".into(), err(&solve(Eta::Gcv, None)?)));
+        scores.push(single("probelight η by GCV + second pass".into(), err(&solve(Eta::Gcv, Some(0.1))?)));
         scores.push(single(
             format!("probelight η={loo_eta:.1e} (session LOO)"),
             err(&solve(Eta::Relative(loo_eta), None)?),
@@ -295,7 +317,7 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
         };
         let synthetic_psnr = synthetic_at(Some(rendered_eta))?;
         scores.push(single(SYNTHETIC_ROW.into(), synthetic_psnr));
-        scores.push(single("synthetic probe, discrepancy η (--eta auto)".into(), synthetic_at(None)?));
+        scores.push(single("synthetic probe, discrepancy η (--eta gcv)".into(), synthetic_at(None)?));
         for &rel in &ETA_SWEEP[1..4] {
             scores.push(single(format!("synthetic probe η={rel:.0e}"), synthetic_at(Some(rel))?));
         }
@@ -345,8 +367,7 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: Eta) -> Result<EvalRe
         // The default route at other η: what the leave-one-out choice of η is measured against.
         let sweep =
             ETA_SWEEP[1..4].iter().map(|&rel| (format!("{DEFAULT_AT} η={rel:.0e}"), relight::EtaChoice::Given(rel)));
-        for (name, eta) in sweep.chain([(format!("{DEFAULT_AT} --eta auto (GCV per probe)"), relight::EtaChoice::Auto)])
-        {
+        for (name, eta) in sweep.chain([(format!("{DEFAULT_AT} --eta gcv (GCV per probe)"), relight::EtaChoice::Gcv)]) {
             let solved = relight::solve_source(session, &t2, &source, &grid_l, eta, None)?;
             scores.push(single(name, relit_psnr(&relight::relight_image(session, &t2, &solved.solutions)?, 1.0)));
         }

@@ -16,10 +16,11 @@ pub enum EtaChoice {
     /// 0.3–1.2 dB on three snooker scenes and 1.1 dB on the gray ball; the discrepancy rule won
     /// by 2.4 dB on the chrome ball (docs/rendered-probes.md).
     Session,
-    /// Generalised cross-validation per probe photo; a rendered probe is noise-free, so GCV
-    /// would drive it to the bottom of its range: lights and maps use the discrepancy principle
-    /// at a typed light's misfit instead, never below the session's η.
-    Auto,
+    /// Generalised cross-validation per probe photo (`gcv`); a rendered probe is noise-free, so
+    /// GCV would drive it to the bottom of its range: lights and maps use the discrepancy
+    /// principle at a typed light's misfit instead, never below the session's η. Below the
+    /// session's η on every scene measured (docs/fidelity.md), so never a default.
+    Gcv,
     /// Relative to σ₁².
     Given(f64),
 }
@@ -28,7 +29,7 @@ impl std::fmt::Display for EtaChoice {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             EtaChoice::Session => f.write_str("session"),
-            EtaChoice::Auto => f.write_str("auto"),
+            EtaChoice::Gcv => f.write_str("gcv"),
             EtaChoice::Given(v) => write!(f, "{v:e}"),
         }
     }
@@ -40,10 +41,11 @@ impl std::str::FromStr for EtaChoice {
         match s {
             "session" => Ok(EtaChoice::Session),
             other => match other.parse::<Eta>() {
-                Ok(Eta::Auto) => Ok(EtaChoice::Auto),
+                Ok(Eta::Gcv) => Ok(EtaChoice::Gcv),
                 Ok(Eta::Relative(v)) => Ok(EtaChoice::Given(v)),
+                Err(_) if other.eq_ignore_ascii_case("auto") => Err(crate::solver::ETA_AUTO_RETIRED.to_owned()),
                 Err(_) => Err(format!(
-                    "η must be `session` (the η chosen at train time), `auto` (GCV per probe photo) or a finite number ≥ 0 relative to σ₁², got `{other}`"
+                    "η must be `session` (the η chosen at train time), `gcv` (generalised cross-validation per probe photo) or a finite number ≥ 0 relative to σ₁², got `{other}`"
                 )),
             },
         }
@@ -90,7 +92,7 @@ pub fn solve_source(
                 trained.solve_synthetic(session, grid, Some(floor), floor, power)?,
                 "the session's leave-one-out η (rendered probes keep it)",
             ),
-            EtaChoice::Auto => (
+            EtaChoice::Gcv => (
                 trained.solve_synthetic(session, grid, None, floor, power)?,
                 "the discrepancy principle at a typed light's misfit, at least the session's leave-one-out η",
             ),
@@ -104,7 +106,7 @@ pub fn solve_source(
     }
     let (eta, which) = match choice {
         EtaChoice::Given(v) => (Eta::Relative(v), "given"),
-        EtaChoice::Auto => (Eta::Auto, "GCV per probe"),
+        EtaChoice::Gcv => (Eta::Gcv, "GCV per probe"),
         EtaChoice::Session => (
             Eta::Relative(meta.session_eta.ok_or_else(untrained)?),
             // `eval --eta VALUE` records over the trained choice and keeps the curve and

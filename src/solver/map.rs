@@ -26,22 +26,30 @@
 
 use super::{gcv, ChannelPrior, SolverError};
 
-/// The noise variance η, scale-free: `η = value · σ_1²`, or chosen by GCV per probe.
+/// The noise variance η, scale-free: `η = value · σ_1²`, or chosen by generalised
+/// cross-validation per probe ([`gcv`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Eta {
     Relative(f64),
-    Auto,
+    Gcv,
 }
+
+/// Why `auto` is not an η: what it used to mean (GCV per probe) relit below the session's η on
+/// every scene measured, and users read "auto" as the best the program can do.
+pub const ETA_AUTO_RETIRED: &str = "`auto` is retired as an η: it chose η per probe by generalised cross-validation, which relit below the session's η on every scene measured; leave --eta out for the session's η, or say `gcv` for that choice";
 
 impl std::str::FromStr for Eta {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
+        if s.eq_ignore_ascii_case("gcv") {
+            return Ok(Eta::Gcv);
+        }
         if s.eq_ignore_ascii_case("auto") {
-            return Ok(Eta::Auto);
+            return Err(ETA_AUTO_RETIRED.to_owned());
         }
         match s.parse::<f64>() {
             Ok(v) if v.is_finite() && v >= 0.0 => Ok(Eta::Relative(v)),
-            _ => Err(format!("η must be `auto` or a finite number ≥ 0 (relative to σ₁²), got `{s}`")),
+            _ => Err(format!("η must be `gcv` or a finite number ≥ 0 (relative to σ₁²), got `{s}`")),
         }
     }
 }
@@ -50,7 +58,7 @@ impl std::fmt::Display for Eta {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Eta::Relative(v) => write!(f, "{v:e}"),
-            Eta::Auto => write!(f, "auto"),
+            Eta::Gcv => write!(f, "gcv"),
         }
     }
 }
@@ -76,7 +84,7 @@ pub struct MapOptions {
 
 impl Default for MapOptions {
     fn default() -> Self {
-        MapOptions { eta: Eta::Auto, second_pass: None, sum: SumRule::One }
+        MapOptions { eta: Eta::Gcv, second_pass: None, sum: SumRule::One }
     }
 }
 
@@ -152,7 +160,7 @@ pub fn solve(
     let s1 = prior.sigma[0] * prior.sigma[0];
     let eta_relative = match opts.eta {
         Eta::Relative(r) => r,
-        Eta::Auto => gcv::choose_eta(prior, &ws.p, resid0).eta_relative,
+        Eta::Gcv => gcv::choose_eta(prior, &ws.p, resid0).eta_relative,
     };
     let eta = eta_relative * s1;
     let sum = match opts.sum {
@@ -277,7 +285,7 @@ mod tests {
         let s = random_probes(m, n, 6, &mut rng);
         let prior = full_prior(&s, m, n);
         let probe: Vec<f64> = (0..m).map(|_| 3.0 * rng.uniform()).collect();
-        for eta in [Eta::Relative(0.0), Eta::Relative(0.1), Eta::Auto] {
+        for eta in [Eta::Relative(0.0), Eta::Relative(0.1), Eta::Gcv] {
             let (lambda, _) = lambda_for(&prior, &probe, eta);
             let scale: f64 = lambda.iter().map(|l| l.abs()).sum();
             assert!((lambda.iter().sum::<f64>() - 1.0).abs() < 1e-13 * (1.0 + scale), "{eta:?}");
@@ -440,7 +448,9 @@ mod tests {
 
     #[test]
     fn eta_parses() {
-        assert_eq!("auto".parse::<Eta>(), Ok(Eta::Auto));
+        assert_eq!("gcv".parse::<Eta>(), Ok(Eta::Gcv));
+        let retired = "auto".parse::<Eta>().unwrap_err();
+        assert!(retired.contains("retired") && retired.contains("gcv"), "{retired}");
         assert_eq!("1e-3".parse::<Eta>(), Ok(Eta::Relative(1e-3)));
         assert!("-1".parse::<Eta>().is_err());
         assert!("NaN".parse::<Eta>().is_err());

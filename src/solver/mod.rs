@@ -35,7 +35,7 @@ pub mod prior;
 mod testutil;
 pub mod twofold;
 
-pub use map::{Eta, MapOptions, MapSolution, SumRule};
+pub use map::{Eta, MapOptions, MapSolution, SumRule, ETA_AUTO_RETIRED};
 pub use prior::{ChannelPrior, PcaMethod, PriorParams, PriorWorkspace};
 
 /// Errors of the numerical core. Shape mismatches are programming errors and are asserted;

@@ -6,11 +6,15 @@
 //! so a failed import leaves nothing behind.
 
 use super::{CaptureMeta, Manifest, Session, SessionError, FORMAT_VERSION};
-use crate::base::{LinearImage, Rect, Transfer};
+use crate::base::{Rect, Transfer};
 use crate::image_io::{self, ImageIoError};
 use crate::probe::{self, ProbeError};
 use crate::solver::MIN_CAPTURES;
 use std::path::{Path, PathBuf};
+
+mod white;
+use white::{apply_white, white_for};
+pub use white::{plateau, white_level, DetectedWhite, Plateau, PLATEAU_SHARE};
 
 /// Extensions taken as images.
 pub const IMAGE_EXTENSIONS: &[&str] = &["png", "tif", "tiff", "jpg", "jpeg", "exr", "hdr", "ppm", "pgm", "pnm"];
@@ -86,78 +90,17 @@ pub struct ImportOptions {
     /// written into 16-bit files clips at 65520 or 4095, not 65535. Samples at or above it are
     /// stored at the frame's largest code, which training marks as clipped
     /// ([`super::clip_map`]), and every sample is scaled by the same factor (relighting is
-    /// linear, so the scale cancels). `None`: the format's largest code.
+    /// linear, so the scale cancels). `None`: the shifted sensor white the frames give strong
+    /// evidence of ([`white`]), else the format's largest code.
     pub white: Option<u32>,
 }
 
-/// The linear value a `white` code decodes to in files of `largest` codes (see
-/// [`ImportOptions::white`]); 1.0 for the format's own largest code.
-pub fn white_level(white: u32, largest: u32, transfer: Transfer) -> f32 {
-    let code = white as f32 / largest as f32;
-    if image_io::decodes_as_srgb(transfer, largest) {
-        crate::base::transfer::srgb_decode(code)
-    } else {
-        code
-    }
-}
-
-/// Scales `img` so that `level` becomes 1 and clamps above: what was at or above the sensor's
-/// white is at the stored frame's largest code.
-fn apply_white(img: &mut LinearImage, level: f32) {
-    if level < 1.0 {
-        img.data.iter_mut().for_each(|v| *v = (*v / level).min(1.0));
-    }
-}
-
-/// The `--white` level for `path`'s files, checked against what the file can hold.
-fn white_for(path: &Path, white: Option<u32>, transfer: Transfer) -> Result<f32, ImportError> {
-    let Some(white) = white else { return Ok(1.0) };
-    match image_io::largest_code(path) {
-        None => Err(ImportError::WhiteOnFloat { path: path.to_owned(), white }),
-        Some(largest) if white == 0 || white > largest => {
-            Err(ImportError::WhiteTooLarge { path: path.to_owned(), white, largest })
-        }
-        Some(largest) => Ok(white_level(white, largest, transfer)),
-    }
-}
-
-/// A frame whose brightest samples pile up on one code below the format's largest: the mark of a
-/// sensor that clips below the file's white (a 12-bit sensor in 16-bit files), which
-/// `--white CODE` tells the import.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Plateau {
-    pub frame: PathBuf,
-    /// The code, in the file's units.
-    pub code: u32,
-    /// Samples at it.
-    pub samples: usize,
-}
-
-/// Fewest samples on one code, as a share of the frame's samples, taken as a plateau.
-pub const PLATEAU_SHARE: f64 = 5e-4;
-
-/// The plateau of a 16-bit frame (see [`Plateau`]), if its largest sample is below the format's
-/// largest code and at least [`PLATEAU_SHARE`] of its samples sit there.
-pub fn plateau(img: &LinearImage, path: &Path, largest: u32, transfer: Transfer) -> Option<Plateau> {
-    if largest != 65535 {
-        return None;
-    }
-    let top = img.data.iter().copied().fold(0.0f32, f32::max);
-    if top >= crate::session::frame::CLIP_LEVEL || top <= 0.0 {
-        return None;
-    }
-    let samples = img.data.iter().filter(|&&v| v == top).count();
-    if (samples as f64) < (PLATEAU_SHARE * img.data.len() as f64).max(16.0) {
-        return None;
-    }
-    let code = if image_io::decodes_as_srgb(transfer, largest) { crate::base::transfer::srgb_encode(top) } else { top };
-    Some(Plateau { frame: path.to_owned(), code: (code * largest as f32).round() as u32, samples })
-}
-
-/// An import done: the session, and the largest plateau seen when no `--white` was given.
+/// An import done: the session, the white taken from the frames when no `--white` was given,
+/// and otherwise the largest plateau seen, for a note.
 #[derive(Debug)]
 pub struct Imported {
     pub session: Session,
+    pub white: Option<DetectedWhite>,
     pub plateau: Option<Plateau>,
 }
 
@@ -184,6 +127,28 @@ pub fn import(
     opts: &ImportOptions,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<Imported, ImportError> {
+    match import_once(dir, session_dir, opts, true, &mut progress)? {
+        Ok(imported) => Ok(imported),
+        // A frame the sample missed holds a code above the white taken from the others: the
+        // files use their whole range after all, so the import runs again at the format's white.
+        Err(WhiteContradicted) => match import_once(dir, session_dir, opts, false, &mut progress)? {
+            Ok(imported) => Ok(imported),
+            Err(WhiteContradicted) => unreachable!("no white is detected on the second run"),
+        },
+    }
+}
+
+/// A frame above the detected white.
+struct WhiteContradicted;
+
+/// [`import`], with the white detected from the frames when `detect` and no `--white` is given.
+fn import_once(
+    dir: &Path,
+    session_dir: &Path,
+    opts: &ImportOptions,
+    detect: bool,
+    progress: &mut impl FnMut(usize, usize),
+) -> Result<Result<Imported, WhiteContradicted>, ImportError> {
     let frames = list_images(dir)?;
     if frames.is_empty() {
         return Err(ImportError::Empty { path: dir.to_owned() });
@@ -222,8 +187,13 @@ pub fn import(
     {
         return Err(SessionError::Exists { path: session_dir.to_owned() }.into());
     }
-    let white = white_for(&frames[0], opts.white, opts.transfer)?;
     let largest = image_io::largest_code(&frames[0]);
+    let detected = match (detect, opts.white, largest) {
+        (true, None, Some(65535)) => detect_white(&frames, opts.transfer)?,
+        _ => None,
+    };
+    let white_code = opts.white.or(detected.map(|d| d.code));
+    let white = white_for(&frames[0], white_code, opts.transfer)?;
     let mut first = image_io::load(&frames[0], opts.transfer)?;
     apply_white(&mut first, white);
     if let ProbeLocation::InFrame(bx) = *probe {
@@ -256,11 +226,13 @@ pub fn import(
         std::fs::remove_dir_all(&staging).map_err(|e| SessionError::io(&staging, e))?;
     }
     let probe_white = match &probes {
-        Some((p, _)) => white_for(&p[0], opts.white, opts.transfer)?,
+        // A detected white holds for probe pictures of the same 16-bit kind.
+        Some((p, _)) if opts.white.is_none() && image_io::largest_code(&p[0]) != Some(65535) => 1.0,
+        Some((p, _)) => white_for(&p[0], white_code, opts.transfer)?,
         None => white,
     };
     let mut found: Option<Plateau> = None;
-    let result = (|| -> Result<(), ImportError> {
+    let result = (|| -> Result<Result<(), WhiteContradicted>, ImportError> {
         let mut session = Session::create(&staging, manifest)?;
         for (i, path) in frames.iter().enumerate() {
             progress(i, frames.len());
@@ -275,9 +247,14 @@ pub fn import(
                 })?
             };
             if i > 0 {
+                if let Some(d) = detected {
+                    if white::top(&img, 65535, opts.transfer).code > d.code {
+                        return Ok(Err(WhiteContradicted));
+                    }
+                }
                 apply_white(&mut img, white);
             }
-            if let (None, Some(l)) = (opts.white, largest) {
+            if let (None, None, Some(l)) = (opts.white, detected, largest) {
                 if let Some(p) = plateau(&img, path, l, opts.transfer) {
                     if found.as_ref().is_none_or(|f| p.samples > f.samples) {
                         found = Some(p);
@@ -301,17 +278,34 @@ pub fn import(
             session.add_capture(&img, &grid, meta)?;
         }
         progress(frames.len(), frames.len());
-        Ok(())
+        Ok(Ok(()))
     })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_dir_all(&staging);
-        return Err(e);
+    match result {
+        Ok(Ok(())) => {}
+        Ok(Err(contradicted)) => {
+            let _ = std::fs::remove_dir_all(&staging);
+            return Ok(Err(contradicted));
+        }
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&staging);
+            return Err(e);
+        }
     }
     if session_dir.exists() {
         std::fs::remove_dir(session_dir).map_err(|e| SessionError::io(session_dir, e))?;
     }
     std::fs::rename(&staging, session_dir).map_err(|e| SessionError::io(session_dir, e))?;
-    Ok(Imported { session: Session::open(session_dir)?, plateau: found })
+    Ok(Ok(Imported { session: Session::open(session_dir)?, white: detected, plateau: found }))
+}
+
+/// The shifted sensor white that frames sampled over the sweep give strong evidence of
+/// ([`white::detect`]), for 16-bit files.
+fn detect_white(frames: &[PathBuf], transfer: Transfer) -> Result<Option<DetectedWhite>, ImportError> {
+    let tops = white::sample_indices(frames.len())
+        .into_iter()
+        .map(|i| image_io::load(&frames[i], transfer).map(|img| white::top(&img, 65535, transfer)))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(white::detect(&tops))
 }
 
 /// The ball's square box in the first [`LOCATE_PICTURES`] of `images`: the ball finder's rough
