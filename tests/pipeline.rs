@@ -86,6 +86,17 @@ fn sweep_imports_trains_relights_and_beats_the_baselines() {
     for m in &at {
         assert!(score(m).is_finite(), "{m}");
     }
+    // The demo's brief table: the same rows where it has them, the default route among them,
+    // fewer relit ones.
+    let brief = eval::evaluate_rows(&session, &trained, eval::LooEta::Chosen, eval::Rows::Brief).unwrap();
+    for (b, a) in brief.truth.iter().zip(&r.truth) {
+        assert!(b.scores.len() < a.scores.len());
+        for s in &b.scores {
+            let full = a.scores.iter().find(|x| x.method == s.method).unwrap_or_else(|| panic!("{}", s.method));
+            assert!(full.psnr == s.psnr || (full.psnr.is_nan() && s.psnr.is_nan()), "{}", s.method);
+        }
+        assert!(b.scores.iter().any(|s| s.method == eval::DEFAULT_ROW));
+    }
 }
 
 #[test]

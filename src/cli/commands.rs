@@ -348,9 +348,15 @@ pub fn dispatch(cmd: Command) -> CliResult {
             let t0 = std::time::Instant::now();
             let bar = progress_bar("demo");
             let opts = DemoOptions { out: out.clone(), captures, scene: "still-life".into(), width: 400, height: 300 };
+            // Each stage from its announcement to the next (a "trained …" line reports, it starts
+            // nothing).
+            let mut stages: Vec<(String, f64)> = Vec::new();
             let result = demo::run(
                 &opts,
                 |step| {
+                    if !step.starts_with("trained ") {
+                        stages.push((step.to_owned(), t0.elapsed().as_secs_f64()));
+                    }
                     let line = format!("[{:6.1} s] {step}", t0.elapsed().as_secs_f64());
                     // A hidden bar (output not a terminal) drops println: say it on stderr then.
                     if bar.is_hidden() {
@@ -366,7 +372,16 @@ pub fn dispatch(cmd: Command) -> CliResult {
             println!("\nrelit images: {}", out.join("relit").display());
             println!("contact sheet: {}", result.contact_sheet.display());
             println!("fidelity table: {}", result.table.display());
-            println!("done in {:.1} s", t0.elapsed().as_secs_f64());
+            let end = t0.elapsed().as_secs_f64();
+            let took: Vec<String> = stages
+                .iter()
+                .enumerate()
+                .map(|(i, (name, start))| {
+                    let next = stages.get(i + 1).map_or(end, |s| s.1);
+                    format!("{:.1} s {}", next - start, name.split(&[' ', ','][..]).next().unwrap_or(name))
+                })
+                .collect();
+            println!("done in {end:.1} s ({})", took.join(", "));
             Ok(())
         }
     }

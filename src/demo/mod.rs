@@ -180,7 +180,7 @@ pub fn run(
     ));
     let trained = Trained::load(&session)?;
     step("evaluating against the ground truth");
-    let eval = eval::evaluate(&session, &trained, eval::LooEta::Chosen)?;
+    let eval = eval::evaluate_rows(&session, &trained, eval::LooEta::Chosen, eval::Rows::Brief)?;
     let table = opts.out.join("fidelity.md");
     std::fs::write(&table, format_report(&eval))?;
 

@@ -139,6 +139,23 @@ impl std::str::FromStr for LooEta {
 
 /// Evaluates a trained session.
 pub fn evaluate(session: &Session, trained: &Trained, eta: LooEta) -> Result<EvalReport, EvalError> {
+    evaluate_rows(session, trained, eta, Rows::All)
+}
+
+/// Which rows against the ground truth [`evaluate_rows`] relights: the closed-form rows cost
+/// little (n × n per channel); each relit row is a pass over the factors.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Rows {
+    /// Every row: `eval`'s table.
+    All,
+    /// The closed-form rows and three relit ones: a probe photo and a rendered probe as
+    /// `relight` relights them, and the photo without the clip-aware pass (the demo's table).
+    Brief,
+}
+
+/// [`evaluate`], relighting only `rows`.
+pub fn evaluate_rows(session: &Session, trained: &Trained, eta: LooEta, rows: Rows) -> Result<EvalReport, EvalError> {
+    let all = rows == Rows::All;
     let n = trained.meta.n;
     let region = trained.meta.region;
     let pixels = region.w as usize * region.h as usize;
@@ -326,11 +343,12 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: LooEta) -> Result<Eva
         if trained.meta.clip.is_some() {
             let sols =
                 trained.solve(&grid_l, &MapOptions { eta: Eta::Relative(session_eta), ..MapOptions::default() })?;
-            for (mode, name) in [
+            let modes = [
                 (ClipMode::Censored, CLIP_AWARE_ROW),
                 (ClipMode::Restricted, RESTRICTED_ROW),
                 (ClipMode::Off, NOT_CLIP_AWARE_ROW),
-            ] {
+            ];
+            for (mode, name) in modes.into_iter().filter(|&(m, _)| all || m == ClipMode::Off) {
                 let t2 = Trained { clip_mode: mode, ..trained.clone() };
                 scores.push(single(name.into(), relit_psnr(&relight::relight_image(session, &t2, &sols)?, 1.0)));
             }
@@ -348,17 +366,18 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: LooEta) -> Result<Eva
         scores.push(single(SYNTHETIC_DEFAULT_ROW.into(), synthetic_relit));
         let source = ProbeSource::Photo(base.join(&e.frame));
         let half: Vec<f32> = grid_l.iter().map(|v| 0.5 * v).collect();
-        for (name, sum, grid, gain) in [
+        let routes = [
             (DEFAULT_ROW, SumChoice::Auto, &grid_l, 1.0),
             (FREE_ROW, SumChoice::Free, &grid_l, 1.0),
             (HALF_ROW, SumChoice::Auto, &half, 2.0),
             (HALF_ONE_ROW, SumChoice::One, &half, 2.0),
-        ] {
+        ];
+        for (name, sum, grid, gain) in routes.into_iter().take(if all { 4 } else { 1 }) {
             let t2 = Trained { sum_choice: sum, clip_mode: ClipMode::default(), ..trained.clone() };
             let solved = relight::solve_source(session, &t2, &source, grid, relight::EtaChoice::Session, None)?;
             scores
                 .push(single(name.into(), relit_psnr(&relight::relight_image(session, &t2, &solved.solutions)?, gain)));
-            if name == DEFAULT_ROW && trained.meta.clip_eta.is_some() {
+            if all && name == DEFAULT_ROW && trained.meta.clip_eta.is_some() {
                 let same = Trained { clip_eta_choice: relight::ClipEta::Same, ..t2 };
                 let relit = relight::relight_image(session, &same, &solved.solutions)?;
                 scores.push(single(SAME_CLIP_ETA_ROW.into(), relit_psnr(&relit, gain)));
@@ -367,7 +386,8 @@ pub fn evaluate(session: &Session, trained: &Trained, eta: LooEta) -> Result<Eva
         // The default route at other η: what the leave-one-out choice of η is measured against.
         let sweep =
             ETA_SWEEP[1..4].iter().map(|&rel| (format!("{DEFAULT_AT} η={rel:.0e}"), relight::EtaChoice::Given(rel)));
-        for (name, eta) in sweep.chain([(format!("{DEFAULT_AT} --eta gcv (GCV per probe)"), relight::EtaChoice::Gcv)]) {
+        let at_other_eta = sweep.chain([(format!("{DEFAULT_AT} --eta gcv (GCV per probe)"), relight::EtaChoice::Gcv)]);
+        for (name, eta) in at_other_eta.filter(|_| all) {
             let solved = relight::solve_source(session, &t2, &source, &grid_l, eta, None)?;
             scores.push(single(name, relit_psnr(&relight::relight_image(session, &t2, &solved.solutions)?, 1.0)));
         }

@@ -26,6 +26,8 @@ pub struct Prepared {
     pub height: u32,
     pub set: DirectionSet,
     pixels: Vec<Option<PixelHit>>,
+    /// The image under uniform radiance 1, made at the first light with a uniform floor.
+    uniform: std::sync::OnceLock<LinearImage>,
 }
 
 impl Prepared {
@@ -53,12 +55,36 @@ impl Prepared {
                 .collect()
         };
         let pixels = parallel_rows(&rows, per_row).into_iter().flatten().collect();
-        Prepared { width: w, height: h, set, pixels }
+        Prepared { width: w, height: h, set, pixels, uniform: std::sync::OnceLock::new() }
     }
 
     /// Noise-free linear radiance under `radiance` (one RGB value per direction).
+    ///
+    /// The image is linear in the light, so a light with a uniform floor `m` (per channel, its
+    /// least value over the directions: the sweep's weak ambient light) renders as
+    /// `m · render(1) + render(L − m)`: the image under uniform light is made once, and the rest
+    /// is a spotlight's patch, a few directions of the set instead of all of them.
     pub fn render(&self, radiance: &[[f32; 3]]) -> LinearImage {
         assert_eq!(radiance.len(), self.set.len());
+        let floor = radiance.iter().fold([f32::INFINITY; 3], |m, r| [m[0].min(r[0]), m[1].min(r[1]), m[2].min(r[2])]);
+        if !floor.iter().all(|&m| m.is_finite() && m > 0.0) {
+            return self.render_direct(radiance);
+        }
+        let rest: Vec<[f32; 3]> =
+            radiance.iter().map(|r| [r[0] - floor[0], r[1] - floor[1], r[2] - floor[2]]).collect();
+        let uniform = self.uniform.get_or_init(|| self.render_direct(&vec![[1.0; 3]; self.set.len()]));
+        let mut img = self.render_direct(&rest);
+        for (px, u) in img.data.chunks_exact_mut(3).zip(uniform.data.chunks_exact(3)) {
+            for c in 0..3 {
+                px[c] += floor[c] * u[c];
+            }
+        }
+        img
+    }
+
+    /// [`Self::render`] direction by direction, over every direction the light reaches (the
+    /// reference the split is tested against).
+    pub fn render_direct(&self, radiance: &[[f32; 3]]) -> LinearImage {
         let act = active(radiance);
         let rows: Vec<u32> = (0..self.height).collect();
         let per_row = |y: u32| -> Vec<f32> {

@@ -22,6 +22,27 @@ fn rendering_is_linear_in_the_light() {
 }
 
 #[test]
+fn a_light_with_a_floor_renders_as_its_floor_plus_the_rest() {
+    // The split (m · render(1) + render(L − m)) against the light rendered direction by
+    // direction, over all 1024 directions.
+    let (_, p) = small_scene();
+    let spot = patch(&p.set, Vec3::new(0.2, 0.6, 0.7), 0.3, [1.0, 0.5, 0.2], 1.0);
+    let floor = [0.01f32, 0.02, 0.03];
+    let lit: Vec<[f32; 3]> = spot.iter().map(|r| [r[0] + floor[0], r[1] + floor[1], r[2] + floor[2]]).collect();
+    let (split, direct) = (p.render(&lit), p.render_direct(&lit));
+    for i in 0..direct.data.len() {
+        let want = direct.data[i];
+        assert!((split.data[i] - want).abs() <= 1e-5 * (1.0 + want.abs()), "value {i}: {} vs {want}", split.data[i]);
+    }
+    // The floor carries light of its own, and the patch more.
+    let floor_only = p.render_direct(&vec![floor; p.set.len()]);
+    assert!(
+        floor_only.data.iter().any(|&x| x > 0.001)
+            && direct.data.iter().zip(&floor_only.data).any(|(a, b)| a - b > 0.01)
+    );
+}
+
+#[test]
 fn white_furnace_on_a_white_diffuse_object_gives_its_albedo() {
     // A lone white diffuse sphere under uniform radiance 1: outgoing radiance = albedo.
     let mut scene = Scene::named("still-life", 40, 30).unwrap();
