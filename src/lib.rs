@@ -1,6 +1,6 @@
 //! probelight: Bayesian Relighting (Fuchs, Blanz, Seidel 2005) for a small capture box.
 //!
-//! See `DESIGN.md` in the project notes and README.md. Module map: [`solver`] (the maths, no I/O),
+//! The method is in `docs/method.md`, the layout in `ARCHITECTURE.md`. Module map: [`solver`] (the maths, no I/O),
 //! [`probe`] (probe images and synthetic probes), [`image_io`] (reading and writing images),
 //! [`session`] (the on-disk session store), [`synth`] (the physically based renderer).
 

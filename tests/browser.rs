@@ -2,7 +2,7 @@
 //! against `probelight serve` on the sim board. The status page counts a replay sweep up, the
 //! sessions page shows the trained session, and dragging on the sphere changes the relit image.
 //! A screenshot of each page is kept in `target/screenshots/` (and, with
-//! `PROBELIGHT_UPDATE_SHOTS=1`, in `docs/pages/`, which the README shows).
+//! `PROBELIGHT_UPDATE_SHOTS=1`, in `docs/pages/`, which docs/page.md shows).
 //!
 //! Ignored by plain `cargo test` (it needs `chromium` and `chromium-driver`); `scripts/test`
 //! runs it (`cargo test --test browser -- --ignored`).

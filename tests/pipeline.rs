@@ -67,6 +67,27 @@ fn sweep_imports_trains_relights_and_beats_the_baselines() {
         assert!((a - b.clamp(0.0, 1.0)).abs() <= 1.0 / 65535.0);
     }
 
+    // The same photo overexposed: its highlight clips, and relighting says so (the photo as
+    // taken does not).
+    let relit_from = |photo: &Path, name: &str| {
+        let source = ProbeSource::Photo(photo.to_owned());
+        let grid = relight::probe_grid(&session, &trained, &source).unwrap();
+        let out = tmp.path().join(name);
+        relight::relight_grid(&session, &trained, &source, &grid, relight::EtaChoice::Session, None, &out).unwrap()
+    };
+    let photo = cap.join(&out.truth[0].frame);
+    let as_taken = relit_from(&photo, "as-taken.png");
+    assert_eq!(as_taken.clipped, 0);
+    let mut bright = image_io::load(&photo, Transfer::Linear).unwrap();
+    bright.data.iter_mut().for_each(|v| *v = (*v * 40.0).min(1.0));
+    let over = tmp.path().join("overexposed.ppm");
+    image_io::save_linear(&over, &bright).unwrap();
+    let overexposed = relit_from(&over, "overexposed.png");
+    let warning = overexposed.warning().unwrap_or_default();
+    assert!(overexposed.clipped >= relight::CLIPPED_PROBE_WARNING, "{}", overexposed.clipped);
+    assert!(warning.contains(&format!("{} cells of the probe photo are clipped", overexposed.clipped)), "{warning}");
+    assert!(!as_taken.warning().unwrap_or_default().contains("clipped"));
+
     // Scores: probelight beats the mean image under leave-one-out and on a held-out light, and
     // the oracle bounds every method from above.
     let r = eval::evaluate(&session, &trained, eval::LooEta::Chosen).unwrap();
@@ -268,6 +289,25 @@ fn a_preview_relight_is_the_box_downsampled_full_relight() {
     }
 }
 
+/// Import options for the white tests' frames: the ball's box in the corner, linear codes.
+fn white_test_options(white: Option<u32>) -> ImportOptions {
+    ImportOptions {
+        probe: ProbeLocation::InFrame(probelight::base::Rect { x: 0, y: 0, w: 24, h: 24 }),
+        target_box: None,
+        transfer: Transfer::Linear,
+        focal_px: None,
+        white,
+    }
+}
+
+/// Capture `i`'s stored frame (w × h, RGB) and its clipped flags per pixel.
+fn frame_and_flags(session: &Session, i: usize, w: u32, h: u32) -> (Vec<f32>, Vec<u8>) {
+    let mut rgb = vec![0.0f32; (w * h * 3) as usize];
+    let mut flags = vec![0u8; (w * h) as usize];
+    session.frame_reader(i).unwrap().read_rows_clipped(0, h, 0, w, &mut rgb, &mut flags).unwrap();
+    (rgb, flags)
+}
+
 /// Frames from a sensor that clips at code 60000 of 16-bit files: without `--white` the import
 /// points at the plateau and no sample is clipped; with `--white 60000` the plateau is stored at
 /// the largest code (clipped, every channel) and every sample scaled by 65535/60000.
@@ -293,19 +333,8 @@ fn white_marks_a_sensor_that_clips_below_the_files_largest_code() {
         }
         image_io::save_linear(&cap.join(format!("f{i}.ppm")), &LinearImage { width: w, height: h, data }).unwrap();
     }
-    let opts = |white| ImportOptions {
-        probe: ProbeLocation::InFrame(probelight::base::Rect { x: 0, y: 0, w: 24, h: 24 }),
-        target_box: None,
-        transfer: Transfer::Linear,
-        focal_px: None,
-        white,
-    };
-    let read = |session: &Session, i: usize| {
-        let mut rgb = vec![0.0f32; (w * h * 3) as usize];
-        let mut flags = vec![0u8; (w * h) as usize];
-        session.frame_reader(i).unwrap().read_rows_clipped(0, h, 0, w, &mut rgb, &mut flags).unwrap();
-        (rgb, flags)
-    };
+    let opts = white_test_options;
+    let read = |session: &Session, i: usize| frame_and_flags(session, i, w, h);
     let plain = import::import(&cap, &tmp.path().join("plain"), &opts(None), |_, _| {}).unwrap();
     assert_eq!(plain.white, None, "60000 is no shifted sensor's white: only noted");
     let p = plain.plateau.expect("the plateau at 60000 is noted");
@@ -379,19 +408,8 @@ fn a_shifted_12_bit_sensors_white_is_taken_from_the_frames() {
         }
         cap
     };
-    let opts = |white| ImportOptions {
-        probe: ProbeLocation::InFrame(probelight::base::Rect { x: 0, y: 0, w: 24, h: 24 }),
-        target_box: None,
-        transfer: Transfer::Linear,
-        focal_px: None,
-        white,
-    };
-    let frame = |session: &Session, i: usize| {
-        let mut rgb = vec![0.0f32; (w * h * 3) as usize];
-        let mut flags = vec![0u8; (w * h) as usize];
-        session.frame_reader(i).unwrap().read_rows_clipped(0, h, 0, w, &mut rgb, &mut flags).unwrap();
-        (rgb, flags)
-    };
+    let opts = white_test_options;
+    let frame = |session: &Session, i: usize| frame_and_flags(session, i, w, h);
     let in_patch = |px: usize| (40..56).contains(&(px as u32 % w)) && (30..40).contains(&(px as u32 / w));
     let every_third = |i: usize| i.is_multiple_of(3);
     let cap = write("cap", &every_third, None);

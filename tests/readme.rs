@@ -122,3 +122,43 @@ fn every_option_of_the_help_is_in_the_readme() {
     }
     assert!(missing.is_empty(), "in --help but not in the README's command line: {missing:?}");
 }
+
+/// The README stays a user's page (at most 150 lines), every file it names exists in the
+/// repository, and no document or source file leans on notes a clone does not have.
+#[test]
+fn the_docs_stand_alone() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    assert!(readme.lines().count() <= 150, "README.md has {} lines", readme.lines().count());
+    // Paths in links and in backticks that look like the repository's own files.
+    let mut named: Vec<&str> = readme.split("](").skip(1).filter_map(|s| s.split(')').next()).collect();
+    named.extend(readme.split('`').skip(1).step_by(2));
+    let own = |p: &&str| {
+        ["docs/", "board/", "data/", "scripts/", "ARCHITECTURE", "LICENSE"].iter().any(|d| p.starts_with(d))
+            && !p.contains(' ')
+            && !p.contains('*')
+    };
+    let named: Vec<&str> = named.into_iter().filter(own).collect();
+    assert!(named.len() >= 8, "{named:?}");
+    for p in named {
+        assert!(root.join(p).exists(), "README.md names {p}, which the repository does not have");
+    }
+    let mut files = vec![root.join("README.md"), root.join("ARCHITECTURE.md"), root.join("board/README.md")];
+    let mut dirs = vec![root.join("docs"), root.join("src")];
+    while let Some(d) = dirs.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                dirs.push(p);
+            } else if p.extension().is_some_and(|x| x == "md" || x == "rs") {
+                files.push(p);
+            }
+        }
+    }
+    for f in files {
+        let text = std::fs::read_to_string(&f).unwrap();
+        for outside in ["../shared", "DESIGN.md"] {
+            assert!(!text.contains(outside), "{} cites {outside}, which a clone does not have", f.display());
+        }
+    }
+}

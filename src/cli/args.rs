@@ -1,4 +1,4 @@
-//! Argument definitions (names and flags as DESIGN.md gives them).
+//! Argument definitions: the names and flags README.md lists, each one checked against it by tests/readme.rs.
 
 use clap::{Parser, Subcommand};
 use probelight::base::{Rect, Transfer};

@@ -18,7 +18,7 @@
 //!   capture's light power `Σ_k L_ik Δω` one: a unit-power light rendered with the calibrated
 //!   material then sits at the captured probes' exposure.
 //!
-//! The fit alternates (as DESIGN.md says):
+//! The fit alternates (docs/method.md):
 //! 1. lights for fixed material: `min Σ_c ‖S_ic − M_c L_i‖²`, `L_i ≥ 0`, all captures at once by
 //!    accelerated projected gradient (FISTA) on the shared Gram `Q = Σ_c M_cᵀM_c` (`M_c = a_c D +
 //!    b_c G`), warm-started between rounds;

@@ -8,7 +8,10 @@ pub use super::solve::{solve_source, EtaChoice, Solved};
 use super::synthetic::typed_light;
 pub use super::synthetic::{envmap_grid, light_cut, solve_at_power, solve_on_ball, synthetic_grid};
 pub use super::trained::Trained;
-pub use super::warnings::{probe_warning, span_warning, LIGHT_CUT_WARNING, OUTSIDE_SPAN_WARNING};
+pub use super::warnings::{
+    clipped_cells, clipped_warning, probe_warning, span_warning, CLIPPED_PROBE_WARNING, LIGHT_CUT_WARNING,
+    OUTSIDE_SPAN_WARNING,
+};
 use super::{Session, SessionError};
 use crate::base::LinearImage;
 use crate::image_io::{self, ImageIoError};
@@ -37,13 +40,18 @@ pub struct Relit {
     /// Share of a typed light's power left out, coming from where no captured light reached
     /// the ball ([`light_cut`]).
     pub cut: f64,
+    /// Cells of a probe photo or picture at white ([`clipped_cells`]); 0 for rendered probes.
+    pub clipped: usize,
 }
 
 impl Relit {
-    /// The warning to show when the probe lies mostly outside the captured span, or a typed
-    /// light was partly cut.
+    /// The warning to show when the probe lies mostly outside the captured span, a typed light
+    /// was partly cut, or a probe photo's highlight clipped.
     pub fn warning(&self) -> Option<String> {
-        probe_warning(self.outside, self.cut)
+        match (clipped_warning(self.clipped), probe_warning(self.outside, self.cut)) {
+            (Some(a), Some(b)) => Some(format!("{a}; {b}")),
+            (a, b) => a.or(b),
+        }
     }
 
     /// η per channel, relative to σ₁², as `a/b/c`.
@@ -73,7 +81,11 @@ pub fn relight_grid(
     let written = relight_to_file(session, trained, &solutions, out)?;
     let probe = write_probe(out, grid)?;
     let outside = trained.outside_span(grid);
-    Ok(Relit { written, probe, solutions, eta_by, sum, sum_by, outside, cut })
+    let clipped = match source {
+        ProbeSource::Photo(_) | ProbeSource::Image(_) => clipped_cells(grid),
+        _ => 0,
+    };
+    Ok(Relit { written, probe, solutions, eta_by, sum, sum_by, outside, cut, clipped })
 }
 
 /// Where the novel illumination comes from.

@@ -1,5 +1,6 @@
 //! What relighting tells the user about a probe it cannot reproduce well: a probe mostly outside
-//! what the captures span, and a typed light partly cut to where the captured lights reached.
+//! what the captures span, a typed light partly cut to where the captured lights reached, and a
+//! probe photo whose highlight the camera clipped.
 
 /// Above this share of a probe outside the captured span
 /// ([`Trained::outside_span`](super::relight::Trained::outside_span)) relighting warns that the
@@ -26,6 +27,28 @@ pub fn probe_warning(outside: f64, cut: f64) -> Option<String> {
     }
 }
 
+/// Fewest clipped cells of a probe photo ([`crate::probe::model::CENSOR_LEVEL`]) that relighting
+/// warns of.
+pub const CLIPPED_PROBE_WARNING: usize = 4;
+
+/// The cells of a probe grid (64 × 64, interleaved RGB) with a channel at or above
+/// [`crate::probe::model::CENSOR_LEVEL`]: where the camera recorded white, a lower bound of the
+/// light and not the light.
+pub fn clipped_cells(grid: &[f32]) -> usize {
+    grid.chunks_exact(3).filter(|c| c.iter().any(|&v| v >= crate::probe::model::CENSOR_LEVEL)).count()
+}
+
+/// The warning for a probe photo with `cells` clipped cells, if at least
+/// [`CLIPPED_PROBE_WARNING`]: the highlight hides how bright the light was, so the relit image
+/// comes out too dark.
+pub fn clipped_warning(cells: usize) -> Option<String> {
+    (cells >= CLIPPED_PROBE_WARNING).then(|| {
+        format!(
+            "{cells} cells of the probe photo are clipped: the light is brighter than it shows, and the relit image will be too dark; shoot the probe at a shorter exposure"
+        )
+    })
+}
+
 /// The warning for a probe whose share `outside` lies outside the captured span, if over
 /// [`OUTSIDE_SPAN_WARNING`].
 pub fn span_warning(outside: f64) -> Option<String> {
@@ -35,4 +58,25 @@ pub fn span_warning(outside: f64) -> Option<String> {
             100.0 * outside
         )
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clipped_cells_of_a_probe_are_counted_and_warned_of() {
+        let mut grid = vec![0.3f32; crate::base::PROBE_LEN];
+        assert_eq!((clipped_cells(&grid), clipped_warning(clipped_cells(&grid))), (0, None));
+        // One channel at white clips a cell; 0.97 does not.
+        grid[0] = 1.0;
+        grid[4] = crate::probe::model::CENSOR_LEVEL;
+        grid[6..9].fill(0.97);
+        grid[300..303].fill(1.0);
+        assert_eq!(clipped_cells(&grid), 3);
+        assert_eq!(clipped_warning(3), None);
+        grid[603] = 0.99;
+        let w = clipped_warning(clipped_cells(&grid)).expect("four cells");
+        assert!(w.starts_with("4 cells of the probe photo are clipped"), "{w}");
+    }
 }

@@ -1,4 +1,4 @@
-//! Low-rank target factors: `I = (1 − Σc̃) Ī + B d` per channel (DESIGN.md, eq. 18 rewritten).
+//! Low-rank target factors: `I = (1 − Σc̃) Ī + B d` per channel (docs/method.md, eq. 18 rewritten).
 //!
 //! `Ī = (1/n) Σ I_i` and `B = [I_1 … I_n] V_k` (pixels × k). They are built band by band: for one
 //! band of rows and one channel, `X = [I_1 … I_n]` (band pixels × n, one column per capture, exactly

@@ -1,4 +1,4 @@
-//! Choosing η by generalised cross-validation, in closed form (DESIGN.md).
+//! Choosing η by generalised cross-validation, in closed form (docs/method.md).
 //!
 //! With `p = U_kᵀ(S − S̄)` and the MAP filter `f_i = σ_i²/(σ_i² + η)`, the probe residual is
 //! `r(η) = ‖S − S̄‖² − Σ (2 f_i − f_i²) p_i²` and the effective degrees of freedom are `Σ f_i`.

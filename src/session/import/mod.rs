@@ -12,7 +12,7 @@ use crate::probe::{self, ProbeError};
 use crate::solver::MIN_CAPTURES;
 use std::path::{Path, PathBuf};
 
-mod white;
+pub mod white;
 use white::{apply_white, white_for};
 pub use white::{plateau, white_level, DetectedWhite, Plateau, PLATEAU_SHARE};
 
