@@ -228,7 +228,10 @@ pub fn parse(line: &str) -> Result<Command, ParseError> {
         ("relight", ["envmap", name]) => Ok(Command::RelightEnvmap(valid_name(name)?)),
         ("relight", ["last-probe"]) => Ok(Command::RelightLastProbe),
         ("eta", ["gcv"]) => Ok(Command::Eta(EtaChoice::Gcv)),
-        ("eta", ["auto"]) => Err(err(Code::Range, crate::solver::ETA_AUTO_RETIRED)),
+        ("eta", ["auto"]) => Err(err(
+            Code::Range,
+            "`auto` is retired as an η (GCV per probe relit below the session's η on every scene measured): `eta session` (the default) or `eta gcv`",
+        )),
         ("eta", ["session"]) => Ok(Command::Eta(EtaChoice::Session)),
         ("eta", [v]) => match number(v)? {
             v if v >= 0.0 => Ok(Command::Eta(EtaChoice::Given(v))),
