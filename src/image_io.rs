@@ -106,6 +106,23 @@ pub fn decodes_as_srgb(transfer: Transfer, largest: u32) -> bool {
 /// Extensions [`save_linear`] writes.
 pub const WRITABLE: &[&str] = &["png", "tif", "tiff", "ppm", "exr", "jpg", "jpeg"];
 
+/// The exposure time a photo's EXIF records (`ExposureTime`, in seconds), `None` when the file
+/// carries no EXIF or no such field (PPM, a PNG without an eXIf chunk). JPEG, TIFF, PNG and WebP
+/// are read by the `kamadak-exif` crate.
+pub fn exposure_time(path: &Path) -> Result<Option<f64>, ImageIoError> {
+    let file = std::fs::File::open(path).map_err(|e| ImageIoError::Open { path: path.to_owned(), source: e })?;
+    // No EXIF, or a container or EXIF block it cannot parse (the image's own decoder says what
+    // is wrong with the file): no time known from the file.
+    let Ok(exif) = exif::Reader::new().read_from_container(&mut std::io::BufReader::new(file)) else {
+        return Ok(None);
+    };
+    let seconds = exif.get_field(exif::Tag::ExposureTime, exif::In::PRIMARY).and_then(|f| match &f.value {
+        exif::Value::Rational(v) => v.first().map(exif::Rational::to_f64),
+        _ => None,
+    });
+    Ok(seconds.filter(|t| t.is_finite() && *t > 0.0))
+}
+
 /// Whether [`save_linear`] can write `path` (by its extension).
 pub fn writable(path: &Path) -> bool {
     path.extension().and_then(|e| e.to_str()).is_some_and(|e| WRITABLE.contains(&e.to_ascii_lowercase().as_str()))

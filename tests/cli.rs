@@ -352,3 +352,79 @@ fn import_takes_the_balls_box_by_its_side_or_finds_it() {
     let out = probelight(dir, &["import", "cap", "--session", "bad", "--probe-box", "71,37"]);
     assert!(!out.status.success() && stderr(&out).contains("X,Y,SIZE"), "{}", stderr(&out));
 }
+
+/// `photo` (a 16-bit PPM) rewritten as a 16-bit PNG at `times` its exposure, with an eXIf chunk
+/// recording `exposure` as a camera does (ExposureTime, a rational in seconds).
+fn png_with_exposure(photo: &Path, times: f32, out: &Path, exposure: (u32, u32)) {
+    let img = image::open(photo).unwrap().into_rgb16();
+    let (w, h) = img.dimensions();
+    let bytes: Vec<u8> =
+        img.as_raw().iter().flat_map(|&v| ((f32::from(v) * times).min(65535.0).round() as u16).to_be_bytes()).collect();
+    let field = exif::Field {
+        tag: exif::Tag::ExposureTime,
+        ifd_num: exif::In::PRIMARY,
+        value: exif::Value::Rational(vec![exif::Rational { num: exposure.0, denom: exposure.1 }]),
+    };
+    let mut blob = std::io::Cursor::new(Vec::new());
+    let mut writer = exif::experimental::Writer::new();
+    writer.push_field(&field);
+    writer.write(&mut blob, false).unwrap();
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(std::fs::File::create(out).unwrap()), w, h);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Sixteen);
+    let mut png = enc.write_header().unwrap();
+    png.write_chunk(png::chunk::ChunkType(*b"eXIf"), blob.get_ref()).unwrap();
+    png.write_image_data(&bytes).unwrap();
+    png.finish().unwrap();
+}
+
+#[test]
+fn a_bracket_of_probe_photos_is_merged_with_its_times_from_exif_or_as_given() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    trained(dir);
+    let photo = root().join("tests/fixtures/still-life-16/truth/held-out-wide_frame.ppm");
+    // The photo 20× overexposed at 1/15 s, and at 1/60 and 1/240 s.
+    for (name, times, t) in [("a.png", 20.0, (1, 15)), ("b.png", 5.0, (1, 60)), ("c.png", 1.25, (1, 240))] {
+        png_with_exposure(&photo, times, &dir.join(name), t);
+    }
+    let relight = |photos: &str, extra: &[&str]| {
+        probelight(dir, &[&["relight", "s", "--probe-photo", photos, "--out", "o.png"][..], extra].concat())
+    };
+    let alone = relight("a.png", &[]);
+    assert!(alone.status.success(), "{}", stderr(&alone));
+    let said = String::from_utf8_lossy(&alone.stdout).into_owned();
+    assert!(said.contains("taken as lower bounds of the light"), "{said}");
+    assert!(stderr(&alone).contains("cells of the probe photo are clipped"), "{}", stderr(&alone));
+    // The times from EXIF: the bracket fills in the clipped cells, so fewer are left, if any.
+    let from_exif = relight("a.png,b.png,c.png", &[]);
+    assert!(from_exif.status.success(), "{}", stderr(&from_exif));
+    let clipped = |o: &Output| -> usize {
+        let err = stderr(o);
+        err.split("warning: ").nth(1).and_then(|w| w.split(' ').next()).and_then(|n| n.parse().ok()).unwrap_or(0)
+    };
+    assert!(
+        clipped(&alone) >= 4 && clipped(&from_exif) * 4 < clipped(&alone),
+        "{} then {}",
+        stderr(&alone),
+        stderr(&from_exif)
+    );
+    let exif_image = std::fs::read(dir.join("o.png")).unwrap();
+    // The same times given: the same image. Wrong counts and files without times are refused.
+    let given = relight("a.png,b.png,c.png", &["--exposures", "1/15,1/60,1/240"]);
+    assert!(given.status.success(), "{}", stderr(&given));
+    assert_eq!(std::fs::read(dir.join("o.png")).unwrap(), exif_image);
+    let short = relight("a.png,b.png,c.png", &["--exposures", "1/15,1/60"]);
+    assert!(stderr(&short).contains("3 photos and 2 times"), "{}", stderr(&short));
+    let ppm = photo.to_str().unwrap().to_owned();
+    let no_time = relight(&format!("a.png,{ppm}"), &[]);
+    assert!(
+        stderr(&no_time).contains("records no exposure time") && stderr(&no_time).contains("--exposures"),
+        "{}",
+        stderr(&no_time)
+    );
+    let bad = relight("a.png,b.png", &["--exposures", "1/15,-2"]);
+    assert!(stderr(&bad).contains("seconds > 0"), "{}", stderr(&bad));
+    let alone_times = probelight(dir, &["relight", "s", "--light", "0,0,1", "--exposures", "1", "--out", "o.png"]);
+    assert!(stderr(&alone_times).contains("--probe-photo"), "{}", stderr(&alone_times));
+}

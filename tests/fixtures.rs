@@ -110,6 +110,9 @@ fn a_probe_three_times_as_bright_fits_its_sum() {
     let session = trained_fixture();
     let mut trained = Trained::load(session).unwrap();
     trained.clip_mode = ClipMode::Off;
+    // The bright probe is the photo's grid times 3, not a camera's: its values above white are
+    // values, not a clip, so they are fitted as such (and the solve stays linear in the probe).
+    trained.censor_probe = false;
     let photo = ProbeSource::Photo(fixture().join("truth/held-out-wide_frame.ppm"));
     let solve = |trained: &Trained, grid: &[f32]| {
         relight::solve_source(session, trained, &photo, grid, EtaChoice::Session, None).unwrap()

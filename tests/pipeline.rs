@@ -88,6 +88,45 @@ fn sweep_imports_trains_relights_and_beats_the_baselines() {
     assert!(warning.contains(&format!("{} cells of the probe photo are clipped", overexposed.clipped)), "{warning}");
     assert!(!as_taken.warning().unwrap_or_default().contains("clipped"));
 
+    // The overexposed photo's clipped cells are lower bounds: the fit lifts some of them above
+    // the clip, and relights closer to the photo as taken (× 40) than fitting them as values.
+    assert!(overexposed.censored.bounds > 0 && overexposed.censored.raised > 0, "{:?}", overexposed.censored);
+    let over_source = ProbeSource::Photo(over.clone());
+    let over_grid = relight::probe_grid(&session, &trained, &over_source).unwrap();
+    let relit_with = |t: &Trained, source: &ProbeSource, grid: &[f32]| {
+        let solved = relight::solve_source(&session, t, source, grid, relight::EtaChoice::Session, None).unwrap();
+        relight::relight_image(&session, t, &solved.solutions).unwrap()
+    };
+    let reference = relight::relight_image(&session, &trained, &as_taken.solutions).unwrap();
+    let error = |img: &LinearImage| -> f64 {
+        img.data.iter().zip(&reference.data).map(|(a, b)| f64::from(a / 40.0 - b).powi(2)).sum()
+    };
+    let as_values = Trained { censor_probe: false, ..trained.clone() };
+    let censored = error(&relit_with(&trained, &over_source, &over_grid));
+    let values = error(&relit_with(&as_values, &over_source, &over_grid));
+    assert!(censored < values, "censored {censored:.3e} against {values:.3e} as values");
+    // A bracket (the ×40 photo, then at 1/4 and 1/16 of its time) fills in the clipped cells:
+    // its probe is the ×40 photo's unclipped, and its relight closer still.
+    let mut shots = vec![over.clone()];
+    for (rel, name) in [(0.25f32, "over-2ev.ppm"), (0.0625, "over-4ev.ppm")] {
+        let mut img = image_io::load(&photo, Transfer::Linear).unwrap();
+        img.data.iter_mut().for_each(|v| *v = (*v * 40.0 * rel).min(1.0));
+        image_io::save_linear(&tmp.path().join(name), &img).unwrap();
+        shots.push(tmp.path().join(name));
+    }
+    let bracket = ProbeSource::Bracket { photos: shots, exposures: vec![1.0 / 60.0, 1.0 / 240.0, 1.0 / 960.0] };
+    let bracket_grid = relight::probe_grid(&session, &trained, &bracket).unwrap();
+    let taken_grid = relight::probe_grid(&session, &trained, &ProbeSource::Photo(photo.clone())).unwrap();
+    let lifted = bracket_grid.iter().filter(|&&v| v > 1.0).count();
+    assert!(lifted > 0, "the bracket's probe stays at the clip");
+    // Away from the highlight's edge (a cell there may hold pixels clipped in every photo).
+    let away: Vec<(f32, f32)> =
+        bracket_grid.iter().zip(&taken_grid).filter(|(_, &t)| t < 0.2).map(|(&b, &t)| (b, 40.0 * t)).collect();
+    let off = away.iter().filter(|(b, want)| (b - want).abs() > 0.02 * want.max(0.05)).count();
+    assert!(off * 50 <= away.len(), "{off} of {} cells off 40 × the photo as taken", away.len());
+    let bracketed = error(&relit_with(&trained, &bracket, &bracket_grid));
+    assert!(bracketed < censored, "bracketed {bracketed:.3e} against {censored:.3e} censored");
+
     // Scores: probelight beats the mean image under leave-one-out and on a held-out light, and
     // the oracle bounds every method from above.
     let r = eval::evaluate(&session, &trained, eval::LooEta::Chosen).unwrap();

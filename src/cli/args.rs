@@ -33,6 +33,12 @@ impl Command {
                 clap::error::ErrorKind::MissingRequiredArgument,
                 "--yaw turns an environment map: give --envmap HDR with it, or leave --yaw out",
             )),
+            Command::Relight { exposures: Some(_), probe_photo, .. } if probe_photo.is_empty() => {
+                Err(Cli::command().error(
+                    clap::error::ErrorKind::MissingRequiredArgument,
+                    "--exposures gives the times of bracketed probe photos: give --probe-photo A,B,… with it, or leave --exposures out",
+                ))
+            }
             _ => Ok(()),
         }
     }
@@ -163,8 +169,15 @@ pub enum Command {
     /// Relight the target for a novel probe.
     Relight {
         session: PathBuf,
-        #[arg(long, group = "source")]
-        probe_photo: Option<PathBuf>,
+        /// A photo of the scene with the ball, from the session's camera; several, comma-separated,
+        /// are one probe at several exposures (a bracket), merged into one in the first photo's
+        /// units, the shorter ones filling in its clipped highlight.
+        #[arg(long, group = "source", value_delimiter = ',', num_args = 1..)]
+        probe_photo: Vec<PathBuf>,
+        /// The bracket's exposure times in seconds, one per --probe-photo (1/250 or 0.004); read
+        /// from the photos' EXIF when left out.
+        #[arg(long, value_delimiter = ',', num_args = 1.., value_parser = probelight::session::relight::parse_exposure)]
+        exposures: Option<Vec<f64>>,
         #[arg(long, group = "source")]
         probe_image: Option<PathBuf>,
         /// X,Y,Z[:SPREAD]: a distant light towards X,Y,Z in camera space (+X right, +Y up, +Z

@@ -191,6 +191,7 @@ pub fn dispatch(cmd: Command) -> CliResult {
         Command::Relight {
             session,
             probe_photo,
+            exposures,
             probe_image,
             light,
             envmap,
@@ -204,8 +205,8 @@ pub fn dispatch(cmd: Command) -> CliResult {
             clip_eta,
             sum,
         } => {
-            let source = if let Some(p) = probe_photo {
-                ProbeSource::Photo(p)
+            let source = if !probe_photo.is_empty() {
+                ProbeSource::photos(probe_photo, exposures)?
             } else if let Some(p) = probe_image {
                 ProbeSource::Image(p)
             } else if let Some(l) = light {
@@ -259,6 +260,12 @@ pub fn dispatch(cmd: Command) -> CliResult {
                     c.solves,
                     c.eta_relative,
                     if c.none_left > 0 { format!(", {} clipped in every capture", c.none_left) } else { String::new() }
+                );
+            }
+            if relit.censored.bounds > 0 {
+                println!(
+                    "{} probe values at the clip taken as lower bounds of the light; the fit puts {} of them above it",
+                    relit.censored.bounds, relit.censored.raised
                 );
             }
             if let Some(w) = relit.warning() {

@@ -195,6 +195,16 @@ pub fn run(
                 ProbeSource::Photo(capture.join(&t.frame)),
                 Some(capture.join(&t.target)),
             ));
+            if !t.brackets.is_empty() {
+                // Where the photo's highlight clipped: the photo and two shorter ones, merged.
+                let photos = std::iter::once(&t.frame).chain(t.brackets.iter().map(|b| &b.frame));
+                let exposures = std::iter::once(1.0).chain(t.brackets.iter().map(|b| b.exposure)).collect();
+                sources.push((
+                    format!("{}-bracketed", t.name),
+                    ProbeSource::Bracket { photos: photos.map(|f| capture.join(f)).collect(), exposures },
+                    Some(capture.join(&t.target)),
+                ));
+            }
         }
     }
     for t in &out.truth {

@@ -98,7 +98,7 @@ impl Calibration {
     /// sweep the hull missed 90 of the 513 directions the table and backdrop leave open. A hard
     /// cut 0–10° past the hull moved one map's relit target between 31.5 and 45.7 dB, as a
     /// bright part of the map fell in or out. Over two maps on five synthetic sweeps the fade
-    /// beat the cut at the hull by 2.6 dB on average (docs/rendered-probes.md).
+    /// beat the cut at the hull by 2.6 dB on average (docs/history.md).
     pub fn covered(&self, set: &DirectionSet, radiance: &[[f32; 3]]) -> (Vec<[f32; 3]>, f64) {
         match self.region_weights(set) {
             Some(weights) => weighted(radiance, &weights),
@@ -115,7 +115,7 @@ impl Calibration {
     /// lights' fitted spreads are not used: a matte ball blurs them to 15° and more whatever
     /// the light.
     ///
-    /// Measured (docs/rendered-probes.md): on 150-capture sweeps the margin is 10° and a light
+    /// Measured (docs/history.md): on 150-capture sweeps the margin is 10° and a light
     /// 1.5° under the table's horizon lies 15–18° past the hull; on domes of 12, 24 and 48
     /// lights, each held out in turn lies at most 29°, 19° and 14° past its neighbours' hull,
     /// inside their margins of 42°, 33° and 24°.

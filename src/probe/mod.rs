@@ -11,6 +11,7 @@
 
 pub mod ball;
 mod ball_preset;
+pub mod bracket;
 pub mod brdf;
 pub mod calibrate;
 mod calibration;

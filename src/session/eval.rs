@@ -96,6 +96,11 @@ pub const DEFAULT_AT: &str = "probe photo relit as `relight` does, at";
 /// The default route with the clipped values predicted at λ's η, as before training chose theirs.
 pub const SAME_CLIP_ETA_ROW: &str = "probe photo relit as `relight` does, --clip-eta same (clipped values at λ's η)";
 pub const FREE_ROW: &str = "probe photo relit, --sum free";
+/// [`DEFAULT_ROW`] with the photo's clipped cells fitted as values, not as lower bounds.
+pub const CLIPPED_AS_VALUES_ROW: &str = "probe photo relit as `relight` does, its clipped cells as values";
+/// The photo and its bracket (1/4 and 1/16 of its time), merged, relit as `relight` does; only
+/// where the photo's probe clipped.
+pub const BRACKET_ROW: &str = "probe photo bracketed (1, 1/4, 1/16 of its time), relit as `relight` does";
 pub const HALF_ROW: &str = "probe photo at half power, as `relight` does (×2 after)";
 pub const HALF_ONE_ROW: &str = "probe photo at half power, --sum one (×2 after)";
 
@@ -383,6 +388,25 @@ pub fn evaluate_rows(session: &Session, trained: &Trained, eta: LooEta, rows: Ro
                 scores.push(single(SAME_CLIP_ETA_ROW.into(), relit_psnr(&relit, gain)));
             }
         }
+        // The photo's clipped cells as values (before they were lower bounds), and the photo with
+        // its bracket, where the highlight clipped.
+        if all {
+            let values = Trained { censor_probe: false, ..t2.clone() };
+            let solved = relight::solve_source(session, &values, &source, &grid_l, relight::EtaChoice::Session, None)?;
+            let relit = relight::relight_image(session, &values, &solved.solutions)?;
+            scores.push(single(CLIPPED_AS_VALUES_ROW.into(), relit_psnr(&relit, 1.0)));
+        }
+        let bracketed = if e.brackets.is_empty() {
+            f64::NAN
+        } else {
+            let photos = std::iter::once(base.join(&e.frame)).chain(e.brackets.iter().map(|b| base.join(&b.frame)));
+            let exposures = std::iter::once(1.0).chain(e.brackets.iter().map(|b| b.exposure)).collect();
+            let bracket = ProbeSource::Bracket { photos: photos.collect(), exposures };
+            let grid = relight::probe_grid(session, &t2, &bracket)?;
+            let solved = relight::solve_source(session, &t2, &bracket, &grid, relight::EtaChoice::Session, None)?;
+            relit_psnr(&relight::relight_image(session, &t2, &solved.solutions)?, 1.0)
+        };
+        scores.push(single(BRACKET_ROW.into(), bracketed));
         // The default route at other η: what the leave-one-out choice of η is measured against.
         let sweep =
             ETA_SWEEP[1..4].iter().map(|&rel| (format!("{DEFAULT_AT} η={rel:.0e}"), relight::EtaChoice::Given(rel)));

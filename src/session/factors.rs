@@ -93,7 +93,7 @@ impl FactorMeta {
     /// The η rendered probes (`--light`, `--envmap`) take under `--eta session`, relative to
     /// σ₁²: leave-one-out's. The two-fold η is measured on probe photos; on still-life it cost the
     /// rendered lights and maps 0.15 dB (22.75 against 22.90 over 15), so they keep the η their
-    /// route was measured at (docs/fidelity.md). Sessions trained before the two-fold choice
+    /// route was measured at (docs/history.md). Sessions trained before the two-fold choice
     /// have only `session_eta`, which was leave-one-out's.
     pub fn rendered_eta(&self) -> Option<f64> {
         self.loo_eta.or(self.session_eta)

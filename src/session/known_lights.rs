@@ -26,7 +26,7 @@ use crate::base::Vec3;
 use crate::probe::calibrate::{self, CalibOptions, RENDER_DIRECTIONS};
 use crate::probe::directions::DirectionSet;
 use crate::solver::factors::CHANNELS;
-use crate::solver::map::{self, MapOptions, MapWorkspace};
+use crate::solver::map::{MapOptions, MapWorkspace};
 use crate::solver::{Eta, PriorParams};
 use std::path::{Path, PathBuf};
 
@@ -223,16 +223,18 @@ pub fn evaluate(
         let lambdas = |sols: &[crate::solver::MapSolution]| -> Vec<Vec<f64>> {
             sols.iter().zip(&priors).map(|(s, p)| s.lambda(p)).collect()
         };
-        // The probe photo.
+        // The probe photo, its clipped values lower bounds as `relight` takes them.
         let photo = (0..CHANNELS)
             .map(|c| {
                 let s = crate::probe::channel_vector(&grids[j], &trained.mask, c);
-                map::solve(
+                crate::solver::bounded::solve_bounded(
                     &priors[c],
                     &s,
+                    f64::from(crate::probe::model::CENSOR_LEVEL),
                     &MapOptions { eta: Eta::Relative(eta), ..MapOptions::default() },
                     &mut MapWorkspace::new(&priors[c]),
                 )
+                .map(|b| b.solution)
                 .map_err(|source| relight::RelightError::Solver { channel: c, source })
             })
             .collect::<Result<Vec<_>, _>>()?;

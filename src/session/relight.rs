@@ -7,7 +7,7 @@ use super::factors;
 pub use super::solve::{solve_source, EtaChoice, Solved};
 use super::synthetic::typed_light;
 pub use super::synthetic::{envmap_grid, light_cut, solve_at_power, solve_on_ball, synthetic_grid};
-pub use super::trained::Trained;
+pub use super::trained::{Censored, Trained};
 pub use super::warnings::{
     clipped_cells, clipped_warning, probe_warning, span_warning, CLIPPED_PROBE_WARNING, LIGHT_CUT_WARNING,
     OUTSIDE_SPAN_WARNING,
@@ -42,6 +42,8 @@ pub struct Relit {
     pub cut: f64,
     /// Cells of a probe photo or picture at white ([`clipped_cells`]); 0 for rendered probes.
     pub clipped: usize,
+    /// How the clipped values entered the solve, as lower bounds ([`Trained::solve_photo`]).
+    pub censored: Censored,
 }
 
 impl Relit {
@@ -76,16 +78,13 @@ pub fn relight_grid(
     second_pass: Option<f64>,
     out: &Path,
 ) -> Result<Relit, RelightError> {
-    let Solved { solutions, eta_by, sum, sum_by, cut } =
+    let Solved { solutions, eta_by, sum, sum_by, cut, censored } =
         solve_source(session, trained, source, grid, choice, second_pass)?;
     let written = relight_to_file(session, trained, &solutions, out)?;
     let probe = write_probe(out, grid)?;
     let outside = trained.outside_span(grid);
-    let clipped = match source {
-        ProbeSource::Photo(_) | ProbeSource::Image(_) => clipped_cells(grid),
-        _ => 0,
-    };
-    Ok(Relit { written, probe, solutions, eta_by, sum, sum_by, outside, cut, clipped })
+    let clipped = source.clip_level().map_or(0, |level| clipped_cells(grid, level));
+    Ok(Relit { written, probe, solutions, eta_by, sum, sum_by, outside, cut, clipped, censored })
 }
 
 /// Where the novel illumination comes from.
@@ -93,6 +92,9 @@ pub fn relight_grid(
 pub enum ProbeSource {
     /// A full frame from the session's camera; cropped with the session's probe box.
     Photo(PathBuf),
+    /// Full frames of one probe at several exposure times (seconds, one each), merged into one
+    /// probe in the first photo's units ([`probe::bracket`]): the others fill in where it clipped.
+    Bracket { photos: Vec<PathBuf>, exposures: Vec<f64> },
     /// A picture of the probe alone; its extent is the ball's bounding box.
     Image(PathBuf),
     /// A distant light towards `direction` (camera space: +X right, +Y up, +Z towards the
@@ -104,8 +106,58 @@ pub enum ProbeSource {
     BuiltinEnvmap { name: String, yaw: f64 },
 }
 
+impl ProbeSource {
+    /// The photos of a probe shot at `exposures` (seconds; `None`: from each photo's EXIF): one
+    /// photo without times is [`ProbeSource::Photo`], several a [`ProbeSource::Bracket`].
+    pub fn photos(photos: Vec<PathBuf>, exposures: Option<Vec<f64>>) -> Result<Self, RelightError> {
+        match (photos.len(), exposures) {
+            (1, None) => Ok(ProbeSource::Photo(photos.into_iter().next().unwrap_or_default())),
+            (_, Some(exposures)) if exposures.len() == photos.len() && photos.len() > 1 => {
+                Ok(ProbeSource::Bracket { photos, exposures })
+            }
+            (count, Some(exposures)) => Err(RelightError::Bracket(probe::bracket::BracketError::Count {
+                photos: count,
+                exposures: exposures.len(),
+            })),
+            (_, None) => {
+                let exposures = photos
+                    .iter()
+                    .map(|p| image_io::exposure_time(p)?.ok_or_else(|| RelightError::NoExposure { path: p.clone() }))
+                    .collect::<Result<Vec<_>, _>>()?;
+                Ok(ProbeSource::Bracket { photos, exposures })
+            }
+        }
+    }
+
+    /// The level at or above which a probe photo's values are lower bounds of the light (what
+    /// the camera clipped, [`crate::probe::model::CENSOR_LEVEL`], or a bracket's merged clip,
+    /// [`probe::bracket::clip_level`]); `None` for rendered probes, which do not clip.
+    pub fn clip_level(&self) -> Option<f32> {
+        match self {
+            ProbeSource::Photo(_) | ProbeSource::Image(_) => Some(probe::model::CENSOR_LEVEL),
+            ProbeSource::Bracket { exposures, .. } => Some(probe::bracket::clip_level(exposures)),
+            ProbeSource::Light { .. } | ProbeSource::Envmap { .. } | ProbeSource::BuiltinEnvmap { .. } => None,
+        }
+    }
+}
+
+/// An exposure time in seconds as a camera states it: `1/250`, `0.004` or `4e-3`.
+pub fn parse_exposure(s: &str) -> Result<f64, String> {
+    let value = match s.split_once('/') {
+        Some((a, b)) => a.trim().parse::<f64>().ok().zip(b.trim().parse::<f64>().ok()).map(|(a, b)| a / b),
+        None => s.trim().parse::<f64>().ok(),
+    };
+    value
+        .filter(|t| t.is_finite() && *t > 0.0)
+        .ok_or_else(|| format!("an exposure time is seconds > 0, such as 1/250 or 0.004, got `{s}`"))
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum RelightError {
+    #[error("bracketed probe photos: {0}")]
+    Bracket(#[from] probe::bracket::BracketError),
+    #[error("probe photo {path} records no exposure time (EXIF ExposureTime): give --exposures T1,T2,… in seconds, one for each photo")]
+    NoExposure { path: PathBuf },
     #[error("no built-in environment map `{name}` (built in: venice-sunset, royal-esplanade)")]
     UnknownEnvmap { name: String },
     #[error("decoding a built-in map: {0}")]
@@ -141,14 +193,15 @@ pub fn probe_grid(session: &Session, trained: &Trained, source: &ProbeSource) ->
         || trained.calibration.as_ref().ok_or_else(|| RelightError::NotCalibrated { path: session.dir.clone() });
     match source {
         ProbeSource::Photo(path) => {
-            let img = image_io::load_sized(path, m.transfer, Some((m.width, m.height))).map_err(|e| match e {
-                ImageIoError::WrongSize { path, width, height, want_w, want_h } => {
-                    RelightError::PhotoSize { path, got_w: width, got_h: height, want_w, want_h }
-                }
-                other => RelightError::Image(other),
-            })?;
+            let img = load_frame(session, path)?;
             let bx = m.probe_box.ok_or_else(|| RelightError::NoProbeBox { path: session.dir.clone() })?;
             probe::extract(&img, bx).map_err(|source| RelightError::Probe { path: path.clone(), source })
+        }
+        ProbeSource::Bracket { photos, exposures } => {
+            let bx = m.probe_box.ok_or_else(|| RelightError::NoProbeBox { path: session.dir.clone() })?;
+            let frames = photos.iter().map(|p| load_frame(session, p)).collect::<Result<Vec<_>, _>>()?;
+            let merged = probe::bracket::merge(&frames, exposures)?;
+            probe::extract(&merged, bx).map_err(|source| RelightError::Probe { path: photos[0].clone(), source })
         }
         ProbeSource::Image(path) => {
             let img = image_io::load(path, m.transfer)?;
@@ -172,6 +225,17 @@ pub fn probe_grid(session: &Session, trained: &Trained, source: &ProbeSource) ->
             Ok(envmap_grid(session, cal, &map, *yaw))
         }
     }
+}
+
+/// A full frame of the session's size from `path`, linear.
+fn load_frame(session: &Session, path: &Path) -> Result<LinearImage, RelightError> {
+    let m = &session.manifest;
+    image_io::load_sized(path, m.transfer, Some((m.width, m.height))).map_err(|e| match e {
+        ImageIoError::WrongSize { path, width, height, want_w, want_h } => {
+            RelightError::PhotoSize { path, got_w: width, got_h: height, want_w, want_h }
+        }
+        other => RelightError::Image(other),
+    })
 }
 
 /// The probe's path beside an output: `out.png` → `out.probe.png`.

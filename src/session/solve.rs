@@ -1,6 +1,6 @@
 //! Solving a novel probe for its coefficients: η as the user chose it, and the sum rule.
 
-use super::relight::{ProbeSource, RelightError, Trained};
+use super::relight::{Censored, ProbeSource, RelightError, Trained};
 use super::sum_rule::{self, SumChoice};
 use super::{Session, SessionError};
 use crate::solver::map::{MapOptions, SumRule};
@@ -14,7 +14,7 @@ pub enum EtaChoice {
     /// ([`super::factors::FactorMeta::rendered_eta`]). Over 16 lights and maps per scene,
     /// relit as `relight` writes them, leave-one-out's η beat the discrepancy rule (`auto`) by
     /// 0.3–1.2 dB on three snooker scenes and 1.1 dB on the gray ball; the discrepancy rule won
-    /// by 2.4 dB on the chrome ball (docs/rendered-probes.md).
+    /// by 2.4 dB on the chrome ball (docs/history.md).
     Session,
     /// Generalised cross-validation per probe photo (`gcv`); a rendered probe is noise-free, so
     /// GCV would drive it to the bottom of its range: lights and maps use the discrepancy
@@ -64,6 +64,8 @@ pub struct Solved {
     /// Share of a typed light's power left out, coming from where no captured light reached
     /// the ball ([`super::relight::light_cut`]); 0 for photos and maps.
     pub cut: f64,
+    /// How a photo's clipped values entered the solve ([`Trained::solve_photo`]).
+    pub censored: Censored,
 }
 
 /// Solves a probe of `source` with the η `choice` gives and the sum rule of
@@ -102,7 +104,7 @@ pub fn solve_source(
         } else {
             "Σλ = 1: a rendered probe has the captures' power".to_owned()
         };
-        return Ok(Solved { solutions, eta_by, sum: SumRule::One, sum_by, cut });
+        return Ok(Solved { solutions, eta_by, sum: SumRule::One, sum_by, cut, censored: Censored::default() });
     }
     let (eta, which) = match choice {
         EtaChoice::Given(v) => (Eta::Relative(v), "given"),
@@ -120,15 +122,17 @@ pub fn solve_source(
             },
         ),
     };
-    let solve = |sum| trained.solve(grid, &MapOptions { eta, second_pass, sum });
-    let (solutions, sum, fitted) = match trained.sum_choice {
+    // Values at the photo's clip are lower bounds of the light (censored), under either sum rule.
+    let level = source.clip_level().unwrap_or(crate::probe::model::CENSOR_LEVEL);
+    let solve = |sum| trained.solve_photo(grid, &MapOptions { eta, second_pass, sum }, level);
+    let ((solutions, censored), sum, fitted) = match trained.sum_choice {
         SumChoice::One => {
             let s = solve(SumRule::One)?;
             (s, SumRule::One, f64::NAN)
         }
         choice => {
             let free = solve(SumRule::Free)?;
-            let fitted = sum_rule::mean_sum(&free);
+            let fitted = sum_rule::mean_sum(&free.0);
             if choice == SumChoice::Free || sum_rule::keeps_free(fitted) {
                 (free, SumRule::Free, fitted)
             } else {
@@ -137,5 +141,5 @@ pub fn solve_source(
         }
     };
     let sum_by = sum_rule::explain(trained.sum_choice, sum, fitted);
-    Ok(Solved { solutions, eta_by: which, sum, sum_by, cut: 0.0 })
+    Ok(Solved { solutions, eta_by: which, sum, sum_by, cut: 0.0, censored })
 }

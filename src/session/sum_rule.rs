@@ -9,7 +9,7 @@
 //! [`SumChoice::Auto`] solves with the sum free first and keeps that solve when the fitted `Σλ`
 //! (the mean over the channels) lies more than [`TOLERANCE`] from 1; within it, the light has
 //! about the captures' power, and the rule's information is worth more than the bias it brings,
-//! so it solves again with `Σλ = 1`. On the synthetic scenes of docs/fidelity.md the choice is
+//! so it solves again with `Σλ = 1`. On the synthetic scenes of docs/history.md the choice is
 //! flat between 10 % and 35 %; a per-channel range rule (the probe's brightness and colour ratios
 //! against the captured probes') missed half-power probes, whose brightness lies inside the
 //! sweep's wide range, and lost 3.4 dB on a two-coloured light.

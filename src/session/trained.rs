@@ -11,6 +11,7 @@ use super::sum_rule::SumChoice;
 use super::synthetic::{solve_at_power, solve_on_ball};
 use super::{Session, SessionError};
 use crate::probe;
+use crate::solver::bounded;
 use crate::solver::factors::CHANNELS;
 use crate::solver::map::{self, MapOptions, MapWorkspace};
 use crate::solver::{ChannelPrior, MapSolution};
@@ -30,6 +31,9 @@ pub struct Trained {
     pub sum_choice: SumChoice,
     /// The η the clip-aware pass predicts clipped values at ([`ClipEta`]).
     pub clip_eta_choice: ClipEta,
+    /// Whether a probe photo's clipped cells are lower bounds of the light (censored,
+    /// [`crate::solver::bounded`]) rather than values; `eval` turns it off to measure it.
+    pub censor_probe: bool,
 }
 
 impl Trained {
@@ -45,6 +49,7 @@ impl Trained {
             clip_mode: ClipMode::default(),
             sum_choice: SumChoice::default(),
             clip_eta_choice: ClipEta::default(),
+            censor_probe: true,
         })
     }
 
@@ -109,6 +114,33 @@ impl Trained {
         }
     }
 
+    /// MAP solutions for a probe photo's grid, one per channel, its values at or above `level`
+    /// taken as lower bounds ([`crate::solver::bounded`]) when [`Trained::censor_probe`] holds;
+    /// with the count of rows (cells × channels) taken so and of those fitted above their clip.
+    pub fn solve_photo(
+        &self,
+        grid: &[f32],
+        opts: &MapOptions,
+        level: f32,
+    ) -> Result<(Vec<MapSolution>, Censored), RelightError> {
+        if !self.censor_probe {
+            return Ok((self.solve(grid, opts)?, Censored::default()));
+        }
+        let mut censored = Censored::default();
+        let solutions = (0..CHANNELS)
+            .map(|c| {
+                let s = probe::channel_vector(grid, &self.mask, c);
+                let mut ws = MapWorkspace::new(&self.priors[c]);
+                let b = bounded::solve_bounded(&self.priors[c], &s, f64::from(level), opts, &mut ws)
+                    .map_err(|source| RelightError::Solver { channel: c, source })?;
+                censored.bounds += b.bounded;
+                censored.raised += b.raised;
+                Ok(b.solution)
+            })
+            .collect::<Result<Vec<_>, RelightError>>()?;
+        Ok((solutions, censored))
+    }
+
     /// MAP solutions for a probe grid, one per channel.
     pub fn solve(&self, grid: &[f32], opts: &MapOptions) -> Result<Vec<MapSolution>, RelightError> {
         (0..CHANNELS)
@@ -120,4 +152,14 @@ impl Trained {
             })
             .collect()
     }
+}
+
+/// How a probe photo's clipped values entered its solve ([`Trained::solve_photo`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Censored {
+    /// Values (cells × channels) at the clip, taken as lower bounds.
+    pub bounds: usize,
+    /// Of those, the values the fit puts above the clip: where the light was brighter than the
+    /// photo shows.
+    pub raised: usize,
 }

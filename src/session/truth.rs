@@ -20,6 +20,18 @@ pub struct TruthLight {
     /// For distant lights: what `relight --light` is given for it.
     #[serde(default)]
     pub light: Option<LightSpec>,
+    /// Where the frame's probe clipped, the same frame at shorter exposures: a bracket for
+    /// `relight --probe-photo FRAME,A,B --exposures 1,TA,TB` (times relative to the frame's).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub brackets: Vec<BracketFrame>,
+}
+
+/// One shorter exposure of a ground-truth frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BracketFrame {
+    pub frame: String,
+    /// The exposure time relative to the frame's.
+    pub exposure: f64,
 }
 
 /// A distant light as `relight --light X,Y,Z:SPREAD` gives it.

@@ -31,20 +31,21 @@ pub fn probe_warning(outside: f64, cut: f64) -> Option<String> {
 /// warns of.
 pub const CLIPPED_PROBE_WARNING: usize = 4;
 
-/// The cells of a probe grid (64 × 64, interleaved RGB) with a channel at or above
-/// [`crate::probe::model::CENSOR_LEVEL`]: where the camera recorded white, a lower bound of the
-/// light and not the light.
-pub fn clipped_cells(grid: &[f32]) -> usize {
-    grid.chunks_exact(3).filter(|c| c.iter().any(|&v| v >= crate::probe::model::CENSOR_LEVEL)).count()
+/// The cells of a probe grid (64 × 64, interleaved RGB) with a channel at or above `level`
+/// ([`ProbeSource::clip_level`](super::relight::ProbeSource::clip_level)): where the camera
+/// recorded white, a lower bound of the light and not the light.
+pub fn clipped_cells(grid: &[f32], level: f32) -> usize {
+    grid.chunks_exact(3).filter(|c| c.iter().any(|&v| v >= level)).count()
 }
 
 /// The warning for a probe photo with `cells` clipped cells, if at least
-/// [`CLIPPED_PROBE_WARNING`]: the highlight hides how bright the light was, so the relit image
-/// comes out too dark.
+/// [`CLIPPED_PROBE_WARNING`]: the highlight hides how bright the light was. The solve takes
+/// those cells as lower bounds, which lifts the relit image towards the light, but only the
+/// other cells' evidence says by how much.
 pub fn clipped_warning(cells: usize) -> Option<String> {
     (cells >= CLIPPED_PROBE_WARNING).then(|| {
         format!(
-            "{cells} cells of the probe photo are clipped: the light is brighter than it shows, and the relit image will be too dark; shoot the probe at a shorter exposure"
+            "{cells} cells of the probe photo are clipped: the light is brighter than they show, and they were taken as lower bounds, so the relit image may still be too dark; shoot the probe at a shorter exposure, or several (--probe-photo a.png,b.png,… at several exposures)"
         )
     })
 }
@@ -66,17 +67,19 @@ mod tests {
 
     #[test]
     fn clipped_cells_of_a_probe_are_counted_and_warned_of() {
+        let level = crate::probe::model::CENSOR_LEVEL;
         let mut grid = vec![0.3f32; crate::base::PROBE_LEN];
-        assert_eq!((clipped_cells(&grid), clipped_warning(clipped_cells(&grid))), (0, None));
+        assert_eq!((clipped_cells(&grid, level), clipped_warning(clipped_cells(&grid, level))), (0, None));
         // One channel at white clips a cell; 0.97 does not.
         grid[0] = 1.0;
         grid[4] = crate::probe::model::CENSOR_LEVEL;
         grid[6..9].fill(0.97);
         grid[300..303].fill(1.0);
-        assert_eq!(clipped_cells(&grid), 3);
+        assert_eq!(clipped_cells(&grid, level), 3);
+        assert_eq!(clipped_cells(&grid, 2.0), 0, "a bracket's merged clip lies higher");
         assert_eq!(clipped_warning(3), None);
         grid[603] = 0.99;
-        let w = clipped_warning(clipped_cells(&grid)).expect("four cells");
+        let w = clipped_warning(clipped_cells(&grid, level)).expect("four cells");
         assert!(w.starts_with("4 cells of the probe photo are clipped"), "{w}");
     }
 }

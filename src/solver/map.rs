@@ -169,7 +169,7 @@ pub fn solve(
     };
     let mut solution = from_projection(prior, &ws.p, eta_relative, sum);
     if let Some(factor) = opts.second_pass {
-        second_pass(prior, eta, factor, &mut solution.d, ws);
+        add_second_pass(prior, eta, factor, &mut solution.d, ws);
         solution.c_sum = solution.d.iter().zip(&prior.v_sum).map(|(d, v)| d * v).sum();
         solution.mean_weight = sum - solution.c_sum;
     }
@@ -225,7 +225,7 @@ fn free_sum(prior: &ChannelPrior, centred: &[f64], eta: f64, p: &mut [f64]) -> f
 }
 
 /// Adds the coefficients that fit `N = max(−S̃, 0)` at `η₂ = factor · η` to `d`.
-fn second_pass(prior: &ChannelPrior, eta: f64, factor: f64, d: &mut [f64], ws: &mut MapWorkspace) {
+pub(crate) fn add_second_pass(prior: &ChannelPrior, eta: f64, factor: f64, d: &mut [f64], ws: &mut MapWorkspace) {
     // S̃ = S̄ + U_k diag(σ²/(σ²+η)) p; note √n σ d = σ²/(σ²+η) p.
     let sqrt_n = (prior.n as f64).sqrt();
     ws.recon.copy_from_slice(&prior.mean);

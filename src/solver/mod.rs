@@ -21,6 +21,7 @@
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
+pub mod bounded;
 pub mod censored;
 mod chol;
 pub mod clipped;

@@ -24,7 +24,7 @@
 //! route: the clipped values count at their clipped level, the clip-aware pass and the output's
 //! clip are not seen, and every held-out capture keeps its neighbours on the sweep. Along the
 //! route the truth of the synthetic scenes wants a smaller η on the scenes with glossy objects,
-//! which this criterion follows (docs/fidelity.md, "Two-fold cross-validation along the route").
+//! which this criterion follows (docs/history.md, "Two-fold cross-validation along the route").
 //!
 //! Cost: two priors of n/2 captures, one small Cholesky per clipped pixel and channel for the
 //! fills, one projection per held-out capture and channel (m·k), then `|grid| × n × 3` MAP

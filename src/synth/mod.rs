@@ -26,7 +26,7 @@ use crate::probe::brdf::{Material, Specular};
 use crate::probe::calibrate::BallPreset;
 use crate::probe::directions::DirectionSet;
 use crate::probe::{self, envmap};
-use crate::session::truth::{LightSpec, TruthLight};
+use crate::session::truth::{BracketFrame, LightSpec, TruthLight};
 use render::Prepared;
 use scene::Scene;
 use sensor::{Rng, Sensor};
@@ -319,7 +319,24 @@ pub fn synthesize(
             data: clean.data.iter().map(|&x| (f64::from(x) * sensor.exposure) as f32).collect(),
             ..clean.clone()
         };
-        let frame = LinearImage { data: sensor.expose(&clean.data, &mut rng), ..clean };
+        let frame = LinearImage { data: sensor.expose(&clean.data, &mut rng), ..clean.clone() };
+        let clipped = crate::session::relight::clipped_cells(
+            &probe::extract(&frame, probe_box).expect("the probe box lies in the frame"),
+            probe::model::CENSOR_LEVEL,
+        );
+        // A photographer brackets where the highlight clipped: the same frame at 1/4 and 1/16 of
+        // the time, with noise of its own (a generator apart, so the other outputs stay as they were).
+        let mut brackets = Vec::new();
+        if clipped >= crate::session::relight::CLIPPED_PROBE_WARNING {
+            let mut bracket_rng = Rng::new(opts.seed ^ (0xb7ac_0000 + j as u64));
+            for (stops, exposure) in [(2, 0.25), (4, 0.0625)] {
+                let short = Sensor { exposure: sensor.exposure * exposure, ..sensor };
+                let shot = LinearImage { data: short.expose(&clean.data, &mut bracket_rng), ..clean.clone() };
+                let b = BracketFrame { frame: format!("truth/{name}_frame-{stops}ev.ppm"), exposure };
+                image_io::save_linear(&out.join(&b.frame), &shot)?;
+                brackets.push(b);
+            }
+        }
         let entry = TruthLight {
             name: name.clone(),
             frame: format!("truth/{name}_frame.ppm"),
@@ -327,6 +344,7 @@ pub fn synthesize(
             probe: format!("truth/{name}_probe.png"),
             envmap: env,
             light: spec,
+            brackets,
         };
         image_io::save_linear(&out.join(&entry.frame), &frame)?;
         image_io::save_linear(

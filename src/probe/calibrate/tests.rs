@@ -99,7 +99,7 @@ fn a_glossy_ball_whose_highlights_clipped_is_recovered() {
     // while the diffuse part stays below it (as a sweep exposed for its target does): the
     // clipped cells are lower bounds, and the albedo comes back. Fitted as values, they take
     // the lobe's share of the light and the albedo comes out low (here 43 % off, against 10 %
-    // censored). Limits, in docs/rendered-probes.md: with highlights at 4× white on this coarse
+    // censored). Limits, in docs/history.md: with highlights at 4× white on this coarse
     // set the censored albedo is 45 % high, and a lobe much broader than the preset's is not
     // recovered once its cores clip.
     let truth = Material { diffuse: [0.05, 0.03, 0.02], specular: Specular::Dielectric { ior: 1.5 }, exponent: 400.0 };
