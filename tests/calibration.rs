@@ -2,13 +2,13 @@
 //! probes relit with the calibrated ball against the ground truth.
 
 use probelight::base::transfer::Transfer;
+use probelight::pipeline::calib;
+use probelight::pipeline::import::{self, ImportOptions, ProbeLocation};
+use probelight::pipeline::relight::{self, EtaChoice, ProbeSource, Trained};
+use probelight::pipeline::train::{self, TrainOptions};
+use probelight::pipeline::{eval, known_lights, rti};
 use probelight::probe::calibrate::{BallPreset, CalibOptions};
 use probelight::probe::geometry::Circle;
-use probelight::session::calib;
-use probelight::session::import::{self, ImportOptions, ProbeLocation};
-use probelight::session::relight::{self, EtaChoice, ProbeSource, Trained};
-use probelight::session::train::{self, TrainOptions};
-use probelight::session::{eval, known_lights, rti};
 use probelight::synth::{self, scene::Scene, SynthOptions};
 
 fn options() -> TrainOptions {

@@ -4,10 +4,10 @@
 
 use probelight::base::transfer::Transfer;
 use probelight::image_io;
+use probelight::pipeline::import::{self, ImportOptions, ProbeLocation};
+use probelight::pipeline::relight::{self, ClipEta, ClipMode, ProbeSource, Trained};
+use probelight::pipeline::train::{self, TrainOptions};
 use probelight::probe;
-use probelight::session::import::{self, ImportOptions, ProbeLocation};
-use probelight::session::relight::{self, ClipEta, ClipMode, ProbeSource, Trained};
-use probelight::session::train::{self, TrainOptions};
 use probelight::session::Session;
 use probelight::solver::{ChannelPrior, Eta, MapOptions};
 use probelight::synth::{self, SynthOptions};

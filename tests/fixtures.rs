@@ -3,11 +3,11 @@
 
 use probelight::base::transfer::Transfer;
 use probelight::image_io;
-use probelight::session::eval;
-use probelight::session::import::{self, ImportOptions, ProbeLocation};
-use probelight::session::relight::{self, ClipMode, EtaChoice, ProbeSource, Trained};
-use probelight::session::sum_rule::SumChoice;
-use probelight::session::train::{self, TrainOptions};
+use probelight::pipeline::eval;
+use probelight::pipeline::import::{self, ImportOptions, ProbeLocation};
+use probelight::pipeline::relight::{self, ClipMode, EtaChoice, ProbeSource, Trained};
+use probelight::pipeline::sum_rule::SumChoice;
+use probelight::pipeline::train::{self, TrainOptions};
 use probelight::session::Session;
 use probelight::solver::SumRule;
 use probelight::synth::{self, SceneInfo, SynthOptions};

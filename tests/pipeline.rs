@@ -4,10 +4,10 @@
 use probelight::base::transfer::Transfer;
 use probelight::base::LinearImage;
 use probelight::image_io;
-use probelight::session::eval;
-use probelight::session::import::{self, ImportError, ImportOptions, ProbeLocation};
-use probelight::session::relight::{self, ProbeSource, Trained};
-use probelight::session::train::{self, TrainOptions};
+use probelight::pipeline::eval;
+use probelight::pipeline::import::{self, ImportError, ImportOptions, ProbeLocation};
+use probelight::pipeline::relight::{self, ProbeSource, Trained};
+use probelight::pipeline::train::{self, TrainOptions};
 use probelight::session::Session;
 use probelight::solver::MapOptions;
 use probelight::synth::{self, SynthOptions};
@@ -278,7 +278,7 @@ fn a_torn_log_tail_is_dropped_and_the_session_still_trains() {
 
 #[test]
 fn a_preview_relight_is_the_box_downsampled_full_relight() {
-    use probelight::session::preview::Preview;
+    use probelight::pipeline::preview::Preview;
     let tmp = tempfile::tempdir().unwrap();
     let cap = tmp.path().join("cap");
     let out = tiny_capture(&cap, 16);

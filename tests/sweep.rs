@@ -281,8 +281,8 @@ fn a_raw_bayer_recording_is_demosaiced_on_the_way_in() {
 
 #[test]
 fn a_session_of_raw_mosaics_relights_as_one_of_sixteen_bit_rgb_frames_does() {
-    use probelight::session::relight::{relight_stream, ClipMode, Trained};
-    use probelight::session::train::{train, TrainOptions};
+    use probelight::pipeline::relight::{relight_stream, ClipMode, Trained};
+    use probelight::pipeline::train::{train, TrainOptions};
     use probelight::solver::map::MapOptions;
     use probelight::solver::Eta;
     use probelight::synth::{self, SynthOptions};

@@ -14,7 +14,7 @@ use crate::console::transport::ConsoleIo;
 use crate::console::Code;
 use crate::console::{event, Console, Handler, Reply};
 use crate::hw::Button;
-use crate::session::relight::ProbeSource;
+use crate::pipeline::relight::ProbeSource;
 use crate::session::store::Store;
 use std::io;
 use std::sync::atomic::{AtomicBool, Ordering};

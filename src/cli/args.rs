@@ -122,7 +122,7 @@ pub enum Command {
         /// over the captures (up to what 1 GiB of factors holds, at least 64), or a number
         /// (at most the captures less one).
         #[arg(long, default_value = "auto")]
-        rank: probelight::session::train::Rank,
+        rank: probelight::pipeline::train::Rank,
         /// The ball the calibration starts from and prefers: snooker, gray, chrome or auto.
         #[arg(long, default_value = "auto")]
         ball: BallPreset,
@@ -149,7 +149,7 @@ pub enum Command {
         lp: Option<PathBuf>,
         /// The captures' format with --lp: jpg (8-bit sRGB), png or tif (16-bit linear).
         #[arg(long, default_value = "jpg", requires = "lp")]
-        images: probelight::session::rti::ImageFormat,
+        images: probelight::pipeline::rti::ImageFormat,
         /// Relight the target under N distant lights spread over the hemisphere facing the
         /// camera and write the images plus `dome.lp` into --out (for RelightLab / RTIBuilder
         /// to fit PTM, HSH or RBF).
@@ -176,7 +176,7 @@ pub enum Command {
         probe_photo: Vec<PathBuf>,
         /// The bracket's exposure times in seconds, one per --probe-photo (1/250 or 0.004); read
         /// from the photos' EXIF when left out.
-        #[arg(long, value_delimiter = ',', num_args = 1.., value_parser = probelight::session::relight::parse_exposure)]
+        #[arg(long, value_delimiter = ',', num_args = 1.., value_parser = probelight::pipeline::relight::parse_exposure)]
         exposures: Option<Vec<f64>>,
         #[arg(long, group = "source")]
         probe_image: Option<PathBuf>,
@@ -195,7 +195,7 @@ pub enum Command {
         /// --light and --envmap the discrepancy principle), below the session's on every scene
         /// measured.
         #[arg(long, default_value = "session")]
-        eta: probelight::session::relight::EtaChoice,
+        eta: probelight::pipeline::relight::EtaChoice,
         /// Run the negative-pixel second pass with η₂ = FACTOR · η (a finite factor > 0).
         #[arg(long, allow_hyphen_values = true)]
         second_pass: Option<f64>,
@@ -207,7 +207,7 @@ pub enum Command {
         /// clipped there are predicted from the others, at least white), `restricted` (λ solved
         /// without them) or `off`.
         #[arg(long, default_value = "censored")]
-        clip_aware: probelight::session::relight::ClipMode,
+        clip_aware: probelight::pipeline::relight::ClipMode,
         /// Same as `--clip-aware off`: every pixel through the factors, clipped values as they are.
         #[arg(long, conflicts_with = "clip_aware")]
         no_clip_aware: bool,
@@ -215,13 +215,13 @@ pub enum Command {
         /// other captures: `session` (the one training chose by least shortfall below the clipped
         /// values), `same` (λ's η) or a number.
         #[arg(long, default_value = "session")]
-        clip_eta: probelight::session::relight::ClipEta,
+        clip_eta: probelight::pipeline::relight::ClipEta,
         /// Whether a probe photo keeps the paper's Σλ = 1: `auto` fits Σλ (the probe's power
         /// relative to the captures') and keeps the fit when it lies more than 25 % from 1, as
         /// for a photo taken in another room or at another exposure; `one` always keeps Σλ = 1,
         /// `free` always fits it. Rendered probes (--light, --envmap) always keep Σλ = 1.
         #[arg(long, default_value = "auto")]
-        sum: probelight::session::sum_rule::SumChoice,
+        sum: probelight::pipeline::sum_rule::SumChoice,
     },
     /// Speed and memory figures on this machine (never asserted, only reported).
     Bench {
@@ -319,7 +319,7 @@ pub enum Command {
         /// η of the leave-one-out rows: `loo` (the one leave-one-out chooses) or a number
         /// relative to σ₁², which is also recorded as the session's η for `relight --eta session`.
         #[arg(long, default_value = "loo")]
-        eta: probelight::session::eval::LooEta,
+        eta: probelight::pipeline::eval::LooEta,
         /// An RTI light file (`N`, then `filename x y z` per capture) with the captures' known
         /// directions: hold each capture out and compare its probe photo, `--light` at its
         /// direction, a PTM fit and the nearest light (instead of the usual table).

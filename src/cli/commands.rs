@@ -4,13 +4,13 @@ use super::args::{parse_light, Command};
 use super::CliResult;
 use probelight::base::Rect;
 use probelight::demo::{self, DemoOptions};
+use probelight::pipeline::calib::{self, SessionCalibration};
+use probelight::pipeline::import::{self, ImportOptions, ProbeLocation};
+use probelight::pipeline::relight::{self, ProbeSource, Trained};
+use probelight::pipeline::train::{self, SessionEtaBy, TrainOptions};
+use probelight::pipeline::{eval, known_lights};
 use probelight::probe::calibrate::CalibOptions;
-use probelight::session::calib::{self, SessionCalibration};
-use probelight::session::import::{self, ImportOptions, ProbeLocation};
-use probelight::session::relight::{self, ProbeSource, Trained};
-use probelight::session::train::{self, SessionEtaBy, TrainOptions};
 use probelight::session::Session;
-use probelight::session::{eval, known_lights};
 use probelight::solver::twofold;
 use probelight::synth::{self, SynthOptions};
 
@@ -93,7 +93,7 @@ pub fn dispatch(cmd: Command) -> CliResult {
                     format!("{} has no calibration: run `probelight calibrate` first", session.display())
                 })?;
                 let bar = progress_bar("captures");
-                let e = probelight::session::rti::export(&s, &cal, &lp, images, advance(&bar))?;
+                let e = probelight::pipeline::rti::export(&s, &cal, &lp, images, advance(&bar))?;
                 bar.finish_and_clear();
                 println!(
                     "wrote {} and {} images beside it (directions in camera space: x right, y up, z towards the camera)",
@@ -104,7 +104,7 @@ pub fn dispatch(cmd: Command) -> CliResult {
             if let (Some(n), Some(out)) = (dome, out) {
                 let trained = Trained::load(&s)?;
                 let bar = progress_bar("dome");
-                let d = probelight::session::dome::export(&s, &trained, n as usize, &out, advance(&bar))?;
+                let d = probelight::pipeline::dome::export(&s, &trained, n as usize, &out, advance(&bar))?;
                 bar.finish_and_clear();
                 println!(
                     "wrote {} images and {} (directions in camera space: x right, y up, z towards the camera)",

@@ -49,7 +49,7 @@ pub const COMMANDS: &[Spec] = &[
 pub const MAX_NAME: usize = 64;
 
 use super::Code;
-use crate::session::relight::EtaChoice;
+use crate::pipeline::relight::EtaChoice;
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum SweepCmd {
@@ -70,7 +70,7 @@ pub enum Command {
     RelightLight { direction: [f64; 3], spread_deg: Option<f64> },
     RelightEnvmap(String),
     RelightLastProbe,
-    Eta(crate::session::relight::EtaChoice),
+    Eta(crate::pipeline::relight::EtaChoice),
     Sessions,
     SessionSelect(String),
     SessionDelete(String),

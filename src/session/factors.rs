@@ -81,7 +81,7 @@ pub struct FactorMeta {
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub rank_curve: Vec<crate::solver::loo::RankPoint>,
     /// η (relative to σ₁²) at which the clip-aware pass predicts clipped values, chosen by
-    /// [`super::clip_eta::choose`]; factors trained before it predict at λ's η.
+    /// [`crate::pipeline::clip_eta::choose`]; factors trained before it predict at λ's η.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub clip_eta: Option<f64>,
     /// The criterion's curve that choice was made on.

@@ -12,7 +12,7 @@
 use super::packed_frame::Source;
 use crate::base::transfer::{srgb8_table, srgb_decode};
 use crate::base::LinearImage;
-use crate::camera::decode::apply_matrix;
+use crate::sensor::mosaic::apply_matrix;
 
 /// The preview's longest side at most.
 pub const SIDE: u32 = 256;

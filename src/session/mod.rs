@@ -1,11 +1,13 @@
-//! The on-disk session store.
+//! The on-disk session store: what a session holds and how it is written and read back. What is
+//! done with it (import, training, relighting, evaluation) is [`crate::pipeline`]'s.
 //!
 //! A session is a directory:
 //!
 //! ```text
 //! manifest.json     versioned description (size, probe box, target box, transfer, …)
 //! captures.log      append-only, one checksummed record per acknowledged capture (see [`log`])
-//! frames/NNNNNN.ppm the frames, 16-bit linear PPM, band checksums in the log (see [`frame`])
+//! frames/NNNNNN.plf the frames in the sensor's own form (format 2, [`packed_frame`]; format 1
+//!                   sessions hold 16-bit linear PPM), band checksums in the log (see [`frame`])
 //! probes/NNNNNN.ppm the probe vectors, 64 × 64 16-bit PPM whose samples are the Q16 values
 //!                   (`x = v / 65535`, see [`crate::solver::fixed`])
 //! factors/          the trained prior and low-rank factors (see [`factors`])
@@ -16,38 +18,18 @@
 //! record are leftovers of an interrupted capture and are ignored (and overwritten by the next).
 
 pub mod atomic;
-pub mod calib;
-pub mod clip_eta;
 pub mod clip_map;
-pub mod clip_relight;
 pub mod codec;
-pub mod dome;
-pub mod eval;
-pub mod fold_eta;
-
 pub mod factors;
 pub mod frame;
 pub mod frame_preview;
-pub mod import;
-pub mod known_lights;
-
 pub mod log;
 pub mod manifest;
 pub mod packed_frame;
 #[cfg(test)]
 mod power_cut;
-pub mod preview;
-pub mod relight;
-pub mod rti;
-pub mod solve;
 pub mod store;
-pub mod sum_rule;
-pub mod synthetic;
-pub mod train;
-pub mod trained;
 pub mod truth;
-pub mod typed_light;
-pub mod warnings;
 
 use crate::base::LinearImage;
 use crate::base::{PROBE_LEN, PROBE_RES};

@@ -11,7 +11,7 @@
 //! ```
 //!
 //! A raw frame is demosaiced as it is read, with the camera's own rule
-//! ([`crate::camera::decode::demosaic_window`]) and the band's neighbour rows, so a region reads
+//! ([`crate::sensor::mosaic::demosaic_window`]) and the band's neighbour rows, so a region reads
 //! back exactly as the whole demosaiced frame would (regions are stored with a one-pixel margin
 //! for that). The capture log keeps the header's CRC; the header keeps each band's.
 
@@ -19,8 +19,8 @@ use super::codec;
 use super::frame_preview;
 use crate::base::transfer::Srgb8Inverse;
 use crate::base::{LinearImage, Rect};
-use crate::camera::sensor_profile::SensorProfile;
-use crate::camera::RawMosaic;
+use crate::sensor::profile::SensorProfile;
+use crate::sensor::RawMosaic;
 use std::fs::File;
 use std::io::{self, Read, Write};
 use std::path::Path;

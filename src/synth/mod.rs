@@ -239,7 +239,7 @@ pub fn synthesize(
         let clean = if i == 0 { first.clone() } else { prepared.render(light) };
         let frame = LinearImage { data: sensor.expose(&clean.data, &mut rng), ..clean };
         let name = format!("frame_{:04}", i + 1);
-        let cfa = crate::camera::sensor_profile::Cfa::Rggb;
+        let cfa = crate::sensor::profile::Cfa::Rggb;
         if opts.bayer {
             let white = sensor.white_code();
             let codes: Vec<u16> = (0..frame.width * frame.height)
@@ -320,14 +320,14 @@ pub fn synthesize(
             ..clean.clone()
         };
         let frame = LinearImage { data: sensor.expose(&clean.data, &mut rng), ..clean.clone() };
-        let clipped = crate::session::relight::clipped_cells(
+        let clipped = crate::pipeline::relight::clipped_cells(
             &probe::extract(&frame, probe_box).expect("the probe box lies in the frame"),
             probe::model::CENSOR_LEVEL,
         );
         // A photographer brackets where the highlight clipped: the same frame at 1/4 and 1/16 of
         // the time, with noise of its own (a generator apart, so the other outputs stay as they were).
         let mut brackets = Vec::new();
-        if clipped >= crate::session::relight::CLIPPED_PROBE_WARNING {
+        if clipped >= crate::pipeline::relight::CLIPPED_PROBE_WARNING {
             let mut bracket_rng = Rng::new(opts.seed ^ (0xb7ac_0000 + j as u64));
             for (stops, exposure) in [(2, 0.25), (4, 0.0625)] {
                 let short = Sensor { exposure: sensor.exposure * exposure, ..sensor };

@@ -115,7 +115,7 @@ impl Web {
     fn summary(&self, name: &str, lights: bool) -> Result<serde_json::Value, Response> {
         let s = self.open(name)?;
         let meta = crate::session::factors::load_meta(&s.dir).ok();
-        let cal = crate::session::calib::load(&s).ok().flatten();
+        let cal = crate::pipeline::calib::load(&s).ok().flatten();
         let mut v = serde_json::json!({
             "name": name,
             "captures": s.captures.len(),

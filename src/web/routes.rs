@@ -4,7 +4,7 @@
 
 use super::http::{refuse, Head, Method, Refusal};
 use crate::console::command::valid_name;
-use crate::session::relight::EtaChoice;
+use crate::pipeline::relight::EtaChoice;
 
 /// Largest probe photo or probe picture taken as an upload.
 pub const MAX_UPLOAD: usize = 24 << 20;
@@ -46,7 +46,7 @@ pub enum Action {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Size {
-    /// Box-averaged factors held in memory ([`crate::session::preview`]).
+    /// Box-averaged factors held in memory ([`crate::pipeline::preview`]).
     Preview,
     /// The full relit region, streamed from the factors.
     Full,

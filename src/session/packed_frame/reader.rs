@@ -5,7 +5,7 @@
 use super::{Band, Header, Layout, MAGIC, MAX_HEADER, MAX_PIXELS};
 use crate::base::transfer::srgb8_table;
 use crate::base::{LinearImage, Rect};
-use crate::camera::decode::demosaic_window;
+use crate::sensor::mosaic::demosaic_window;
 use crate::session::codec::{self, CodecError};
 use crate::session::frame::FrameError;
 use crate::session::frame_preview;

@@ -2,9 +2,9 @@
 
 use super::*;
 use crate::base::transfer::{srgb8_table, srgb_encode};
-use crate::camera::decode::demosaic;
-use crate::camera::sensor_profile::Cfa;
 use crate::rng::Rng;
+use crate::sensor::mosaic::demosaic;
+use crate::sensor::profile::Cfa;
 use crate::session::frame::FrameError;
 use std::path::PathBuf;
 

@@ -2,7 +2,7 @@
 //!
 //! The low-rank factors relight every pixel as `Σ λ_i I_i`. Where capture i clipped in channel c,
 //! `I_ic` is "at least white", not the light. For each pixel of the clip map
-//! ([`super::clip_map`]) and each channel with captures `S` clipped there:
+//! ([`crate::session::clip_map`]) and each channel with captures `S` clipped there:
 //!
 //! * [`ClipMode::Restricted`]: `Σ λ'_i I_i` with `λ'` the MAP solve without `S`
 //!   ([`crate::solver::clipped`], same prior). Equivalently, each `I_s` (s ∈ S) is
@@ -12,7 +12,7 @@
 //!   is a lower bound of the light: a prediction below white is known to be wrong.
 //!
 //! The predictions are made at their own η, the one training chose for them by censored
-//! leave-group-out ([`super::clip_eta`], [`crate::solver::censored`]), not λ's: λ's η is judged
+//! leave-group-out ([`crate::pipeline::clip_eta`], [`crate::solver::censored`]), not λ's: λ's η is judged
 //! over the whole target, these only where captures clipped. At λ's own η (`--clip-eta same`)
 //! `restricted` is exactly the MAP without S.
 //!
@@ -25,8 +25,8 @@
 //! may lie above white (a 16-bit PNG clips it at white as the camera would; EXR keeps it). A pixel
 //! that clipped in every capture has nothing to be relit from and keeps the factors' value.
 
-use super::clip_map::{ClipDamaged, ClipEntry, ClipMeta, ClipReader};
-use super::{Session, SessionError};
+use crate::session::clip_map::{ClipDamaged, ClipEntry, ClipMeta, ClipReader};
+use crate::session::{Session, SessionError};
 use crate::solver::clipped::Restriction;
 use crate::solver::factors::CHANNELS;
 use crate::solver::{ChannelPrior, MapSolution};
@@ -101,7 +101,7 @@ pub struct ClipRelight {
 
 impl ClipRelight {
     /// The pass for `solutions` (one per channel, of `priors`), reading the session's clip map;
-    /// clipped values are predicted at `eta` (relative to σ₁², [`super::clip_eta`]) or, for
+    /// clipped values are predicted at `eta` (relative to σ₁², [`crate::pipeline::clip_eta`]) or, for
     /// `None`, at each solution's own η.
     pub fn new(
         session: &Session,
@@ -111,7 +111,7 @@ impl ClipRelight {
         mode: ClipMode,
         eta: Option<f64>,
     ) -> Result<Self, SessionError> {
-        Self::open(&session.dir.join(super::factors::DIR), meta, priors, solutions, mode, eta)
+        Self::open(&session.dir.join(crate::session::factors::DIR), meta, priors, solutions, mode, eta)
     }
 
     /// As [`ClipRelight::new`], reading the clip map in `dir`.

@@ -9,10 +9,10 @@
 //! block layout (rounding adds at most the half unit that storing `B` already costs, so the
 //! relighter's error bound doubles at most), and relit by [`Relighter::relight_band_par`].
 
-use super::factors::FactorReader;
-use super::relight::{RelightError, Trained};
-use super::Session;
 use crate::base::LinearImage;
+use crate::pipeline::relight::{RelightError, Trained};
+use crate::session::factors::FactorReader;
+use crate::session::Session;
 use crate::solver::factors::{b_index, b_len, FactorBasis, Relighter, CHANNELS};
 use crate::solver::MapSolution;
 
@@ -43,7 +43,8 @@ impl Preview {
         let (w, h) = (meta.region.w as usize, meta.region.h as usize);
         let (pw, ph) = (w.div_ceil(f), h.div_ceil(f));
         let k = meta.k;
-        let damaged = |d: super::factors::Damaged| RelightError::Factors { path: d.path, why: d.why.to_owned() };
+        let damaged =
+            |d: crate::session::factors::Damaged| RelightError::Factors { path: d.path, why: d.why.to_owned() };
         let mut reader = FactorReader::open(&session.dir, meta)?;
         let mut out_b = vec![0i16; b_len(ph, pw, k)];
         let mut out_mean = vec![0f32; ph * pw * CHANNELS];

@@ -14,13 +14,13 @@
 //! the kind a typed light carries (for a glossy ball, mostly the light's shape: a spotlight on a
 //! wall is no disc), unlike the calibration's own misfit, which its per-capture lights fit.
 //!
-//! [`Trained::solve_synthetic`]: super::relight::Trained::solve_synthetic
+//! [`Trained::solve_synthetic`]: crate::pipeline::relight::Trained::solve_synthetic
 
-use super::calib::SessionCalibration;
-use super::relight::synthetic_grid;
-use super::Session;
+use crate::pipeline::calib::SessionCalibration;
+use crate::pipeline::relight::synthetic_grid;
 use crate::probe::light_estimate::median_of;
 use crate::probe::{self, calibrate::LightEstimate, calibrate::RENDER_DIRECTIONS, directions::DirectionSet};
+use crate::session::Session;
 use crate::solver::factors::CHANNELS;
 
 /// At most this many captures are compared.
@@ -65,7 +65,7 @@ pub fn check(session: &Session, cal: &SessionCalibration, grids: &[Vec<f32>]) ->
     if cal.ball.lights.len() != grids.len() || grids.is_empty() {
         return None;
     }
-    let keep = super::calib::ball_rows(session, cal);
+    let keep = crate::pipeline::calib::ball_rows(session, cal);
     let mask = probe::mask_indices();
     let set = DirectionSet::fibonacci(RENDER_DIRECTIONS);
     let (shares, gains): (Vec<f64>, Vec<f64>) = spread(grids.len(), COMPARED)

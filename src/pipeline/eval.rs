@@ -10,12 +10,12 @@
 //! Leave-one-out uses [`crate::solver::loo`] on the centred `R`; its baselines are the mean of the
 //! other captures (`‖I_j − Ī_{−j}‖² = (n/(n−1))² G_jj`) and the capture nearest in probe space.
 
-use super::relight::{self, ClipMode, ProbeSource, Trained};
-use super::sum_rule::SumChoice;
-use super::{Session, SessionError};
 use crate::base::Transfer;
 use crate::image_io::{self, ImageIoError};
+use crate::pipeline::relight::{self, ClipMode, ProbeSource, Trained};
+use crate::pipeline::sum_rule::SumChoice;
 use crate::probe;
+use crate::session::{Session, SessionError};
 use crate::solver::factors::CHANNELS;
 use crate::solver::gram::{self, GramAccumulator};
 use crate::solver::loo;
@@ -34,7 +34,7 @@ pub enum EvalError {
     #[error("solving: {0}")]
     Solver(#[from] SolverError),
     #[error(transparent)]
-    Relight(#[from] super::relight::RelightError),
+    Relight(#[from] crate::pipeline::relight::RelightError),
 }
 
 /// One row of a table: a method and its PSNR (mean and worst over captures, or per light).
@@ -57,7 +57,7 @@ pub struct EvalReport {
     pub n: usize,
     pub pixels: usize,
     /// Where the captures clipped, if the factors record it.
-    pub clip: Option<super::clip_map::ClipMeta>,
+    pub clip: Option<crate::session::clip_map::ClipMeta>,
     pub loo_eta: f64,
     pub loo: Vec<Score>,
     pub truth: Vec<LightScores>,
@@ -87,7 +87,7 @@ pub const SYNTHETIC_DEFAULT_ROW: &str = "synthetic probe relit as `relight` does
 pub const CLIP_AWARE_ROW: &str = "probe photo relit, session η, Σλ = 1, clip-aware (censored, the default)";
 pub const RESTRICTED_ROW: &str = "probe photo relit, session η, Σλ = 1, --clip-aware restricted";
 pub const NOT_CLIP_AWARE_ROW: &str = "probe photo relit, session η, Σλ = 1, --no-clip-aware";
-/// The probe photo relit as `relight` does by default (the sum rule [`super::sum_rule`] too),
+/// The probe photo relit as `relight` does by default (the sum rule [`crate::pipeline::sum_rule`] too),
 /// at the photo's power and at half of it (scored after doubling), and with the sum always
 /// fitted or always 1.
 pub const DEFAULT_ROW: &str = "probe photo relit as `relight` does (session η, censored, --sum auto)";
@@ -165,7 +165,7 @@ pub fn evaluate_rows(session: &Session, trained: &Trained, eta: LooEta, rows: Ro
     let region = trained.meta.region;
     let pixels = region.w as usize * region.h as usize;
     let root = session.manifest.truth.clone();
-    let entries: Vec<super::truth::TruthLight> = match &root {
+    let entries: Vec<crate::session::truth::TruthLight> = match &root {
         Some(dir) => {
             let p = dir.join("lights.json");
             let bytes = std::fs::read(&p).map_err(|e| SessionError::io(&p, e))?;
@@ -479,9 +479,9 @@ pub fn strided_gram(session: &Session, n: usize, max_pixels: usize) -> Result<Ve
 /// Records `eta_relative` as the session's η in its factors, for `relight --eta session`
 /// (`eval --eta VALUE`).
 pub fn record_session_eta(session: &Session, eta_relative: f64) -> Result<(), SessionError> {
-    let mut meta = super::factors::load_meta(&session.dir)?;
+    let mut meta = crate::session::factors::load_meta(&session.dir)?;
     meta.session_eta = Some(eta_relative);
-    super::factors::save_meta(&session.dir.join(super::factors::DIR), &meta)
+    crate::session::factors::save_meta(&session.dir.join(crate::session::factors::DIR), &meta)
 }
 
 /// Index of the capture whose probe is nearest to capture `skip`'s (or to `probe`), skipping `skip`.

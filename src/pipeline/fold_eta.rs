@@ -2,8 +2,8 @@
 //! route `relight` takes ([`crate::solver::twofold`]), from pixels sampled evenly over the relit
 //! region.
 
-use super::{Session, SessionError};
 use crate::probe;
+use crate::session::{Session, SessionError};
 use crate::solver::factors::CHANNELS;
 use crate::solver::twofold::{self, ChannelProbes, FoldPoint, PixelSamples, Route};
 use crate::solver::SolverError;

@@ -2,11 +2,12 @@
 //! the camera's focal length if known, and the ball's material and per-capture lights (see
 //! [`crate::probe::calibrate`]). `train` writes it first; `probelight calibrate` re-runs it.
 
-use super::{atomic, typed_light, Session, SessionError};
+use super::typed_light;
 use crate::probe;
 use crate::probe::calibrate::{self, CalibError, CalibOptions, Calibration};
 use crate::probe::geometry::{BallView, CameraModel, Circle, Cone};
 use crate::probe::outline::{sphere_of, Outline, Window};
+use crate::session::{atomic, Session, SessionError};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 use std::time::Instant;

@@ -8,9 +8,9 @@
 //! camera), here the direction the ball's calibration found for that capture. The images are
 //! named after the `.lp` (`NAME_0001.jpg` for `NAME.lp`), in capture order.
 
-use super::calib::SessionCalibration;
-use super::{atomic, Session, SessionError};
 use crate::image_io::{self, ImageIoError};
+use crate::pipeline::calib::SessionCalibration;
+use crate::session::{atomic, Session, SessionError};
 use std::path::{Path, PathBuf};
 
 /// The image format the captures are written in.

@@ -18,13 +18,13 @@
 //! over all channels (the captures' light power is not known to the routes): with the target
 //! Gram `R`, `min_g ‖g T_rλ − T_j‖² = R_jj − (λᵀR_rj)²/(λᵀR_rrλ)` summed over channels.
 
-use super::calib::SessionCalibration;
-use super::relight::{self, Trained};
-use super::train::{train_priors, TrainError};
-use super::{Session, SessionError};
 use crate::base::Vec3;
+use crate::pipeline::calib::SessionCalibration;
+use crate::pipeline::relight::{self, Trained};
+use crate::pipeline::train::{train_priors, TrainError};
 use crate::probe::calibrate::{self, CalibOptions, RENDER_DIRECTIONS};
 use crate::probe::directions::DirectionSet;
+use crate::session::{Session, SessionError};
 use crate::solver::factors::CHANNELS;
 use crate::solver::map::{MapOptions, MapWorkspace};
 use crate::solver::{Eta, PriorParams};
@@ -194,7 +194,7 @@ pub fn evaluate(
     let eta = trained.meta.session_eta.ok_or_else(|| SessionError::NotTrained { path: session.dir.clone() })?;
     let rendered_eta = trained.meta.rendered_eta().unwrap_or(eta);
     let grids = (0..n).map(|i| session.probe(i)).collect::<Result<Vec<_>, _>>()?;
-    let raw = super::eval::target_gram(session, n, 1)?;
+    let raw = crate::pipeline::eval::target_gram(session, n, 1)?;
     let region = session.manifest.region();
     let values = (region.w as usize * region.h as usize * CHANNELS) as f64;
     let set = DirectionSet::fibonacci(RENDER_DIRECTIONS);
@@ -218,7 +218,7 @@ pub fn evaluate(
                 c += r[j * n + j];
             }
             let err = if a > 0.0 { c - b * b / a } else { c };
-            super::eval::psnr_of(err.max(0.0) / values)
+            crate::pipeline::eval::psnr_of(err.max(0.0) / values)
         };
         let lambdas = |sols: &[crate::solver::MapSolution]| -> Vec<Vec<f64>> {
             sols.iter().zip(&priors).map(|(s, p)| s.lambda(p)).collect()
@@ -243,14 +243,14 @@ pub fn evaluate(
         let ball = calibrate::calibrate(&rest_grids, &view, &CalibOptions { preset: cal.ball.preset, ..*opts })
             .map_err(|source| KnownLightsError::Calibrate { held: j, source })?;
         let mut fold = SessionCalibration { ball, typed_light_misfit: None, typed_light_gain: None, ..cal.clone() };
-        let check = super::typed_light::check(session, &fold, &rest_grids);
+        let check = crate::pipeline::typed_light::check(session, &fold, &rest_grids);
         fold.typed_light_misfit = check.map(|c| c.misfit);
         fold.typed_light_gain = check.map(|c| c.gain);
         // As `relight --light` renders and solves it: at the fold's exposure and η, cut to where
         // the other captures' lights reached, `Σλ` the share kept.
         let (radiance, kept) = fold.ball.reached(&set, &set.disc_light(dirs[j], 0.0, [1.0; 3], fold.exposure()));
         let grid = relight::synthetic_grid(session, &fold, &set, &radiance, false);
-        let keep = super::calib::ball_rows(session, &fold);
+        let keep = crate::pipeline::calib::ball_rows(session, &fold);
         let light = relight::solve_at_power(&grid, kept, |unit| {
             relight::solve_on_ball(&priors, &trained.mask, &keep, unit, Some(rendered_eta), 0.0, rendered_eta)
         })?;

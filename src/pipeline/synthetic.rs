@@ -2,18 +2,18 @@
 //! the camera would have seen it through the session's crop, and their MAP solution on the
 //! ball's own cells with η by the discrepancy principle.
 
-use super::calib::SessionCalibration;
-use super::relight::{ProbeSource, RelightError, Trained};
-use super::Session;
 use crate::base::LinearImage;
+use crate::pipeline::calib::SessionCalibration;
+use crate::pipeline::relight::{ProbeSource, RelightError, Trained};
 use crate::probe::calibrate::RENDER_DIRECTIONS;
 use crate::probe::{self, ball, directions::DirectionSet, envmap};
+use crate::session::Session;
 use crate::solver::masked;
 use crate::solver::{ChannelPrior, MapSolution};
 
 /// MAP solutions for a synthetic probe fitted on the rows `keep` of the channel vectors, at
 /// `eta_relative` if given, else by the discrepancy principle at relative error `delta2`, never
-/// below `floor` (see [`super::relight::Trained::solve_synthetic`]); one η for all channels.
+/// below `floor` (see [`crate::pipeline::relight::Trained::solve_synthetic`]); one η for all channels.
 pub fn solve_on_ball(
     priors: &[ChannelPrior],
     mask: &[usize],
@@ -40,7 +40,7 @@ pub fn solve_on_ball(
 
 /// Solves a rendered probe whose light carries `power` of the captures' (1 for a rendered
 /// light or map; less for a typed light cut where no captured light reached,
-/// [`super::relight::light_cut`]) by `solve` at unit power, with its `Σλ = 1`, and scales the
+/// [`crate::pipeline::relight::light_cut`]) by `solve` at unit power, with its `Σλ = 1`, and scales the
 /// solution by `power`: `Σλ = power`, the object lit as much as the light that is left. A light
 /// cut to nothing leaves the object dark, where `Σλ = 1` alone would bring back the mean image.
 pub fn solve_at_power(

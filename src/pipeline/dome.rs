@@ -6,10 +6,10 @@
 //! camera): `z_i = 1 − (i + ½)(1 − z_min)/N`, `φ_i = i·π(3 − √5)`, equal areas per light, none at
 //! grazing angles that domes do not reach either.
 
-use super::relight::{self, EtaChoice, ProbeSource, RelightError, Trained};
-use super::{atomic, Session};
 use crate::base::Vec3;
 use crate::image_io;
+use crate::pipeline::relight::{self, EtaChoice, ProbeSource, RelightError, Trained};
+use crate::session::{atomic, Session};
 use std::path::{Path, PathBuf};
 
 /// Lowest light elevation of the dome, degrees above the object's plane.

@@ -1,8 +1,8 @@
 //! Solving a novel probe for its coefficients: η as the user chose it, and the sum rule.
 
-use super::relight::{Censored, ProbeSource, RelightError, Trained};
-use super::sum_rule::{self, SumChoice};
-use super::{Session, SessionError};
+use crate::pipeline::relight::{Censored, ProbeSource, RelightError, Trained};
+use crate::pipeline::sum_rule::{self, SumChoice};
+use crate::session::{Session, SessionError};
 use crate::solver::map::{MapOptions, SumRule};
 use crate::solver::{Eta, MapSolution};
 
@@ -11,7 +11,7 @@ use crate::solver::{Eta, MapSolution};
 pub enum EtaChoice {
     /// The session's η (chosen at train time): for probe photos the two-fold choice along the
     /// route ([`crate::solver::twofold`]), for rendered probes leave-one-out's
-    /// ([`super::factors::FactorMeta::rendered_eta`]). Over 16 lights and maps per scene,
+    /// ([`crate::session::factors::FactorMeta::rendered_eta`]). Over 16 lights and maps per scene,
     /// relit as `relight` writes them, leave-one-out's η beat the discrepancy rule (`auto`) by
     /// 0.3–1.2 dB on three snooker scenes and 1.1 dB on the gray ball; the discrepancy rule won
     /// by 2.4 dB on the chrome ball (docs/history.md).
@@ -62,7 +62,7 @@ pub struct Solved {
     /// Why the sum rule is what it is ([`sum_rule::explain`]).
     pub sum_by: String,
     /// Share of a typed light's power left out, coming from where no captured light reached
-    /// the ball ([`super::relight::light_cut`]); 0 for photos and maps.
+    /// the ball ([`crate::pipeline::relight::light_cut`]); 0 for photos and maps.
     pub cut: f64,
     /// How a photo's clipped values entered the solve ([`Trained::solve_photo`]).
     pub censored: Censored,
@@ -71,7 +71,7 @@ pub struct Solved {
 /// Solves a probe of `source` with the η `choice` gives and the sum rule of
 /// `trained.sum_choice`. Synthetic probes are solved on the ball's cells
 /// ([`Trained::solve_synthetic`]) with `Σλ = 1`: they are rendered at the captures' power (a
-/// typed light partly cut keeps `Σλ` = the share left, [`super::relight::light_cut`]).
+/// typed light partly cut keeps `Σλ` = the share left, [`crate::pipeline::relight::light_cut`]).
 pub fn solve_source(
     session: &Session,
     trained: &Trained,
@@ -86,7 +86,7 @@ pub fn solve_source(
     let untrained = || RelightError::Session(SessionError::NotTrained { path: session.dir.clone() });
     if synthetic {
         let floor = meta.rendered_eta().ok_or_else(untrained)?;
-        let cut = super::relight::light_cut(trained, source);
+        let cut = crate::pipeline::relight::light_cut(trained, source);
         let power = 1.0 - cut;
         let (solutions, eta_by) = match choice {
             EtaChoice::Given(v) => (trained.solve_synthetic(session, grid, Some(v), floor, power)?, "given"),

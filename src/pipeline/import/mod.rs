@@ -5,10 +5,10 @@
 //! name). The session is built in `SESSION.importing/` and renamed into place only when complete,
 //! so a failed import leaves nothing behind.
 
-use super::{CaptureMeta, Manifest, Session, SessionError, FORMAT_VERSION};
 use crate::base::{Rect, Transfer};
 use crate::image_io::{self, ImageIoError};
 use crate::probe::{self, ProbeError};
+use crate::session::{CaptureMeta, Manifest, Session, SessionError, FORMAT_VERSION};
 use crate::solver::MIN_CAPTURES;
 use std::path::{Path, PathBuf};
 
@@ -89,7 +89,7 @@ pub struct ImportOptions {
     /// The code at which the sensor clips, in the files' own units (`--white`): a 12-bit sensor
     /// written into 16-bit files clips at 65520 or 4095, not 65535. Samples at or above it are
     /// stored at the frame's largest code, which training marks as clipped
-    /// ([`super::clip_map`]), and every sample is scaled by the same factor (relighting is
+    /// ([`crate::session::clip_map`]), and every sample is scaled by the same factor (relighting is
     /// linear, so the scale cancels). `None`: the shifted sensor white the frames give strong
     /// evidence of ([`white`]), else the format's largest code.
     pub white: Option<u32>,

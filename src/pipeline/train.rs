@@ -2,16 +2,16 @@
 //! and `Ī` band by band over the frames (see [`crate::solver::factors`]). Memory is bounded by the
 //! band: `rows × width × 3 × (n + k + 1) × 4` bytes plus the prior, whatever the frame count or size.
 
-use super::calib::{self, CalibrateError, SessionCalibration};
-use super::clip_eta;
-use super::clip_map::{self, ClipWriter};
-use super::factors::{FactorMeta, FactorWriter};
-use super::fold_eta::{self, FoldEtaError};
-use super::sum_rule;
-use super::{Session, SessionError};
 use crate::base::bands;
+use crate::pipeline::calib::{self, CalibrateError, SessionCalibration};
+use crate::pipeline::clip_eta;
+use crate::pipeline::fold_eta::{self, FoldEtaError};
+use crate::pipeline::sum_rule;
 use crate::probe::calibrate::CalibOptions;
 use crate::probe::mask_indices;
+use crate::session::clip_map::{self, ClipWriter};
+use crate::session::factors::{FactorMeta, FactorWriter};
+use crate::session::{Session, SessionError};
 use crate::solver::factors::{b_len, FactorBasis, CHANNELS};
 use crate::solver::twofold::Route;
 use crate::solver::{loo, ChannelPrior, PcaMethod, PriorParams, PriorWorkspace, SolverError, MIN_CAPTURES};
@@ -176,7 +176,7 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
     // Rank and η by leave-one-out, from the target Gram over a strided subset of the pixels,
     // before the factor pass (which writes `B` at the chosen rank).
     let t2 = Instant::now();
-    let raw = super::eval::strided_gram(session, n, opts.eta_pixels)?;
+    let raw = crate::pipeline::eval::strided_gram(session, n, opts.eta_pixels)?;
     let (priors, rank_curve, loo_eta) = match opts.rank {
         Rank::Fixed(_) => {
             let eta = loo::session_eta(&priors, &raw);

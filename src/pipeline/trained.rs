@@ -2,15 +2,15 @@
 //! probe calibration, and how a probe is solved on them (a photo on every cell, a rendered
 //! probe on the ball's own cells).
 
-use super::calib::{self, SessionCalibration};
-use super::clip_eta::ClipEta;
-use super::clip_relight::ClipMode;
-use super::factors::{self, FactorMeta};
-use super::relight::RelightError;
-use super::sum_rule::SumChoice;
-use super::synthetic::{solve_at_power, solve_on_ball};
-use super::{Session, SessionError};
+use crate::pipeline::calib::{self, SessionCalibration};
+use crate::pipeline::clip_eta::ClipEta;
+use crate::pipeline::clip_relight::ClipMode;
+use crate::pipeline::relight::RelightError;
+use crate::pipeline::sum_rule::SumChoice;
+use crate::pipeline::synthetic::{solve_at_power, solve_on_ball};
 use crate::probe;
+use crate::session::factors::{self, FactorMeta};
+use crate::session::{Session, SessionError};
 use crate::solver::bounded;
 use crate::solver::factors::CHANNELS;
 use crate::solver::map::{self, MapOptions, MapWorkspace};
@@ -27,7 +27,7 @@ pub struct Trained {
     /// --no-clip-aware` is [`ClipMode::Off`]). Without a clip map every mode relights them
     /// through the factors.
     pub clip_mode: ClipMode,
-    /// Whether a probe photo keeps `Σλ = 1` ([`super::sum_rule`]).
+    /// Whether a probe photo keeps `Σλ = 1` ([`crate::pipeline::sum_rule`]).
     pub sum_choice: SumChoice,
     /// The η the clip-aware pass predicts clipped values at ([`ClipEta`]).
     pub clip_eta_choice: ClipEta,

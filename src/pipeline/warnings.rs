@@ -3,11 +3,11 @@
 //! probe photo whose highlight the camera clipped.
 
 /// Above this share of a probe outside the captured span
-/// ([`Trained::outside_span`](super::relight::Trained::outside_span)) relighting warns that the
+/// ([`Trained::outside_span`](crate::pipeline::relight::Trained::outside_span)) relighting warns that the
 /// light was never captured.
 pub const OUTSIDE_SPAN_WARNING: f64 = 0.5;
 
-/// Above this share of a typed light left out ([`light_cut`](super::relight::light_cut))
+/// Above this share of a typed light left out ([`light_cut`](crate::pipeline::relight::light_cut))
 /// relighting says so.
 pub const LIGHT_CUT_WARNING: f64 = 0.1;
 
@@ -32,7 +32,7 @@ pub fn probe_warning(outside: f64, cut: f64) -> Option<String> {
 pub const CLIPPED_PROBE_WARNING: usize = 4;
 
 /// The cells of a probe grid (64 × 64, interleaved RGB) with a channel at or above `level`
-/// ([`ProbeSource::clip_level`](super::relight::ProbeSource::clip_level)): where the camera
+/// ([`ProbeSource::clip_level`](crate::pipeline::relight::ProbeSource::clip_level)): where the camera
 /// recorded white, a lower bound of the light and not the light.
 pub fn clipped_cells(grid: &[f32], level: f32) -> usize {
     grid.chunks_exact(3).filter(|c| c.iter().any(|&v| v >= level)).count()

@@ -1,21 +1,21 @@
 //! Relighting a trained session for a novel probe, streaming the factors band by band.
 
-pub use super::clip_eta::ClipEta;
-use super::clip_map::ClipDamaged;
-pub use super::clip_relight::{ClipMode, ClipRelight, ClipStats};
-use super::factors;
-pub use super::solve::{solve_source, EtaChoice, Solved};
-use super::synthetic::typed_light;
-pub use super::synthetic::{envmap_grid, light_cut, solve_at_power, solve_on_ball, synthetic_grid};
-pub use super::trained::{Censored, Trained};
-pub use super::warnings::{
+use crate::base::LinearImage;
+use crate::image_io::{self, ImageIoError};
+pub use crate::pipeline::clip_eta::ClipEta;
+pub use crate::pipeline::clip_relight::{ClipMode, ClipRelight, ClipStats};
+pub use crate::pipeline::solve::{solve_source, EtaChoice, Solved};
+use crate::pipeline::synthetic::typed_light;
+pub use crate::pipeline::synthetic::{envmap_grid, light_cut, solve_at_power, solve_on_ball, synthetic_grid};
+pub use crate::pipeline::trained::{Censored, Trained};
+pub use crate::pipeline::warnings::{
     clipped_cells, clipped_warning, probe_warning, span_warning, CLIPPED_PROBE_WARNING, LIGHT_CUT_WARNING,
     OUTSIDE_SPAN_WARNING,
 };
-use super::{Session, SessionError};
-use crate::base::LinearImage;
-use crate::image_io::{self, ImageIoError};
 use crate::probe::{self, ProbeError};
+use crate::session::clip_map::ClipDamaged;
+use crate::session::factors;
+use crate::session::{Session, SessionError};
 use crate::solver::factors::{FactorBasis, Relighter, CHANNELS};
 use crate::solver::map::SumRule;
 use crate::solver::{MapSolution, SolverError};
@@ -256,7 +256,7 @@ pub fn write_probe(out: &Path, grid: &[f32]) -> Result<PathBuf, RelightError> {
 pub struct Streamed {
     /// The i16 error bound of the factors' pixels, per channel.
     pub error_bound: [f64; CHANNELS],
-    /// The clip-aware pass ([`super::clip_relight`]), when it ran.
+    /// The clip-aware pass ([`crate::pipeline::clip_relight`]), when it ran.
     pub clip: Option<ClipStats>,
 }
 
@@ -354,8 +354,8 @@ pub fn relight_to_file(
     let wr = |p: &Path, e: std::io::Error| RelightError::Write { path: p.to_owned(), source: e };
     let mut full = (!is_png).then(|| LinearImage::new(region.w, region.h));
     let mut streamed = Streamed { error_bound: [0.0; CHANNELS], clip: None };
-    let out_tmp = super::atomic::temp_keeping_extension(out);
-    let prev_tmp = super::atomic::temp_keeping_extension(&preview);
+    let out_tmp = crate::session::atomic::temp_keeping_extension(out);
+    let prev_tmp = crate::session::atomic::temp_keeping_extension(&preview);
     let result = (|| -> Result<(), RelightError> {
         let mut main =
             if is_png { Some(png_stream(&out_tmp, out, region.w, region.h, png::BitDepth::Sixteen)?) } else { None };
@@ -385,8 +385,8 @@ pub fn relight_to_file(
                 other => RelightError::Image(other),
             })?;
         }
-        super::atomic::publish(&out_tmp, out).map_err(|e| wr(out, e))?;
-        super::atomic::publish(&prev_tmp, &preview).map_err(|e| wr(&preview, e))?;
+        crate::session::atomic::publish(&out_tmp, out).map_err(|e| wr(out, e))?;
+        crate::session::atomic::publish(&prev_tmp, &preview).map_err(|e| wr(&preview, e))?;
         Ok(())
     })();
     if result.is_err() {
@@ -425,6 +425,6 @@ pub fn write_coefficients(
     for (i, rec) in session.captures.iter().enumerate().take(trained.meta.n) {
         text.push_str(&format!("{i},{},{:.9e},{:.9e},{:.9e}\n", rec.seq, lambdas[0][i], lambdas[1][i], lambdas[2][i]));
     }
-    super::atomic::write_bytes(path, text.as_bytes())
+    crate::session::atomic::write_bytes(path, text.as_bytes())
         .map_err(|e| RelightError::Write { path: path.to_owned(), source: e })
 }

@@ -1,8 +1,8 @@
 //! The η of the clip-aware pass's predictions, chosen at train time from the clip map by
 //! censored leave-group-out ([`crate::solver::censored`]), and how `relight` picks it.
 
-use super::clip_map::{ClipMeta, ClipReader};
-use super::SessionError;
+use crate::session::clip_map::{ClipMeta, ClipReader};
+use crate::session::SessionError;
 use crate::solver::censored::{self, CensoredSample, ShortfallPoint};
 use crate::solver::factors::CHANNELS;
 use crate::solver::ChannelPrior;
