@@ -14,7 +14,7 @@
 //! * a JPEG whose entropy-coded data ends before its end-of-image marker is truncated (the
 //!   decoder would fill the missing rows with grey), an error naming the file.
 
-use crate::base::transfer::{srgb8_table, srgb_encode, Transfer};
+use crate::base::transfer::{srgb8_table, srgb_encode8, Transfer};
 use crate::base::LinearImage;
 use std::path::{Path, PathBuf};
 
@@ -294,7 +294,7 @@ pub fn save_linear(path: &Path, img: &LinearImage) -> Result<(), ImageIoError> {
             buf.save(path).map_err(write_err)
         }
         Some("jpg" | "jpeg") => {
-            let raw: Vec<u8> = img.data.iter().map(|&x| (srgb_encode(x) * 255.0).round() as u8).collect();
+            let raw: Vec<u8> = img.data.iter().map(|&x| srgb_encode8(x)).collect();
             let buf = image::RgbImage::from_raw(img.width, img.height, raw).expect("buffer length matches dimensions");
             buf.save(path).map_err(write_err)
         }
@@ -304,7 +304,7 @@ pub fn save_linear(path: &Path, img: &LinearImage) -> Result<(), ImageIoError> {
 
 /// Writes an 8-bit sRGB preview PNG, after scaling linear values by `exposure`.
 pub fn save_preview(path: &Path, img: &LinearImage, exposure: f32) -> Result<(), ImageIoError> {
-    let raw: Vec<u8> = img.data.iter().map(|&x| (srgb_encode(x * exposure) * 255.0).round() as u8).collect();
+    let raw: Vec<u8> = img.data.iter().map(|&x| srgb_encode8(x * exposure)).collect();
     let buf = image::RgbImage::from_raw(img.width, img.height, raw).expect("buffer length matches dimensions");
     buf.save(path).map_err(|source| ImageIoError::Write { path: path.to_owned(), source })
 }

@@ -10,6 +10,15 @@ mod image;
 mod rect;
 pub mod transfer;
 
+/// `count` indices of `0..n` spread evenly from the first to the last (all of them when
+/// `n ≤ count`): the frames a pass samples of a sweep.
+pub fn evenly(n: usize, count: usize) -> Vec<usize> {
+    if n <= count {
+        return (0..n).collect();
+    }
+    (0..count).map(|i| i * (n - 1) / (count - 1).max(1)).collect()
+}
+
 pub use image::LinearImage;
 pub use rect::{BadRect, BadSquare, Rect};
 pub use transfer::Transfer;

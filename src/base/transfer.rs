@@ -43,6 +43,12 @@ pub fn srgb_encode(l: f32) -> f32 {
     }
 }
 
+/// A linear value as an 8-bit sRGB code (clamped to [0, 1] first): what previews and pictures
+/// people look at store.
+pub fn srgb_encode8(l: f32) -> u8 {
+    (srgb_encode(l) * 255.0).round() as u8
+}
+
 /// Decoding table for 8-bit sRGB.
 pub fn srgb8_table() -> [f32; 256] {
     let mut t = [0.0; 256];

@@ -7,7 +7,7 @@
 //! a lossless code cannot remove, so its level sets the coded size; a real frame's figures
 //! differ with its scene and gain.
 
-use crate::base::transfer::{srgb8_table, srgb_encode};
+use crate::base::transfer::{srgb8_table, srgb_encode8};
 use crate::base::Rect;
 use crate::camera::decode::{self, RawPacking};
 use crate::camera::sensor_profile::{Cfa, SensorProfile};
@@ -147,7 +147,7 @@ pub fn run(dir: &Path, width: u32, height: u32, mut emit: impl FnMut(&str, Strin
     // it at 16 bits as every RGB frame was before.
     let table = srgb8_table();
     let mut rgb8 = raw.demosaic();
-    rgb8.data.iter_mut().for_each(|v| *v = table[(srgb_encode(*v) * 255.0).round() as usize]);
+    rgb8.data.iter_mut().for_each(|v| *v = table[usize::from(srgb_encode8(*v))]);
     let encode_rgb = |img: &crate::base::LinearImage| {
         let mut bytes = Vec::new();
         packed_frame::write(&mut bytes, &Source::Rgb(img), &[full]).map(|_| bytes)

@@ -1,6 +1,8 @@
 //! What each subcommand does.
 
-use super::args::{parse_light, Command};
+use super::args::{
+    parse_light, Command, DemoArgs, EvalArgs, ExportArgs, ImportArgs, RelightArgs, SweepArgs, SynthArgs, TrainArgs,
+};
 use super::CliResult;
 use probelight::base::Rect;
 use probelight::demo::{self, DemoOptions};
@@ -16,68 +18,7 @@ use probelight::synth::{self, SynthOptions};
 
 pub fn dispatch(cmd: Command) -> CliResult {
     match cmd {
-        Command::Import { dir, probe_box, probe_dir, session, target_box, transfer, white } => {
-            let hints = probelight::camera::replay::hints(&dir);
-            let recorded = hints.probe_box.zip(hints.target_box);
-            let probe_box = match probe_box.as_deref() {
-                None => None,
-                Some("auto") => Some(None),
-                Some(text) => Some(Some(Rect::parse_square(text)?)),
-            };
-            let (probe, target_box) = match (probe_box, probe_dir, recorded) {
-                (b, Some(d), _) => (ProbeLocation::Separate { dir: d, probe_box: b.flatten() }, target_box),
-                (Some(Some(b)), None, _) => (ProbeLocation::InFrame(b), target_box),
-                (Some(None), None, _) => (ProbeLocation::FindInFrames, target_box),
-                (None, None, Some((recorded_probe, recorded_target))) => {
-                    let target = target_box.unwrap_or(recorded_target);
-                    println!(
-                        "using the boxes recorded with {}: --probe-box {recorded_probe} --target-box {target}",
-                        dir.display()
-                    );
-                    (ProbeLocation::InFrame(recorded_probe), Some(target))
-                }
-                (None, None, None) => return Err(
-                    "give --probe-box X,Y,SIZE (where the ball is in the frames), --probe-box auto or --probe-dir DIR"
-                        .into(),
-                ),
-            };
-            let finding = probe == ProbeLocation::FindInFrames;
-            let bar = progress_bar("import");
-            let imported = import::import(
-                &dir,
-                &session,
-                &ImportOptions { probe, target_box, transfer, focal_px: hints.focal_px, white },
-                advance(&bar),
-            )?;
-            bar.finish_and_clear();
-            let s = imported.session;
-            println!(
-                "imported {} captures of {}x{} into {}",
-                s.captures.len(),
-                s.manifest.width,
-                s.manifest.height,
-                session.display()
-            );
-            if let (true, Some(bx)) = (finding, s.manifest.probe_box) {
-                println!("found the ball at {bx} (X,Y,W,H; correct it with --probe-box X,Y,SIZE if it is off)");
-            }
-            if let Some(w) = imported.white {
-                println!(
-                    "white: code {}, where a {}-bit sensor written into 16-bit files clips (the largest code of {} of {} frames sampled, piled up in each); what sits there is relit as clipped (--white 65535 keeps the files' own)",
-                    w.code, w.bits, w.piled, w.sampled
-                );
-            }
-            if let Some(p) = imported.plateau {
-                println!(
-                    "note: {} samples of {} sit at code {}, its largest, below the format's 65535; if the sensor clips there, import again with --white {} so those pixels are relit as clipped",
-                    p.samples,
-                    p.frame.display(),
-                    p.code,
-                    p.code
-                );
-            }
-            Ok(())
-        }
+        Command::Import(args) => import_dir(args),
         Command::Calibrate { session, ball, directions } => {
             let s = Session::open_read_only(&session)?;
             let opts = CalibOptions { preset: ball, directions, ..CalibOptions::default() };
@@ -86,219 +27,11 @@ pub fn dispatch(cmd: Command) -> CliResult {
             println!("(retrain with `probelight train` so the prior uses the refined probe crop)");
             Ok(())
         }
-        Command::Export { session, lp, images, dome, out } => {
-            let s = Session::open_read_only(&session)?;
-            if let Some(lp) = lp {
-                let cal = calib::load(&s)?.ok_or_else(|| {
-                    format!("{} has no calibration: run `probelight calibrate` first", session.display())
-                })?;
-                let bar = progress_bar("captures");
-                let e = probelight::pipeline::rti::export(&s, &cal, &lp, images, advance(&bar))?;
-                bar.finish_and_clear();
-                println!(
-                    "wrote {} and {} images beside it (directions in camera space: x right, y up, z towards the camera)",
-                    e.lp.display(),
-                    e.images.len()
-                );
-            }
-            if let (Some(n), Some(out)) = (dome, out) {
-                let trained = Trained::load(&s)?;
-                let bar = progress_bar("dome");
-                let d = probelight::pipeline::dome::export(&s, &trained, n as usize, &out, advance(&bar))?;
-                bar.finish_and_clear();
-                println!(
-                    "wrote {} images and {} (directions in camera space: x right, y up, z towards the camera)",
-                    d.images.len(),
-                    d.lp.display()
-                );
-                if let Some(w) = relight::span_warning(d.worst_outside) {
-                    eprintln!("warning: the lowest dome lights: {w}");
-                }
-                if d.cut > 0 {
-                    eprintln!(
-                        "warning: {} of the {} dome lights come mostly from where no captured light reached the ball (below the table or where the sweep never went); their images show the object dark",
-                        d.cut,
-                        d.images.len()
-                    );
-                }
-            }
-            Ok(())
-        }
+        Command::Export(args) => export(args),
         Command::View { session, listen } => super::web::view(&session, &listen),
-        Command::Train { session, rank, ball, directions } => {
-            let s = Session::open_read_only(&session)?;
-            let calibration = CalibOptions { preset: ball, directions, ..CalibOptions::default() };
-            let report = train::train(&s, &TrainOptions { rank, calibration, ..TrainOptions::default() })?;
-            print_calibration(&report.calibration);
-            let m = &report.meta;
-            if m.rank_curve.is_empty() {
-                println!(
-                    "η = {:.2e} σ₁² by leave-one-out over the captures ({:.2} s)",
-                    report.loo_eta, report.eta_seconds
-                );
-            } else {
-                let best = m.rank_curve.iter().map(|p| p.loo).fold(f64::INFINITY, f64::min);
-                let curve: Vec<String> = m
-                    .rank_curve
-                    .iter()
-                    .map(|p| format!("{}: {:+.2} dB", p.rank, 10.0 * (best / p.loo).log10()))
-                    .collect();
-                println!(
-                    "rank {} and η = {:.2e} σ₁² chosen by leave-one-out over the captures (ranks up to {}; error against the best rank: {}; {:.2} s)",
-                    m.k,
-                    report.loo_eta,
-                    report.rank_cap,
-                    curve.join(", "),
-                    report.eta_seconds
-                );
-            }
-            println!(
-                "trained {} captures: rank {} (per channel {:?}, variance kept {}), prior {:.1} ms, factors {:.2} s ({} rows a band)",
-                m.n,
-                m.k,
-                m.ranks,
-                m.energy.iter().map(|e| format!("{:.4}", e)).collect::<Vec<_>>().join("/"),
-                report.prior_seconds * 1e3,
-                report.factor_seconds,
-                report.band_rows
-            );
-            if let Some(eta) = m.clip_eta {
-                let clip = m.clip.map(|c| c.fraction() * 100.0).unwrap_or(0.0);
-                println!(
-                    "clipped values ({clip:.1} % of pixels clip in some capture) predicted at η = {eta:.2e} σ₁² (least shortfall below the clipped values, {:.2} s)",
-                    report.clip_eta_seconds
-                );
-            }
-            if let Some(best) = twofold::choose(&m.eta_curve).map(|p| p.psnr) {
-                println!(
-                    "session η = {:.2e} σ₁² for `relight`, by two-fold cross-validation along its route (each half of the captures relit from the other: mean PSNR {best:.2} dB; leave-one-out's η {:.2e} scores {:.2} dB; {:.2} s)",
-                    report.session_eta,
-                    report.loo_eta,
-                    twofold::psnr_near(&m.eta_curve, report.loo_eta).unwrap_or(f64::NAN),
-                    report.fold_seconds
-                );
-            } else {
-                let why = match &report.eta_by {
-                    SessionEtaBy::HalvesUnusable(e) => {
-                        format!("two-fold cross-validation could not learn a half's prior: {e}")
-                    }
-                    _ => "too few captures to split".to_owned(),
-                };
-                println!("session η = {:.2e} σ₁² for `relight` (leave-one-out: {why})", report.session_eta);
-            }
-            Ok(())
-        }
-        Command::Relight {
-            session,
-            probe_photo,
-            exposures,
-            probe_image,
-            light,
-            envmap,
-            yaw,
-            eta,
-            second_pass,
-            out,
-            coefficients,
-            clip_aware,
-            no_clip_aware,
-            clip_eta,
-            sum,
-        } => {
-            let source = if !probe_photo.is_empty() {
-                ProbeSource::photos(probe_photo, exposures)?
-            } else if let Some(p) = probe_image {
-                ProbeSource::Image(p)
-            } else if let Some(l) = light {
-                let (direction, spread_deg) = parse_light(&l)?;
-                ProbeSource::Light { direction, spread_deg }
-            } else if let Some(p) = envmap {
-                if probelight::image_io::is_eight_bit_file(&p) {
-                    eprintln!(
-                        "warning: {} is an 8-bit picture, not radiance: its bright parts (the sun, lamps) are clipped, so the light it gives is flat",
-                        p.display()
-                    );
-                }
-                ProbeSource::Envmap { path: p, yaw: yaw.unwrap_or(0.0).to_radians() }
-            } else {
-                return Err("give one of --probe-photo, --probe-image, --light or --envmap".into());
-            };
-            let s = Session::open_read_only(&session)?;
-            let mut trained = Trained::load(&s)?;
-            trained.clip_mode = if no_clip_aware { relight::ClipMode::Off } else { clip_aware };
-            trained.clip_eta_choice = clip_eta;
-            trained.sum_choice = sum;
-            let choice = eta;
-            if let Some(p) = second_pass {
-                if !(p.is_finite() && p > 0.0) {
-                    return Err(format!("--second-pass must be a finite factor > 0, got {p}").into());
-                }
-            }
-            let grid = relight::probe_grid(&s, &trained, &source)?;
-            let relit = relight::relight_grid(&s, &trained, &source, &grid, choice, second_pass, &out)?;
-            if let Some(csv) = coefficients {
-                relight::write_coefficients(&csv, &s, &trained, &relit.solutions)?;
-            }
-            println!(
-                "wrote {}, {} and the probe used, {} (η/σ₁² per channel {} by {}, storage error ≤ {:.1e})",
-                relit.written.image.display(),
-                relit.written.preview.display(),
-                relit.probe.display(),
-                relit.etas(),
-                relit.eta_by,
-                relit.written.error_bound.iter().cloned().fold(0.0, f64::max)
-            );
-            if relit.sum == probelight::solver::SumRule::Free || sum != Default::default() {
-                let sums: Vec<String> =
-                    relit.solutions.iter().map(|s| format!("{:.3}", s.mean_weight + s.c_sum)).collect();
-                println!("{} (Σλ per channel {})", relit.sum_by, sums.join("/"));
-            }
-            if let Some(c) = relit.written.clip {
-                println!(
-                    "{} pixels that clipped in some captures relit without them ({} restricted solves at η = {:.2e} σ₁²{})",
-                    c.pixels,
-                    c.solves,
-                    c.eta_relative,
-                    if c.none_left > 0 { format!(", {} clipped in every capture", c.none_left) } else { String::new() }
-                );
-            }
-            if relit.censored.bounds > 0 {
-                println!(
-                    "{} probe values at the clip taken as lower bounds of the light; the fit puts {} of them above it",
-                    relit.censored.bounds, relit.censored.raised
-                );
-            }
-            if let Some(w) = relit.warning() {
-                eprintln!("warning: {w}");
-            }
-            Ok(())
-        }
-        Command::Sweep {
-            board,
-            session,
-            camera,
-            probe_box,
-            target_box,
-            captures,
-            realtime,
-            allow_unlocked_exposure,
-        } => {
-            let probe_box = match probe_box.as_deref() {
-                None => super::sweep::BoxChoice::Default,
-                Some("auto") => super::sweep::BoxChoice::Auto,
-                Some(text) => super::sweep::BoxChoice::Given(Rect::parse_square(text)?),
-            };
-            super::sweep::run(super::sweep::SweepArgs {
-                board,
-                session,
-                camera,
-                probe_box,
-                target_box,
-                captures,
-                realtime,
-                allow_unlocked_exposure,
-            })
-        }
+        Command::Train(args) => train_cmd(args),
+        Command::Relight(args) => relight_cmd(args),
+        Command::Sweep(args) => sweep_cmd(args),
         Command::Board { board } => super::board::show(&board),
         Command::Serve { board, console, sessions, camera, listen } => serve(&board, console, sessions, camera, listen),
         Command::Bench { store, clip: true, .. } => super::bench::clip(&store.unwrap_or_else(std::env::temp_dir)),
@@ -315,83 +48,369 @@ pub fn dispatch(cmd: Command) -> CliResult {
         Command::BenchPhase { phase, dir, captures, width, height, raw } => {
             super::bench::phase(&phase, &dir, captures, width, height, raw)
         }
-        Command::Synth { scene, captures, out, seed, width, height, bayer, ball, rig, extra_truth } => {
-            let bar = progress_bar("render");
-            let opts = SynthOptions { scene, captures, width, height, seed, bayer, ball, rig, extra_truth };
-            let o = synth::synthesize(&opts, &out, advance(&bar))?;
-            bar.finish_and_clear();
+        Command::Synth(args) => synth_cmd(args),
+        Command::Eval(args) => evaluate(args),
+        Command::Demo(args) => demo_cmd(args),
+    }
+}
+
+/// `probelight demo`.
+fn demo_cmd(args: DemoArgs) -> CliResult {
+    let DemoArgs { out, captures } = args;
+    let t0 = std::time::Instant::now();
+    let bar = progress_bar("demo");
+    let opts = DemoOptions { out: out.clone(), captures, scene: "still-life".into(), width: 400, height: 300 };
+    // Each stage from its announcement to the next (a "trained …" line reports, it starts
+    // nothing).
+    let mut stages: Vec<(String, f64)> = Vec::new();
+    let result = demo::run(
+        &opts,
+        |step| {
+            if !step.starts_with("trained ") {
+                stages.push((step.to_owned(), t0.elapsed().as_secs_f64()));
+            }
+            let line = format!("[{:6.1} s] {step}", t0.elapsed().as_secs_f64());
+            // A hidden bar (output not a terminal) drops println: say it on stderr then.
+            if bar.is_hidden() {
+                eprintln!("{line}");
+            } else {
+                bar.println(line);
+            }
+        },
+        advance(&bar),
+    )?;
+    bar.finish_and_clear();
+    print!("{}", demo::format_report(&result.report));
+    println!("\nrelit images: {}", out.join("relit").display());
+    println!("contact sheet: {}", result.contact_sheet.display());
+    println!("fidelity table: {}", result.table.display());
+    let end = t0.elapsed().as_secs_f64();
+    let took: Vec<String> = stages
+        .iter()
+        .enumerate()
+        .map(|(i, (name, start))| {
+            let next = stages.get(i + 1).map_or(end, |s| s.1);
+            format!("{:.1} s {}", next - start, name.split(&[' ', ','][..]).next().unwrap_or(name))
+        })
+        .collect();
+    println!("done in {end:.1} s ({})", took.join(", "));
+    Ok(())
+}
+
+/// `probelight synth`.
+fn synth_cmd(args: SynthArgs) -> CliResult {
+    let SynthArgs { scene, captures, out, seed, width, height, bayer, ball, rig, extra_truth } = args;
+    let bar = progress_bar("render");
+    let opts = SynthOptions { scene, captures, width, height, seed, bayer, ball, rig, extra_truth };
+    let o = synth::synthesize(&opts, &out, advance(&bar))?;
+    bar.finish_and_clear();
+    println!(
+        "wrote {} frames and {} truth lights to {}; import with --probe-box {} --target-box {}",
+        o.info.captures,
+        o.truth.len(),
+        out.display(),
+        o.info.probe_box,
+        o.info.target_box
+    );
+    Ok(())
+}
+
+/// `probelight import`.
+fn import_dir(args: ImportArgs) -> CliResult {
+    let ImportArgs { dir, probe_box, probe_dir, session, target_box, transfer, white } = args;
+    let hints = probelight::camera::replay::hints(&dir);
+    let recorded = hints.probe_box.zip(hints.target_box);
+    let probe_box = match probe_box.as_deref() {
+        None => None,
+        Some("auto") => Some(None),
+        Some(text) => Some(Some(Rect::parse_square(text)?)),
+    };
+    let (probe, target_box) = match (probe_box, probe_dir, recorded) {
+        (b, Some(d), _) => (ProbeLocation::Separate { dir: d, probe_box: b.flatten() }, target_box),
+        (Some(Some(b)), None, _) => (ProbeLocation::InFrame(b), target_box),
+        (Some(None), None, _) => (ProbeLocation::FindInFrames, target_box),
+        (None, None, Some((recorded_probe, recorded_target))) => {
+            let target = target_box.unwrap_or(recorded_target);
             println!(
-                "wrote {} frames and {} truth lights to {}; import with --probe-box {} --target-box {}",
-                o.info.captures,
-                o.truth.len(),
-                out.display(),
-                o.info.probe_box,
-                o.info.target_box
+                "using the boxes recorded with {}: --probe-box {recorded_probe} --target-box {target}",
+                dir.display()
             );
-            Ok(())
+            (ProbeLocation::InFrame(recorded_probe), Some(target))
         }
-        Command::Eval { session, eta, lp } => {
-            let s = Session::open_read_only(&session)?;
-            let trained = Trained::load(&s)?;
-            if let Some(path) = lp {
-                let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-                let lights = known_lights::parse_lp(&text, &path)?;
-                let dirs = known_lights::directions_for(&s, &lights, &path)?;
-                let report = known_lights::evaluate(&s, &trained, &dirs, &CalibOptions::default())?;
-                print!("{}", report.table());
-                println!("(PSNR over the relit region after one best gain; each route sees only the other captures)");
-                return Ok(());
-            }
-            let report = eval::evaluate(&s, &trained, eta)?;
-            print!("{}", demo::format_report(&report));
-            // Training chose the session's η; a given one replaces it.
-            if let eval::LooEta::Given(given) = eta {
-                eval::record_session_eta(&s, given)?;
-                println!("\nrecorded η = {given:.2e} for `relight --eta session`");
-            }
-            Ok(())
+        (None, None, None) => {
+            return Err(
+                "give --probe-box X,Y,SIZE (where the ball is in the frames), --probe-box auto or --probe-dir DIR"
+                    .into(),
+            )
         }
-        Command::Demo { out, captures } => {
-            let t0 = std::time::Instant::now();
-            let bar = progress_bar("demo");
-            let opts = DemoOptions { out: out.clone(), captures, scene: "still-life".into(), width: 400, height: 300 };
-            // Each stage from its announcement to the next (a "trained …" line reports, it starts
-            // nothing).
-            let mut stages: Vec<(String, f64)> = Vec::new();
-            let result = demo::run(
-                &opts,
-                |step| {
-                    if !step.starts_with("trained ") {
-                        stages.push((step.to_owned(), t0.elapsed().as_secs_f64()));
-                    }
-                    let line = format!("[{:6.1} s] {step}", t0.elapsed().as_secs_f64());
-                    // A hidden bar (output not a terminal) drops println: say it on stderr then.
-                    if bar.is_hidden() {
-                        eprintln!("{line}");
-                    } else {
-                        bar.println(line);
-                    }
-                },
-                advance(&bar),
-            )?;
-            bar.finish_and_clear();
-            print!("{}", demo::format_report(&result.report));
-            println!("\nrelit images: {}", out.join("relit").display());
-            println!("contact sheet: {}", result.contact_sheet.display());
-            println!("fidelity table: {}", result.table.display());
-            let end = t0.elapsed().as_secs_f64();
-            let took: Vec<String> = stages
-                .iter()
-                .enumerate()
-                .map(|(i, (name, start))| {
-                    let next = stages.get(i + 1).map_or(end, |s| s.1);
-                    format!("{:.1} s {}", next - start, name.split(&[' ', ','][..]).next().unwrap_or(name))
-                })
-                .collect();
-            println!("done in {end:.1} s ({})", took.join(", "));
-            Ok(())
+    };
+    let finding = probe == ProbeLocation::FindInFrames;
+    let bar = progress_bar("import");
+    let imported = import::import(
+        &dir,
+        &session,
+        &ImportOptions { probe, target_box, transfer, focal_px: hints.focal_px, white },
+        advance(&bar),
+    )?;
+    bar.finish_and_clear();
+    let s = imported.session;
+    println!(
+        "imported {} captures of {}x{} into {}",
+        s.captures.len(),
+        s.manifest.width,
+        s.manifest.height,
+        session.display()
+    );
+    if let (true, Some(bx)) = (finding, s.manifest.probe_box) {
+        println!("found the ball at {bx} (X,Y,W,H; correct it with --probe-box X,Y,SIZE if it is off)");
+    }
+    if let Some(w) = imported.white {
+        println!(
+            "white: code {}, where a {}-bit sensor written into 16-bit files clips (the largest code of {} of {} frames sampled, piled up in each); what sits there is relit as clipped (--white 65535 keeps the files' own)",
+            w.code, w.bits, w.piled, w.sampled
+        );
+    }
+    if let Some(p) = imported.plateau {
+        println!(
+            "note: {} samples of {} sit at code {}, its largest, below the format's 65535; if the sensor clips there, import again with --white {} so those pixels are relit as clipped",
+            p.samples,
+            p.frame.display(),
+            p.code,
+            p.code
+        );
+    }
+    Ok(())
+}
+
+/// `probelight train`.
+fn train_cmd(args: TrainArgs) -> CliResult {
+    let TrainArgs { session, rank, ball, directions } = args;
+    let s = Session::open_read_only(&session)?;
+    let calibration = CalibOptions { preset: ball, directions, ..CalibOptions::default() };
+    let report = train::train(&s, &TrainOptions { rank, calibration, ..TrainOptions::default() })?;
+    print_calibration(&report.calibration);
+    let m = &report.meta;
+    if m.rank_curve.is_empty() {
+        println!("η = {:.2e} σ₁² by leave-one-out over the captures ({:.2} s)", report.loo_eta, report.eta_seconds);
+    } else {
+        let best = m.rank_curve.iter().map(|p| p.loo).fold(f64::INFINITY, f64::min);
+        let curve: Vec<String> =
+            m.rank_curve.iter().map(|p| format!("{}: {:+.2} dB", p.rank, 10.0 * (best / p.loo).log10())).collect();
+        println!(
+            "rank {} and η = {:.2e} σ₁² chosen by leave-one-out over the captures (ranks up to {}; error against the best rank: {}; {:.2} s)",
+            m.k,
+            report.loo_eta,
+            report.rank_cap,
+            curve.join(", "),
+            report.eta_seconds
+        );
+    }
+    println!(
+        "trained {} captures: rank {} (per channel {:?}, variance kept {}), prior {:.1} ms, factors {:.2} s ({} rows a band)",
+        m.n,
+        m.k,
+        m.ranks,
+        m.energy.iter().map(|e| format!("{:.4}", e)).collect::<Vec<_>>().join("/"),
+        report.prior_seconds * 1e3,
+        report.factor_seconds,
+        report.band_rows
+    );
+    if let Some(eta) = m.clip_eta {
+        let clip = m.clip.map(|c| c.fraction() * 100.0).unwrap_or(0.0);
+        println!(
+            "clipped values ({clip:.1} % of pixels clip in some capture) predicted at η = {eta:.2e} σ₁² (least shortfall below the clipped values, {:.2} s)",
+            report.clip_eta_seconds
+        );
+    }
+    if let Some(best) = twofold::choose(&m.eta_curve).map(|p| p.psnr) {
+        println!(
+            "session η = {:.2e} σ₁² for `relight`, by two-fold cross-validation along its route (each half of the captures relit from the other: mean PSNR {best:.2} dB; leave-one-out's η {:.2e} scores {:.2} dB; {:.2} s)",
+            report.session_eta,
+            report.loo_eta,
+            twofold::psnr_near(&m.eta_curve, report.loo_eta).unwrap_or(f64::NAN),
+            report.fold_seconds
+        );
+    } else {
+        let why = match &report.eta_by {
+            SessionEtaBy::HalvesUnusable(e) => {
+                format!("two-fold cross-validation could not learn a half's prior: {e}")
+            }
+            _ => "too few captures to split".to_owned(),
+        };
+        println!("session η = {:.2e} σ₁² for `relight` (leave-one-out: {why})", report.session_eta);
+    }
+    Ok(())
+}
+
+/// `probelight export`.
+fn export(args: ExportArgs) -> CliResult {
+    let ExportArgs { session, lp, images, dome, out } = args;
+    let s = Session::open_read_only(&session)?;
+    if let Some(lp) = lp {
+        let cal = calib::load(&s)?
+            .ok_or_else(|| format!("{} has no calibration: run `probelight calibrate` first", session.display()))?;
+        let bar = progress_bar("captures");
+        let e = probelight::pipeline::rti::export(&s, &cal, &lp, images, advance(&bar))?;
+        bar.finish_and_clear();
+        println!(
+            "wrote {} and {} images beside it (directions in camera space: x right, y up, z towards the camera)",
+            e.lp.display(),
+            e.images.len()
+        );
+    }
+    if let (Some(n), Some(out)) = (dome, out) {
+        let trained = Trained::load(&s)?;
+        let bar = progress_bar("dome");
+        let d = probelight::pipeline::dome::export(&s, &trained, n as usize, &out, advance(&bar))?;
+        bar.finish_and_clear();
+        println!(
+            "wrote {} images and {} (directions in camera space: x right, y up, z towards the camera)",
+            d.images.len(),
+            d.lp.display()
+        );
+        if let Some(w) = relight::span_warning(d.worst_outside) {
+            eprintln!("warning: the lowest dome lights: {w}");
+        }
+        if d.cut > 0 {
+            eprintln!(
+                "warning: {} of the {} dome lights come mostly from where no captured light reached the ball (below the table or where the sweep never went); their images show the object dark",
+                d.cut,
+                d.images.len()
+            );
         }
     }
+    Ok(())
+}
+
+/// `probelight relight`.
+fn relight_cmd(args: RelightArgs) -> CliResult {
+    let RelightArgs {
+        session,
+        probe_photo,
+        exposures,
+        probe_image,
+        light,
+        envmap,
+        yaw,
+        eta,
+        second_pass,
+        out,
+        coefficients,
+        clip_aware,
+        no_clip_aware,
+        clip_eta,
+        sum,
+    } = args;
+    let source = if !probe_photo.is_empty() {
+        ProbeSource::photos(probe_photo, exposures)?
+    } else if let Some(p) = probe_image {
+        ProbeSource::Image(p)
+    } else if let Some(l) = light {
+        let (direction, spread_deg) = parse_light(&l)?;
+        ProbeSource::Light { direction, spread_deg }
+    } else if let Some(p) = envmap {
+        if probelight::image_io::is_eight_bit_file(&p) {
+            eprintln!(
+                "warning: {} is an 8-bit picture, not radiance: its bright parts (the sun, lamps) are clipped, so the light it gives is flat",
+                p.display()
+            );
+        }
+        ProbeSource::Envmap { path: p, yaw: yaw.unwrap_or(0.0).to_radians() }
+    } else {
+        return Err("give one of --probe-photo, --probe-image, --light or --envmap".into());
+    };
+    let s = Session::open_read_only(&session)?;
+    let mut trained = Trained::load(&s)?;
+    trained.clip_mode = if no_clip_aware { relight::ClipMode::Off } else { clip_aware };
+    trained.clip_eta_choice = clip_eta;
+    trained.sum_choice = sum;
+    let choice = eta;
+    if let Some(p) = second_pass {
+        if !(p.is_finite() && p > 0.0) {
+            return Err(format!("--second-pass must be a finite factor > 0, got {p}").into());
+        }
+    }
+    let grid = relight::probe_grid(&s, &trained, &source)?;
+    let relit = relight::relight_grid(&s, &trained, &source, &grid, choice, second_pass, &out)?;
+    if let Some(csv) = coefficients {
+        relight::write_coefficients(&csv, &s, &trained, &relit.solutions)?;
+    }
+    println!(
+        "wrote {}, {} and the probe used, {} (η/σ₁² per channel {} by {}, storage error ≤ {:.1e})",
+        relit.written.image.display(),
+        relit.written.preview.display(),
+        relit.probe.display(),
+        relit.etas(),
+        relit.eta_by,
+        relit.written.error_bound.iter().cloned().fold(0.0, f64::max)
+    );
+    if relit.sum == probelight::solver::SumRule::Free || sum != Default::default() {
+        let sums: Vec<String> = relit.solutions.iter().map(|s| format!("{:.3}", s.mean_weight + s.c_sum)).collect();
+        println!("{} (Σλ per channel {})", relit.sum_by, sums.join("/"));
+    }
+    if let Some(c) = relit.written.clip {
+        println!(
+            "{} pixels that clipped in some captures relit without them ({} restricted solves at η = {:.2e} σ₁²{})",
+            c.pixels,
+            c.solves,
+            c.eta_relative,
+            if c.none_left > 0 { format!(", {} clipped in every capture", c.none_left) } else { String::new() }
+        );
+    }
+    if relit.censored.bounds > 0 {
+        println!(
+            "{} probe values at the clip taken as lower bounds of the light; the fit puts {} of them above it",
+            relit.censored.bounds, relit.censored.raised
+        );
+    }
+    if let Some(w) = relit.warning() {
+        eprintln!("warning: {w}");
+    }
+    Ok(())
+}
+
+/// `probelight sweep`.
+fn sweep_cmd(args: SweepArgs) -> CliResult {
+    let SweepArgs { board, session, camera, probe_box, target_box, captures, realtime, allow_unlocked_exposure } = args;
+    let probe_box = match probe_box.as_deref() {
+        None => super::sweep::BoxChoice::Default,
+        Some("auto") => super::sweep::BoxChoice::Auto,
+        Some(text) => super::sweep::BoxChoice::Given(Rect::parse_square(text)?),
+    };
+    super::sweep::run(super::sweep::SweepArgs {
+        board,
+        session,
+        camera,
+        probe_box,
+        target_box,
+        captures,
+        realtime,
+        allow_unlocked_exposure,
+    })
+}
+
+/// `probelight eval`.
+fn evaluate(args: EvalArgs) -> CliResult {
+    let EvalArgs { session, eta, lp } = args;
+    let s = Session::open_read_only(&session)?;
+    let trained = Trained::load(&s)?;
+    if let Some(path) = lp {
+        let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let lights = known_lights::parse_lp(&text, &path)?;
+        let dirs = known_lights::directions_for(&s, &lights, &path)?;
+        let report = known_lights::evaluate(&s, &trained, &dirs, &CalibOptions::default())?;
+        print!("{}", report.table());
+        println!("(PSNR over the relit region after one best gain; each route sees only the other captures)");
+        return Ok(());
+    }
+    let report = eval::evaluate(&s, &trained, eta)?;
+    print!("{}", demo::format_report(&report));
+    // Training chose the session's η; a given one replaces it.
+    if let eval::LooEta::Given(given) = eta {
+        eval::record_session_eta(&s, given)?;
+        println!("\nrecorded η = {given:.2e} for `relight --eta session`");
+    }
+    Ok(())
 }
 
 fn print_calibration(cal: &SessionCalibration) {

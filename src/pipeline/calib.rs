@@ -118,10 +118,8 @@ pub fn refine_outline(session: &Session) -> Result<Option<Outline>, SessionError
     let rough = Circle::inscribed(bx);
     let mut win = Window::around(&rough, m.width, m.height);
     let n = session.captures.len();
-    let count = n.min(OUTLINE_FRAMES);
     let mut rows = vec![0.0f32; win.w * win.h * 3];
-    for j in 0..count {
-        let i = if count > 1 { j * (n - 1) / (count - 1) } else { 0 };
+    for i in crate::base::evenly(n, OUTLINE_FRAMES) {
         session.frame_reader(i)?.read_rows(win.y0, win.y0 + win.h as u32, win.x0, win.w as u32, &mut rows)?;
         win.add(&rows);
     }

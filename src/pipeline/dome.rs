@@ -61,7 +61,7 @@ pub fn export(
         });
     }
     std::fs::create_dir_all(out).map_err(|e| io(out, e))?;
-    let mut lp = format!("{n}\n");
+    let mut lp = Vec::with_capacity(n);
     let mut images = Vec::new();
     let mut worst_outside = 0f64;
     let mut cut = 0;
@@ -79,12 +79,13 @@ pub fn export(
         let tmp = atomic::temp_keeping_extension(&path);
         image_io::save_linear(&tmp, &img)?;
         atomic::publish(&tmp, &path).map_err(|e| io(&path, e))?;
-        lp.push_str(&format!("{name} {:.6} {:.6} {:.6}\n", d.x, d.y, d.z));
+        lp.push((name, d));
         images.push(path);
     }
     progress(n, n);
     let lp_path = out.join(LP_NAME);
-    atomic::write_bytes(&lp_path, lp.as_bytes()).map_err(|e| io(&lp_path, e))?;
+    let text = crate::session::lp::format(lp.iter().map(|(n, d)| (n.as_str(), *d)));
+    atomic::write_bytes(&lp_path, text.as_bytes()).map_err(|e| io(&lp_path, e))?;
     Ok(Dome { lp: lp_path, images, worst_outside, cut })
 }
 

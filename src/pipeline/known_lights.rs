@@ -32,8 +32,10 @@ use std::path::{Path, PathBuf};
 
 #[derive(Debug, thiserror::Error)]
 pub enum KnownLightsError {
-    #[error("{path}: {why}")]
-    Lp { path: PathBuf, why: String },
+    #[error("{path}: {source}")]
+    LpFile { path: PathBuf, source: crate::session::lp::LpError },
+    #[error("{path} lists no light for {name} (capture {seq})")]
+    Unlisted { path: PathBuf, name: String, seq: u32 },
     #[error(transparent)]
     Session(#[from] SessionError),
     #[error(transparent)]
@@ -46,36 +48,9 @@ pub enum KnownLightsError {
     TooFew(usize),
 }
 
-/// Parses an RTI light file: the count on the first line, then `filename x y z` per line
-/// (blank lines and `#` comments skipped). Directions are normalised; a zero or non-finite one,
-/// a count that disagrees with the lines, or a malformed line is an error naming the line.
+/// Parses the RTI light file `path` holds ([`crate::session::lp::parse`]), its errors naming it.
 pub fn parse_lp(text: &str, path: &Path) -> Result<Vec<(String, Vec3)>, KnownLightsError> {
-    let bad = |why: String| KnownLightsError::Lp { path: path.to_owned(), why };
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
-    let (_, first) = lines.next().ok_or_else(|| bad("empty: an .lp file starts with the number of lights".into()))?;
-    let count: usize =
-        first.trim().parse().map_err(|_| bad(format!("line 1: `{}` is not the number of lights", first.trim())))?;
-    let mut out = Vec::with_capacity(count);
-    for (no, line) in lines {
-        let parts: Vec<&str> = line.split_whitespace().collect();
-        let (name, xyz) = match parts.as_slice() {
-            [name, x, y, z] => (*name, [*x, *y, *z]),
-            _ => return Err(bad(format!("line {}: want `filename x y z`, got `{}`", no + 1, line.trim()))),
-        };
-        let mut d = Vec3::zeros();
-        for (v, s) in d.iter_mut().zip(xyz) {
-            *v = s.parse().map_err(|_| bad(format!("line {}: `{s}` is not a number", no + 1)))?;
-        }
-        let len = d.norm();
-        if !(len.is_finite() && len > 0.0) {
-            return Err(bad(format!("line {}: the direction {:?} has no length", no + 1, d.as_slice())));
-        }
-        out.push((name.to_owned(), d.normalize()));
-    }
-    if out.len() != count {
-        return Err(bad(format!("says {count} lights but lists {}", out.len())));
-    }
-    Ok(out)
+    crate::session::lp::parse(text).map_err(|source| KnownLightsError::LpFile { path: path.to_owned(), source })
 }
 
 /// File name of a path as written in an `.lp` (RTI tools write bare names or relative paths).
@@ -90,9 +65,10 @@ pub fn directions_for(session: &Session, lp: &[(String, Vec3)], path: &Path) -> 
         .iter()
         .map(|rec| {
             let name = base_name(if rec.meta.origin.is_empty() { &rec.frame } else { &rec.meta.origin });
-            lp.iter().find(|(n, _)| base_name(n) == name).map(|(_, d)| *d).ok_or_else(|| KnownLightsError::Lp {
+            lp.iter().find(|(n, _)| base_name(n) == name).map(|(_, d)| *d).ok_or_else(|| KnownLightsError::Unlisted {
                 path: path.to_owned(),
-                why: format!("lists no light for {name} (capture {})", rec.seq),
+                name: name.to_owned(),
+                seq: rec.seq,
             })
         })
         .collect()
@@ -289,23 +265,11 @@ mod tests {
     }
 
     #[test]
-    fn lp_files_parse_and_bad_ones_say_which_line() {
+    fn a_light_files_errors_name_it_and_its_line() {
         let p = Path::new("x.lp");
-        let ok = parse_lp("2\n# comment\nframe_0001.ppm 0 0 2\n\nsub/frame_0002.ppm 0.6 0 0.8\n", p).unwrap();
-        assert_eq!(ok.len(), 2);
-        assert_eq!(ok[0], ("frame_0001.ppm".to_owned(), Vec3::z()));
-        assert_eq!(base_name(&ok[1].0), "frame_0002.ppm");
-        for (text, want) in [
-            ("", "empty"),
-            ("two\n", "line 1"),
-            ("2\na.ppm 0 0 1\n", "says 2 lights but lists 1"),
-            ("1\na.ppm 0 0\n", "line 2"),
-            ("1\na.ppm 0 x 1\n", "`x` is not a number"),
-            ("1\na.ppm 0 0 0\n", "no length"),
-            ("1\na.ppm nan 0 1\n", "no length"),
-        ] {
-            let err = parse_lp(text, p).unwrap_err().to_string();
-            assert!(err.contains(want), "{text:?}: {err}");
-        }
+        let ok = parse_lp("1\nsub/frame_0002.ppm 0.6 0 0.8\n", p).unwrap();
+        assert_eq!(base_name(&ok[0].0), "frame_0002.ppm");
+        let err = parse_lp("1\na.ppm 0 x 1\n", p).unwrap_err().to_string();
+        assert_eq!(err, "x.lp: line 2: `x` is not a number");
     }
 }

@@ -369,8 +369,7 @@ pub fn relight_to_file(
                 let start = y as usize * region.w as usize * CHANNELS;
                 img.data[start..start + rows.len()].copy_from_slice(rows);
             }
-            let bytes: Vec<u8> =
-                rows.iter().map(|&x| (crate::base::transfer::srgb_encode(x) * 255.0).round() as u8).collect();
+            let bytes: Vec<u8> = rows.iter().map(|&x| crate::base::transfer::srgb_encode8(x)).collect();
             prev.write_all(&bytes).map_err(|e| wr(&preview, e))
         })?;
         if let Some(stream) = main {

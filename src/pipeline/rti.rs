@@ -94,7 +94,7 @@ pub fn export(
     if let Some(taken) = std::iter::once(lp).chain(paths.iter().map(PathBuf::as_path)).find(|p| p.exists()) {
         return Err(RtiError::Exists { path: taken.to_owned() });
     }
-    let mut text = format!("{n}\n");
+    let mut listed = Vec::with_capacity(n);
     for (i, (path, light)) in paths.iter().zip(&cal.ball.lights).enumerate() {
         progress(i, n);
         let img = session.frame_reader(i)?.read_all().map_err(SessionError::from)?;
@@ -102,9 +102,10 @@ pub fn export(
         image_io::save_linear(&tmp, &img)?;
         atomic::publish(&tmp, path).map_err(|source| RtiError::Io { path: path.clone(), source })?;
         let d = light.direction;
-        text.push_str(&format!("{} {:.6} {:.6} {:.6}\n", image_name(lp, i, format), d.x, d.y, d.z));
+        listed.push((image_name(lp, i, format), d));
     }
     progress(n, n);
+    let text = crate::session::lp::format(listed.iter().map(|(name, d)| (name.as_str(), *d)));
     atomic::write_bytes(lp, text.as_bytes()).map_err(|source| RtiError::Io { path: lp.to_owned(), source })?;
     Ok(RtiExport { lp: lp.to_owned(), images: paths })
 }

@@ -26,14 +26,6 @@ use crate::solver::factors::CHANNELS;
 /// At most this many captures are compared.
 const COMPARED: usize = 32;
 
-/// `count` captures spread evenly over `n`.
-fn spread(n: usize, count: usize) -> Vec<usize> {
-    if n <= count {
-        return (0..n).collect();
-    }
-    (0..count).map(|i| i * (n - 1) / (count - 1)).collect()
-}
-
 /// The probe `relight --light` renders for an estimated light: a disc of angular radius twice the
 /// estimate's RMS spread (a disc of weights `(1 − (θ/r)²)²` has RMS radius `r/2`), in its colour,
 /// at its power relative to the median capture.
@@ -68,7 +60,7 @@ pub fn check(session: &Session, cal: &SessionCalibration, grids: &[Vec<f32>]) ->
     let keep = crate::pipeline::calib::ball_rows(session, cal);
     let mask = probe::mask_indices();
     let set = DirectionSet::fibonacci(RENDER_DIRECTIONS);
-    let (shares, gains): (Vec<f64>, Vec<f64>) = spread(grids.len(), COMPARED)
+    let (shares, gains): (Vec<f64>, Vec<f64>) = crate::base::evenly(grids.len(), COMPARED)
         .into_iter()
         .map(|j| {
             let rendered = typed_light_probe(session, cal, &set, &cal.ball.lights[j]);
@@ -94,10 +86,10 @@ mod tests {
 
     #[test]
     fn compared_captures_are_spread_over_the_sweep() {
-        let h = spread(120, COMPARED);
+        let h = crate::base::evenly(120, COMPARED);
         assert_eq!(h.len(), COMPARED);
         assert_eq!((h[0], h[COMPARED - 1]), (0, 119));
         assert!(h.windows(2).all(|w| w[1] > w[0]));
-        assert_eq!(spread(5, COMPARED), vec![0, 1, 2, 3, 4]);
+        assert_eq!(crate::base::evenly(5, COMPARED), vec![0, 1, 2, 3, 4]);
     }
 }

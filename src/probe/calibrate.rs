@@ -181,14 +181,6 @@ impl Problem {
     }
 }
 
-/// Indices of `count` captures spread evenly over `n`.
-fn even_subset(n: usize, count: usize) -> Vec<usize> {
-    if n <= count {
-        return (0..n).collect();
-    }
-    (0..count).map(|i| i * (n - 1) / (count - 1).max(1)).collect()
-}
-
 /// Calibrates the ball from the captured probe grids (64 × 64 × 3 each) as `view` sees them.
 pub fn calibrate(grids: &[Vec<f32>], view: &BallView, opts: &CalibOptions) -> Result<Calibration, CalibError> {
     let n = grids.len();
@@ -204,7 +196,7 @@ pub fn calibrate(grids: &[Vec<f32>], view: &BallView, opts: &CalibOptions) -> Re
     let set = DirectionSet::fibonacci(opts.directions.max(64));
     let problem = Problem::new(view, &mask, set);
     let set = &problem.set;
-    let subset = even_subset(n, opts.fit_captures.max(3));
+    let subset = crate::base::evenly(n, opts.fit_captures.max(3));
     let sub: Vec<&[f32]> = subset.iter().map(|&i| grids[i].as_slice()).collect();
     let captured = Data::new(&sub, &mask, opts.censor);
 

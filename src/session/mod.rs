@@ -24,6 +24,7 @@ pub mod factors;
 pub mod frame;
 pub mod frame_preview;
 pub mod log;
+pub mod lp;
 pub mod manifest;
 pub mod packed_frame;
 #[cfg(test)]

@@ -74,13 +74,9 @@ pub fn dome_directions(n: usize) -> Vec<Vec3> {
         .collect()
 }
 
-/// The RTI light file: the count, then `filename x y z` per capture.
+/// The RTI light file ([`crate::session::lp::format`]) for captures `names` lit from `directions`.
 pub fn lp_text(names: &[String], directions: &[Vec3]) -> String {
-    let mut text = format!("{}\n", names.len());
-    for (name, d) in names.iter().zip(directions) {
-        text.push_str(&format!("{name} {:.6} {:.6} {:.6}\n", d[0], d[1], d[2]));
-    }
-    text
+    crate::session::lp::format(names.iter().map(String::as_str).zip(directions.iter().copied()))
 }
 
 #[cfg(test)]

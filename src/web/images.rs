@@ -2,7 +2,7 @@
 //! download), thumbnails box-averaged from frames.
 
 use super::routes::Format;
-use crate::base::transfer::srgb_encode;
+use crate::base::transfer::srgb_encode8;
 use crate::base::LinearImage;
 use crate::image_io;
 
@@ -10,7 +10,7 @@ use crate::image_io;
 pub const THUMB_SIDE: u32 = 240;
 
 fn srgb8(img: &LinearImage, exposure: f32) -> Vec<u8> {
-    img.data.iter().map(|&x| (srgb_encode(x * exposure) * 255.0).round() as u8).collect()
+    img.data.iter().map(|&x| srgb_encode8(x * exposure)).collect()
 }
 
 /// Encodes a linear image: JPEG (8-bit sRGB, for looking at), PNG (16-bit linear, with gAMA

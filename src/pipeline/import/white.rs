@@ -128,10 +128,7 @@ pub struct DetectedWhite {
 
 /// The frames sampled of `n`: [`WHITE_SAMPLE`] spread evenly from the first to the last.
 pub fn sample_indices(n: usize) -> Vec<usize> {
-    if n <= WHITE_SAMPLE {
-        return (0..n).collect();
-    }
-    (0..WHITE_SAMPLE).map(|k| k * (n - 1) / (WHITE_SAMPLE - 1)).collect()
+    crate::base::evenly(n, WHITE_SAMPLE)
 }
 
 /// The shifted white the sampled frames' tops give strong evidence of (see the module's doc),
