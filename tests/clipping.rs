@@ -95,7 +95,7 @@ fn a_half_whose_probes_do_not_vary_leaves_the_session_with_leave_one_outs_eta() 
     let report =
         train::train(&session, &TrainOptions { rank: train::Rank::Fixed(8), ..TrainOptions::default() }).unwrap();
     match &report.eta_by {
-        train::SessionEtaBy::HalvesUnusable(why) => assert!(why.contains("do not vary"), "{why}"),
+        train::SessionEtaBy::HalvesUnusable(why) => assert!(why.to_string().contains("do not vary"), "{why}"),
         other => panic!("expected leave-one-out's η for lack of a half's prior, got {other:?}"),
     }
     assert_eq!(report.session_eta, report.loo_eta);

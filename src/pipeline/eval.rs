@@ -29,8 +29,14 @@ pub enum EvalError {
     Session(#[from] SessionError),
     #[error(transparent)]
     Image(#[from] ImageIoError),
-    #[error("truth file {path}: {why}")]
-    Truth { path: PathBuf, why: String },
+    #[error("truth file {path}: {source}")]
+    TruthJson { path: PathBuf, source: serde_json::Error },
+    #[error("truth file {path}: size differs from the relit region")]
+    TruthSize { path: PathBuf },
+    #[error("truth frame {path}: the session has no probe box")]
+    TruthNoProbeBox { path: PathBuf },
+    #[error("truth frame {path}: {source}")]
+    TruthProbe { path: PathBuf, source: crate::probe::ProbeError },
     #[error("solving: {0}")]
     Solver(#[from] SolverError),
     #[error(transparent)]
@@ -169,7 +175,7 @@ pub fn evaluate_rows(session: &Session, trained: &Trained, eta: LooEta, rows: Ro
         Some(dir) => {
             let p = dir.join("lights.json");
             let bytes = std::fs::read(&p).map_err(|e| SessionError::io(&p, e))?;
-            serde_json::from_slice(&bytes).map_err(|e| EvalError::Truth { path: p, why: e.to_string() })?
+            serde_json::from_slice(&bytes).map_err(|source| EvalError::TruthJson { path: p, source })?
         }
         None => Vec::new(),
     };
@@ -182,10 +188,7 @@ pub fn evaluate_rows(session: &Session, trained: &Trained, eta: LooEta, rows: Ro
             // so no combination of captures can reach unclipped highlights.
             img.data.iter_mut().for_each(|x| *x = x.clamp(0.0, 1.0));
             if (img.width, img.height) != (region.w, region.h) {
-                return Err(EvalError::Truth {
-                    path: base.join(&e.target),
-                    why: "size differs from the relit region".into(),
-                });
+                return Err(EvalError::TruthSize { path: base.join(&e.target) });
             }
             Ok(img)
         })
@@ -293,12 +296,9 @@ pub fn evaluate_rows(session: &Session, trained: &Trained, eta: LooEta, rows: Ro
             psnr_of(mse)
         };
         let photo = image_io::load(&base.join(&e.frame), session.manifest.transfer)?;
-        let bx = session
-            .manifest
-            .probe_box
-            .ok_or_else(|| EvalError::Truth { path: base.join(&e.frame), why: "session has no probe box".into() })?;
-        let grid_l = probe::extract(&photo, bx)
-            .map_err(|err| EvalError::Truth { path: base.join(&e.frame), why: err.to_string() })?;
+        let bx = session.manifest.probe_box.ok_or_else(|| EvalError::TruthNoProbeBox { path: base.join(&e.frame) })?;
+        let grid_l =
+            probe::extract(&photo, bx).map_err(|source| EvalError::TruthProbe { path: base.join(&e.frame), source })?;
         let solve = |eta: Eta, second: Option<f64>| -> Result<Vec<Vec<f64>>, EvalError> {
             let sols = trained.solve(&grid_l, &MapOptions { eta, second_pass: second, ..MapOptions::default() })?;
             Ok(sols.iter().zip(&trained.priors).map(|(s, p)| s.lambda(p)).collect())

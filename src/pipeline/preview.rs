@@ -43,8 +43,7 @@ impl Preview {
         let (w, h) = (meta.region.w as usize, meta.region.h as usize);
         let (pw, ph) = (w.div_ceil(f), h.div_ceil(f));
         let k = meta.k;
-        let damaged =
-            |d: crate::session::factors::Damaged| RelightError::Factors { path: d.path, why: d.why.to_owned() };
+        let damaged = |d: crate::session::factors::Damaged| RelightError::Factors { path: d.path, why: d.why };
         let mut reader = FactorReader::open(&session.dir, meta)?;
         let mut out_b = vec![0i16; b_len(ph, pw, k)];
         let mut out_mean = vec![0f32; ph * pw * CHANNELS];

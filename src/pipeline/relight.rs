@@ -160,8 +160,8 @@ pub enum RelightError {
     NoExposure { path: PathBuf },
     #[error("no built-in environment map `{name}` (built in: venice-sunset, royal-esplanade)")]
     UnknownEnvmap { name: String },
-    #[error("decoding a built-in map: {0}")]
-    Builtin(String),
+    #[error(transparent)]
+    Builtin(#[from] probe::envmap::BuiltinError),
     #[error(transparent)]
     Session(#[from] SessionError),
     #[error(transparent)]
@@ -175,7 +175,7 @@ pub enum RelightError {
     #[error("solving channel {channel}: {source}")]
     Solver { channel: usize, source: SolverError },
     #[error("factor file {path} is damaged ({why}); run `probelight train` again")]
-    Factors { path: PathBuf, why: String },
+    Factors { path: PathBuf, why: &'static str },
     #[error("{path}: {source}")]
     Write { path: PathBuf, source: std::io::Error },
     #[error("the light direction must be a non-zero finite vector X,Y,Z and its spread 0 to 90 degrees")]
@@ -219,9 +219,8 @@ pub fn probe_grid(session: &Session, trained: &Trained, source: &ProbeSource) ->
         }
         ProbeSource::BuiltinEnvmap { name, yaw } => {
             let cal = calibrated()?;
-            let map = probe::envmap::builtin(name)
-                .ok_or_else(|| RelightError::UnknownEnvmap { name: name.clone() })?
-                .map_err(|e| RelightError::Builtin(e.to_string()))?;
+            let map =
+                probe::envmap::builtin(name).ok_or_else(|| RelightError::UnknownEnvmap { name: name.clone() })??;
             Ok(envmap_grid(session, cal, &map, *yaw))
         }
     }
@@ -285,7 +284,7 @@ pub fn relight_stream(
     let mut b = Vec::new();
     let mut mean = Vec::new();
     let mut out = Vec::new();
-    let damaged = |d: factors::Damaged| RelightError::Factors { path: d.path, why: d.why.to_owned() };
+    let damaged = |d: factors::Damaged| RelightError::Factors { path: d.path, why: d.why };
     let mut y = 0;
     while y < h {
         let rows = band_rows.max(1).min(h - y) as usize;

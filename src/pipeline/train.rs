@@ -102,7 +102,7 @@ pub enum SessionEtaBy {
     /// Leave-one-out: fewer than [`crate::solver::twofold::MIN_CAPTURES`] captures to split.
     TooFewCaptures,
     /// Leave-one-out: a half's prior could not be learnt (the reason).
-    HalvesUnusable(String),
+    HalvesUnusable(crate::solver::SolverError),
 }
 
 /// What training did, for the user.
@@ -278,7 +278,7 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
         // learn, though the whole set does: leave-one-out's η stands, and the user is told why.
         Err(FoldEtaError::Solver(e)) => {
             tracing::warn!("two-fold cross-validation failed ({e}); the session keeps leave-one-out's η");
-            (loo_eta, Vec::new(), SessionEtaBy::HalvesUnusable(e.to_string()))
+            (loo_eta, Vec::new(), SessionEtaBy::HalvesUnusable(e))
         }
         Err(e) => return Err(e.into()),
     };

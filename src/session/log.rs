@@ -16,7 +16,20 @@ pub enum LogError {
     #[error("cannot read capture log {path}: {source}")]
     Io { path: PathBuf, source: io::Error },
     #[error("capture log {path} is corrupt at line {line} (not the last line, so not a torn write): {why}")]
-    Corrupt { path: PathBuf, line: usize, why: String },
+    Corrupt { path: PathBuf, line: usize, why: LineError },
+}
+
+/// What is wrong with one line of a log.
+#[derive(Debug, thiserror::Error)]
+pub enum LineError {
+    #[error("no checksum prefix")]
+    NoChecksum,
+    #[error("checksum is not hex")]
+    ChecksumNotHex,
+    #[error("checksum mismatch")]
+    Mismatch,
+    #[error("bad record: {0}")]
+    Record(#[from] serde_json::Error),
 }
 
 /// What opening found.
@@ -43,17 +56,19 @@ fn encode_line<T: Serialize>(record: &T) -> Vec<u8> {
     line
 }
 
-fn decode_line<T: DeserializeOwned>(line: &[u8]) -> Result<T, String> {
+fn decode_line<T: DeserializeOwned>(line: &[u8]) -> Result<T, LineError> {
     if line.len() < 10 || line[8] != b' ' {
-        return Err("no checksum prefix".into());
+        return Err(LineError::NoChecksum);
     }
-    let crc_text = std::str::from_utf8(&line[..8]).map_err(|_| "checksum is not text")?;
-    let crc = u32::from_str_radix(crc_text, 16).map_err(|_| "checksum is not hex")?;
+    let crc = std::str::from_utf8(&line[..8])
+        .ok()
+        .and_then(|text| u32::from_str_radix(text, 16).ok())
+        .ok_or(LineError::ChecksumNotHex)?;
     let json = &line[9..];
     if crc32fast::hash(json) != crc {
-        return Err("checksum mismatch".into());
+        return Err(LineError::Mismatch);
     }
-    serde_json::from_slice(json).map_err(|e| format!("bad record: {e}"))
+    Ok(serde_json::from_slice(json)?)
 }
 
 /// The records in a log's bytes and where the last good one ends.

@@ -24,7 +24,7 @@ use super::{ChannelPrior, Eta, SolverError};
 
 /// Steps of the active-set iteration before it settles for the best point seen (it converges
 /// in a handful on probes; the bound keeps a cycling set from running on).
-const MAX_STEPS: usize = 64;
+pub const MAX_STEPS: usize = 64;
 
 /// A bounded solve and how its lower bounds were used.
 #[derive(Debug, Clone, PartialEq)]

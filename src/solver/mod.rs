@@ -41,7 +41,7 @@ pub use prior::{ChannelPrior, PcaMethod, PriorParams, PriorWorkspace};
 
 /// Errors of the numerical core. Shape mismatches are programming errors and are asserted;
 /// these are the failures data can cause.
-#[derive(Debug, thiserror::Error, PartialEq)]
+#[derive(Debug, Clone, thiserror::Error, PartialEq)]
 pub enum SolverError {
     #[error("need at least {min} captures to learn a probe prior, got {got}")]
     TooFewCaptures { got: usize, min: usize },

@@ -6,6 +6,17 @@ use crate::base::transfer::srgb_encode8;
 use crate::base::LinearImage;
 use crate::image_io;
 
+/// Why an image could not be encoded for the page.
+#[derive(Debug, thiserror::Error)]
+pub enum EncodeError {
+    #[error("encoding the image: {0}")]
+    Image(#[from] image::ImageError),
+    #[error("encoding the PNG: {0}")]
+    Png(#[from] png::EncodingError),
+    #[error("the image's buffer does not match its size")]
+    Size,
+}
+
 /// Longest side of a capture thumbnail.
 pub const THUMB_SIDE: u32 = 240;
 
@@ -15,39 +26,36 @@ fn srgb8(img: &LinearImage, exposure: f32) -> Vec<u8> {
 
 /// Encodes a linear image: JPEG (8-bit sRGB, for looking at), PNG (16-bit linear, with gAMA
 /// and cHRM), EXR (float).
-pub fn encode(img: &LinearImage, format: Format) -> Result<Vec<u8>, String> {
+pub fn encode(img: &LinearImage, format: Format) -> Result<Vec<u8>, EncodeError> {
     let mut out = Vec::new();
     match format {
         Format::Jpeg => {
             let mut enc = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 88);
-            enc.encode(&srgb8(img, 1.0), img.width, img.height, image::ExtendedColorType::Rgb8)
-                .map_err(|e| e.to_string())?;
+            enc.encode(&srgb8(img, 1.0), img.width, img.height, image::ExtendedColorType::Rgb8)?;
         }
         Format::Png => {
             let enc = image_io::png_encoder(&mut out, img.width, img.height, png::BitDepth::Sixteen, true);
-            let mut w = enc.write_header().map_err(|e| e.to_string())?;
+            let mut w = enc.write_header()?;
             let bytes: Vec<u8> = img.data.iter().flat_map(|&x| image_io::to_u16(x).to_be_bytes()).collect();
-            w.write_image_data(&bytes).map_err(|e| e.to_string())?;
-            w.finish().map_err(|e| e.to_string())?;
+            w.write_image_data(&bytes)?;
+            w.finish()?;
         }
         Format::Exr => {
-            let buf = image::Rgb32FImage::from_raw(img.width, img.height, img.data.clone())
-                .ok_or("the image's buffer does not match its size")?;
+            let buf = image::Rgb32FImage::from_raw(img.width, img.height, img.data.clone()).ok_or(EncodeError::Size)?;
             image::DynamicImage::ImageRgb32F(buf)
-                .write_to(&mut std::io::Cursor::new(&mut out), image::ImageFormat::OpenExr)
-                .map_err(|e| e.to_string())?;
+                .write_to(&mut std::io::Cursor::new(&mut out), image::ImageFormat::OpenExr)?;
         }
     }
     Ok(out)
 }
 
 /// An 8-bit sRGB PNG (figures: the coverage map, probes).
-pub fn png8(img: &LinearImage) -> Result<Vec<u8>, String> {
+pub fn png8(img: &LinearImage) -> Result<Vec<u8>, EncodeError> {
     let mut out = Vec::new();
     let enc = image_io::png_encoder(&mut out, img.width, img.height, png::BitDepth::Eight, false);
-    let mut w = enc.write_header().map_err(|e| e.to_string())?;
-    w.write_image_data(&srgb8(img, 1.0)).map_err(|e| e.to_string())?;
-    w.finish().map_err(|e| e.to_string())?;
+    let mut w = enc.write_header()?;
+    w.write_image_data(&srgb8(img, 1.0))?;
+    w.finish()?;
     Ok(out)
 }
 

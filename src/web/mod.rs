@@ -95,7 +95,7 @@ impl Web {
         };
         match images::png8(&live.snapshot().coverage.figure()) {
             Ok(bytes) => Response::new(200, "image/png", bytes),
-            Err(e) => Response::text(500, e),
+            Err(e) => Response::text(500, e.to_string()),
         }
     }
 
@@ -176,7 +176,7 @@ impl Web {
                 *cached = Some((key, bytes.clone()));
                 Response::new(200, "image/jpeg", bytes).with("X-Capture", rec.seq.to_string())
             }
-            Err(e) => Response::text(500, e),
+            Err(e) => Response::text(500, e.to_string()),
         }
     }
 

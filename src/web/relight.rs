@@ -49,7 +49,20 @@ pub fn stored_envmaps(store: &Store) -> Vec<String> {
     names
 }
 
-fn failed(e: RelightError) -> Response {
+/// Why a relight for the page failed: the relight, or encoding its image.
+#[derive(Debug, thiserror::Error)]
+enum PageError {
+    #[error(transparent)]
+    Relight(#[from] RelightError),
+    #[error(transparent)]
+    Encode(#[from] images::EncodeError),
+}
+
+fn failed(e: PageError) -> Response {
+    let e = match e {
+        PageError::Relight(e) => e,
+        PageError::Encode(e) => return Response::text(500, e.to_string()),
+    };
     let status = match &e {
         RelightError::Session(SessionError::NotTrained { .. }) | RelightError::NotCalibrated { .. } => 409,
         RelightError::Image(_) | RelightError::Probe { .. } | RelightError::PhotoSize { .. } => 422,
@@ -96,7 +109,7 @@ impl Cache {
             return Ok(m.clone());
         }
         let map = match probe::envmap::builtin(name) {
-            Some(decoded) => decoded.map_err(|e| RelightError::Builtin(e.to_string()))?,
+            Some(decoded) => decoded?,
             None => {
                 let path = store.root().join("envmaps").join(format!("{name}.hdr"));
                 if !path.exists() {
@@ -166,12 +179,12 @@ impl Cache {
     /// Relights `session` as `spec` says; the image (or the probe used) with what chose η.
     pub fn relight(&self, store: &Store, session: &Session, name: &str, spec: &RelightSpec, body: &[u8]) -> Response {
         let t0 = Instant::now();
-        let result = (|| -> Result<Response, RelightError> {
+        let result = (|| -> Result<Response, PageError> {
             let loaded = self.load(session, name)?;
             let trained = &loaded.trained;
             let (grid, source) = self.probe(store, session, trained, &spec.light, body)?;
             if spec.probe_only {
-                let bytes = images::png8(&probe::grid_image(&grid)).map_err(RelightError::Builtin)?;
+                let bytes = images::png8(&probe::grid_image(&grid))?;
                 return Ok(Response::new(200, "image/png", bytes));
             }
             let relight::Solved { solutions, eta_by, sum_by, cut, .. } =
@@ -180,7 +193,7 @@ impl Cache {
                 Size::Preview => loaded.preview.relight(&solutions),
                 Size::Full => relight::relight_image(session, trained, &solutions)?,
             };
-            let bytes = images::encode(&img, spec.format).map_err(RelightError::Builtin)?;
+            let bytes = images::encode(&img, spec.format)?;
             let outside = trained.outside_span(&grid);
             let content = match spec.format {
                 super::routes::Format::Jpeg => "image/jpeg",
