@@ -51,13 +51,35 @@ pub(super) fn io_reply(e: impl std::fmt::Display) -> Reply {
     Reply::err(Code::Io, e.to_string())
 }
 
+/// Why the appliance could not start: its board's sensor profile, or its session store.
+#[derive(Debug, thiserror::Error)]
+pub enum StartError {
+    #[error(transparent)]
+    Board(#[from] crate::board::BoardError),
+    #[error(transparent)]
+    Store(#[from] SessionError),
+}
+
+/// Why a relight asked on the console failed.
+#[derive(Debug, thiserror::Error)]
+enum ConsoleRelightError {
+    #[error("the session has no captures")]
+    NoCaptures,
+    #[error(transparent)]
+    Session(#[from] SessionError),
+    #[error(transparent)]
+    Relight(#[from] relight::RelightError),
+    #[error("{path}: {source}")]
+    Dir { path: PathBuf, source: std::io::Error },
+}
+
 impl Appliance {
     pub fn new(
         board: Board,
         sessions_root: PathBuf,
         camera_spec: CameraSpec,
         indicator: Box<dyn Indicator>,
-    ) -> Result<Self, Box<dyn std::error::Error + Send + Sync>> {
+    ) -> Result<Self, StartError> {
         let profile = board.sensor_profile()?;
         let store = Store::new(sessions_root)?;
         let current = store.newest()?;
@@ -357,16 +379,16 @@ impl Appliance {
             }
             Err(e) => return Reply::err(Code::State, e.to_string()),
         };
-        let result = (|| -> Result<(PathBuf, relight::Relit), Box<dyn std::error::Error + Send + Sync>> {
+        let result = (|| -> Result<(PathBuf, relight::Relit), ConsoleRelightError> {
             let grid = match &source {
                 ProbeSource::Image(p) if p.as_os_str() == "last-probe" => {
-                    let last = session.captures.len().checked_sub(1).ok_or("the session has no captures")?;
+                    let last = session.captures.len().checked_sub(1).ok_or(ConsoleRelightError::NoCaptures)?;
                     session.probe(last)?
                 }
                 other => relight::probe_grid(session, &trained, other)?,
             };
             let dir = session.dir.join("relit");
-            std::fs::create_dir_all(&dir)?;
+            std::fs::create_dir_all(&dir).map_err(|source| ConsoleRelightError::Dir { path: dir.clone(), source })?;
             let name = format!("{kind}-{number}.png");
             let relit = relight::relight_grid(session, &trained, &source, &grid, choice, None, &dir.join(&name))?;
             Ok((PathBuf::from("relit").join(name), relit))

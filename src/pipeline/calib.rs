@@ -99,9 +99,10 @@ pub fn load(session: &Session) -> Result<Option<SessionCalibration>, SessionErro
         return Ok(None);
     }
     let bytes = std::fs::read(&path).map_err(|e| SessionError::io(&path, e))?;
-    serde_json::from_slice(&bytes)
-        .map(Some)
-        .map_err(|e| SessionError::BadManifest { path, why: format!("{e}: run `probelight calibrate` again") })
+    serde_json::from_slice(&bytes).map(Some).map_err(|source| SessionError::BadManifest {
+        path,
+        why: crate::session::BadFile::JsonFix { source, fix: "run `probelight calibrate` again" },
+    })
 }
 
 fn save(session: &Session, cal: &SessionCalibration) -> Result<(), SessionError> {

@@ -170,62 +170,8 @@ pub fn evaluate_rows(session: &Session, trained: &Trained, eta: LooEta, rows: Ro
     let n = trained.meta.n;
     let region = trained.meta.region;
     let pixels = region.w as usize * region.h as usize;
-    let root = session.manifest.truth.clone();
-    let entries: Vec<crate::session::truth::TruthLight> = match &root {
-        Some(dir) => {
-            let p = dir.join("lights.json");
-            let bytes = std::fs::read(&p).map_err(|e| SessionError::io(&p, e))?;
-            serde_json::from_slice(&bytes).map_err(|source| EvalError::TruthJson { path: p, source })?
-        }
-        None => Vec::new(),
-    };
-    let base = root.as_deref().and_then(Path::parent).map(Path::to_owned).unwrap_or_default();
-    let truths = entries
-        .iter()
-        .map(|e| {
-            let mut img = image_io::load(&base.join(&e.target), Transfer::Linear)?;
-            // Score against what a noise-free camera records: every capture is clipped at white,
-            // so no combination of captures can reach unclipped highlights.
-            img.data.iter_mut().for_each(|x| *x = x.clamp(0.0, 1.0));
-            if (img.width, img.height) != (region.w, region.h) {
-                return Err(EvalError::TruthSize { path: base.join(&e.target) });
-            }
-            Ok(img)
-        })
-        .collect::<Result<Vec<_>, EvalError>>()?;
-
-    // One pass: R_c = TᵀT and b_{c,l} = Tᵀ I_l.
-    let mut gram = GramAccumulator::new(n);
-    let mut rhs = vec![vec![vec![0.0f64; n]; truths.len()]; CHANNELS];
-    let mut readers = (0..n).map(|i| session.frame_reader(i)).collect::<Result<Vec<_>, _>>()?;
-    let band_rows = (((8usize << 20) / (region.w as usize * n * 8).max(1)) as u32).clamp(1, region.h);
-    let mut buf = vec![0.0f32; band_rows as usize * region.w as usize * CHANNELS];
-    let mut y = 0;
-    while y < region.h {
-        let rows = band_rows.min(region.h - y);
-        let p = rows as usize * region.w as usize;
-        gram.begin_band(p);
-        for (i, r) in readers.iter_mut().enumerate() {
-            let band = &mut buf[..p * CHANNELS];
-            r.read_rows(region.y + y, region.y + y + rows, region.x, region.w, band).map_err(SessionError::from)?;
-            for (px, rgb) in band.chunks_exact(CHANNELS).enumerate() {
-                gram.set(px, i, rgb);
-            }
-        }
-        gram.end_band();
-        let start = y as usize * region.w as usize;
-        for c in 0..CHANNELS {
-            for (l, t) in truths.iter().enumerate() {
-                for i in 0..n {
-                    rhs[c][l][i] += (0..p)
-                        .map(|px| gram.sample(c, px, i) * f64::from(t.data[(start + px) * CHANNELS + c]))
-                        .sum::<f64>();
-                }
-            }
-        }
-        y += rows;
-    }
-    let raw = gram.into_rows();
+    let Truth { entries, base, images: truths } = load_truth(session, region)?;
+    let (raw, rhs) = truth_gram(session, region, n, &truths)?;
     let centred: Vec<Vec<f64>> = raw.iter().map(|r| loo::centre_gram(r, n)).collect();
     let values = (pixels * CHANNELS) as f64;
 
@@ -438,6 +384,84 @@ pub fn evaluate_rows(session: &Session, trained: &Trained, eta: LooEta, rows: Ro
         eta_curve: trained.meta.eta_curve.clone(),
         loo_eta_trained: trained.meta.loo_eta,
     })
+}
+
+/// The ground truth a synthetic session carries: its lights, the folder their paths are
+/// relative to, and each light's target clipped at white.
+struct Truth {
+    entries: Vec<crate::session::truth::TruthLight>,
+    base: std::path::PathBuf,
+    images: Vec<crate::base::LinearImage>,
+}
+
+/// Reads the session's `truth/lights.json` and targets (none for a camera's session).
+fn load_truth(session: &Session, region: crate::base::Rect) -> Result<Truth, EvalError> {
+    let root = session.manifest.truth.clone();
+    let entries: Vec<crate::session::truth::TruthLight> = match &root {
+        Some(dir) => {
+            let p = dir.join("lights.json");
+            let bytes = std::fs::read(&p).map_err(|e| SessionError::io(&p, e))?;
+            serde_json::from_slice(&bytes).map_err(|source| EvalError::TruthJson { path: p, source })?
+        }
+        None => Vec::new(),
+    };
+    let base = root.as_deref().and_then(Path::parent).map(Path::to_owned).unwrap_or_default();
+    let images = entries
+        .iter()
+        .map(|e| {
+            let mut img = image_io::load(&base.join(&e.target), Transfer::Linear)?;
+            // Score against what a noise-free camera records: every capture is clipped at white,
+            // so no combination of captures can reach unclipped highlights.
+            img.data.iter_mut().for_each(|x| *x = x.clamp(0.0, 1.0));
+            if (img.width, img.height) != (region.w, region.h) {
+                return Err(EvalError::TruthSize { path: base.join(&e.target) });
+            }
+            Ok(img)
+        })
+        .collect::<Result<Vec<_>, EvalError>>()?;
+    Ok(Truth { entries, base, images })
+}
+
+/// Per channel `c`, one pass over the frames: the uncentred target Gram `R_c = TᵀT` (n × n,
+/// row-major) and, for each truth light `l`, `b_{c,l} = Tᵀ I_l`.
+type GramAndRhs = (Vec<Vec<f64>>, Vec<Vec<Vec<f64>>>);
+fn truth_gram(
+    session: &Session,
+    region: crate::base::Rect,
+    n: usize,
+    truths: &[crate::base::LinearImage],
+) -> Result<GramAndRhs, EvalError> {
+    let mut gram = GramAccumulator::new(n);
+    let mut rhs = vec![vec![vec![0.0f64; n]; truths.len()]; CHANNELS];
+    let mut readers = (0..n).map(|i| session.frame_reader(i)).collect::<Result<Vec<_>, _>>()?;
+    let band_rows = (((8usize << 20) / (region.w as usize * n * 8).max(1)) as u32).clamp(1, region.h);
+    let mut buf = vec![0.0f32; band_rows as usize * region.w as usize * CHANNELS];
+    let mut y = 0;
+    while y < region.h {
+        let rows = band_rows.min(region.h - y);
+        let p = rows as usize * region.w as usize;
+        gram.begin_band(p);
+        for (i, r) in readers.iter_mut().enumerate() {
+            let band = &mut buf[..p * CHANNELS];
+            r.read_rows(region.y + y, region.y + y + rows, region.x, region.w, band).map_err(SessionError::from)?;
+            for (px, rgb) in band.chunks_exact(CHANNELS).enumerate() {
+                gram.set(px, i, rgb);
+            }
+        }
+        gram.end_band();
+        let start = y as usize * region.w as usize;
+        for c in 0..CHANNELS {
+            for (l, t) in truths.iter().enumerate() {
+                for i in 0..n {
+                    rhs[c][l][i] += (0..p)
+                        .map(|px| gram.sample(c, px, i) * f64::from(t.data[(start + px) * CHANNELS + c]))
+                        .sum::<f64>();
+                }
+            }
+        }
+        y += rows;
+    }
+    Ok((gram.into_rows(), rhs))
 }
 
 /// The uncentred target Gram `TᵀT` per channel (n × n, row-major) over every `stride`-th row

@@ -15,7 +15,7 @@
 //! factors or the new ones, never a mix; [`FactorReader`] streams the bands back and checks the
 //! checksums at the end.
 
-use super::{atomic, SessionError};
+use super::{atomic, BadFile, SessionError};
 use crate::base::Rect;
 use crate::solver::factors::{b_index, b_len, blocks_per_row, CHANNELS, LANES};
 use crate::solver::ChannelPrior;
@@ -110,15 +110,12 @@ pub fn load_meta(session: &Path) -> Result<FactorMeta, SessionError> {
         return Err(SessionError::NotTrained { path: session.to_owned() });
     }
     let bytes = std::fs::read(&path).map_err(|e| SessionError::io(&path, e))?;
-    let meta: FactorMeta = serde_json::from_slice(&bytes)
-        .map_err(|e| SessionError::BadManifest { path: path.clone(), why: e.to_string() })?;
+    let meta: FactorMeta =
+        serde_json::from_slice(&bytes).map_err(|e| SessionError::BadManifest { path: path.clone(), why: e.into() })?;
     if meta.b_layout != B_LAYOUT && meta.b_layout != LEGACY_B_LAYOUT {
         return Err(SessionError::BadManifest {
             path,
-            why: format!(
-                "factors laid out as `{}`, this build reads `{B_LAYOUT}`: run `probelight train` again",
-                meta.b_layout
-            ),
+            why: BadFile::Layout { found: meta.b_layout.clone(), reads: B_LAYOUT },
         });
     }
     Ok(meta)
@@ -151,7 +148,7 @@ pub fn encode_priors(priors: &[ChannelPrior]) -> Vec<u8> {
 
 /// Parses what [`encode_priors`] wrote.
 pub fn decode_priors(bytes: &[u8], path: &Path) -> Result<Vec<ChannelPrior>, SessionError> {
-    let bad = |why: &str| SessionError::BadManifest { path: path.to_owned(), why: why.to_owned() };
+    let bad = |why: &'static str| SessionError::BadManifest { path: path.to_owned(), why: BadFile::Prior(why) };
     let mut r = bytes;
     let mut magic = [0u8; 8];
     r.read_exact(&mut magic).map_err(|_| bad("too short"))?;
@@ -191,7 +188,7 @@ pub fn load_priors(session: &Path, meta: &FactorMeta) -> Result<Vec<ChannelPrior
     let path = session.join(DIR).join(PRIOR);
     let bytes = std::fs::read(&path).map_err(|e| SessionError::io(&path, e))?;
     if crc32fast::hash(&bytes) != meta.prior_crc {
-        return Err(SessionError::BadManifest { path, why: "checksum mismatch: retrain the session".into() });
+        return Err(SessionError::BadManifest { path, why: BadFile::Checksum });
     }
     decode_priors(&bytes, &path)
 }

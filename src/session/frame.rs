@@ -18,13 +18,32 @@ pub enum FrameError {
     #[error("cannot read frame {path}: {source}")]
     Io { path: PathBuf, source: io::Error },
     #[error("frame {path} is not a 16-bit binary PPM: {why}")]
-    Format { path: PathBuf, why: String },
+    Ppm { path: PathBuf, why: PpmError },
+    #[error("frame {path} is damaged or not a probelight frame: {why}")]
+    Packed { path: PathBuf, why: packed_frame::PackedError },
     #[error("frame {path} is {got_w}x{got_h}, the session is {want_w}x{want_h}")]
     Size { path: PathBuf, got_w: u32, got_h: u32, want_w: u32, want_h: u32 },
     #[error("frame {path}: rows {row0}..{row1} fail their checksum (the file changed on disk)")]
     Checksum { path: PathBuf, row0: u32, row1: u32 },
     #[error("frame {path} does not store {rect:?} (it stores only {stored:?}: the session's target box and ball)")]
     NotStored { path: PathBuf, rect: Rect, stored: Vec<Rect> },
+}
+
+/// What is wrong with a 16-bit PPM frame's header or length.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum PpmError {
+    #[error("header ends early")]
+    HeaderEndsEarly,
+    #[error("header too long")]
+    HeaderTooLong,
+    #[error("expected P6 with maxval 65535")]
+    NotP6,
+    #[error("bad width")]
+    Width,
+    #[error("bad height")]
+    Height,
+    #[error("file length does not match its header (truncated?)")]
+    Length,
 }
 
 /// A frame open for band reads, in either stored form.
@@ -146,7 +165,7 @@ impl PpmReader {
     /// Opens a frame; `crcs` are the band checksums from the log (empty: no checking).
     pub fn open(path: &Path, crcs: Vec<u32>) -> Result<Self, FrameError> {
         let io_err = |source| FrameError::Io { path: path.to_owned(), source };
-        let fmt_err = |why: &str| FrameError::Format { path: path.to_owned(), why: why.to_owned() };
+        let fmt_err = |why: PpmError| FrameError::Ppm { path: path.to_owned(), why };
         let file = File::open(path).map_err(io_err)?;
         let mut reader = BufReader::new(file);
         let mut header = Vec::new();
@@ -156,7 +175,7 @@ impl PpmReader {
             let mut tok = Vec::new();
             loop {
                 let mut byte = [0u8];
-                reader.read_exact(&mut byte).map_err(|_| fmt_err("header ends early"))?;
+                reader.read_exact(&mut byte).map_err(|_| fmt_err(PpmError::HeaderEndsEarly))?;
                 header.push(byte[0]);
                 if byte[0].is_ascii_whitespace() {
                     if !tok.is_empty() {
@@ -166,21 +185,21 @@ impl PpmReader {
                     tok.push(byte[0]);
                 }
                 if header.len() > 64 {
-                    return Err(fmt_err("header too long"));
+                    return Err(fmt_err(PpmError::HeaderTooLong));
                 }
             }
             fields.push(String::from_utf8_lossy(&tok).into_owned());
         }
         if fields[0] != "P6" || fields[3] != "65535" {
-            return Err(fmt_err("expected P6 with maxval 65535"));
+            return Err(fmt_err(PpmError::NotP6));
         }
-        let width: u32 = fields[1].parse().map_err(|_| fmt_err("bad width"))?;
-        let height: u32 = fields[2].parse().map_err(|_| fmt_err("bad height"))?;
+        let width: u32 = fields[1].parse().map_err(|_| fmt_err(PpmError::Width))?;
+        let height: u32 = fields[2].parse().map_err(|_| fmt_err(PpmError::Height))?;
         let data_offset = header.len() as u64;
         let mut file = reader.into_inner();
         let len = file.seek(SeekFrom::End(0)).map_err(io_err)?;
         if len != data_offset + u64::from(width) * u64::from(height) * 6 {
-            return Err(fmt_err("file length does not match its header (truncated?)"));
+            return Err(fmt_err(PpmError::Length));
         }
         Ok(PpmReader {
             path: path.to_owned(),
@@ -299,6 +318,6 @@ mod tests {
             other => panic!("expected a checksum error in the last band, got {other:?}"),
         }
         std::fs::write(&path, &bytes[..bytes.len() - 10]).unwrap();
-        assert!(matches!(PpmReader::open(&path, vec![]), Err(FrameError::Format { .. })));
+        assert!(matches!(PpmReader::open(&path, vec![]), Err(FrameError::Ppm { .. })));
     }
 }

@@ -78,14 +78,14 @@ pub(super) fn read_manifest(dir: &Path) -> Result<Manifest, SessionError> {
         return Err(SessionError::NotASession { path: dir.to_owned() });
     }
     let bytes = std::fs::read(&mpath).map_err(|e| SessionError::io(&mpath, e))?;
-    let value: serde_json::Value = serde_json::from_slice(&bytes)
-        .map_err(|e| SessionError::BadManifest { path: mpath.clone(), why: e.to_string() })?;
+    let value: serde_json::Value =
+        serde_json::from_slice(&bytes).map_err(|e| SessionError::BadManifest { path: mpath.clone(), why: e.into() })?;
     let found = value.get("format_version").and_then(|v| v.as_u64()).unwrap_or(0) as u32;
     if found > FORMAT_VERSION {
         return Err(SessionError::NewerFormat { path: dir.to_owned(), found });
     }
-    let manifest: Manifest = serde_json::from_value(value)
-        .map_err(|e| SessionError::BadManifest { path: mpath.clone(), why: e.to_string() })?;
+    let manifest: Manifest =
+        serde_json::from_value(value).map_err(|e| SessionError::BadManifest { path: mpath.clone(), why: e.into() })?;
     Ok(manifest)
 }
 

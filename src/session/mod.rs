@@ -48,6 +48,21 @@ use std::path::{Path, PathBuf};
 /// version-1 session that is added to).
 pub const FORMAT_VERSION: u32 = 2;
 
+/// Why a session's JSON or binary file does not read.
+#[derive(Debug, thiserror::Error)]
+pub enum BadFile {
+    #[error("{0}")]
+    Json(#[from] serde_json::Error),
+    #[error("{source}: {fix}")]
+    JsonFix { source: serde_json::Error, fix: &'static str },
+    #[error("factors laid out as `{found}`, this build reads `{reads}`: run `probelight train` again")]
+    Layout { found: String, reads: &'static str },
+    #[error("{0}")]
+    Prior(&'static str),
+    #[error("checksum mismatch: retrain the session")]
+    Checksum,
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum SessionError {
     #[error("{path}: {source}")]
@@ -63,7 +78,7 @@ pub enum SessionError {
     #[error("{path} already exists and is not empty; choose a new --session directory")]
     Exists { path: PathBuf },
     #[error("manifest {path} is unreadable: {why}")]
-    BadManifest { path: PathBuf, why: String },
+    BadManifest { path: PathBuf, why: BadFile },
     #[error(
         "session {path} has format version {found}; this probelight reads up to {FORMAT_VERSION}: upgrade probelight"
     )]

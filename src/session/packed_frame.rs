@@ -237,7 +237,7 @@ pub fn is_packed(path: &Path) -> bool {
 }
 
 mod reader;
-pub use reader::PackedReader;
+pub use reader::{PackedError, PackedReader};
 
 #[cfg(test)]
 mod tests;

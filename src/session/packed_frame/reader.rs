@@ -25,22 +25,57 @@ pub struct PackedReader {
     cache: Option<((usize, usize), Vec<u16>)>,
 }
 
+/// What is wrong with a stored frame (`.plf`): its header, its index or a band.
+#[derive(Debug, thiserror::Error)]
+pub enum PackedError {
+    #[error("shorter than its header")]
+    ShortHeader,
+    #[error("not a probelight frame (no PLFRAME1 mark)")]
+    NoMark,
+    #[error("header length {hlen} does not fit the file of {len} bytes (truncated?)")]
+    HeaderLength { hlen: u32, len: u64 },
+    #[error("bad header: {0}")]
+    Header(serde_json::Error),
+    #[error("bit depth {0} outside 1..16")]
+    BitDepth(u32),
+    #[error("zero rows a band")]
+    ZeroBandRows,
+    #[error("{width}x{height} is larger than any sensor")]
+    TooLarge { width: u32, height: u32 },
+    #[error("region {index} ({rect:?}) lies outside the {width}x{height} frame")]
+    RegionOutside { index: usize, rect: Rect, width: u32, height: u32 },
+    #[error("region {index} has {bands} bands for {rows} rows")]
+    Bands { index: usize, bands: usize, rows: u32 },
+    #[error("region {index}: a band ends at byte {end} of {len} (truncated?)")]
+    BandPastEnd { index: usize, end: u64, len: u64 },
+    #[error("preview scale {scale} for a {width}x{height} frame")]
+    PreviewScale { scale: u32, width: u32, height: u32 },
+    #[error("the preview ends at byte {end} of {len} (truncated?)")]
+    PreviewPastEnd { end: u64, len: u64 },
+    #[error("rows {row0}..{row1}: {source}")]
+    Rows { row0: u32, row1: u32, source: CodecError },
+    #[error("{what} fails its checksum")]
+    Checksum { what: &'static str },
+    #[error("the preview: {0}")]
+    Preview(CodecError),
+}
+
 impl PackedReader {
     /// Opens a frame; `crc` is the header's CRC from the log (`None`: not checked).
     pub fn open(path: &Path, crc: Option<u32>) -> Result<Self, FrameError> {
         let io_err = |source| FrameError::Io { path: path.to_owned(), source };
-        let fmt_err = |why: String| FrameError::Format { path: path.to_owned(), why };
+        let fmt_err = |why: PackedError| FrameError::Packed { path: path.to_owned(), why };
         let mut file = File::open(path).map_err(io_err)?;
         let len = file.seek(SeekFrom::End(0)).map_err(io_err)?;
         file.seek(SeekFrom::Start(0)).map_err(io_err)?;
         let mut head = [0u8; 12];
-        file.read_exact(&mut head).map_err(|_| fmt_err("shorter than its header".into()))?;
+        file.read_exact(&mut head).map_err(|_| fmt_err(PackedError::ShortHeader))?;
         if &head[..8] != MAGIC {
-            return Err(fmt_err("not a probelight frame (no PLFRAME1 mark)".into()));
+            return Err(fmt_err(PackedError::NoMark));
         }
         let hlen = u32::from_le_bytes([head[8], head[9], head[10], head[11]]);
         if hlen > MAX_HEADER || u64::from(hlen) + 16 > len {
-            return Err(fmt_err(format!("header length {hlen} does not fit the file of {len} bytes (truncated?)")));
+            return Err(fmt_err(PackedError::HeaderLength { hlen, len }));
         }
         let mut json = vec![0u8; hlen as usize + 4];
         file.read_exact(&mut json).map_err(io_err)?;
@@ -55,7 +90,7 @@ impl PackedReader {
         if got != stored || crc.is_some_and(|c| c != got) {
             return Err(FrameError::Checksum { path: path.to_owned(), row0: 0, row1: 0 });
         }
-        let header: Header = serde_json::from_slice(&json).map_err(|e| fmt_err(format!("bad header: {e}")))?;
+        let header: Header = serde_json::from_slice(&json).map_err(|e| fmt_err(PackedError::Header(e)))?;
         let data_offset = 12 + u64::from(hlen) + 4;
         validate(&header, len - data_offset).map_err(fmt_err)?;
         Ok(PackedReader { path: path.to_owned(), file, header, data_offset, cache: None })
@@ -161,9 +196,9 @@ impl PackedReader {
             })?;
             let mut samples = self.cache.take().map(|(_, v)| v).unwrap_or_default();
             samples.resize(rows as usize * lay.row_len, 0);
-            codec::decode(&bytes, lay, &mut samples).map_err(|e: CodecError| FrameError::Format {
+            codec::decode(&bytes, lay, &mut samples).map_err(|source: CodecError| FrameError::Packed {
                 path: self.path.clone(),
-                why: format!("rows {row0}..{}: {e}", row0 + rows),
+                why: PackedError::Rows { row0, row1: row0 + rows, source },
             })?;
             self.cache = Some(((ri, b), samples));
         }
@@ -181,10 +216,10 @@ impl PackedReader {
         Ok(bytes)
     }
 
-    fn damaged(&self, e: BandRead, what: &str) -> FrameError {
+    fn damaged(&self, e: BandRead, what: &'static str) -> FrameError {
         match e {
             BandRead::Io(source) => FrameError::Io { path: self.path.clone(), source },
-            BandRead::Crc => FrameError::Format { path: self.path.clone(), why: format!("{what} fails its checksum") },
+            BandRead::Crc => FrameError::Packed { path: self.path.clone(), why: PackedError::Checksum { what } },
         }
     }
 
@@ -198,7 +233,7 @@ impl PackedReader {
                 let bytes = self.band_bytes(p.band).map_err(|e| self.damaged(e, "the preview"))?;
                 let mut codes = vec![0u16; lay.row_len * ph as usize];
                 codec::decode(&bytes, &lay, &mut codes)
-                    .map_err(|e| FrameError::Format { path: self.path.clone(), why: format!("the preview: {e}") })?;
+                    .map_err(|e| FrameError::Packed { path: self.path.clone(), why: PackedError::Preview(e) })?;
                 frame_preview::expand(&codes, width, height, p.scale)
             }
             None => LinearImage::new(width, height),
@@ -230,16 +265,16 @@ fn contains(outer: &Rect, inner: &Rect) -> bool {
 }
 
 /// Checks a header against itself and the `data_len` bytes that follow it.
-fn validate(h: &Header, data_len: u64) -> Result<(), String> {
+fn validate(h: &Header, data_len: u64) -> Result<(), PackedError> {
     let bits = h.layout.bits();
     if !(1..=16).contains(&bits) {
-        return Err(format!("bit depth {bits} outside 1..16"));
+        return Err(PackedError::BitDepth(bits));
     }
     if h.band_rows == 0 {
-        return Err("zero rows a band".into());
+        return Err(PackedError::ZeroBandRows);
     }
     if u64::from(h.width) * u64::from(h.height) > MAX_PIXELS {
-        return Err(format!("{}x{} is larger than any sensor", h.width, h.height));
+        return Err(PackedError::TooLarge { width: h.width, height: h.height });
     }
     for (i, r) in h.regions.iter().enumerate() {
         let rect = r.rect;
@@ -248,27 +283,21 @@ fn validate(h: &Header, data_len: u64) -> Result<(), String> {
             || u64::from(rect.x) + u64::from(rect.w) > u64::from(h.width)
             || u64::from(rect.y) + u64::from(rect.h) > u64::from(h.height)
         {
-            return Err(format!("region {i} ({rect:?}) lies outside the {}x{} frame", h.width, h.height));
+            return Err(PackedError::RegionOutside { index: i, rect, width: h.width, height: h.height });
         }
         if r.bands.len() as u64 != u64::from(rect.h.div_ceil(h.band_rows)) {
-            return Err(format!("region {i} has {} bands for {} rows", r.bands.len(), rect.h));
+            return Err(PackedError::Bands { index: i, bands: r.bands.len(), rows: rect.h });
         }
         if let Some(b) = r.bands.iter().find(|b| b.offset + u64::from(b.len) > data_len) {
-            return Err(format!(
-                "region {i}: a band ends at byte {} of {data_len} (truncated?)",
-                b.offset + u64::from(b.len)
-            ));
+            return Err(PackedError::BandPastEnd { index: i, end: b.offset + u64::from(b.len), len: data_len });
         }
     }
     if let Some(p) = h.preview {
         if p.scale == 0 || p.scale > h.width.max(h.height).max(2) {
-            return Err(format!("preview scale {} for a {}x{} frame", p.scale, h.width, h.height));
+            return Err(PackedError::PreviewScale { scale: p.scale, width: h.width, height: h.height });
         }
         if p.band.offset + u64::from(p.band.len) > data_len {
-            return Err(format!(
-                "the preview ends at byte {} of {data_len} (truncated?)",
-                p.band.offset + u64::from(p.band.len)
-            ));
+            return Err(PackedError::PreviewPastEnd { end: p.band.offset + u64::from(p.band.len), len: data_len });
         }
     }
     Ok(())

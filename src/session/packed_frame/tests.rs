@@ -195,9 +195,9 @@ fn a_flipped_byte_is_caught_in_its_band_and_a_truncated_file_on_open() {
         other => panic!("expected a checksum error in the last band, got {other:?}"),
     }
     std::fs::write(&path, &bytes[..bytes.len() - 10]).unwrap();
-    assert!(matches!(PackedReader::open(&path, Some(crc)), Err(FrameError::Format { .. })));
+    assert!(matches!(PackedReader::open(&path, Some(crc)), Err(FrameError::Packed { .. })));
     std::fs::write(&path, &bytes[..20]).unwrap();
-    assert!(matches!(PackedReader::open(&path, None), Err(FrameError::Format { .. })));
+    assert!(matches!(PackedReader::open(&path, None), Err(FrameError::Packed { .. })));
     std::fs::write(&path, b"P6\n1 1\n65535\n\0\0\0\0\0\0").unwrap();
     assert!(!is_packed(&path));
 }
