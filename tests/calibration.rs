@@ -4,7 +4,7 @@
 use probelight::base::transfer::Transfer;
 use probelight::pipeline::calib;
 use probelight::pipeline::import::{self, ImportOptions, ProbeLocation};
-use probelight::pipeline::relight::{self, EtaChoice, ProbeSource, Trained};
+use probelight::pipeline::relight::{self, EtaChoice, ProbeSource, RelightOptions, Trained};
 use probelight::pipeline::train::{self, TrainOptions};
 use probelight::pipeline::{eval, known_lights, rti};
 use probelight::probe::calibrate::{BallPreset, CalibOptions};
@@ -234,19 +234,25 @@ fn a_synthetic_sweep_calibrates_its_ball_and_relights_synthetic_lights() {
     // `auto`, the discrepancy principle, never below leave-one-out's.
     let floor = trained.meta.rendered_eta().unwrap();
     assert_eq!(trained.meta.loo_eta, Some(floor));
-    let relight::Solved { solutions: auto, eta_by: which, sum, .. } =
-        relight::solve_source(&session, &trained, &source, &grid, EtaChoice::Gcv, None).unwrap();
+    let relight::Solved { solutions: auto, eta_by: which, sum, .. } = relight::solve_source(
+        &session,
+        &trained,
+        &source,
+        &grid,
+        &RelightOptions { eta: EtaChoice::Gcv, ..RelightOptions::default() },
+    )
+    .unwrap();
     assert_eq!(sum, probelight::solver::SumRule::One, "a rendered probe keeps Σλ = 1");
     assert!(which.contains("discrepancy"), "{which}");
     assert!(auto.iter().all(|s| s.eta_relative >= floor && s.eta_relative <= 1.0), "η {}", auto[0].eta_relative);
     let relight::Solved { solutions: sols, eta_by: which, .. } =
-        relight::solve_source(&session, &trained, &source, &grid, EtaChoice::Session, None).unwrap();
+        relight::solve_source(&session, &trained, &source, &grid, &RelightOptions::default()).unwrap();
     assert!(which.contains("leave-one-out"), "{which}");
     assert!(sols.iter().all(|s| (s.eta_relative - floor).abs() <= 1e-12 * floor), "η {}", sols[0].eta_relative);
     // One η for all channels, so the light's colour is not bent by the regularisation.
     assert!(sols.iter().all(|s| s.eta_relative == sols[0].eta_relative));
     let png = tmp.path().join("light.png");
-    relight::relight_to_file(&session, &trained, &sols, &png).unwrap();
+    relight::relight_to_file(&session, &trained, &RelightOptions::default(), &sols, &png).unwrap();
     let probe = relight::write_probe(&png, &grid).unwrap();
     assert!(probe.ends_with("light.probe.png") && probe.exists());
     // An uncalibrated session says how to calibrate.

@@ -185,7 +185,7 @@ fn a_capture_repeated_in_a_small_session_scores_finite_and_eta_stays_on_the_grid
     assert!(out.status.success(), "{}", stderr(&out));
     let session_eta = || {
         let s = probelight::session::Session::open_read_only(&dir.join("s")).unwrap();
-        probelight::pipeline::trained::Trained::load(&s).unwrap().meta.session_eta
+        probelight::pipeline::relight::trained::Trained::load(&s).unwrap().meta.session_eta
     };
     let trained_eta = session_eta();
     let out = probelight(dir, &["eval", "s"]);

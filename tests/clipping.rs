@@ -5,7 +5,7 @@
 use probelight::base::transfer::Transfer;
 use probelight::image_io;
 use probelight::pipeline::import::{self, ImportOptions, ProbeLocation};
-use probelight::pipeline::relight::{self, ClipEta, ClipMode, ProbeSource, Trained};
+use probelight::pipeline::relight::{self, ClipEta, ClipMode, ProbeSource, RelightOptions, Trained};
 use probelight::pipeline::train::{self, TrainOptions};
 use probelight::probe;
 use probelight::session::Session;
@@ -153,16 +153,16 @@ fn a_pixel_clipped_in_k_captures_is_relit_as_the_solve_over_the_other_n_minus_k(
     };
     let session_eta_of = |source: &ProbeSource| {
         let g = relight::probe_grid(&session, &apart, source).unwrap();
-        let solved = relight::solve_source(&session, &apart, source, &g, relight::EtaChoice::Session, None).unwrap();
+        let solved = relight::solve_source(&session, &apart, source, &g, &RelightOptions::default()).unwrap();
         solved.solutions.iter().map(|s| s.eta_relative).collect::<Vec<_>>()
     };
     assert_eq!(session_eta_of(&ProbeSource::Photo(photo.clone())), vec![2e-3; 3]);
     let light = ProbeSource::Light { direction: [0.3, 0.6, 0.7], spread_deg: 10.0 };
     assert_eq!(session_eta_of(&light), vec![3e-2; 3]);
     let relit = |mode: ClipMode, clip_eta_choice: ClipEta| {
-        let t = Trained { clip_mode: mode, clip_eta_choice, ..trained.clone() };
+        let opts = RelightOptions { clip_mode: mode, clip_eta: clip_eta_choice, ..RelightOptions::default() };
         let path = tmp.path().join(format!("{mode}.exr"));
-        let written = relight::relight_to_file(&session, &t, &sols, &path).unwrap();
+        let written = relight::relight_to_file(&session, &trained, &opts, &sols, &path).unwrap();
         assert_eq!(written.clip.is_some(), mode != ClipMode::Off);
         if let Some(c) = written.clip {
             let want = if clip_eta_choice == ClipEta::Same { eta } else { clip_eta };

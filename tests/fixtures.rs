@@ -5,8 +5,8 @@ use probelight::base::transfer::Transfer;
 use probelight::image_io;
 use probelight::pipeline::eval;
 use probelight::pipeline::import::{self, ImportOptions, ProbeLocation};
-use probelight::pipeline::relight::{self, ClipMode, EtaChoice, ProbeSource, Trained};
-use probelight::pipeline::sum_rule::SumChoice;
+use probelight::pipeline::relight::sum_rule::SumChoice;
+use probelight::pipeline::relight::{self, ClipMode, ProbeSource, RelightOptions, Trained};
 use probelight::pipeline::train::{self, TrainOptions};
 use probelight::session::Session;
 use probelight::solver::SumRule;
@@ -108,35 +108,33 @@ fn the_recorded_sweep_relights_better_than_the_baselines() {
 #[test]
 fn a_probe_three_times_as_bright_fits_its_sum() {
     let session = trained_fixture();
-    let mut trained = Trained::load(session).unwrap();
-    trained.clip_mode = ClipMode::Off;
+    let trained = Trained::load(session).unwrap();
     // The bright probe is the photo's grid times 3, not a camera's: its values above white are
     // values, not a clip, so they are fitted as such (and the solve stays linear in the probe).
-    trained.censor_probe = false;
+    let mut opts = RelightOptions { clip_mode: ClipMode::Off, censor_probe: false, ..RelightOptions::default() };
     let photo = ProbeSource::Photo(fixture().join("truth/held-out-wide_frame.ppm"));
-    let solve = |trained: &Trained, grid: &[f32]| {
-        relight::solve_source(session, trained, &photo, grid, EtaChoice::Session, None).unwrap()
-    };
+    let solve =
+        |opts: &RelightOptions, grid: &[f32]| relight::solve_source(session, &trained, &photo, grid, opts).unwrap();
     for i in [0, 5, 11] {
-        let own = solve(&trained, &session.probe(i).unwrap());
+        let own = solve(&opts, &session.probe(i).unwrap());
         assert_eq!(own.sum, SumRule::One, "capture {i}: {}", own.sum_by);
     }
     let grid = relight::probe_grid(session, &trained, &photo).unwrap();
     let bright: Vec<f32> = grid.iter().map(|v| 3.0 * v).collect();
-    let auto = solve(&trained, &bright);
+    let auto = solve(&opts, &bright);
     assert_eq!(auto.sum, SumRule::Free, "{}", auto.sum_by);
     let sums: Vec<f64> = auto.solutions.iter().map(|s| s.mean_weight + s.c_sum).collect();
     assert!(sums.iter().all(|s| *s > 2.0 && *s < 4.5), "Σλ per channel {sums:?} for a probe 3× as bright");
-    let relit_bright = relight::relight_image(session, &trained, &auto.solutions).unwrap();
-    trained.sum_choice = SumChoice::Free;
-    let plain = solve(&trained, &grid);
+    let relit_bright = relight::relight_image(session, &trained, &opts, &auto.solutions).unwrap();
+    opts.sum = SumChoice::Free;
+    let plain = solve(&opts, &grid);
     assert_eq!(plain.sum, SumRule::Free);
-    let relit_plain = relight::relight_image(session, &trained, &plain.solutions).unwrap();
+    let relit_plain = relight::relight_image(session, &trained, &opts, &plain.solutions).unwrap();
     for (a, b) in relit_bright.data.iter().zip(&relit_plain.data) {
         assert!((a - 3.0 * b).abs() <= 1e-4 * (1.0 + a.abs()), "{a} against 3 × {b}");
     }
-    trained.sum_choice = SumChoice::One;
-    let one = solve(&trained, &bright);
+    opts.sum = SumChoice::One;
+    let one = solve(&opts, &bright);
     assert_eq!(one.sum, SumRule::One);
     assert!(one.solutions.iter().all(|s| (s.mean_weight + s.c_sum - 1.0).abs() < 1e-9));
 }

@@ -6,7 +6,7 @@ use probelight::base::LinearImage;
 use probelight::image_io;
 use probelight::pipeline::eval;
 use probelight::pipeline::import::{self, ImportError, ImportOptions, ProbeLocation};
-use probelight::pipeline::relight::{self, ProbeSource, Trained};
+use probelight::pipeline::relight::{self, ProbeSource, RelightOptions, Trained};
 use probelight::pipeline::train::{self, TrainOptions};
 use probelight::session::Session;
 use probelight::solver::MapOptions;
@@ -55,12 +55,13 @@ fn sweep_imports_trains_relights_and_beats_the_baselines() {
     let grid = relight::probe_grid(&session, &trained, &ProbeSource::Photo(photo)).unwrap();
     let sols = trained.solve(&grid, &MapOptions::default()).unwrap();
     let png = tmp.path().join("relit.png");
-    let written = relight::relight_to_file(&session, &trained, &sols, &png).unwrap();
+    let opts = RelightOptions::default();
+    let written = relight::relight_to_file(&session, &trained, &opts, &sols, &png).unwrap();
     let img = image_io::load(&written.image, Transfer::Linear).unwrap();
     assert_eq!((img.width, img.height), (out.info.target_box.w, out.info.target_box.h));
     assert!(written.preview.exists());
     let exr = tmp.path().join("relit.exr");
-    relight::relight_to_file(&session, &trained, &sols, &exr).unwrap();
+    relight::relight_to_file(&session, &trained, &opts, &sols, &exr).unwrap();
     let float = image_io::load(&exr, Transfer::Linear).unwrap();
     // The 16-bit PNG and the float EXR hold the same image (PNG clamped and quantised).
     for (a, b) in img.data.iter().zip(&float.data) {
@@ -73,7 +74,7 @@ fn sweep_imports_trains_relights_and_beats_the_baselines() {
         let source = ProbeSource::Photo(photo.to_owned());
         let grid = relight::probe_grid(&session, &trained, &source).unwrap();
         let out = tmp.path().join(name);
-        relight::relight_grid(&session, &trained, &source, &grid, relight::EtaChoice::Session, None, &out).unwrap()
+        relight::relight_grid(&session, &trained, &source, &grid, &opts, &out).unwrap()
     };
     let photo = cap.join(&out.truth[0].frame);
     let as_taken = relit_from(&photo, "as-taken.png");
@@ -93,16 +94,16 @@ fn sweep_imports_trains_relights_and_beats_the_baselines() {
     assert!(overexposed.censored.bounds > 0 && overexposed.censored.raised > 0, "{:?}", overexposed.censored);
     let over_source = ProbeSource::Photo(over.clone());
     let over_grid = relight::probe_grid(&session, &trained, &over_source).unwrap();
-    let relit_with = |t: &Trained, source: &ProbeSource, grid: &[f32]| {
-        let solved = relight::solve_source(&session, t, source, grid, relight::EtaChoice::Session, None).unwrap();
-        relight::relight_image(&session, t, &solved.solutions).unwrap()
+    let relit_with = |o: &RelightOptions, source: &ProbeSource, grid: &[f32]| {
+        let solved = relight::solve_source(&session, &trained, source, grid, o).unwrap();
+        relight::relight_image(&session, &trained, o, &solved.solutions).unwrap()
     };
-    let reference = relight::relight_image(&session, &trained, &as_taken.solutions).unwrap();
+    let reference = relight::relight_image(&session, &trained, &opts, &as_taken.solutions).unwrap();
     let error = |img: &LinearImage| -> f64 {
         img.data.iter().zip(&reference.data).map(|(a, b)| f64::from(a / 40.0 - b).powi(2)).sum()
     };
-    let as_values = Trained { censor_probe: false, ..trained.clone() };
-    let censored = error(&relit_with(&trained, &over_source, &over_grid));
+    let as_values = RelightOptions { censor_probe: false, ..opts };
+    let censored = error(&relit_with(&opts, &over_source, &over_grid));
     let values = error(&relit_with(&as_values, &over_source, &over_grid));
     assert!(censored < values, "censored {censored:.3e} against {values:.3e} as values");
     // A bracket (the ×40 photo, then at 1/4 and 1/16 of its time) fills in the clipped cells:
@@ -124,7 +125,7 @@ fn sweep_imports_trains_relights_and_beats_the_baselines() {
         bracket_grid.iter().zip(&taken_grid).filter(|(_, &t)| t < 0.2).map(|(&b, &t)| (b, 40.0 * t)).collect();
     let off = away.iter().filter(|(b, want)| (b - want).abs() > 0.02 * want.max(0.05)).count();
     assert!(off * 50 <= away.len(), "{off} of {} cells off 40 × the photo as taken", away.len());
-    let bracketed = error(&relit_with(&trained, &bracket, &bracket_grid));
+    let bracketed = error(&relit_with(&opts, &bracket, &bracket_grid));
     assert!(bracketed < censored, "bracketed {bracketed:.3e} against {censored:.3e} censored");
 
     // Scores: probelight beats the mean image under leave-one-out and on a held-out light, and
@@ -285,13 +286,14 @@ fn a_preview_relight_is_the_box_downsampled_full_relight() {
     let session = import::import(&cap, &tmp.path().join("s"), &import_opts(&out), |_, _| {}).unwrap().session;
     train::train(&session, &TrainOptions { rank: train::Rank::Fixed(8), ..TrainOptions::default() }).unwrap();
     // The preview is the factors' relight downsampled; the clip-aware pass is the full relight's.
-    let trained = Trained { clip_mode: relight::ClipMode::Off, ..Trained::load(&session).unwrap() };
+    let trained = Trained::load(&session).unwrap();
+    let off = RelightOptions { clip_mode: relight::ClipMode::Off, ..RelightOptions::default() };
     let grid = session.probe(3).unwrap();
     let sols = trained.solve(&grid, &MapOptions::default()).unwrap();
     let region = trained.meta.region;
     let (w, h) = (region.w as usize, region.h as usize);
     let mut full = vec![0f32; w * h * 3];
-    relight::relight_stream(&session, &trained, &sols, 7, |y, rows| {
+    relight::relight_stream(&session, &trained, &off, &sols, 7, |y, rows| {
         let start = y as usize * w * 3;
         full[start..start + rows.len()].copy_from_slice(rows);
         Ok(())

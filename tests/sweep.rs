@@ -281,7 +281,7 @@ fn a_raw_bayer_recording_is_demosaiced_on_the_way_in() {
 
 #[test]
 fn a_session_of_raw_mosaics_relights_as_one_of_sixteen_bit_rgb_frames_does() {
-    use probelight::pipeline::relight::{relight_stream, ClipMode, Trained};
+    use probelight::pipeline::relight::{relight_stream, ClipMode, RelightOptions, Trained};
     use probelight::pipeline::train::{train, TrainOptions};
     use probelight::solver::map::MapOptions;
     use probelight::solver::Eta;
@@ -318,7 +318,8 @@ fn a_session_of_raw_mosaics_relights_as_one_of_sixteen_bit_rgb_frames_does() {
         train(s, &topts).unwrap();
         // The factors are compared: a mosaic marks clipping by its raw sites, demosaiced RGB by
         // its channels, so the clip-aware pass may differ between the two forms.
-        let trained = Trained { clip_mode: ClipMode::Off, ..Trained::load(s).unwrap() };
+        let trained = Trained::load(s).unwrap();
+        let off = RelightOptions { clip_mode: ClipMode::Off, ..RelightOptions::default() };
         let grid = packed.probe(3).unwrap();
         let sol = trained.solve(&grid, &MapOptions { eta: Eta::Relative(1e-3), ..MapOptions::default() }).unwrap();
         let lambda_l1: f64 = sol
@@ -327,7 +328,7 @@ fn a_session_of_raw_mosaics_relights_as_one_of_sixteen_bit_rgb_frames_does() {
             .map(|(c, p)| c.lambda(p).iter().map(|l| l.abs()).sum::<f64>())
             .fold(0.0, f64::max);
         let mut img = Vec::new();
-        let bound = relight_stream(s, &trained, &sol, 16, |_, rows| {
+        let bound = relight_stream(s, &trained, &off, &sol, 16, |_, rows| {
             img.extend_from_slice(rows);
             Ok(())
         })

@@ -35,6 +35,7 @@ impl Notifier {
     }
 
     /// To an explicit socket path (tests).
+    #[cfg(test)]
     pub fn to_path(path: PathBuf, watchdog: Option<Duration>) -> Self {
         Self::new(Some(Target::Path(path)), watchdog)
     }
@@ -44,6 +45,7 @@ impl Notifier {
         Notifier { target, socket, watchdog, last_ping: Instant::now() }
     }
 
+    #[cfg(test)]
     pub fn enabled(&self) -> bool {
         self.socket.is_some()
     }

@@ -1,11 +1,11 @@
-//! What relighting the clipped pixels costs ([`crate::pipeline::clip_relight`]): a clip map for a
+//! What relighting the clipped pixels costs ([`crate::pipeline::relight::clip_relight`]): a clip map for a
 //! 2592×1944 region of n = 272 captures with 1 % and 10 % of its pixels clipping somewhere, in
 //! highlights of 16 × 16 pixels that clip in 2 to 6 captures (a pixel's pattern is its highlight's,
 //! plus one capture for a quarter of its pixels, so a highlight holds a few patterns), and the
 //! pass over it timed after the factors would have relit each band.
 
 use super::{probe_data, sorted_seconds, train_three, Figure};
-use crate::pipeline::clip_relight::{ClipMode, ClipRelight};
+use crate::pipeline::relight::clip_relight::{ClipMode, ClipRelight};
 use crate::probe::mask_indices;
 use crate::rng::Rng;
 use crate::session::clip_map::ClipWriter;

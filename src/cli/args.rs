@@ -339,7 +339,7 @@ pub struct RelightArgs {
     /// for a photo taken in another room or at another exposure; `one` always keeps Σλ = 1,
     /// `free` always fits it. Rendered probes (--light, --envmap) always keep Σλ = 1.
     #[arg(long, default_value = "auto")]
-    pub sum: probelight::pipeline::sum_rule::SumChoice,
+    pub sum: probelight::pipeline::relight::sum_rule::SumChoice,
 }
 
 // The arguments of `probelight sweep` (its about text is the variant's doc).

@@ -151,7 +151,7 @@ pub fn phase(name: &str, dir: &Path, captures: usize, width: u32, height: u32, r
             )?;
             let sols = trained.solve(&grid, &MapOptions::default())?;
             let t1 = Instant::now();
-            relight::relight_to_file(&s, &trained, &sols, &dir.join("relit.png"))?;
+            relight::relight_to_file(&s, &trained, &Default::default(), &sols, &dir.join("relit.png"))?;
             report(
                 &format!(
                     "relight {width}x{height} to 16-bit PNG + preview, streamed from disk ({:.2} s in the stream)",

@@ -1,14 +1,12 @@
 //! What each subcommand does.
 
-use super::args::{
-    parse_light, Command, DemoArgs, EvalArgs, ExportArgs, ImportArgs, RelightArgs, SweepArgs, SynthArgs, TrainArgs,
-};
+use super::args::{Command, DemoArgs, EvalArgs, ImportArgs, SweepArgs, SynthArgs, TrainArgs};
 use super::CliResult;
 use probelight::base::Rect;
 use probelight::demo::{self, DemoOptions};
 use probelight::pipeline::calib::{self, SessionCalibration};
 use probelight::pipeline::import::{self, ImportOptions, ProbeLocation};
-use probelight::pipeline::relight::{self, ProbeSource, Trained};
+use probelight::pipeline::relight::Trained;
 use probelight::pipeline::train::{self, SessionEtaBy, TrainOptions};
 use probelight::pipeline::{eval, known_lights};
 use probelight::probe::calibrate::CalibOptions;
@@ -27,10 +25,10 @@ pub fn dispatch(cmd: Command) -> CliResult {
             println!("(retrain with `probelight train` so the prior uses the refined probe crop)");
             Ok(())
         }
-        Command::Export(args) => export(args),
+        Command::Export(args) => super::relight::export(args),
         Command::View { session, listen } => super::web::view(&session, &listen),
         Command::Train(args) => train_cmd(args),
-        Command::Relight(args) => relight_cmd(args),
+        Command::Relight(args) => super::relight::relight_cmd(args),
         Command::Sweep(args) => sweep_cmd(args),
         Command::Board { board } => super::board::show(&board),
         Command::Serve { board, console, sessions, camera, listen } => serve(&board, console, sessions, camera, listen),
@@ -243,132 +241,6 @@ fn train_cmd(args: TrainArgs) -> CliResult {
 }
 
 /// `probelight export`.
-fn export(args: ExportArgs) -> CliResult {
-    let ExportArgs { session, lp, images, dome, out } = args;
-    let s = Session::open_read_only(&session)?;
-    if let Some(lp) = lp {
-        let cal = calib::load(&s)?
-            .ok_or_else(|| format!("{} has no calibration: run `probelight calibrate` first", session.display()))?;
-        let bar = progress_bar("captures");
-        let e = probelight::pipeline::rti::export(&s, &cal, &lp, images, advance(&bar))?;
-        bar.finish_and_clear();
-        println!(
-            "wrote {} and {} images beside it (directions in camera space: x right, y up, z towards the camera)",
-            e.lp.display(),
-            e.images.len()
-        );
-    }
-    if let (Some(n), Some(out)) = (dome, out) {
-        let trained = Trained::load(&s)?;
-        let bar = progress_bar("dome");
-        let d = probelight::pipeline::dome::export(&s, &trained, n as usize, &out, advance(&bar))?;
-        bar.finish_and_clear();
-        println!(
-            "wrote {} images and {} (directions in camera space: x right, y up, z towards the camera)",
-            d.images.len(),
-            d.lp.display()
-        );
-        if let Some(w) = relight::span_warning(d.worst_outside) {
-            eprintln!("warning: the lowest dome lights: {w}");
-        }
-        if d.cut > 0 {
-            eprintln!(
-                "warning: {} of the {} dome lights come mostly from where no captured light reached the ball (below the table or where the sweep never went); their images show the object dark",
-                d.cut,
-                d.images.len()
-            );
-        }
-    }
-    Ok(())
-}
-
-/// `probelight relight`.
-fn relight_cmd(args: RelightArgs) -> CliResult {
-    let RelightArgs {
-        session,
-        probe_photo,
-        exposures,
-        probe_image,
-        light,
-        envmap,
-        yaw,
-        eta,
-        second_pass,
-        out,
-        coefficients,
-        clip_aware,
-        no_clip_aware,
-        clip_eta,
-        sum,
-    } = args;
-    let source = if !probe_photo.is_empty() {
-        ProbeSource::photos(probe_photo, exposures)?
-    } else if let Some(p) = probe_image {
-        ProbeSource::Image(p)
-    } else if let Some(l) = light {
-        let (direction, spread_deg) = parse_light(&l)?;
-        ProbeSource::Light { direction, spread_deg }
-    } else if let Some(p) = envmap {
-        if probelight::image_io::is_eight_bit_file(&p) {
-            eprintln!(
-                "warning: {} is an 8-bit picture, not radiance: its bright parts (the sun, lamps) are clipped, so the light it gives is flat",
-                p.display()
-            );
-        }
-        ProbeSource::Envmap { path: p, yaw: yaw.unwrap_or(0.0).to_radians() }
-    } else {
-        return Err("give one of --probe-photo, --probe-image, --light or --envmap".into());
-    };
-    let s = Session::open_read_only(&session)?;
-    let mut trained = Trained::load(&s)?;
-    trained.clip_mode = if no_clip_aware { relight::ClipMode::Off } else { clip_aware };
-    trained.clip_eta_choice = clip_eta;
-    trained.sum_choice = sum;
-    let choice = eta;
-    if let Some(p) = second_pass {
-        if !(p.is_finite() && p > 0.0) {
-            return Err(format!("--second-pass must be a finite factor > 0, got {p}").into());
-        }
-    }
-    let grid = relight::probe_grid(&s, &trained, &source)?;
-    let relit = relight::relight_grid(&s, &trained, &source, &grid, choice, second_pass, &out)?;
-    if let Some(csv) = coefficients {
-        relight::write_coefficients(&csv, &s, &trained, &relit.solutions)?;
-    }
-    println!(
-        "wrote {}, {} and the probe used, {} (η/σ₁² per channel {} by {}, storage error ≤ {:.1e})",
-        relit.written.image.display(),
-        relit.written.preview.display(),
-        relit.probe.display(),
-        relit.etas(),
-        relit.eta_by,
-        relit.written.error_bound.iter().cloned().fold(0.0, f64::max)
-    );
-    if relit.sum == probelight::solver::SumRule::Free || sum != Default::default() {
-        let sums: Vec<String> = relit.solutions.iter().map(|s| format!("{:.3}", s.mean_weight + s.c_sum)).collect();
-        println!("{} (Σλ per channel {})", relit.sum_by, sums.join("/"));
-    }
-    if let Some(c) = relit.written.clip {
-        println!(
-            "{} pixels that clipped in some captures relit without them ({} restricted solves at η = {:.2e} σ₁²{})",
-            c.pixels,
-            c.solves,
-            c.eta_relative,
-            if c.none_left > 0 { format!(", {} clipped in every capture", c.none_left) } else { String::new() }
-        );
-    }
-    if relit.censored.bounds > 0 {
-        println!(
-            "{} probe values at the clip taken as lower bounds of the light; the fit puts {} of them above it",
-            relit.censored.bounds, relit.censored.raised
-        );
-    }
-    if let Some(w) = relit.warning() {
-        eprintln!("warning: {w}");
-    }
-    Ok(())
-}
-
 /// `probelight sweep`.
 fn sweep_cmd(args: SweepArgs) -> CliResult {
     let SweepArgs { board, session, camera, probe_box, target_box, captures, realtime, allow_unlocked_exposure } = args;
@@ -443,14 +315,14 @@ fn print_calibration(cal: &SessionCalibration) {
 }
 
 /// A progress callback `(done, total)` that moves `bar`.
-fn advance(bar: &indicatif::ProgressBar) -> impl FnMut(usize, usize) + '_ {
+pub(super) fn advance(bar: &indicatif::ProgressBar) -> impl FnMut(usize, usize) + '_ {
     move |i, n| {
         bar.set_length(n as u64);
         bar.set_position(i as u64);
     }
 }
 
-fn progress_bar(what: &'static str) -> indicatif::ProgressBar {
+pub(super) fn progress_bar(what: &'static str) -> indicatif::ProgressBar {
     let bar = indicatif::ProgressBar::new(0);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{prefix:>8} [{bar:40}] {pos}/{len} {elapsed}")

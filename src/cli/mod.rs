@@ -4,6 +4,7 @@ mod args;
 mod bench;
 mod board;
 mod commands;
+mod relight;
 mod sweep;
 mod web;
 

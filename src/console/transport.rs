@@ -77,6 +77,7 @@ impl SerialConsole {
         (c, err)
     }
 
+    #[cfg(test)]
     pub fn is_open(&self) -> bool {
         self.port.is_some()
     }

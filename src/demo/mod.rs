@@ -8,7 +8,7 @@ pub mod contact;
 use crate::appliance::sweep::{Mode, Sweep};
 use crate::appliance::{run_sweep, Rig, SimClock};
 use crate::base::transfer::Transfer;
-use crate::base::LinearImage;
+use crate::base::{LinearImage, Rect};
 use crate::camera::lock::ExposureLock;
 use crate::camera::replay::ReplayCamera;
 use crate::camera::{Camera, CameraSettings, CameraSpec};
@@ -187,24 +187,48 @@ pub fn run(
     step("relighting");
     let env_dir = opts.out.join("envmaps");
     std::fs::create_dir_all(&env_dir)?;
+    let sources = relight_sources(&capture, &env_dir, &out)?;
+    let region = trained.meta.region;
+    let mut rows = vec![sweep_row(&session, region)?];
+    let mut relit = Vec::new();
+    for (i, (name, source, truth)) in sources.iter().enumerate() {
+        let path = relit_dir.join(format!("{name}.png"));
+        let mut row = relit_row(&session, &trained, source, truth.as_deref(), &path)?;
+        row.label = name.clone();
+        if i == 0 {
+            row.titles =
+                vec!["probe used".into(), "relit, PSNR below".into(), "ground truth".into(), "|relit - truth|".into()];
+        }
+        rows.push(row);
+        relit.push(path);
+        progress(i + 1, sources.len());
+    }
+    let sheet = opts.out.join("contact-sheet.png");
+    let tile_h = 160;
+    let tile_w = (tile_h as f64 * f64::from(region.w) / f64::from(region.h)).round() as u32;
+    let bar = contact::error_bar(tile_w, ERROR_SCALE);
+    contact::save_sheet(&sheet, &rows, tile_w, tile_h, Some(&bar))?;
+    Ok(DemoOutput { contact_sheet: sheet, table, relit, report: eval })
+}
+
+/// What the demo relights, each with its name and ground truth: every truth light's photo (and
+/// its bracket where it clipped), each typed light, and the built-in maps (written to `env_dir`)
+/// beside their photos.
+fn relight_sources(
+    capture: &Path,
+    env_dir: &Path,
+    out: &synth::SynthOutput,
+) -> DemoResult<Vec<(String, ProbeSource, Option<PathBuf>)>> {
     let mut sources: Vec<(String, ProbeSource, Option<PathBuf>)> = Vec::new();
-    for t in &out.truth {
-        if t.envmap.is_none() {
-            sources.push((
-                format!("{}-photo", t.name),
-                ProbeSource::Photo(capture.join(&t.frame)),
-                Some(capture.join(&t.target)),
-            ));
-            if !t.brackets.is_empty() {
-                // Where the photo's highlight clipped: the photo and two shorter ones, merged.
-                let photos = std::iter::once(&t.frame).chain(t.brackets.iter().map(|b| &b.frame));
-                let exposures = std::iter::once(1.0).chain(t.brackets.iter().map(|b| b.exposure)).collect();
-                sources.push((
-                    format!("{}-bracketed", t.name),
-                    ProbeSource::Bracket { photos: photos.map(|f| capture.join(f)).collect(), exposures },
-                    Some(capture.join(&t.target)),
-                ));
-            }
+    for t in out.truth.iter().filter(|t| t.envmap.is_none()) {
+        let truth = Some(capture.join(&t.target));
+        sources.push((format!("{}-photo", t.name), ProbeSource::Photo(capture.join(&t.frame)), truth.clone()));
+        if !t.brackets.is_empty() {
+            // Where the photo's highlight clipped: the photo and two shorter ones, merged.
+            let photos = std::iter::once(&t.frame).chain(t.brackets.iter().map(|b| &b.frame));
+            let exposures = std::iter::once(1.0).chain(t.brackets.iter().map(|b| b.exposure)).collect();
+            let bracket = ProbeSource::Bracket { photos: photos.map(|f| capture.join(f)).collect(), exposures };
+            sources.push((format!("{}-bracketed", t.name), bracket, truth));
         }
     }
     for t in &out.truth {
@@ -225,10 +249,13 @@ pub fn run(
             sources.push((format!("{name}-photo"), ProbeSource::Photo(capture.join(&t.frame)), truth));
         }
     }
-    let mut rows: Vec<contact::Row> = Vec::new();
-    let region = trained.meta.region;
+    Ok(sources)
+}
+
+/// The contact sheet's first row: four captures spread over the sweep, cropped to the region.
+fn sweep_row(session: &Session, region: Rect) -> DemoResult<contact::Row> {
     let n = session.captures.len();
-    let first: Vec<contact::Tile> = (0..4)
+    let tiles = (0..4)
         .map(|i| {
             let idx = i * (n - 1) / 3;
             session.frame_reader(idx).and_then(|mut r| Ok(r.read_all()?)).map(|f| contact::Tile {
@@ -237,45 +264,38 @@ pub fn run(
             })
         })
         .collect::<Result<_, _>>()?;
-    rows.push(contact::Row { label: "the sweep: some of the captures".into(), titles: Vec::new(), tiles: first });
-    let mut relit = Vec::new();
-    for (i, (name, source, truth)) in sources.iter().enumerate() {
-        let grid = relight::probe_grid(&session, &trained, source)?;
-        // The session's η scores better than per-probe GCV (see fidelity.md).
-        let sols =
-            relight::solve_source(&session, &trained, source, &grid, relight::EtaChoice::Session, None)?.solutions;
-        let path = relit_dir.join(format!("{name}.png"));
-        relight::relight_to_file(&session, &trained, &sols, &path)?;
-        let img = image_io::load(&path, Transfer::Linear)?;
-        let probe_tile = contact::Tile { image: crate::probe::grid_image(&grid), caption: "probe".into() };
-        let mut tiles = vec![probe_tile];
-        match truth {
-            Some(t) => {
-                // Scored as `eval` scores it: the truth clipped at sensor white, as the camera clips.
-                let mut t = image_io::load(t, Transfer::Linear)?;
-                t.data.iter_mut().for_each(|x| *x = x.clamp(0.0, 1.0));
-                let psnr = eval::psnr_of(mean_squared(&img, &t));
-                tiles.push(contact::Tile { image: img.clone(), caption: format!("{psnr:.1} dB") });
-                tiles.push(contact::Tile { image: t.clone(), caption: "truth".into() });
-                tiles.push(contact::Tile { image: figure::error_tile(&img, &t, ERROR_SCALE), caption: "error".into() });
-            }
-            None => tiles.push(contact::Tile { image: img.clone(), caption: "relit".into() }),
+    Ok(contact::Row { label: "the sweep: some of the captures".into(), titles: Vec::new(), tiles })
+}
+
+/// Relights `source` as `relight` does into `path` and makes its row: the probe used, the
+/// relit image and, where there is a `truth`, its PSNR, the truth and the error.
+fn relit_row(
+    session: &Session,
+    trained: &Trained,
+    source: &ProbeSource,
+    truth: Option<&Path>,
+    path: &Path,
+) -> DemoResult<contact::Row> {
+    let grid = relight::probe_grid(session, trained, source)?;
+    // The session's η scores better than per-probe GCV (see fidelity.md).
+    let opts = relight::RelightOptions::default();
+    let sols = relight::solve_source(session, trained, source, &grid, &opts)?.solutions;
+    relight::relight_to_file(session, trained, &opts, &sols, path)?;
+    let img = image_io::load(path, Transfer::Linear)?;
+    let mut tiles = vec![contact::Tile { image: crate::probe::grid_image(&grid), caption: "probe".into() }];
+    match truth {
+        Some(t) => {
+            // Scored as `eval` scores it: the truth clipped at sensor white, as the camera clips.
+            let mut t = image_io::load(t, Transfer::Linear)?;
+            t.data.iter_mut().for_each(|x| *x = x.clamp(0.0, 1.0));
+            let psnr = eval::psnr_of(mean_squared(&img, &t));
+            tiles.push(contact::Tile { image: img.clone(), caption: format!("{psnr:.1} dB") });
+            tiles.push(contact::Tile { image: t.clone(), caption: "truth".into() });
+            tiles.push(contact::Tile { image: figure::error_tile(&img, &t, ERROR_SCALE), caption: "error".into() });
         }
-        let titles = if i == 0 {
-            vec!["probe used".into(), "relit, PSNR below".into(), "ground truth".into(), "|relit - truth|".into()]
-        } else {
-            Vec::new()
-        };
-        rows.push(contact::Row { label: name.clone(), titles, tiles });
-        relit.push(path);
-        progress(i + 1, sources.len());
+        None => tiles.push(contact::Tile { image: img, caption: "relit".into() }),
     }
-    let sheet = opts.out.join("contact-sheet.png");
-    let tile_h = 160;
-    let tile_w = (tile_h as f64 * f64::from(region.w) / f64::from(region.h)).round() as u32;
-    let bar = contact::error_bar(tile_w, ERROR_SCALE);
-    contact::save_sheet(&sheet, &rows, tile_w, tile_h, Some(&bar))?;
-    Ok(DemoOutput { contact_sheet: sheet, table, relit, report: eval })
+    Ok(contact::Row { label: String::new(), titles: Vec::new(), tiles })
 }
 
 /// The error tiles' full scale, in units of sensor white.

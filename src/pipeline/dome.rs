@@ -8,7 +8,7 @@
 
 use crate::base::Vec3;
 use crate::image_io;
-use crate::pipeline::relight::{self, EtaChoice, ProbeSource, RelightError, Trained};
+use crate::pipeline::relight::{self, ProbeSource, RelightError, Trained};
 use crate::session::{atomic, Session};
 use std::path::{Path, PathBuf};
 
@@ -65,15 +65,16 @@ pub fn export(
     let mut images = Vec::new();
     let mut worst_outside = 0f64;
     let mut cut = 0;
+    let opts = relight::RelightOptions::default();
     for (i, d) in directions(n).into_iter().enumerate() {
         progress(i, n);
         let source = ProbeSource::Light { direction: [d.x, d.y, d.z], spread_deg: 0.0 };
         let grid = relight::probe_grid(session, trained, &source)?;
         worst_outside = worst_outside.max(trained.outside_span(&grid));
-        let solved = relight::solve_source(session, trained, &source, &grid, EtaChoice::Session, None)?;
+        let solved = relight::solve_source(session, trained, &source, &grid, &opts)?;
         cut += usize::from(solved.cut > relight::LIGHT_CUT_WARNING);
         let solutions = solved.solutions;
-        let img = relight::relight_image(session, trained, &solutions)?;
+        let img = relight::relight_image(session, trained, &opts, &solutions)?;
         let name = format!("dome_{:03}.jpg", i + 1);
         let path = out.join(&name);
         let tmp = atomic::temp_keeping_extension(&path);

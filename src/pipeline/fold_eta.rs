@@ -2,6 +2,7 @@
 //! route `relight` takes ([`crate::solver::twofold`]), from pixels sampled evenly over the relit
 //! region.
 
+use crate::pipeline::frames::{self, Bands, Pass};
 use crate::probe;
 use crate::session::{Session, SessionError};
 use crate::solver::factors::CHANNELS;
@@ -60,31 +61,44 @@ pub enum FoldEtaError {
 }
 
 /// The values of every capture at about `max_pixels` pixels of the relit region, on a square
-/// lattice (every `s`-th row and column), with the sensor's clip bits.
+/// lattice (every `s`-th row and column, [`frames::stride_for`]), with the sensor's clip bits.
 pub fn sample_pixels(session: &Session, n: usize, max_pixels: usize) -> Result<PixelSamples, SessionError> {
     let region = session.manifest.region();
-    let area = f64::from(region.w) * f64::from(region.h);
-    let stride = (area / max_pixels.max(1) as f64).sqrt().ceil().max(1.0) as usize;
-    let rows: Vec<u32> = (0..region.h).step_by(stride).collect();
-    let cols: Vec<usize> = (0..region.w as usize).step_by(stride).collect();
-    let px = rows.len() * cols.len();
-    let mut samples = PixelSamples::zeros(n, px);
-    let mut row = vec![0.0f32; region.w as usize * CHANNELS];
-    let mut bits = vec![0u8; region.w as usize];
-    for i in 0..n {
-        let mut reader = session.frame_reader(i)?;
-        for (a, &y) in rows.iter().enumerate() {
-            reader
-                .read_rows_clipped(region.y + y, region.y + y + 1, region.x, region.w, &mut row, &mut bits)
-                .map_err(SessionError::from)?;
-            for (b, &x) in cols.iter().enumerate() {
-                let p = a * cols.len() + b;
-                for c in 0..CHANNELS {
-                    samples.values[(c * px + p) * n + i] = row[x * CHANNELS + c];
-                }
-                samples.clipped[p * n + i] = bits[x];
-            }
-        }
+    let stride = frames::stride_for(region, max_pixels);
+    let (rows, cols) = frames::lattice(region, stride);
+    let mut pass = SamplePass { samples: PixelSamples::zeros(n, rows.len() * cols.len()), at: 0, pixels: 0 };
+    frames::run(session, n, Bands::Lattice { stride, rows: 16 }, &mut pass)?;
+    Ok(pass.samples)
+}
+
+/// Copies each band's lattice pixels into the samples (`values[(c·P + p)·n + i]`,
+/// `clipped[p·n + i]`).
+struct SamplePass {
+    samples: PixelSamples,
+    /// The band's first lattice pixel, and its count.
+    at: usize,
+    pixels: usize,
+}
+
+impl Pass for SamplePass {
+    type Error = SessionError;
+    fn begin(&mut self, _: u32, pixels: usize) -> Result<(), SessionError> {
+        self.at += self.pixels;
+        self.pixels = pixels;
+        Ok(())
     }
-    Ok(samples)
+    fn capture(&mut self, i: usize, rgb: &[f32], clipped: &[u8]) -> Result<(), SessionError> {
+        let (n, total) = (self.samples.n, self.samples.pixels);
+        for (b, (v, &bits)) in rgb.chunks_exact(CHANNELS).zip(clipped).enumerate() {
+            let p = self.at + b;
+            for (c, &x) in v.iter().enumerate() {
+                self.samples.values[(c * total + p) * n + i] = x;
+            }
+            self.samples.clipped[p * n + i] = bits;
+        }
+        Ok(())
+    }
+    fn end(&mut self) -> Result<(), SessionError> {
+        Ok(())
+    }
 }

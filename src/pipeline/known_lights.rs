@@ -170,7 +170,7 @@ pub fn evaluate(
     let eta = trained.meta.session_eta.ok_or_else(|| SessionError::NotTrained { path: session.dir.clone() })?;
     let rendered_eta = trained.meta.rendered_eta().unwrap_or(eta);
     let grids = (0..n).map(|i| session.probe(i)).collect::<Result<Vec<_>, _>>()?;
-    let raw = crate::pipeline::eval::target_gram(session, n, 1)?;
+    let raw = crate::pipeline::grams::target_gram(session, n, 1)?;
     let region = session.manifest.region();
     let values = (region.w as usize * region.h as usize * CHANNELS) as f64;
     let set = DirectionSet::fibonacci(RENDER_DIRECTIONS);

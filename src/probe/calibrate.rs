@@ -44,8 +44,8 @@ use super::brdf::fresnel_dielectric;
 pub use super::calibration::{Calibration, LightEstimate};
 use super::directions::DirectionSet;
 use super::geometry::BallView;
-use super::light_estimate::{dominant, in_region, lit_region, median_of, neighbourhoods};
-use super::model::{diffuse_matrix, lobe_matrix, solve_grey_lights, BallModel, Data, Pixels};
+use super::light_estimate::{estimates, in_region, lit_region, median_of, variance_about_mean, Estimates};
+use super::model::{diffuse_matrix, lobe_matrix, solve_grey_lights, BallModel, Data, Pixels, CHANNELS};
 pub use super::model::{fit_cells, FIT_RADIUS};
 use super::nnls::{frob_dot, golden, nnls2, product};
 use crate::base::PROBE_LEN;
@@ -56,7 +56,6 @@ pub const DIRECTIONS: usize = 1024;
 /// Directions synthetic probes are rendered on (4.5° apart): as the scene renderer's, so a
 /// synthetic ball's highlight is as sharp as a rendered scene's.
 pub const RENDER_DIRECTIONS: usize = 2048;
-const CHANNELS: usize = 3;
 /// The broadest lobe the fit starts from (see [`calibrate`]).
 const START_EXPONENT: f64 = 8.0;
 /// `auto`: a ball whose diffuse weight is below this share of its lobe's (at normal incidence)
@@ -195,17 +194,63 @@ pub fn calibrate(grids: &[Vec<f32>], view: &BallView, opts: &CalibOptions) -> Re
     }
     let set = DirectionSet::fibonacci(opts.directions.max(64));
     let problem = Problem::new(view, &mask, set);
-    let set = &problem.set;
     let subset = crate::base::evenly(n, opts.fit_captures.max(3));
     let sub: Vec<&[f32]> = subset.iter().map(|&i| grids[i].as_slice()).collect();
     let captured = Data::new(&sub, &mask, opts.censor);
+    let mut fitted = fit_material(&problem, &captured, opts, energy);
+    walk_to_prior(&problem, &mut fitted, energy, opts);
+    let (preset, params) = (fitted.start.preset, fitted.params);
 
-    // The Fresnel curve cannot be told from light behind the ball (only the rim sees either),
-    // nor a varnished black ball from a mirror by the probes alone: `auto` fits the dielectric
-    // model and a lobe-free one; the ball is matte when the latter does as well, a mirror when
-    // its diffuse part is negligible against its lobe (refitted with a metal's flat curve).
-    let starts = opts.preset.starts();
-    let fit = |start: &Start| {
+    // Every capture's light, with the final material; their dominant directions bound the
+    // region the sweep lit (`light_estimate::lit_region`). (Fitting the lights again within that
+    // region was tried: it moved the lights' power by −3.5 % on a clean matte ball, whose power
+    // the whole-sphere fit gets to 0.3 %, so it is not done.)
+    let all: Vec<&[f32]> = grids.iter().map(|g| g.as_slice()).collect();
+    let mut data = Data::new(&all, &mask, opts.censor);
+    let g = lobe_matrix(&problem.px, &problem.set, params.exponent, params.ior);
+    let Problem { set: dirs, d, dtd, .. } = problem;
+    let model = BallModel::with_gram(mask.clone(), dirs, d, dtd, g, params.a, params.b);
+    let fit = model.fit_data(&mut data, opts.light_iterations);
+    let Estimates { lights, median, resid, energy: energy_all } = estimates(&model, &data, &fit, params.a, params.b);
+    let variance = variance_about_mean(&data, mask.len(), n);
+    // The final lights were solved for all captures; rescale so the median capture has power 1.
+    let params = Params { a: params.a.map(|x| x * median), b: params.b.map(|x| x * median), ..params };
+    let set = &model.set;
+    let region = lit_region(&lights.iter().map(|l| l.direction).collect::<Vec<_>>());
+    let coverage = set.dirs.iter().map(|&d| if in_region(&region, d) { 1.0 } else { 0.0 }).collect();
+    Ok(Calibration {
+        coverage,
+        region,
+        preset,
+        diffuse: params.a,
+        tint: params.b,
+        ior: params.ior,
+        exponent: params.exponent,
+        explained: 1.0 - resid / energy_all.max(1e-300),
+        explained_variance: if variance > 0.0 { 1.0 - resid / variance } else { 0.0 },
+        directions: set.len(),
+        lights,
+    })
+}
+
+/// A material fitted to the captured subset: the start it came from, its parameters and
+/// residual, the subset's lights, and the probes with their clipped entries as the fit raised them.
+struct Fitted {
+    start: Start,
+    params: Params,
+    resid: f64,
+    l: Mat<f32>,
+    data: Data,
+}
+
+/// The material from the preset's starts. The Fresnel curve cannot be told from light behind
+/// the ball (only the rim sees either), nor a varnished black ball from a mirror by the probes
+/// alone: `auto` fits the dielectric model and a lobe-free one; the ball is matte when the
+/// latter does as well, a mirror when its diffuse part is negligible against its lobe (refitted
+/// with a metal's flat curve).
+fn fit_material(problem: &Problem, captured: &Data, opts: &CalibOptions, energy: f64) -> Fitted {
+    let set = &problem.set;
+    let fit = |start: Start| {
         let mut params = Params {
             a: [start.diffuse; 3],
             b: [start.spec; 3],
@@ -222,132 +267,71 @@ pub fn calibrate(grids: &[Vec<f32>], view: &BallView, opts: &CalibOptions) -> Re
         // model's values as it goes.
         let mut data = captured.clone();
         let mut l = Mat::<f32>::zeros(set.len(), data.n());
-        let resid = rounds(&problem, &mut data, &mut params, &mut l, opts.rounds.max(1), opts.light_iterations);
-        (params, resid, l, data)
+        let resid = rounds(problem, &mut data, &mut params, &mut l, opts.rounds.max(1), opts.light_iterations);
+        Fitted { start, params, resid, l, data }
     };
-    let mut start = starts[0];
-    let (mut params, mut resid, mut l, mut data) = fit(&start);
-    if opts.preset == BallPreset::Auto {
-        let lobe = params.b.iter().sum::<f64>() * fresnel_dielectric(1.0, params.ior);
-        let diffuse = params.a.iter().sum::<f64>();
-        // A matte ball is explained as well without any lobe.
-        let gray = BallPreset::Gray.starts()[0];
-        let (m_params, m_resid, m_l, m_data) = fit(&gray);
-        if m_resid <= resid + MATTE_TOLERANCE * energy {
-            (start, params, resid, l, data) = (gray, m_params, m_resid, m_l, m_data);
-        } else if diffuse < CLASS_RATIO * lobe {
-            start = starts[1];
-            (params, resid, l, data) = fit(&start);
-        }
+    let starts = opts.preset.starts();
+    let first = fit(starts[0]);
+    if opts.preset != BallPreset::Auto {
+        return first;
     }
-    let preset = start.preset;
-    // Lobe and light blur trade against each other (the probes show their convolution): from
-    // the broadest consistent lobe, move towards the preset's exponent while the residual, with
-    // the lights solved again, stays within tolerance of the best. The preset is the prior.
-    let target = start.exponent;
-    if !params.matte && target > params.exponent * 1.2 {
-        // The residual where the walk starts, on the probes as the last round left them (their
-        // clipped entries raised to its model).
-        let xd = product(problem.d.as_ref(), l.as_ref());
-        let resid = problem.scales(&data, &xd, &l, params.exponent, params.ior, false).1.min(resid);
-        let tolerance = resid * (1.0 + PRIOR_TOLERANCE) + 1e-6 * energy;
-        let steps = 4;
-        for j in 1..=steps {
-            let e = (params.exponent.ln() + (target.ln() - params.exponent.ln()) * j as f64 / steps as f64).exp();
-            let mut cand_l = l.clone();
-            let mut cand = Params { exponent: e, ..params };
-            let mut cand_data = data.clone();
-            let g = lobe_matrix(&problem.px, set, e, cand.ior);
-            // Lights, then scales, then lights again with the new scales, at the fixed exponent;
-            // the clipped entries follow the candidate's model.
-            for _ in 0..2 {
-                problem.lights(&cand_data, &cand, &g, &mut cand_l, opts.light_iterations / 2 + 1);
-                let xd = product(problem.d.as_ref(), cand_l.as_ref());
-                cand = problem.scales(&cand_data, &xd, &cand_l, e, cand.ior, false).0;
-                if cand_data.censored() > 0 {
-                    let xg = product(g.as_ref(), cand_l.as_ref());
-                    cand_data.uncensor(cand.a, cand.b, &xd, &xg);
-                }
-            }
-            let xd = product(problem.d.as_ref(), cand_l.as_ref());
-            let (scaled, r) = problem.scales(&cand_data, &xd, &cand_l, e, cand.ior, false);
-            if r > tolerance {
-                break;
-            }
-            cand = scaled;
-            normalise(&mut cand, &mut cand_l, set.solid_angle);
-            params = cand;
-            l = cand_l;
-            data = cand_data;
-        }
+    let lobe = first.params.b.iter().sum::<f64>() * fresnel_dielectric(1.0, first.params.ior);
+    let diffuse = first.params.a.iter().sum::<f64>();
+    // A matte ball is explained as well without any lobe.
+    let matte = fit(BallPreset::Gray.starts()[0]);
+    if matte.resid <= first.resid + MATTE_TOLERANCE * energy {
+        matte
+    } else if diffuse < CLASS_RATIO * lobe {
+        fit(starts[1])
+    } else {
+        first
     }
+}
 
-    // Every capture's light, with the final material; their dominant directions bound the
-    // region the sweep lit (`light_estimate::lit_region`). (Fitting the lights again within that
-    // region was tried: it moved the lights' power by −3.5 % on a clean matte ball, whose power
-    // the whole-sphere fit gets to 0.3 %, so it is not done.)
-    let all: Vec<&[f32]> = grids.iter().map(|g| g.as_slice()).collect();
-    let mut data = Data::new(&all, &mask, opts.censor);
-    let g = lobe_matrix(&problem.px, set, params.exponent, params.ior);
-    let Problem { set: dirs, d, dtd, .. } = problem;
-    let model = BallModel::with_gram(mask.clone(), dirs, d, dtd, g, params.a, params.b);
-    let set = &model.set;
-    let neighbours = neighbourhoods(set, 10f64.to_radians());
-    let fit = model.fit_data(&mut data, opts.light_iterations);
-    let (l, xd, xg) = (&fit.lights, &fit.xd, &fit.xg);
-    let powers: Vec<f64> =
-        (0..n).map(|i| l.col_as_slice(i).iter().map(|&x| f64::from(x)).sum::<f64>() * set.solid_angle).collect();
-    let median = median_of(&powers).max(1e-30);
-    let mut lights = Vec::with_capacity(n);
-    let (mut resid_all, mut energy_all) = (0.0, 0.0);
-    for i in 0..n {
-        let kappa = fit.kappa[i];
-        let (mut res_i, mut en_i) = (0.0, 0.0);
-        for c in 0..CHANNELS {
-            let s = data.s[c].col_as_slice(i);
-            for (p, &y) in s.iter().enumerate() {
-                let x = params.a[c] * f64::from(xd[(p, i)]) + params.b[c] * f64::from(xg[(p, i)]);
-                res_i += (f64::from(y) - x).powi(2);
-                en_i += f64::from(y).powi(2);
+/// Lobe and light blur trade against each other (the probes show their convolution): from the
+/// broadest consistent lobe, move towards the preset's exponent while the residual, with the
+/// lights solved again, stays within tolerance of the best. The preset is the prior.
+fn walk_to_prior(problem: &Problem, fitted: &mut Fitted, energy: f64, opts: &CalibOptions) {
+    let set = &problem.set;
+    let target = fitted.start.exponent;
+    let Fitted { params, resid, l, data, .. } = fitted;
+    if params.matte || target <= params.exponent * 1.2 {
+        return;
+    }
+    // The residual where the walk starts, on the probes as the last round left them (their
+    // clipped entries raised to its model).
+    let xd = product(problem.d.as_ref(), l.as_ref());
+    let resid = problem.scales(data, &xd, l, params.exponent, params.ior, false).1.min(*resid);
+    let tolerance = resid * (1.0 + PRIOR_TOLERANCE) + 1e-6 * energy;
+    let steps = 4;
+    for j in 1..=steps {
+        let e = (params.exponent.ln() + (target.ln() - params.exponent.ln()) * j as f64 / steps as f64).exp();
+        let mut cand_l = l.clone();
+        let mut cand = Params { exponent: e, ..*params };
+        let mut cand_data = data.clone();
+        let g = lobe_matrix(&problem.px, set, e, cand.ior);
+        // Lights, then scales, then lights again with the new scales, at the fixed exponent;
+        // the clipped entries follow the candidate's model.
+        for _ in 0..2 {
+            problem.lights(&cand_data, &cand, &g, &mut cand_l, opts.light_iterations / 2 + 1);
+            let xd = product(problem.d.as_ref(), cand_l.as_ref());
+            cand = problem.scales(&cand_data, &xd, &cand_l, e, cand.ior, false).0;
+            if cand_data.censored() > 0 {
+                let xg = product(g.as_ref(), cand_l.as_ref());
+                cand_data.uncensor(cand.a, cand.b, &xd, &xg);
             }
         }
-        resid_all += res_i;
-        energy_all += en_i;
-        let top = kappa.iter().cloned().fold(0.0, f64::max);
-        let (direction, spread) = dominant(set, l.col_as_slice(i), &neighbours);
-        lights.push(LightEstimate {
-            direction,
-            spread_deg: spread.to_degrees(),
-            colour: if top > 0.0 { kappa.map(|k| k / top) } else { [1.0; 3] },
-            power: powers[i] / median,
-            explained: if en_i > 0.0 { 1.0 - res_i / en_i } else { 0.0 },
-        });
-    }
-    let mut variance = 0.0;
-    for s in &data.s {
-        for p in 0..mask.len() {
-            let mean = (0..n).map(|i| f64::from(s[(p, i)])).sum::<f64>() / n as f64;
-            variance += (0..n).map(|i| (f64::from(s[(p, i)]) - mean).powi(2)).sum::<f64>();
+        let xd = product(problem.d.as_ref(), cand_l.as_ref());
+        let (scaled, r) = problem.scales(&cand_data, &xd, &cand_l, e, cand.ior, false);
+        if r > tolerance {
+            break;
         }
+        cand = scaled;
+        normalise(&mut cand, &mut cand_l, set.solid_angle);
+        *params = cand;
+        *l = cand_l;
+        *data = cand_data;
     }
-    // The final lights were solved for all captures; rescale so the median capture has power 1.
-    let scale = median;
-    let params = Params { a: params.a.map(|x| x * scale), b: params.b.map(|x| x * scale), ..params };
-    let region = lit_region(&lights.iter().map(|l| l.direction).collect::<Vec<_>>());
-    let coverage = set.dirs.iter().map(|&d| if in_region(&region, d) { 1.0 } else { 0.0 }).collect();
-    Ok(Calibration {
-        coverage,
-        region,
-        preset,
-        diffuse: params.a,
-        tint: params.b,
-        ior: params.ior,
-        exponent: params.exponent,
-        explained: 1.0 - resid_all / energy_all.max(1e-300),
-        explained_variance: if variance > 0.0 { 1.0 - resid_all / variance } else { 0.0 },
-        directions: set.len(),
-        lights,
-    })
 }
 
 /// Alternates lights and material `count` times; returns the last residual.

@@ -91,6 +91,7 @@ impl DirectionSet {
 
     /// A light lobe around `towards` of exponent `exponent`, carrying irradiance `power · colour` at
     /// normal incidence, as radiance on the set (normalised so the sampled lobe keeps its power).
+    #[cfg(test)]
     pub fn lobe_light(&self, towards: Vec3, exponent: f64, colour: [f64; 3], power: f64) -> Vec<[f32; 3]> {
         let c = towards.normalize();
         let e = exponent.max(0.0);

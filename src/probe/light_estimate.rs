@@ -1,7 +1,9 @@
 //! What the calibration's fitted lights say about each capture and about the sweep: the
 //! dominant direction and spread of a light, and which directions the sweep lit the ball from.
 
+use super::calibration::LightEstimate;
 use super::directions::DirectionSet;
+use super::model::{BallModel, Data, LightFit, CHANNELS};
 use crate::base::Vec3;
 
 /// Normals of the half-spaces bounding the lit region: directions of a
@@ -92,6 +94,66 @@ pub(crate) fn dominant(set: &DirectionSet, l: &[f32], neighbours: &[Vec<usize>])
         }
     }
     (dir, if w > 0.0 { (th2 / w).sqrt() } else { 0.0 })
+}
+
+/// Each capture's light as the user reads it, and the fit's residual and energy over all.
+pub(crate) struct Estimates {
+    pub lights: Vec<LightEstimate>,
+    /// The median capture's light power, which the lights are given relative to.
+    pub median: f64,
+    pub resid: f64,
+    pub energy: f64,
+}
+
+/// Every capture's light from the final fit: its dominant direction and spread, colour, power
+/// relative to the median capture's, and the share of its probe the model (diffuse `a`, lobe
+/// `b` per channel) explains.
+pub(crate) fn estimates(model: &BallModel, data: &Data, fit: &LightFit, a: [f64; 3], b: [f64; 3]) -> Estimates {
+    let set = &model.set;
+    let n = fit.kappa.len();
+    let neighbours = neighbourhoods(set, 10f64.to_radians());
+    let (l, xd, xg) = (&fit.lights, &fit.xd, &fit.xg);
+    let powers: Vec<f64> =
+        (0..n).map(|i| l.col_as_slice(i).iter().map(|&x| f64::from(x)).sum::<f64>() * set.solid_angle).collect();
+    let median = median_of(&powers).max(1e-30);
+    let mut lights = Vec::with_capacity(n);
+    let (mut resid, mut energy) = (0.0, 0.0);
+    for i in 0..n {
+        let kappa = fit.kappa[i];
+        let (mut res_i, mut en_i) = (0.0, 0.0);
+        for c in 0..CHANNELS {
+            let s = data.s[c].col_as_slice(i);
+            for (p, &y) in s.iter().enumerate() {
+                let x = a[c] * f64::from(xd[(p, i)]) + b[c] * f64::from(xg[(p, i)]);
+                res_i += (f64::from(y) - x).powi(2);
+                en_i += f64::from(y).powi(2);
+            }
+        }
+        resid += res_i;
+        energy += en_i;
+        let top = kappa.iter().cloned().fold(0.0, f64::max);
+        let (direction, spread) = dominant(set, l.col_as_slice(i), &neighbours);
+        lights.push(LightEstimate {
+            direction,
+            spread_deg: spread.to_degrees(),
+            colour: if top > 0.0 { kappa.map(|k| k / top) } else { [1.0; 3] },
+            power: powers[i] / median,
+            explained: if en_i > 0.0 { 1.0 - res_i / en_i } else { 0.0 },
+        });
+    }
+    Estimates { lights, median, resid, energy }
+}
+
+/// `Σ_c Σ_p Σ_i (s_cpi − s̄_cp)²` over the fitted cells: what the lights' variation must explain.
+pub(crate) fn variance_about_mean(data: &Data, cells: usize, n: usize) -> f64 {
+    let mut variance = 0.0;
+    for s in &data.s {
+        for p in 0..cells {
+            let mean = (0..n).map(|i| f64::from(s[(p, i)])).sum::<f64>() / n as f64;
+            variance += (0..n).map(|i| (f64::from(s[(p, i)]) - mean).powi(2)).sum::<f64>();
+        }
+    }
+    variance
 }
 
 #[cfg(test)]

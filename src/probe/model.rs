@@ -20,7 +20,7 @@ use super::mask_indices;
 use super::nnls::{fista, fista_adjusted, gemm_acc, product};
 use faer::{Accum, Mat};
 
-const CHANNELS: usize = 3;
+pub(super) const CHANNELS: usize = 3;
 
 /// Per fitted cell, its samples (normal, view, weight).
 pub(crate) struct Pixels {

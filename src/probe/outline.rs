@@ -249,6 +249,7 @@ impl Window {
     }
 
     /// A window at (`x0`, `y0`) of `w` × `h` pixels with the given [`Window::statistics`].
+    #[cfg(test)]
     pub fn from_statistics(x0: u32, y0: u32, w: usize, h: usize, mean: Vec<f32>, std: &[f32]) -> Option<Self> {
         (mean.len() == w * h && std.len() == w * h).then(|| {
             let sq = mean.iter().zip(std).map(|(m, s)| m * m + s * s).collect();

@@ -7,7 +7,7 @@
 use super::packed_frame::{self, PackedReader};
 use crate::base::{LinearImage, Rect};
 use std::fs::File;
-use std::io::{self, BufRead, BufReader, Read, Seek, SeekFrom, Write};
+use std::io::{self, BufReader, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 /// Rows per checksummed band.
@@ -259,15 +259,6 @@ impl PpmReader {
         self.read_rows(0, h, 0, w, &mut img.data)?;
         Ok(img)
     }
-}
-
-/// Reads the header line count of a Netpbm file quickly to tell our frames from other images.
-pub fn looks_like_ppm16(path: &Path) -> bool {
-    let Ok(f) = File::open(path) else {
-        return false;
-    };
-    let mut line = String::new();
-    BufReader::new(f).read_line(&mut line).is_ok() && line.trim() == "P6"
 }
 
 #[cfg(test)]

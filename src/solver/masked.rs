@@ -129,6 +129,7 @@ const DISCREPANCY_STEPS: usize = 40;
 
 /// Solves for the probe `s` (m values) using only the rows where `keep` is true, at
 /// `η = eta_relative · σ_1²` (see [`MaskedSystem`] for many solves).
+#[cfg(test)]
 pub fn solve_masked(
     prior: &ChannelPrior,
     s: &[f64],

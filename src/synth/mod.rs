@@ -96,16 +96,6 @@ pub struct SceneInfo {
     pub rig: rig::LightRig,
 }
 
-impl SceneInfo {
-    /// The scene a recording in `dir` was rendered from (its `scene.json`), if it is one.
-    pub fn recorded_in(dir: &Path) -> Option<SceneInfo> {
-        serde_json::from_slice(&std::fs::read(dir.join("scene.json")).ok()?).ok()
-    }
-}
-
-/// Power `Σ_k L_k Δω` of each sweep light (a patch of power 1 plus the ambient light).
-pub const CAPTURE_POWER: f64 = 1.0 + AMBIENT as f64 * 4.0 * std::f64::consts::PI;
-
 /// Which directions reach the probe ball's centre past the other objects (the floor it rests on
 /// blocks the lower half, the backdrop the back).
 pub fn probe_visibility(scene: &Scene, set: &DirectionSet) -> Vec<bool> {
@@ -192,22 +182,10 @@ pub fn synthesize(
     let prepared = Prepared::new(&scene, set.clone());
     let (px, py, pw, ph) = prepared.probe_bounds().expect("every scene has a probe");
     let probe_box = Rect { x: px, y: py, w: pw, h: ph };
-    let side = pw.min(ph);
-    if side < probe::MIN_BOX_SIDE {
-        let scale = |v: u32| (u64::from(v) * u64::from(probe::MIN_BOX_SIDE)).div_ceil(u64::from(side.max(1))) as u32;
-        return Err(SynthError::TooSmall {
-            width: opts.width,
-            height: opts.height,
-            side,
-            min: probe::MIN_BOX_SIDE,
-            need_w: scale(opts.width),
-            need_h: scale(opts.height),
-        });
-    }
+    check_probe_side(opts, pw.min(ph))?;
     std::fs::create_dir_all(out.join("truth")).map_err(io_err(out))?;
     let target_box = Rect { x: 0, y: 0, w: px.saturating_sub(4).max(16), h: opts.height };
     let mut rng = Rng::new(opts.seed);
-    let ambient = vec![[AMBIENT; 3]; set.len()];
     let rigged = rig::lights(opts.rig, &set, opts.captures, &mut rng);
     let names: Vec<String> =
         (1..=opts.captures).map(|i| format!("frame_{i:04}.{}", if opts.bayer { "pgm" } else { "ppm" })).collect();
@@ -216,16 +194,6 @@ pub fn synthesize(
     std::fs::write(&lp, rig::lp_text(&names, &directions)).map_err(io_err(&lp))?;
     let lights: Vec<Vec<[f32; 3]>> = rigged.into_iter().map(|l| l.radiance).collect();
     let total = opts.captures + 8 + opts.extra_truth;
-    // Novel lights carry, at the ball, the median power the sweep's lights brought there: what
-    // `relight` puts a synthetic probe at.
-    let visible = probe_visibility(&scene, &set);
-    let mut received: Vec<f64> = lights.iter().map(|l| received_power(l, &visible, &set)).collect();
-    received.sort_by(f64::total_cmp);
-    let capture_power = received[received.len() / 2];
-    let at_capture_power = |l: Vec<[f32; 3]>| -> (Vec<[f32; 3]>, f64) {
-        let gain = capture_power / received_power(&l, &visible, &set).max(1e-30);
-        (l.iter().map(|r| r.map(|x| (f64::from(x) * gain) as f32)).collect(), gain)
-    };
 
     // Lock the exposure on the first (largest) capture: its brightest target pixels at 0.8 white.
     let first = prepared.render(&lights[0]);
@@ -234,126 +202,18 @@ pub fn synthesize(
     values.sort_by(f32::total_cmp);
     let p99 = f64::from(values[values.len() * 99 / 100]).max(1e-6);
     let sensor = Sensor { full_well: 9000.0, read_noise: 3.0, bits: 12, exposure: 0.8 / p99 };
-
     for (i, light) in lights.iter().enumerate() {
         let clean = if i == 0 { first.clone() } else { prepared.render(light) };
         let frame = LinearImage { data: sensor.expose(&clean.data, &mut rng), ..clean };
-        let name = format!("frame_{:04}", i + 1);
-        let cfa = crate::sensor::profile::Cfa::Rggb;
-        if opts.bayer {
-            let white = sensor.white_code();
-            let codes: Vec<u16> = (0..frame.width * frame.height)
-                .map(|p| {
-                    let c = cfa.colour_at(p % frame.width, p / frame.width);
-                    (f64::from(frame.data[p as usize * 3 + c]) * white).round() as u16
-                })
-                .collect();
-            let path = out.join(format!("{name}.pgm"));
-            image::ImageBuffer::<image::Luma<u16>, _>::from_raw(frame.width, frame.height, codes)
-                .expect("buffer length matches dimensions")
-                .save(&path)
-                .map_err(|source| ImageIoError::Write { path, source })?;
-        } else {
-            image_io::save_linear(&out.join(format!("{name}.ppm")), &frame)?;
-        }
-        let info = crate::camera::replay::Sidecar {
-            sequence: Some(i as u64 + 1),
-            timestamp_ns: Some(i as u64 * 250_000_000),
-            // The shutter is locked at 10 ms; `sensor.exposure` scales the light, not the shutter.
-            exposure_us: Some(10_000.0),
-            analogue_gain: Some(1.0),
-            colour_gains: Some([1.0, 1.0]),
-            bit_depth: Some(sensor.bits),
-            cfa: opts.bayer.then_some(cfa),
-            black_level: opts.bayer.then_some(0.0),
-            white_level: opts.bayer.then(|| sensor.white_code()),
-        };
-        write_json(&out.join(format!("{name}.json")), &info)?;
+        write_capture(out, i, &frame, &sensor, opts.bayer)?;
         progress(i + 1, total);
     }
 
-    // Novel lights for the ground truth.
-    let mut novel: Vec<NovelLight> = Vec::new();
-    let mut trng = Rng::new(opts.seed.wrapping_add(1000));
-    novel.push((
-        "held-out-wide".into(),
-        add(&patch(&set, wall_direction(&mut trng), 35f64.to_radians(), [1.0; 3], 1.0), &ambient),
-        None,
-        None,
-    ));
-    novel.push((
-        "held-out-small".into(),
-        add(&patch(&set, wall_direction(&mut trng), 18f64.to_radians(), [1.0; 3], 1.0), &ambient),
-        None,
-        None,
-    ));
-    let red = patch(&set, Vec3::new(-0.7, 0.5, 0.5), 25f64.to_radians(), [1.0, 0.25, 0.1], 0.7);
-    let blue = patch(&set, Vec3::new(0.7, 0.4, 0.6), 25f64.to_radians(), [0.1, 0.3, 1.0], 0.7);
-    novel.push(("two-colours".into(), add(&add(&red, &blue), &ambient), None, None));
-    novel.push((
-        "narrow".into(),
-        add(&patch(&set, Vec3::new(0.3, 0.8, 0.5), 8f64.to_radians(), [1.0; 3], 1.0), &ambient),
-        None,
-        None,
-    ));
-    // Distant lights as `relight --light` makes them: a point light and a 20° disc.
-    for (name, spec) in [
-        ("light-upper-left", LightSpec { direction: [-0.5, 0.7, 0.5], spread_deg: 0.0 }),
-        ("light-right-20deg", LightSpec { direction: [0.8, 0.35, 0.5], spread_deg: 20.0 }),
-    ] {
-        let (l, _) =
-            at_capture_power(set.disc_light(spec.direction.into(), spec.spread_deg.to_radians(), [1.0; 3], 1.0));
-        novel.push((name.into(), l, None, Some(spec)));
-    }
-    for (name, bytes) in ENVMAPS {
-        let map = crate::probe::envmap::decode_builtin(name, bytes)?;
-        let raw = envmap::to_directions(&map, &set, 0.0, 1.0);
-        let (scaled, gain) = at_capture_power(raw);
-        novel.push((name.to_string(), scaled, Some((name.to_string(), gain)), None));
-    }
-    novel.extend(extra_truth::lights(&set, &ambient, opts.extra_truth, opts.seed, at_capture_power));
+    let novel = novel_lights(&scene, &set, &lights, opts)?;
+    let shoot = Shoot { out, prepared: &prepared, sensor, probe_box, target_box, seed: opts.seed };
     let mut truth = Vec::new();
-    for (j, (name, light, env, spec)) in novel.into_iter().enumerate() {
-        let clean = prepared.render(&light);
-        let scaled = LinearImage {
-            data: clean.data.iter().map(|&x| (f64::from(x) * sensor.exposure) as f32).collect(),
-            ..clean.clone()
-        };
-        let frame = LinearImage { data: sensor.expose(&clean.data, &mut rng), ..clean.clone() };
-        let clipped = crate::pipeline::relight::clipped_cells(
-            &probe::extract(&frame, probe_box).expect("the probe box lies in the frame"),
-            probe::model::CENSOR_LEVEL,
-        );
-        // A photographer brackets where the highlight clipped: the same frame at 1/4 and 1/16 of
-        // the time, with noise of its own (a generator apart, so the other outputs stay as they were).
-        let mut brackets = Vec::new();
-        if clipped >= crate::pipeline::relight::CLIPPED_PROBE_WARNING {
-            let mut bracket_rng = Rng::new(opts.seed ^ (0xb7ac_0000 + j as u64));
-            for (stops, exposure) in [(2, 0.25), (4, 0.0625)] {
-                let short = Sensor { exposure: sensor.exposure * exposure, ..sensor };
-                let shot = LinearImage { data: short.expose(&clean.data, &mut bracket_rng), ..clean.clone() };
-                let b = BracketFrame { frame: format!("truth/{name}_frame-{stops}ev.ppm"), exposure };
-                image_io::save_linear(&out.join(&b.frame), &shot)?;
-                brackets.push(b);
-            }
-        }
-        let entry = TruthLight {
-            name: name.clone(),
-            frame: format!("truth/{name}_frame.ppm"),
-            target: format!("truth/{name}_target.exr"),
-            probe: format!("truth/{name}_probe.png"),
-            envmap: env,
-            light: spec,
-            brackets,
-        };
-        image_io::save_linear(&out.join(&entry.frame), &frame)?;
-        image_io::save_linear(
-            &out.join(&entry.target),
-            &scaled.crop(target_box.x, target_box.y, target_box.w, target_box.h),
-        )?;
-        let grid = probe::extract(&scaled, probe_box).expect("the probe box lies in the frame");
-        image_io::save_linear(&out.join(&entry.probe), &probe::grid_image(&grid))?;
-        truth.push(entry);
+    for (j, light) in novel.into_iter().enumerate() {
+        truth.push(shoot.truth_light(j, light, &mut rng)?);
         progress(opts.captures + j + 1, total);
     }
     write_json(&out.join("truth/lights.json"), &truth)?;
@@ -372,6 +232,166 @@ pub fn synthesize(
     };
     write_json(&out.join("scene.json"), &info)?;
     Ok(SynthOutput { info, truth })
+}
+
+/// Refuses a frame whose ball is smaller than a probe box may be, saying the size that works.
+fn check_probe_side(opts: &SynthOptions, side: u32) -> Result<(), SynthError> {
+    if side >= probe::MIN_BOX_SIDE {
+        return Ok(());
+    }
+    let scale = |v: u32| (u64::from(v) * u64::from(probe::MIN_BOX_SIDE)).div_ceil(u64::from(side.max(1))) as u32;
+    Err(SynthError::TooSmall {
+        width: opts.width,
+        height: opts.height,
+        side,
+        min: probe::MIN_BOX_SIDE,
+        need_w: scale(opts.width),
+        need_h: scale(opts.height),
+    })
+}
+
+/// Writes capture `i` as a camera would leave it: the frame (a 16-bit RGGB mosaic `.pgm` at
+/// the sensor's codes, or an RGB `.ppm`) and its metadata sidecar.
+fn write_capture(out: &Path, i: usize, frame: &LinearImage, sensor: &Sensor, bayer: bool) -> Result<(), SynthError> {
+    let name = format!("frame_{:04}", i + 1);
+    let cfa = crate::sensor::profile::Cfa::Rggb;
+    if bayer {
+        let white = sensor.white_code();
+        let codes: Vec<u16> = (0..frame.width * frame.height)
+            .map(|p| {
+                let c = cfa.colour_at(p % frame.width, p / frame.width);
+                (f64::from(frame.data[p as usize * 3 + c]) * white).round() as u16
+            })
+            .collect();
+        let path = out.join(format!("{name}.pgm"));
+        image::ImageBuffer::<image::Luma<u16>, _>::from_raw(frame.width, frame.height, codes)
+            .expect("buffer length matches dimensions")
+            .save(&path)
+            .map_err(|source| ImageIoError::Write { path, source })?;
+    } else {
+        image_io::save_linear(&out.join(format!("{name}.ppm")), frame)?;
+    }
+    let info = crate::camera::replay::Sidecar {
+        sequence: Some(i as u64 + 1),
+        timestamp_ns: Some(i as u64 * 250_000_000),
+        // The shutter is locked at 10 ms; `sensor.exposure` scales the light, not the shutter.
+        exposure_us: Some(10_000.0),
+        analogue_gain: Some(1.0),
+        colour_gains: Some([1.0, 1.0]),
+        bit_depth: Some(sensor.bits),
+        cfa: bayer.then_some(cfa),
+        black_level: bayer.then_some(0.0),
+        white_level: bayer.then(|| sensor.white_code()),
+    };
+    write_json(&out.join(format!("{name}.json")), &info)
+}
+
+/// The novel lights of the ground truth: four wall patches (two held out, two colours, a narrow
+/// one), two distant lights as `relight --light` makes them, the built-in maps, and any extra.
+/// Lights and maps carry, at the ball, the median power the sweep's `lights` brought there:
+/// what `relight` puts a synthetic probe at.
+fn novel_lights(
+    scene: &Scene,
+    set: &DirectionSet,
+    lights: &[Vec<[f32; 3]>],
+    opts: &SynthOptions,
+) -> Result<Vec<NovelLight>, SynthError> {
+    let visible = probe_visibility(scene, set);
+    let mut received: Vec<f64> = lights.iter().map(|l| received_power(l, &visible, set)).collect();
+    received.sort_by(f64::total_cmp);
+    let capture_power = received[received.len() / 2];
+    let at_capture_power = |l: Vec<[f32; 3]>| -> (Vec<[f32; 3]>, f64) {
+        let gain = capture_power / received_power(&l, &visible, set).max(1e-30);
+        (l.iter().map(|r| r.map(|x| (f64::from(x) * gain) as f32)).collect(), gain)
+    };
+    let ambient = vec![[AMBIENT; 3]; set.len()];
+    let mut trng = Rng::new(opts.seed.wrapping_add(1000));
+    let white_patch = |centre: Vec3, deg: f64| add(&patch(set, centre, deg.to_radians(), [1.0; 3], 1.0), &ambient);
+    let mut novel: Vec<NovelLight> = Vec::new();
+    novel.push(("held-out-wide".into(), white_patch(wall_direction(&mut trng), 35.0), None, None));
+    novel.push(("held-out-small".into(), white_patch(wall_direction(&mut trng), 18.0), None, None));
+    let red = patch(set, Vec3::new(-0.7, 0.5, 0.5), 25f64.to_radians(), [1.0, 0.25, 0.1], 0.7);
+    let blue = patch(set, Vec3::new(0.7, 0.4, 0.6), 25f64.to_radians(), [0.1, 0.3, 1.0], 0.7);
+    novel.push(("two-colours".into(), add(&add(&red, &blue), &ambient), None, None));
+    novel.push(("narrow".into(), white_patch(Vec3::new(0.3, 0.8, 0.5), 8.0), None, None));
+    // Distant lights as `relight --light` makes them: a point light and a 20° disc.
+    for (name, spec) in [
+        ("light-upper-left", LightSpec { direction: [-0.5, 0.7, 0.5], spread_deg: 0.0 }),
+        ("light-right-20deg", LightSpec { direction: [0.8, 0.35, 0.5], spread_deg: 20.0 }),
+    ] {
+        let (l, _) =
+            at_capture_power(set.disc_light(spec.direction.into(), spec.spread_deg.to_radians(), [1.0; 3], 1.0));
+        novel.push((name.into(), l, None, Some(spec)));
+    }
+    for (name, bytes) in ENVMAPS {
+        let map = crate::probe::envmap::decode_builtin(name, bytes)?;
+        let raw = envmap::to_directions(&map, set, 0.0, 1.0);
+        let (scaled, gain) = at_capture_power(raw);
+        novel.push((name.to_string(), scaled, Some((name.to_string(), gain)), None));
+    }
+    novel.extend(extra_truth::lights(set, &ambient, opts.extra_truth, opts.seed, at_capture_power));
+    Ok(novel)
+}
+
+/// How a truth light is photographed: the scene prepared, the locked sensor, the boxes.
+struct Shoot<'a> {
+    out: &'a Path,
+    prepared: &'a Prepared,
+    sensor: Sensor,
+    probe_box: Rect,
+    target_box: Rect,
+    seed: u64,
+}
+
+impl Shoot<'_> {
+    /// Truth light `j`: its frame as the camera records it (noise from `rng`), a bracket where
+    /// the probe clipped, the noise-free target and probe at the locked exposure.
+    fn truth_light(
+        &self,
+        j: usize,
+        (name, light, env, spec): NovelLight,
+        rng: &mut Rng,
+    ) -> Result<TruthLight, SynthError> {
+        let (out, sensor) = (self.out, self.sensor);
+        let clean = self.prepared.render(&light);
+        let scaled = LinearImage {
+            data: clean.data.iter().map(|&x| (f64::from(x) * sensor.exposure) as f32).collect(),
+            ..clean.clone()
+        };
+        let frame = LinearImage { data: sensor.expose(&clean.data, rng), ..clean.clone() };
+        let clipped = crate::pipeline::relight::clipped_cells(
+            &probe::extract(&frame, self.probe_box).expect("the probe box lies in the frame"),
+            probe::model::CENSOR_LEVEL,
+        );
+        // A photographer brackets where the highlight clipped: the same frame at 1/4 and 1/16 of
+        // the time, with noise of its own (a generator apart, so the other outputs stay as they were).
+        let mut brackets = Vec::new();
+        if clipped >= crate::pipeline::relight::CLIPPED_PROBE_WARNING {
+            let mut bracket_rng = Rng::new(self.seed ^ (0xb7ac_0000 + j as u64));
+            for (stops, exposure) in [(2, 0.25), (4, 0.0625)] {
+                let short = Sensor { exposure: sensor.exposure * exposure, ..sensor };
+                let shot = LinearImage { data: short.expose(&clean.data, &mut bracket_rng), ..clean.clone() };
+                let b = BracketFrame { frame: format!("truth/{name}_frame-{stops}ev.ppm"), exposure };
+                image_io::save_linear(&out.join(&b.frame), &shot)?;
+                brackets.push(b);
+            }
+        }
+        let entry = TruthLight {
+            name: name.clone(),
+            frame: format!("truth/{name}_frame.ppm"),
+            target: format!("truth/{name}_target.exr"),
+            probe: format!("truth/{name}_probe.png"),
+            envmap: env,
+            light: spec,
+            brackets,
+        };
+        image_io::save_linear(&out.join(&entry.frame), &frame)?;
+        let t = self.target_box;
+        image_io::save_linear(&out.join(&entry.target), &scaled.crop(t.x, t.y, t.w, t.h))?;
+        let grid = probe::extract(&scaled, self.probe_box).expect("the probe box lies in the frame");
+        image_io::save_linear(&out.join(&entry.probe), &probe::grid_image(&grid))?;
+        Ok(entry)
+    }
 }
 
 #[cfg(test)]

@@ -182,16 +182,17 @@ impl Cache {
         let result = (|| -> Result<Response, PageError> {
             let loaded = self.load(session, name)?;
             let trained = &loaded.trained;
+            let opts = relight::RelightOptions { eta: spec.eta, ..relight::RelightOptions::default() };
             let (grid, source) = self.probe(store, session, trained, &spec.light, body)?;
             if spec.probe_only {
                 let bytes = images::png8(&probe::grid_image(&grid))?;
                 return Ok(Response::new(200, "image/png", bytes));
             }
             let relight::Solved { solutions, eta_by, sum_by, cut, .. } =
-                relight::solve_source(session, trained, &source, &grid, spec.eta, None)?;
+                relight::solve_source(session, trained, &source, &grid, &opts)?;
             let img = match spec.size {
                 Size::Preview => loaded.preview.relight(&solutions),
-                Size::Full => relight::relight_image(session, trained, &solutions)?,
+                Size::Full => relight::relight_image(session, trained, &opts, &solutions)?,
             };
             let bytes = images::encode(&img, spec.format)?;
             let outside = trained.outside_span(&grid);

@@ -5,7 +5,7 @@
 //! name). The session is built in `SESSION.importing/` and renamed into place only when complete,
 //! so a failed import leaves nothing behind.
 
-use crate::base::{Rect, Transfer};
+use crate::base::{LinearImage, Rect, Transfer};
 use crate::image_io::{self, ImageIoError};
 use crate::probe::{self, ProbeError};
 use crate::session::{CaptureMeta, Manifest, Session, SessionError, FORMAT_VERSION};
@@ -156,32 +156,7 @@ fn import_once(
     if frames.len() < MIN_CAPTURES {
         return Err(ImportError::TooFew { path: dir.to_owned(), got: frames.len(), min: MIN_CAPTURES });
     }
-    let located;
-    let probe = match &opts.probe {
-        ProbeLocation::FindInFrames => {
-            located = ProbeLocation::InFrame(
-                find_box(&frames, opts.transfer)?
-                    .ok_or_else(|| ImportError::NoBallInFrames { path: frames[0].clone() })?,
-            );
-            &located
-        }
-        given => given,
-    };
-    let probes = match probe {
-        ProbeLocation::Separate { dir: pdir, probe_box } => {
-            let p = list_images(pdir)?;
-            if p.len() != frames.len() {
-                return Err(ImportError::ProbeCount { frames: frames.len(), probes: p.len(), probe_dir: pdir.clone() });
-            }
-            let bx = picture_box(&p, *probe_box, opts.transfer)?;
-            Some((p, bx))
-        }
-        ProbeLocation::InFrame(bx) => {
-            check_square(*bx, &frames[0])?;
-            None
-        }
-        ProbeLocation::FindInFrames => unreachable!("located above"),
-    };
+    let (probe, pictures) = locate_probes(&frames, opts)?;
     if session_dir.exists()
         && std::fs::read_dir(session_dir).map_err(|e| SessionError::io(session_dir, e))?.next().is_some()
     {
@@ -196,7 +171,7 @@ fn import_once(
     let white = white_for(&frames[0], white_code, opts.transfer)?;
     let mut first = image_io::load(&frames[0], opts.transfer)?;
     apply_white(&mut first, white);
-    if let ProbeLocation::InFrame(bx) = *probe {
+    if let Some(bx) = probe {
         probe::check_probe_box(bx, first.width, first.height)
             .map_err(|source| ImportError::Probe { path: frames[0].clone(), source })?;
     }
@@ -208,10 +183,7 @@ fn import_once(
         format_version: FORMAT_VERSION,
         width: first.width,
         height: first.height,
-        probe_box: match *probe {
-            ProbeLocation::InFrame(b) => Some(b),
-            ProbeLocation::Separate { .. } | ProbeLocation::FindInFrames => None,
-        },
+        probe_box: probe,
         target_box: opts.target_box,
         transfer: opts.transfer,
         source: dir.display().to_string(),
@@ -225,63 +197,15 @@ fn import_once(
     if staging.exists() {
         std::fs::remove_dir_all(&staging).map_err(|e| SessionError::io(&staging, e))?;
     }
-    let probe_white = match &probes {
+    let probe_white = match &pictures {
         // A detected white holds for probe pictures of the same 16-bit kind.
         Some((p, _)) if opts.white.is_none() && image_io::largest_code(&p[0]) != Some(65535) => 1.0,
         Some((p, _)) => white_for(&p[0], white_code, opts.transfer)?,
         None => white,
     };
-    let mut found: Option<Plateau> = None;
-    let result = (|| -> Result<Result<(), WhiteContradicted>, ImportError> {
-        let mut session = Session::create(&staging, manifest)?;
-        for (i, path) in frames.iter().enumerate() {
-            progress(i, frames.len());
-            let mut img = if i == 0 {
-                first.clone()
-            } else {
-                image_io::load_sized(path, opts.transfer, Some((first.width, first.height))).map_err(|e| match e {
-                    ImageIoError::WrongSize { path, width, height, want_w, want_h } => {
-                        ImportError::MixedSizes { path, got_w: width, got_h: height, want_w, want_h }
-                    }
-                    other => ImportError::Image(other),
-                })?
-            };
-            if i > 0 {
-                if let Some(d) = detected {
-                    if white::top(&img, 65535, opts.transfer).code > d.code {
-                        return Ok(Err(WhiteContradicted));
-                    }
-                }
-                apply_white(&mut img, white);
-            }
-            if let (None, None, Some(l)) = (opts.white, detected, largest) {
-                if let Some(p) = plateau(&img, path, l, opts.transfer) {
-                    if found.as_ref().is_none_or(|f| p.samples > f.samples) {
-                        found = Some(p);
-                    }
-                }
-            }
-            let grid = match (probe, &probes) {
-                (ProbeLocation::InFrame(bx), _) => {
-                    probe::extract(&img, *bx).map_err(|source| ImportError::Probe { path: path.clone(), source })?
-                }
-                (ProbeLocation::Separate { .. }, Some((p, bx))) => {
-                    let mut pimg = image_io::load(&p[i], opts.transfer)?;
-                    apply_white(&mut pimg, probe_white);
-                    probe::extract(&pimg, *bx).map_err(|source| ImportError::Probe { path: p[i].clone(), source })?
-                }
-                (ProbeLocation::Separate { .. } | ProbeLocation::FindInFrames, _) => {
-                    unreachable!("probe pictures were listed and the box located above")
-                }
-            };
-            let meta = CaptureMeta { origin: path.display().to_string(), ..CaptureMeta::default() };
-            session.add_capture(&img, &grid, meta)?;
-        }
-        progress(frames.len(), frames.len());
-        Ok(Ok(()))
-    })();
-    match result {
-        Ok(Ok(())) => {}
+    let fill = Fill { frames: &frames, first, pictures, opts, white, probe_white, detected, largest };
+    let found = match fill.into(&staging, manifest, progress) {
+        Ok(Ok(found)) => found,
         Ok(Err(contradicted)) => {
             let _ = std::fs::remove_dir_all(&staging);
             return Ok(Err(contradicted));
@@ -290,12 +214,115 @@ fn import_once(
             let _ = std::fs::remove_dir_all(&staging);
             return Err(e);
         }
-    }
+    };
     if session_dir.exists() {
         std::fs::remove_dir(session_dir).map_err(|e| SessionError::io(session_dir, e))?;
     }
     std::fs::rename(&staging, session_dir).map_err(|e| SessionError::io(session_dir, e))?;
     Ok(Ok(Imported { session: Session::open(session_dir)?, white: detected, plateau: found }))
+}
+
+/// Probe pictures apart from the frames, and the ball's box in them.
+type Pictures = Option<(Vec<PathBuf>, Rect)>;
+
+/// Where each capture's probe comes from: the ball's box in the frames (found there when
+/// asked), or the probe pictures of another folder, one per frame, and the box in them.
+fn locate_probes(frames: &[PathBuf], opts: &ImportOptions) -> Result<(Option<Rect>, Pictures), ImportError> {
+    match &opts.probe {
+        ProbeLocation::FindInFrames => {
+            let bx = find_box(frames, opts.transfer)?
+                .ok_or_else(|| ImportError::NoBallInFrames { path: frames[0].clone() })?;
+            check_square(bx, &frames[0])?;
+            Ok((Some(bx), None))
+        }
+        ProbeLocation::InFrame(bx) => {
+            check_square(*bx, &frames[0])?;
+            Ok((Some(*bx), None))
+        }
+        ProbeLocation::Separate { dir: pdir, probe_box } => {
+            let p = list_images(pdir)?;
+            if p.len() != frames.len() {
+                return Err(ImportError::ProbeCount { frames: frames.len(), probes: p.len(), probe_dir: pdir.clone() });
+            }
+            let bx = picture_box(&p, *probe_box, opts.transfer)?;
+            Ok((None, Some((p, bx))))
+        }
+    }
+}
+
+/// The frames and probes of an import, as they go into the staging session.
+struct Fill<'a> {
+    frames: &'a [PathBuf],
+    /// The first frame, loaded and scaled to its white.
+    first: LinearImage,
+    pictures: Pictures,
+    opts: &'a ImportOptions,
+    /// Relative value of the frames' white, and of the probe pictures'.
+    white: f32,
+    probe_white: f32,
+    detected: Option<DetectedWhite>,
+    /// The first frame's largest code, where its format has codes.
+    largest: Option<u32>,
+}
+
+impl Fill<'_> {
+    /// Creates the session at `staging` and adds every capture; a frame above a white taken
+    /// from the sample stops it ([`WhiteContradicted`]). Returns the largest pile-up below a
+    /// frame's largest code, for the note on a white not taken.
+    fn into(
+        self,
+        staging: &Path,
+        manifest: Manifest,
+        progress: &mut impl FnMut(usize, usize),
+    ) -> Result<Result<Option<Plateau>, WhiteContradicted>, ImportError> {
+        let (frames, opts) = (self.frames, self.opts);
+        let mut session = Session::create(staging, manifest)?;
+        let probe_box = session.manifest.probe_box;
+        let mut found: Option<Plateau> = None;
+        for (i, path) in frames.iter().enumerate() {
+            progress(i, frames.len());
+            let img = if i == 0 {
+                self.first.clone()
+            } else {
+                let size = Some((self.first.width, self.first.height));
+                let mut img = image_io::load_sized(path, opts.transfer, size).map_err(|e| match e {
+                    ImageIoError::WrongSize { path, width, height, want_w, want_h } => {
+                        ImportError::MixedSizes { path, got_w: width, got_h: height, want_w, want_h }
+                    }
+                    other => ImportError::Image(other),
+                })?;
+                if let Some(d) = self.detected {
+                    if white::top(&img, 65535, opts.transfer).code > d.code {
+                        return Ok(Err(WhiteContradicted));
+                    }
+                }
+                apply_white(&mut img, self.white);
+                img
+            };
+            if let (None, None, Some(l)) = (opts.white, self.detected, self.largest) {
+                if let Some(p) = plateau(&img, path, l, opts.transfer) {
+                    if found.as_ref().is_none_or(|f| p.samples > f.samples) {
+                        found = Some(p);
+                    }
+                }
+            }
+            let grid = match (probe_box, &self.pictures) {
+                (Some(bx), _) => {
+                    probe::extract(&img, bx).map_err(|source| ImportError::Probe { path: path.clone(), source })?
+                }
+                (None, Some((p, bx))) => {
+                    let mut pimg = image_io::load(&p[i], opts.transfer)?;
+                    apply_white(&mut pimg, self.probe_white);
+                    probe::extract(&pimg, *bx).map_err(|source| ImportError::Probe { path: p[i].clone(), source })?
+                }
+                (None, None) => unreachable!("a probe box or probe pictures, from locate_probes"),
+            };
+            let meta = CaptureMeta { origin: path.display().to_string(), ..CaptureMeta::default() };
+            session.add_capture(&img, &grid, meta)?;
+        }
+        progress(frames.len(), frames.len());
+        Ok(Ok(found))
+    }
 }
 
 /// The shifted sensor white that frames sampled over the sweep give strong evidence of

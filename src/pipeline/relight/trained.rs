@@ -1,13 +1,11 @@
 //! A trained session loaded for relighting: its factors' metadata, the per-channel priors, the
 //! probe calibration, and how a probe is solved on them (a photo on every cell, a rendered
-//! probe on the ball's own cells).
+//! probe on the ball's own cells). What one relight asks for apart from that is
+//! [`crate::pipeline::relight::options::RelightOptions`].
 
 use crate::pipeline::calib::{self, SessionCalibration};
-use crate::pipeline::clip_eta::ClipEta;
-use crate::pipeline::clip_relight::ClipMode;
+use crate::pipeline::relight::synthetic::{solve_at_power, solve_on_ball};
 use crate::pipeline::relight::RelightError;
-use crate::pipeline::sum_rule::SumChoice;
-use crate::pipeline::synthetic::{solve_at_power, solve_on_ball};
 use crate::probe;
 use crate::session::factors::{self, FactorMeta};
 use crate::session::{Session, SessionError};
@@ -16,24 +14,13 @@ use crate::solver::factors::CHANNELS;
 use crate::solver::map::{self, MapOptions, MapWorkspace};
 use crate::solver::{ChannelPrior, MapSolution};
 
-/// A trained session, ready to relight.
+/// A trained session, ready to relight: what `train` wrote, loaded once.
 #[derive(Clone)]
 pub struct Trained {
     pub meta: FactorMeta,
     pub priors: Vec<ChannelPrior>,
     pub mask: Vec<usize>,
     pub calibration: Option<SessionCalibration>,
-    /// How pixels that clipped in some captures are relit ([`ClipMode`]; `relight
-    /// --no-clip-aware` is [`ClipMode::Off`]). Without a clip map every mode relights them
-    /// through the factors.
-    pub clip_mode: ClipMode,
-    /// Whether a probe photo keeps `Σλ = 1` ([`crate::pipeline::sum_rule`]).
-    pub sum_choice: SumChoice,
-    /// The η the clip-aware pass predicts clipped values at ([`ClipEta`]).
-    pub clip_eta_choice: ClipEta,
-    /// Whether a probe photo's clipped cells are lower bounds of the light (censored,
-    /// [`crate::solver::bounded`]) rather than values; `eval` turns it off to measure it.
-    pub censor_probe: bool,
 }
 
 impl Trained {
@@ -41,21 +28,7 @@ impl Trained {
         let meta = factors::load_meta(&session.dir)?;
         let priors = factors::load_priors(&session.dir, &meta)?;
         let calibration = calib::load(session)?;
-        Ok(Trained {
-            meta,
-            priors,
-            mask: probe::mask_indices(),
-            calibration,
-            clip_mode: ClipMode::default(),
-            sum_choice: SumChoice::default(),
-            clip_eta_choice: ClipEta::default(),
-            censor_probe: true,
-        })
-    }
-
-    /// The relative η for the clip-aware pass's predictions, `None` for λ's own.
-    pub fn clip_eta(&self) -> Option<f64> {
-        self.clip_eta_choice.resolve(self.meta.clip_eta)
+        Ok(Trained { meta, priors, mask: probe::mask_indices(), calibration })
     }
 
     /// Per element of the channel probe vectors, whether it lies on the ball as the calibration
@@ -115,15 +88,16 @@ impl Trained {
     }
 
     /// MAP solutions for a probe photo's grid, one per channel, its values at or above `level`
-    /// taken as lower bounds ([`crate::solver::bounded`]) when [`Trained::censor_probe`] holds;
-    /// with the count of rows (cells × channels) taken so and of those fitted above their clip.
+    /// taken as lower bounds ([`crate::solver::bounded`]) when `censor` holds; with the count
+    /// of rows (cells × channels) taken so and of those fitted above their clip.
     pub fn solve_photo(
         &self,
         grid: &[f32],
         opts: &MapOptions,
         level: f32,
+        censor: bool,
     ) -> Result<(Vec<MapSolution>, Censored), RelightError> {
-        if !self.censor_probe {
+        if !censor {
             return Ok((self.solve(grid, opts)?, Censored::default()));
         }
         let mut censored = Censored::default();

@@ -2,17 +2,17 @@
 //! and `Ī` band by band over the frames (see [`crate::solver::factors`]). Memory is bounded by the
 //! band: `rows × width × 3 × (n + k + 1) × 4` bytes plus the prior, whatever the frame count or size.
 
-use crate::base::bands;
+mod factor_pass;
+
 use crate::pipeline::calib::{self, CalibrateError, SessionCalibration};
 use crate::pipeline::clip_eta;
 use crate::pipeline::fold_eta::{self, FoldEtaError};
-use crate::pipeline::sum_rule;
+use crate::pipeline::relight::sum_rule;
 use crate::probe::calibrate::CalibOptions;
 use crate::probe::mask_indices;
-use crate::session::clip_map::{self, ClipWriter};
 use crate::session::factors::{FactorMeta, FactorWriter};
 use crate::session::{Session, SessionError};
-use crate::solver::factors::{b_len, FactorBasis, CHANNELS};
+use crate::solver::factors::{FactorBasis, CHANNELS};
 use crate::solver::twofold::Route;
 use crate::solver::{loo, ChannelPrior, PcaMethod, PriorParams, PriorWorkspace, SolverError, MIN_CAPTURES};
 use std::time::Instant;
@@ -153,7 +153,10 @@ pub fn train_priors(grids: &[Vec<f32>], params: &PriorParams) -> Result<Vec<Chan
     })
 }
 
-/// Trains the session and writes its factors.
+/// Trains the session and writes its factors, in the steps the method takes: the ball's
+/// calibration, the probe prior, rank and η by leave-one-out, the factor pass at that rank (with
+/// the clip map), the clipped values' η, and λ's η along relight's route by two-fold
+/// cross-validation.
 pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, TrainError> {
     session.require_captures(MIN_CAPTURES)?;
     let n = session.captures.len();
@@ -173,118 +176,27 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
     drop(grids);
     let prior_seconds = t0.elapsed().as_secs_f64();
 
-    // Rank and η by leave-one-out, from the target Gram over a strided subset of the pixels,
-    // before the factor pass (which writes `B` at the chosen rank).
     let t2 = Instant::now();
-    let raw = crate::pipeline::eval::strided_gram(session, n, opts.eta_pixels)?;
-    let (priors, rank_curve, loo_eta) = match opts.rank {
-        Rank::Fixed(_) => {
-            let eta = loo::session_eta(&priors, &raw);
-            (priors, Vec::new(), eta)
-        }
-        Rank::Auto => {
-            let top = priors.iter().map(ChannelPrior::rank).max().unwrap_or(1);
-            let (curve, chosen) = loo::choose_rank_eta(&priors, &raw, &loo::rank_grid(top));
-            (priors.iter().map(|p| p.truncated(chosen.rank)).collect(), curve, chosen.eta)
-        }
-    };
-    drop(raw);
+    let (priors, rank_curve, loo_eta) = rank_and_eta(session, priors, opts)?;
     let eta_seconds = t2.elapsed().as_secs_f64();
 
     let t1 = Instant::now();
     let basis = FactorBasis::new(&priors);
-    let k = basis.k;
-    let per_row = region.w as usize * CHANNELS * 4 * (n + k + 2) + region.w as usize * CHANNELS * (2 * k + 8);
-    let band_rows = ((opts.band_budget / per_row.max(1)) as u32).clamp(2, region.h.max(2)) & !1;
-    let mut readers = (0..n).map(|i| session.frame_reader(i)).collect::<Result<Vec<_>, _>>()?;
+    let band_rows = factor_pass::band_rows(region.w, region.h, n, basis.k, opts.band_budget);
     let mut writer = FactorWriter::create(&session.dir)?;
-    let half_rows = band_rows / 2;
-    let mut halves = [
-        basis.band_workspace(half_rows as usize * region.w as usize),
-        basis.band_workspace(half_rows as usize * region.w as usize),
-    ];
-    let mut rgb = vec![0.0f32; band_rows as usize * region.w as usize * CHANNELS];
-    let region_pixels = u64::from(region.w) * u64::from(region.h);
-    let mut clip_writer = ClipWriter::create(&writer.dir().join(clip_map::FILE), n, region_pixels)?;
-    // Per pixel of the band, the captures that clipped there and in which channels (most stay
-    // empty).
-    let mut clipped_at: Vec<Vec<(u16, u8)>> = vec![Vec::new(); band_rows as usize * region.w as usize];
-    let mut flags = vec![0u8; band_rows as usize * region.w as usize];
-    let mut y = 0;
-    while y < region.h {
-        let rows = band_rows.min(region.h - y);
-        let split = bands::first_half(rows as usize) as u32;
-        let pixels = [split as usize * region.w as usize, (rows - split) as usize * region.w as usize];
-        for (h, p) in halves.iter_mut().zip(pixels) {
-            if h.pixels() != p {
-                *h = basis.band_workspace(p);
-            }
-        }
-        let band = &mut rgb[..rows as usize * region.w as usize * CHANNELS];
-        let flags = &mut flags[..rows as usize * region.w as usize];
-        for (i, r) in readers.iter_mut().enumerate() {
-            r.read_rows_clipped(region.y + y, region.y + y + rows, region.x, region.w, band, flags)
-                .map_err(SessionError::from)?;
-            for (list, &f) in clipped_at.iter_mut().zip(flags.iter()).filter(|(_, &f)| f != 0) {
-                list.push((i as u16, f));
-            }
-            let (a, b) = band.split_at(pixels[0] * CHANNELS);
-            halves[0].set_capture(i, a);
-            halves[1].set_capture(i, b);
-        }
-        let width = region.w as usize;
-        let mut b_band = vec![0i16; b_len(rows as usize, width, k)];
-        let mut mean_band = vec![0.0f32; (pixels[0] + pixels[1]) * CHANNELS];
-        {
-            let (b0, b1) = b_band.split_at_mut(b_len(split as usize, width, k));
-            let (m0, m1) = mean_band.split_at_mut(pixels[0] * CHANNELS);
-            let [h0, h1] = &mut halves;
-            bands::on_two_threads(((h0, b0, m0), (h1, b1, m1)), |(h, b, m)| basis.build_band(h, width, b, m));
-        }
-        writer.write_band(&b_band, &mean_band)?;
-        let first = y as usize * width;
-        for (px, list) in clipped_at.iter_mut().enumerate().take(pixels[0] + pixels[1]) {
-            if list.is_empty() {
-                continue;
-            }
-            let (half, at) = if px < pixels[0] { (&halves[0], px) } else { (&halves[1], px - pixels[0]) };
-            clip_writer.push((first + px) as u32, list, |i, c| half.value(c, i, at))?;
-            list.clear();
-        }
-        y += rows;
-    }
-    // The band buffers and each reader's decoded band are let go before the η pass reads again.
-    drop((readers, halves, rgb, clipped_at));
-    let clip = clip_writer.finish()?;
+    let clip = factor_pass::run(session, &basis, &mut writer, band_rows)?;
     let t3 = Instant::now();
-    let clip_choice = clip_eta::choose(&writer.dir(), clip, &priors)?;
-    let clip_eta_seconds = t3.elapsed().as_secs_f64();
-    let (clip_eta, clip_curve) = match clip_choice {
+    let (clip_eta, clip_curve) = match clip_eta::choose(&writer.dir(), clip, &priors)? {
         Some((best, curve)) => (Some(best.eta), curve),
         None => (None, Vec::new()),
     };
-    // λ's η along the route `relight` takes, at the rank chosen above: the probes are read again
-    // (the prior let go of them before the factor pass).
+    let clip_eta_seconds = t3.elapsed().as_secs_f64();
     let t4 = Instant::now();
-    let grids = (0..n).map(|i| session.probe(i)).collect::<Result<Vec<_>, _>>()?;
-    let route = Route { rank: k, clip_eta, free_sum_beyond: Some(sum_rule::TOLERANCE) };
-    let fold = fold_eta::choose(session, &grids, &route, &loo::session_grid());
-    drop(grids);
+    let (session_eta, eta_curve, eta_by) = two_fold_eta(session, basis.k, clip_eta, loo_eta)?;
     let fold_seconds = t4.elapsed().as_secs_f64();
-    let (session_eta, eta_curve, eta_by) = match fold {
-        Ok(Some((best, curve))) => (best.eta, curve, SessionEtaBy::TwoFold),
-        Ok(None) => (loo_eta, Vec::new(), SessionEtaBy::TooFewCaptures),
-        // A half whose probes do not vary (every odd capture the same, say) has no prior to
-        // learn, though the whole set does: leave-one-out's η stands, and the user is told why.
-        Err(FoldEtaError::Solver(e)) => {
-            tracing::warn!("two-fold cross-validation failed ({e}); the session keeps leave-one-out's η");
-            (loo_eta, Vec::new(), SessionEtaBy::HalvesUnusable(e))
-        }
-        Err(e) => return Err(e.into()),
-    };
     let meta = FactorMeta {
         n,
-        k,
+        k: basis.k,
         ranks: priors.iter().map(ChannelPrior::rank).collect(),
         m: priors[0].m,
         region,
@@ -318,5 +230,50 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
         fold_seconds,
         rank_cap: cap,
         clip_eta_seconds,
+    })
+}
+
+/// Rank and η by leave-one-out, from the target Gram over a strided subset of the pixels,
+/// before the factor pass (which writes `B` at the chosen rank): the priors cut to the rank,
+/// the curve it was chosen on (empty when the rank was given) and the η.
+fn rank_and_eta(
+    session: &Session,
+    priors: Vec<ChannelPrior>,
+    opts: &TrainOptions,
+) -> Result<(Vec<ChannelPrior>, Vec<loo::RankPoint>, f64), TrainError> {
+    let raw = crate::pipeline::grams::strided_gram(session, session.captures.len(), opts.eta_pixels)?;
+    Ok(match opts.rank {
+        Rank::Fixed(_) => {
+            let eta = loo::session_eta(&priors, &raw);
+            (priors, Vec::new(), eta)
+        }
+        Rank::Auto => {
+            let top = priors.iter().map(ChannelPrior::rank).max().unwrap_or(1);
+            let (curve, chosen) = loo::choose_rank_eta(&priors, &raw, &loo::rank_grid(top));
+            (priors.iter().map(|p| p.truncated(chosen.rank)).collect(), curve, chosen.eta)
+        }
+    })
+}
+
+/// λ's η along the route `relight` takes, at rank `k`, by two-fold cross-validation; the probes
+/// are read again (the prior let go of them before the factor pass). Leave-one-out's `loo_eta`
+/// stands where there are too few captures to split, or a half has no prior to learn (every
+/// odd capture the same, say, though the whole set varies), and the user is told why.
+fn two_fold_eta(
+    session: &Session,
+    k: usize,
+    clip_eta: Option<f64>,
+    loo_eta: f64,
+) -> Result<(f64, Vec<crate::solver::twofold::FoldPoint>, SessionEtaBy), TrainError> {
+    let grids = (0..session.captures.len()).map(|i| session.probe(i)).collect::<Result<Vec<_>, _>>()?;
+    let route = Route { rank: k, clip_eta, free_sum_beyond: Some(sum_rule::TOLERANCE) };
+    Ok(match fold_eta::choose(session, &grids, &route, &loo::session_grid()) {
+        Ok(Some((best, curve))) => (best.eta, curve, SessionEtaBy::TwoFold),
+        Ok(None) => (loo_eta, Vec::new(), SessionEtaBy::TooFewCaptures),
+        Err(FoldEtaError::Solver(e)) => {
+            tracing::warn!("two-fold cross-validation failed ({e}); the session keeps leave-one-out's η");
+            (loo_eta, Vec::new(), SessionEtaBy::HalvesUnusable(e))
+        }
+        Err(e) => return Err(e.into()),
     })
 }

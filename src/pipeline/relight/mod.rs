@@ -1,27 +1,40 @@
-//! Relighting a trained session for a novel probe, streaming the factors band by band.
+//! Relighting a trained session for a novel probe: where the probe comes from ([`ProbeSource`],
+//! [`probe_grid`]; [`synthetic`] renders lights and maps on the session's ball), how it is solved
+//! ([`solve`], the sum rule [`sum_rule`], per-call [`options`]) on the loaded session
+//! ([`trained`]), the relit image streamed from the factors band by band ([`stream`], the pixels
+//! that clipped in some captures relit without them by [`clip_relight`]) and written with its
+//! preview, probe and coefficients ([`output`]), and what it warns of ([`warnings`]).
+
+pub mod clip_relight;
+pub mod options;
+pub mod output;
+pub mod solve;
+pub mod stream;
+pub mod sum_rule;
+pub mod synthetic;
+pub mod trained;
+pub mod warnings;
 
 use crate::base::LinearImage;
 use crate::image_io::{self, ImageIoError};
 pub use crate::pipeline::clip_eta::ClipEta;
-pub use crate::pipeline::clip_relight::{ClipMode, ClipRelight, ClipStats};
-pub use crate::pipeline::solve::{solve_source, EtaChoice, Solved};
-use crate::pipeline::synthetic::typed_light;
-pub use crate::pipeline::synthetic::{envmap_grid, light_cut, solve_at_power, solve_on_ball, synthetic_grid};
-pub use crate::pipeline::trained::{Censored, Trained};
-pub use crate::pipeline::warnings::{
+pub use crate::pipeline::relight::clip_relight::{ClipMode, ClipRelight, ClipStats};
+pub use crate::pipeline::relight::options::RelightOptions;
+pub use crate::pipeline::relight::solve::{solve_source, EtaChoice, Solved};
+use crate::pipeline::relight::synthetic::typed_light;
+pub use crate::pipeline::relight::synthetic::{envmap_grid, light_cut, solve_at_power, solve_on_ball, synthetic_grid};
+pub use crate::pipeline::relight::trained::{Censored, Trained};
+pub use crate::pipeline::relight::warnings::{
     clipped_cells, clipped_warning, probe_warning, span_warning, CLIPPED_PROBE_WARNING, LIGHT_CUT_WARNING,
     OUTSIDE_SPAN_WARNING,
 };
 use crate::probe::{self, ProbeError};
-use crate::session::clip_map::ClipDamaged;
-use crate::session::factors;
 use crate::session::{Session, SessionError};
-use crate::solver::factors::{FactorBasis, Relighter, CHANNELS};
 use crate::solver::map::SumRule;
 use crate::solver::{MapSolution, SolverError};
-use std::fs::File;
-use std::io::Write;
+pub use output::{preview_path, probe_path, relight_to_file, write_coefficients, write_probe, Written};
 use std::path::{Path, PathBuf};
+pub use stream::{relight_image, relight_stream, Streamed};
 
 /// One relight carried out: what `relight` on the command line and on the console both print.
 #[derive(Debug, Clone)]
@@ -74,13 +87,11 @@ pub fn relight_grid(
     trained: &Trained,
     source: &ProbeSource,
     grid: &[f32],
-    choice: EtaChoice,
-    second_pass: Option<f64>,
+    opts: &RelightOptions,
     out: &Path,
 ) -> Result<Relit, RelightError> {
-    let Solved { solutions, eta_by, sum, sum_by, cut, censored } =
-        solve_source(session, trained, source, grid, choice, second_pass)?;
-    let written = relight_to_file(session, trained, &solutions, out)?;
+    let Solved { solutions, eta_by, sum, sum_by, cut, censored } = solve_source(session, trained, source, grid, opts)?;
+    let written = relight_to_file(session, trained, opts, &solutions, out)?;
     let probe = write_probe(out, grid)?;
     let outside = trained.outside_span(grid);
     let clipped = source.clip_level().map_or(0, |level| clipped_cells(grid, level));
@@ -235,194 +246,4 @@ fn load_frame(session: &Session, path: &Path) -> Result<LinearImage, RelightErro
         }
         other => RelightError::Image(other),
     })
-}
-
-/// The probe's path beside an output: `out.png` → `out.probe.png`.
-pub fn probe_path(out: &Path) -> PathBuf {
-    let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-    out.with_file_name(format!("{stem}.probe.png"))
-}
-
-/// Writes the probe a relight used (linear 16-bit PNG, 64 × 64) next to its output.
-pub fn write_probe(out: &Path, grid: &[f32]) -> Result<PathBuf, RelightError> {
-    let path = probe_path(out);
-    image_io::save_linear(&path, &probe::grid_image(grid))?;
-    Ok(path)
-}
-
-/// What a streamed relight did besides its pixels.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Streamed {
-    /// The i16 error bound of the factors' pixels, per channel.
-    pub error_bound: [f64; CHANNELS],
-    /// The clip-aware pass ([`crate::pipeline::clip_relight`]), when it ran.
-    pub clip: Option<ClipStats>,
-}
-
-/// Streams the relit region, band by band, to `sink(first_row, rows_rgb)`. Pixels that clipped
-/// in some captures are relit without those captures when the session has a clip map and
-/// [`Trained::clip_mode`] is not [`ClipMode::Off`].
-pub fn relight_stream(
-    session: &Session,
-    trained: &Trained,
-    solutions: &[MapSolution],
-    band_rows: u32,
-    mut sink: impl FnMut(u32, &[f32]) -> Result<(), RelightError>,
-) -> Result<Streamed, RelightError> {
-    let meta = &trained.meta;
-    let basis = FactorBasis::new(&trained.priors);
-    let relighter = Relighter::new(&basis, solutions);
-    let mut reader = factors::FactorReader::open(&session.dir, meta)?;
-    let mut clip = match meta.clip.filter(|_| trained.clip_mode != ClipMode::Off) {
-        Some(cm) => {
-            Some(ClipRelight::new(session, cm, &trained.priors, solutions, trained.clip_mode, trained.clip_eta())?)
-        }
-        None => None,
-    };
-    let clip_damaged = |d: ClipDamaged| RelightError::Session(SessionError::ClipMap(d));
-    let (w, h) = (meta.region.w as usize, meta.region.h);
-    let mut b = Vec::new();
-    let mut mean = Vec::new();
-    let mut out = Vec::new();
-    let damaged = |d: factors::Damaged| RelightError::Factors { path: d.path, why: d.why };
-    let mut y = 0;
-    while y < h {
-        let rows = band_rows.max(1).min(h - y) as usize;
-        let vals = rows * w * CHANNELS;
-        reader.read_band(rows, &mut b, &mut mean).map_err(damaged)?;
-        out.resize(vals, 0.0);
-        relighter.relight_band_par(&b, &mean, &mut out, w);
-        if let Some(c) = clip.as_mut() {
-            c.patch(y * w as u32, &mut out).map_err(clip_damaged)?;
-        }
-        sink(y, &out)?;
-        y += rows as u32;
-    }
-    reader.finish().map_err(damaged)?;
-    let clip = clip.map(ClipRelight::finish).transpose().map_err(clip_damaged)?;
-    Ok(Streamed { error_bound: relighter.error_bound(), clip })
-}
-
-/// The whole relit region in memory (for encoders that take an image, and the dome).
-pub fn relight_image(
-    session: &Session,
-    trained: &Trained,
-    solutions: &[MapSolution],
-) -> Result<LinearImage, RelightError> {
-    let region = trained.meta.region;
-    let mut img = LinearImage::new(region.w, region.h);
-    let row = region.w as usize * CHANNELS;
-    relight_stream(session, trained, solutions, 32, |y, rows| {
-        let start = y as usize * row;
-        img.data[start..start + rows.len()].copy_from_slice(rows);
-        Ok(())
-    })?;
-    Ok(img)
-}
-
-/// Output of a relight on disk.
-#[derive(Debug, Clone)]
-pub struct Written {
-    pub image: PathBuf,
-    pub preview: PathBuf,
-    pub error_bound: [f64; CHANNELS],
-    /// The clip-aware pass, when it ran.
-    pub clip: Option<ClipStats>,
-}
-
-/// The preview's path beside an output: `out.png` → `out.preview.png`.
-pub fn preview_path(out: &Path) -> PathBuf {
-    let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-    out.with_file_name(format!("{stem}.preview.png"))
-}
-
-/// Relights into `out` (PNG streamed as 16-bit; TIFF/PPM/EXR through memory) plus an 8-bit sRGB
-/// preview. Both are written atomically (temp, fsync, rename).
-pub fn relight_to_file(
-    session: &Session,
-    trained: &Trained,
-    solutions: &[MapSolution],
-    out: &Path,
-) -> Result<Written, RelightError> {
-    let region = trained.meta.region;
-    if !image_io::writable(out) {
-        return Err(RelightError::Image(ImageIoError::UnknownExtension { path: out.to_owned() }));
-    }
-    let preview = preview_path(out);
-    let is_png = out.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("png"));
-    let wr = |p: &Path, e: std::io::Error| RelightError::Write { path: p.to_owned(), source: e };
-    let mut full = (!is_png).then(|| LinearImage::new(region.w, region.h));
-    let mut streamed = Streamed { error_bound: [0.0; CHANNELS], clip: None };
-    let out_tmp = crate::session::atomic::temp_keeping_extension(out);
-    let prev_tmp = crate::session::atomic::temp_keeping_extension(&preview);
-    let result = (|| -> Result<(), RelightError> {
-        let mut main =
-            if is_png { Some(png_stream(&out_tmp, out, region.w, region.h, png::BitDepth::Sixteen)?) } else { None };
-        let mut prev = png_stream(&prev_tmp, &preview, region.w, region.h, png::BitDepth::Eight)?;
-        streamed = relight_stream(session, trained, solutions, 16, |y, rows| {
-            if let Some(stream) = main.as_mut() {
-                let bytes: Vec<u8> = rows.iter().flat_map(|&x| image_io::to_u16(x).to_be_bytes()).collect();
-                stream.write_all(&bytes).map_err(|e| wr(out, e))?;
-            }
-            if let Some(img) = full.as_mut() {
-                let start = y as usize * region.w as usize * CHANNELS;
-                img.data[start..start + rows.len()].copy_from_slice(rows);
-            }
-            let bytes: Vec<u8> = rows.iter().map(|&x| crate::base::transfer::srgb_encode8(x)).collect();
-            prev.write_all(&bytes).map_err(|e| wr(&preview, e))
-        })?;
-        if let Some(stream) = main {
-            finish_png(stream).map_err(|e| wr(out, e))?;
-        }
-        finish_png(prev).map_err(|e| wr(&preview, e))?;
-        if let Some(img) = full.as_ref() {
-            image_io::save_linear(&out_tmp, img).map_err(|e| match e {
-                ImageIoError::Write { source, .. } => {
-                    RelightError::Write { path: out.to_owned(), source: std::io::Error::other(source) }
-                }
-                other => RelightError::Image(other),
-            })?;
-        }
-        crate::session::atomic::publish(&out_tmp, out).map_err(|e| wr(out, e))?;
-        crate::session::atomic::publish(&prev_tmp, &preview).map_err(|e| wr(&preview, e))?;
-        Ok(())
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&out_tmp);
-        let _ = std::fs::remove_file(&prev_tmp);
-    }
-    result?;
-    Ok(Written { image: out.to_owned(), preview, error_bound: streamed.error_bound, clip: streamed.clip })
-}
-
-type PngStream = png::StreamWriter<'static, std::io::BufWriter<File>>;
-
-/// A PNG stream into `path`, whose errors name `shown` (the user's path, not the temporary one).
-fn png_stream(path: &Path, shown: &Path, w: u32, h: u32, depth: png::BitDepth) -> Result<PngStream, RelightError> {
-    let wr = |e: std::io::Error| RelightError::Write { path: shown.to_owned(), source: e };
-    let file = File::create(path).map_err(wr)?;
-    let linear = depth == png::BitDepth::Sixteen;
-    let enc = image_io::png_encoder(std::io::BufWriter::new(file), w, h, depth, linear);
-    let writer = enc.write_header().map_err(|e| wr(std::io::Error::other(e)))?;
-    writer.into_stream_writer().map_err(|e| wr(std::io::Error::other(e)))
-}
-
-fn finish_png(stream: PngStream) -> std::io::Result<()> {
-    stream.finish().map_err(std::io::Error::other)
-}
-
-/// Writes λ per capture and channel as CSV.
-pub fn write_coefficients(
-    path: &Path,
-    session: &Session,
-    trained: &Trained,
-    solutions: &[MapSolution],
-) -> Result<(), RelightError> {
-    let lambdas: Vec<Vec<f64>> = solutions.iter().zip(&trained.priors).map(|(s, p)| s.lambda(p)).collect();
-    let mut text = String::from("capture,seq,lambda_r,lambda_g,lambda_b\n");
-    for (i, rec) in session.captures.iter().enumerate().take(trained.meta.n) {
-        text.push_str(&format!("{i},{},{:.9e},{:.9e},{:.9e}\n", rec.seq, lambdas[0][i], lambdas[1][i], lambdas[2][i]));
-    }
-    crate::session::atomic::write_bytes(path, text.as_bytes())
-        .map_err(|e| RelightError::Write { path: path.to_owned(), source: e })
 }

@@ -1,7 +1,8 @@
 //! Solving a novel probe for its coefficients: η as the user chose it, and the sum rule.
 
+use crate::pipeline::relight::options::RelightOptions;
+use crate::pipeline::relight::sum_rule::{self, SumChoice};
 use crate::pipeline::relight::{Censored, ProbeSource, RelightError, Trained};
-use crate::pipeline::sum_rule::{self, SumChoice};
 use crate::session::{Session, SessionError};
 use crate::solver::map::{MapOptions, SumRule};
 use crate::solver::{Eta, MapSolution};
@@ -68,8 +69,8 @@ pub struct Solved {
     pub censored: Censored,
 }
 
-/// Solves a probe of `source` with the η `choice` gives and the sum rule of
-/// `trained.sum_choice`. Synthetic probes are solved on the ball's cells
+/// Solves a probe of `source` with the η and the sum rule `opts` choose (and its censoring of a
+/// photo's clipped cells). Synthetic probes are solved on the ball's cells
 /// ([`Trained::solve_synthetic`]) with `Σλ = 1`: they are rendered at the captures' power (a
 /// typed light partly cut keeps `Σλ` = the share left, [`crate::pipeline::relight::light_cut`]).
 pub fn solve_source(
@@ -77,9 +78,9 @@ pub fn solve_source(
     trained: &Trained,
     source: &ProbeSource,
     grid: &[f32],
-    choice: EtaChoice,
-    second_pass: Option<f64>,
+    opts: &RelightOptions,
 ) -> Result<Solved, RelightError> {
+    let (choice, second_pass) = (opts.eta, opts.second_pass);
     let synthetic =
         matches!(source, ProbeSource::Light { .. } | ProbeSource::Envmap { .. } | ProbeSource::BuiltinEnvmap { .. });
     let meta = &trained.meta;
@@ -124,8 +125,8 @@ pub fn solve_source(
     };
     // Values at the photo's clip are lower bounds of the light (censored), under either sum rule.
     let level = source.clip_level().unwrap_or(crate::probe::model::CENSOR_LEVEL);
-    let solve = |sum| trained.solve_photo(grid, &MapOptions { eta, second_pass, sum }, level);
-    let ((solutions, censored), sum, fitted) = match trained.sum_choice {
+    let solve = |sum| trained.solve_photo(grid, &MapOptions { eta, second_pass, sum }, level, opts.censor_probe);
+    let ((solutions, censored), sum, fitted) = match opts.sum {
         SumChoice::One => {
             let s = solve(SumRule::One)?;
             (s, SumRule::One, f64::NAN)
@@ -140,6 +141,6 @@ pub fn solve_source(
             }
         }
     };
-    let sum_by = sum_rule::explain(trained.sum_choice, sum, fitted);
+    let sum_by = sum_rule::explain(opts.sum, sum, fitted);
     Ok(Solved { solutions, eta_by: which, sum, sum_by, cut: 0.0, censored })
 }

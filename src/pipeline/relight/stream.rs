@@ -1,0 +1,84 @@
+//! The relit region streamed from the factors band by band: `Ī + B·c` per pixel
+//! ([`crate::solver::factors::Relighter`]), the pixels that clipped in some captures patched by
+//! the clip-aware pass ([`super::clip_relight`]).
+
+use super::{ClipMode, ClipRelight, ClipStats, RelightError, RelightOptions, Trained};
+use crate::base::LinearImage;
+use crate::session::clip_map::ClipDamaged;
+use crate::session::factors;
+use crate::session::{Session, SessionError};
+use crate::solver::factors::{FactorBasis, Relighter, CHANNELS};
+use crate::solver::MapSolution;
+
+/// What a streamed relight did besides its pixels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Streamed {
+    /// The i16 error bound of the factors' pixels, per channel.
+    pub error_bound: [f64; CHANNELS],
+    /// The clip-aware pass ([`crate::pipeline::relight::clip_relight`]), when it ran.
+    pub clip: Option<ClipStats>,
+}
+
+/// Streams the relit region, band by band, to `sink(first_row, rows_rgb)`. Pixels that clipped
+/// in some captures are relit without those captures when the session has a clip map and
+/// [`RelightOptions::clip_mode`] is not [`ClipMode::Off`].
+pub fn relight_stream(
+    session: &Session,
+    trained: &Trained,
+    opts: &RelightOptions,
+    solutions: &[MapSolution],
+    band_rows: u32,
+    mut sink: impl FnMut(u32, &[f32]) -> Result<(), RelightError>,
+) -> Result<Streamed, RelightError> {
+    let meta = &trained.meta;
+    let basis = FactorBasis::new(&trained.priors);
+    let relighter = Relighter::new(&basis, solutions);
+    let mut reader = factors::FactorReader::open(&session.dir, meta)?;
+    let mut clip = match meta.clip.filter(|_| opts.clip_mode != ClipMode::Off) {
+        Some(cm) => {
+            let clip_eta = opts.clip_eta_for(meta);
+            Some(ClipRelight::new(session, cm, &trained.priors, solutions, opts.clip_mode, clip_eta)?)
+        }
+        None => None,
+    };
+    let clip_damaged = |d: ClipDamaged| RelightError::Session(SessionError::ClipMap(d));
+    let (w, h) = (meta.region.w as usize, meta.region.h);
+    let mut b = Vec::new();
+    let mut mean = Vec::new();
+    let mut out = Vec::new();
+    let damaged = |d: factors::Damaged| RelightError::Factors { path: d.path, why: d.why };
+    let mut y = 0;
+    while y < h {
+        let rows = band_rows.max(1).min(h - y) as usize;
+        let vals = rows * w * CHANNELS;
+        reader.read_band(rows, &mut b, &mut mean).map_err(damaged)?;
+        out.resize(vals, 0.0);
+        relighter.relight_band_par(&b, &mean, &mut out, w);
+        if let Some(c) = clip.as_mut() {
+            c.patch(y * w as u32, &mut out).map_err(clip_damaged)?;
+        }
+        sink(y, &out)?;
+        y += rows as u32;
+    }
+    reader.finish().map_err(damaged)?;
+    let clip = clip.map(ClipRelight::finish).transpose().map_err(clip_damaged)?;
+    Ok(Streamed { error_bound: relighter.error_bound(), clip })
+}
+
+/// The whole relit region in memory (for encoders that take an image, and the dome).
+pub fn relight_image(
+    session: &Session,
+    trained: &Trained,
+    opts: &RelightOptions,
+    solutions: &[MapSolution],
+) -> Result<LinearImage, RelightError> {
+    let region = trained.meta.region;
+    let mut img = LinearImage::new(region.w, region.h);
+    let row = region.w as usize * CHANNELS;
+    relight_stream(session, trained, opts, solutions, 32, |y, rows| {
+        let start = y as usize * row;
+        img.data[start..start + rows.len()].copy_from_slice(rows);
+        Ok(())
+    })?;
+    Ok(img)
+}
