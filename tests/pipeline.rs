@@ -91,14 +91,18 @@ fn sweep_imports_trains_relights_and_beats_the_baselines() {
 
     // The overexposed photo's clipped cells are lower bounds: the fit lifts some of them above
     // the clip, and relights closer to the photo as taken (× 40) than fitting them as values.
-    assert!(overexposed.censored.bounds > 0 && overexposed.censored.raised > 0, "{:?}", overexposed.censored);
+    assert!(
+        overexposed.solved.censored.bounds > 0 && overexposed.solved.censored.raised > 0,
+        "{:?}",
+        overexposed.solved.censored
+    );
     let over_source = ProbeSource::Photo(over.clone());
     let over_grid = relight::probe_grid(&session, &trained, &over_source).unwrap();
     let relit_with = |o: &RelightOptions, source: &ProbeSource, grid: &[f32]| {
         let solved = relight::solve_source(&session, &trained, source, grid, o).unwrap();
         relight::relight_image(&session, &trained, o, &solved.solutions).unwrap()
     };
-    let reference = relight::relight_image(&session, &trained, &opts, &as_taken.solutions).unwrap();
+    let reference = relight::relight_image(&session, &trained, &opts, &as_taken.solved.solutions).unwrap();
     let error = |img: &LinearImage| -> f64 {
         img.data.iter().zip(&reference.data).map(|(a, b)| f64::from(a / 40.0 - b).powi(2)).sum()
     };

@@ -142,9 +142,69 @@ pub fn run(dir: &Path, width: u32, height: u32, mut emit: impl FnMut(&str, Strin
         ),
     );
 
-    // An 8-bit camera (YUYV, MJPEG) of the same size and scene: sRGB codes, decoded as the
-    // camera backends decode them; and the same frame with one value off the codes, which keeps
-    // it at 16 bits as every RGB frame was before.
+    eight_bit_camera(&raw, full, &size, &mut emit)?;
+
+    // The camera's buffer (16-bit little-endian containers, as V4L2 gives RG12) to codes.
+    let buffer: Vec<u8> = raw.codes.iter().flat_map(|c| c.to_le_bytes()).collect();
+    let (unpack_s, _) =
+        timed(5, || decode::unpack_raw(&buffer, width, height, 2 * width as usize, RawPacking::Sixteen));
+    let (whole_demosaic_s, _) = timed(3, || raw.demosaic());
+    let (demosaic_s, image) = timed(5, || raw.demosaic_within(ball));
+    let (probe_s, _) = timed(5, || crate::probe::extract(&image, ball));
+    let path = dir.join("bench-capture.plf");
+    let (write_s, sync_s) = median_write(&path, &halved, 5)?;
+    let ms = |s: f64| format!("{:.1} ms", s * 1e3);
+    emit("CPU per capture: unpack the camera's buffer", ms(unpack_s));
+    emit("CPU per capture: demosaic the probe box (the probe is cropped from it)", ms(demosaic_s));
+    emit("  (demosaicing the whole frame, as the appliance did before, takes", format!("{})", ms(whole_demosaic_s)));
+    emit("CPU per capture: crop the probe", ms(probe_s));
+    emit("CPU per capture: pack + code, whole frame", ms(code_s));
+    emit("CPU per capture: pack + code, half-frame target box", ms(half_code_s));
+    emit(
+        &format!("write + fsync of the half-frame capture to {}", dir.display()),
+        format!("{} + {}", ms(write_s), ms(sync_s)),
+    );
+    let cpu = unpack_s + demosaic_s + probe_s + half_code_s;
+    // Capture then store, one after the other: the CPU before coding, the coding, the bytes.
+    let before_code = unpack_s + demosaic_s + probe_s;
+    for mb in [10.0, 20.0, 40.0] {
+        let per = |bytes: usize, code: f64| before_code + code + bytes as f64 / (mb * 1e6);
+        let (w, h) = (1.0 / per(whole.len(), code_s), 1.0 / per(halved.len(), half_code_s));
+        emit(
+            &format!("sustained rate at {mb:.0} MB/s of storage (capture then store, one after the other)"),
+            format!("{w:.2} captures/s whole frame, {h:.2} with the half-frame box"),
+        );
+    }
+    // The figure checked for real: captures through a writer held to 20 MB/s, fsynced each.
+    let measured = throttled_rate(&raw, ball, &buffer, &path, || encode(&half), 20e6, 6)?;
+    let predicted = 1.0 / (cpu + halved.len() as f64 / 20e6 + write_s + sync_s);
+    emit(
+        "checked: half-frame captures through a writer held to 20 MB/s, fsynced",
+        format!("{measured:.2} captures/s measured over 6, {predicted:.2} predicted"),
+    );
+    let _ = std::fs::remove_file(&path);
+    Ok(())
+}
+
+/// The median write and fsync times (s) of `bytes` to `path` over `times` writes.
+fn median_write(path: &Path, bytes: &[u8], times: usize) -> io::Result<(f64, f64)> {
+    let (mut write_s, mut sync_s) = (Vec::new(), Vec::new());
+    for _ in 0..times {
+        let (w, s) = write_synced(path, bytes)?;
+        write_s.push(w);
+        sync_s.push(s);
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    Ok((median(&mut write_s), median(&mut sync_s)))
+}
+
+/// An 8-bit camera (YUYV, MJPEG) of the same size and scene: sRGB codes, decoded as the camera
+/// backends decode them; and the same frame with one value off the codes, which keeps it at 16
+/// bits as every RGB frame was before.
+fn eight_bit_camera(raw: &RawMosaic, full: Rect, size: &str, emit: &mut impl FnMut(&str, String)) -> io::Result<()> {
     let table = srgb8_table();
     let mut rgb8 = raw.demosaic();
     rgb8.data.iter_mut().for_each(|v| *v = table[usize::from(srgb_encode8(*v))]);
@@ -167,72 +227,33 @@ pub fn run(dir: &Path, width: u32, height: u32, mut emit: impl FnMut(&str, Strin
             code16_s * 1e3
         ),
     );
+    Ok(())
+}
 
-    // The camera's buffer (16-bit little-endian containers, as V4L2 gives RG12) to codes.
-    let buffer: Vec<u8> = raw.codes.iter().flat_map(|c| c.to_le_bytes()).collect();
-    let (unpack_s, _) =
-        timed(5, || decode::unpack_raw(&buffer, width, height, 2 * width as usize, RawPacking::Sixteen));
-    let (whole_demosaic_s, _) = timed(3, || raw.demosaic());
-    let (demosaic_s, image) = timed(5, || raw.demosaic_within(ball));
-    let (probe_s, _) = timed(5, || crate::probe::extract(&image, ball));
-    let path = dir.join("bench-capture.plf");
-    let (mut write_s, mut sync_s) = (Vec::new(), Vec::new());
-    for _ in 0..5 {
-        let (w, s) = write_synced(&path, &halved)?;
-        write_s.push(w);
-        sync_s.push(s);
-    }
-    let median = |v: &mut Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
-    let (write_s, sync_s) = (median(&mut write_s), median(&mut sync_s));
-    let ms = |s: f64| format!("{:.1} ms", s * 1e3);
-    emit("CPU per capture: unpack the camera's buffer", ms(unpack_s));
-    emit("CPU per capture: demosaic the probe box (the probe is cropped from it)", ms(demosaic_s));
-    emit("  (demosaicing the whole frame, as the appliance did before, takes", format!("{})", ms(whole_demosaic_s)));
-    emit("CPU per capture: crop the probe", ms(probe_s));
-    emit("CPU per capture: pack + code, whole frame", ms(code_s));
-    emit("CPU per capture: pack + code, half-frame target box", ms(half_code_s));
-    emit(
-        &format!("write + fsync of the half-frame capture to {}", dir.display()),
-        format!("{} + {}", ms(write_s), ms(sync_s)),
-    );
-    let cpu = unpack_s + demosaic_s + probe_s + half_code_s;
-    for mb in [10.0, 20.0, 40.0] {
-        let bw = mb * 1e6;
-        let per = |bytes: usize, code: f64| unpack_s + demosaic_s + probe_s + code + bytes as f64 / bw;
-        emit(
-            &format!("sustained rate at {mb:.0} MB/s of storage (capture then store, one after the other)"),
-            format!(
-                "{:.2} captures/s whole frame, {:.2} with the half-frame box",
-                1.0 / per(whole.len(), code_s),
-                1.0 / per(halved.len(), half_code_s)
-            ),
-        );
-    }
-    // The figure checked for real: captures through a writer held to 20 MB/s, fsynced each.
-    let rate = 20e6;
-    let count = 6;
+/// Captures a second through a writer held to `rate` bytes a second, each fsynced: the buffer
+/// unpacked, the ball demosaiced and cropped, the frame coded by `encode`, over `count` captures.
+fn throttled_rate(
+    raw: &RawMosaic,
+    ball: Rect,
+    buffer: &[u8],
+    path: &Path,
+    encode: impl Fn() -> io::Result<Vec<u8>>,
+    rate: f64,
+    count: u32,
+) -> io::Result<f64> {
+    let (width, height) = (raw.width, raw.height);
     let t0 = Instant::now();
     for _ in 0..count {
-        let _ = decode::unpack_raw(&buffer, width, height, 2 * width as usize, RawPacking::Sixteen);
+        let _ = decode::unpack_raw(buffer, width, height, 2 * width as usize, RawPacking::Sixteen);
         let image = raw.demosaic_within(ball);
         let _ = crate::probe::extract(&image, ball);
-        let bytes = encode(&half)?;
-        let mut out = Throttled::new(std::fs::File::create(&path)?, rate);
+        let bytes = encode()?;
+        let mut out = Throttled::new(std::fs::File::create(path)?, rate);
         // In 64 kB writes, as the session's buffered writer makes them.
         for chunk in bytes.chunks(1 << 16) {
             out.write_all(chunk)?;
         }
         out.inner.sync_all()?;
     }
-    let measured = f64::from(count) / t0.elapsed().as_secs_f64();
-    let predicted = 1.0 / (cpu + halved.len() as f64 / rate + write_s + sync_s);
-    emit(
-        "checked: half-frame captures through a writer held to 20 MB/s, fsynced",
-        format!("{measured:.2} captures/s measured over {count}, {predicted:.2} predicted"),
-    );
-    let _ = std::fs::remove_file(&path);
-    Ok(())
+    Ok(f64::from(count) / t0.elapsed().as_secs_f64())
 }

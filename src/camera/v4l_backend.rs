@@ -103,6 +103,82 @@ fn bayer(fourcc: &[u8; 4]) -> Option<(RawPacking, u32, Cfa)> {
 }
 
 impl V4lCamera {
+    /// The format to capture in: the one the board asks for (refused when the camera does not
+    /// offer it or it cannot be decoded), else the first raw Bayer, then YUYV, 24-bit RGB, MJPEG.
+    fn pick_format(&self) -> Result<([u8; 4], Encoding), CameraError> {
+        let available = self.device.enum_formats().map_err(|e| CameraError::Device(e.into()))?;
+        let offered = |f: &[u8; 4]| available.iter().any(|d| &d.fourcc.repr == f);
+        Ok(match self.want {
+            Some(want) => {
+                let enc = encoding(&want).ok_or_else(|| {
+                    CameraError::Settings(format!("cannot decode {}", String::from_utf8_lossy(&want)).into())
+                })?;
+                if !offered(&want) {
+                    let names: Vec<String> = available.iter().map(|d| d.fourcc.to_string()).collect();
+                    return Err(CameraError::Settings(
+                        format!(
+                            "{} is not offered; the camera offers {}",
+                            String::from_utf8_lossy(&want),
+                            names.join(" ")
+                        )
+                        .into(),
+                    ));
+                }
+                (want, enc)
+            }
+            None => available
+                .iter()
+                .find_map(|d| bayer(&d.fourcc.repr).map(|b| (d.fourcc.repr, Encoding::Bayer(b.0, b.1, b.2))))
+                .or_else(|| {
+                    [*b"YUYV", *b"RGB3", *b"BGR3", *b"MJPG"]
+                        .into_iter()
+                        .find(|f| offered(f))
+                        .and_then(|f| encoding(&f).map(|e| (f, e)))
+                })
+                .ok_or_else(|| {
+                    CameraError::Settings("the camera offers no raw Bayer, YUYV, 24-bit RGB or MJPEG format".into())
+                })?,
+        })
+    }
+
+    /// Locks what the camera lets us lock: the exposure (or, where allowed, records that it
+    /// cannot), then gain and white balance where it has them.
+    fn lock_controls(&mut self, settings: &CameraSettings) -> Result<(), CameraError> {
+        let controls: Vec<u32> = self.device.query_controls().unwrap_or_default().iter().map(|c| c.id).collect();
+        let has = |id: u32| controls.contains(&id);
+        self.unlocked = false;
+        if has(CID_EXPOSURE_ABSOLUTE) {
+            if has(CID_EXPOSURE_AUTO) {
+                self.set(CID_EXPOSURE_AUTO, EXPOSURE_MANUAL)?;
+            }
+            self.set(CID_EXPOSURE_ABSOLUTE, (settings.exposure_us / 100.0).round() as i64)?;
+        } else if settings.allow_unlocked {
+            tracing::warn!(camera = %self.describe(), "no exposure control: capturing with an unlocked exposure");
+            self.unlocked = true;
+        } else {
+            return Err(CameraError::NoExposureControl {
+                camera: self.describe(),
+                control: "exposure_time_absolute (V4L2_CID_EXPOSURE_ABSOLUTE)",
+            });
+        }
+        // Gain and white balance are optional; a camera without them keeps its fixed values.
+        if has(CID_AUTOGAIN) {
+            self.set(CID_AUTOGAIN, 0)?;
+        }
+        self.gain_set = has(CID_GAIN);
+        if self.gain_set {
+            self.set(CID_GAIN, gain_code(settings.analogue_gain))?;
+        }
+        if has(CID_AUTO_WHITE_BALANCE) {
+            self.set(CID_AUTO_WHITE_BALANCE, 0)?;
+        }
+        if has(CID_RED_BALANCE) && has(CID_BLUE_BALANCE) {
+            self.set(CID_RED_BALANCE, (settings.colour_gains[0] * 256.0).round() as i64)?;
+            self.set(CID_BLUE_BALANCE, (settings.colour_gains[1] * 256.0).round() as i64)?;
+        }
+        Ok(())
+    }
+
     pub fn open(path: &Path, profile: SensorProfile, want: Option<[u8; 4]>) -> Result<Self, CameraError> {
         if !path.exists() {
             return Err(CameraError::NoCamera {
@@ -148,39 +224,7 @@ impl V4lCamera {
 
 impl Camera for V4lCamera {
     fn start(&mut self, settings: &CameraSettings) -> Result<(), CameraError> {
-        let available = self.device.enum_formats().map_err(|e| CameraError::Device(e.into()))?;
-        let offered = |f: &[u8; 4]| available.iter().any(|d| &d.fourcc.repr == f);
-        let pick = match self.want {
-            Some(want) => {
-                let enc = encoding(&want).ok_or_else(|| {
-                    CameraError::Settings(format!("cannot decode {}", String::from_utf8_lossy(&want)).into())
-                })?;
-                if !offered(&want) {
-                    let names: Vec<String> = available.iter().map(|d| d.fourcc.to_string()).collect();
-                    return Err(CameraError::Settings(
-                        format!(
-                            "{} is not offered; the camera offers {}",
-                            String::from_utf8_lossy(&want),
-                            names.join(" ")
-                        )
-                        .into(),
-                    ));
-                }
-                (want, enc)
-            }
-            None => available
-                .iter()
-                .find_map(|d| bayer(&d.fourcc.repr).map(|b| (d.fourcc.repr, Encoding::Bayer(b.0, b.1, b.2))))
-                .or_else(|| {
-                    [*b"YUYV", *b"RGB3", *b"BGR3", *b"MJPG"]
-                        .into_iter()
-                        .find(|f| offered(f))
-                        .and_then(|f| encoding(&f).map(|e| (f, e)))
-                })
-                .ok_or_else(|| {
-                    CameraError::Settings("the camera offers no raw Bayer, YUYV, 24-bit RGB or MJPEG format".into())
-                })?,
-        };
+        let pick = self.pick_format()?;
         let mut fmt = self.device.format().map_err(|e| CameraError::Device(e.into()))?;
         fmt.width = settings.width;
         fmt.height = settings.height;
@@ -208,38 +252,7 @@ impl Camera for V4lCamera {
                 .into(),
             ));
         }
-        let controls: Vec<u32> = self.device.query_controls().unwrap_or_default().iter().map(|c| c.id).collect();
-        let has = |id: u32| controls.contains(&id);
-        self.unlocked = false;
-        if has(CID_EXPOSURE_ABSOLUTE) {
-            if has(CID_EXPOSURE_AUTO) {
-                self.set(CID_EXPOSURE_AUTO, EXPOSURE_MANUAL)?;
-            }
-            self.set(CID_EXPOSURE_ABSOLUTE, (settings.exposure_us / 100.0).round() as i64)?;
-        } else if settings.allow_unlocked {
-            tracing::warn!(camera = %self.describe(), "no exposure control: capturing with an unlocked exposure");
-            self.unlocked = true;
-        } else {
-            return Err(CameraError::NoExposureControl {
-                camera: self.describe(),
-                control: "exposure_time_absolute (V4L2_CID_EXPOSURE_ABSOLUTE)",
-            });
-        }
-        // Gain and white balance are optional; a camera without them keeps its fixed values.
-        if has(CID_AUTOGAIN) {
-            self.set(CID_AUTOGAIN, 0)?;
-        }
-        self.gain_set = has(CID_GAIN);
-        if self.gain_set {
-            self.set(CID_GAIN, gain_code(settings.analogue_gain))?;
-        }
-        if has(CID_AUTO_WHITE_BALANCE) {
-            self.set(CID_AUTO_WHITE_BALANCE, 0)?;
-        }
-        if has(CID_RED_BALANCE) && has(CID_BLUE_BALANCE) {
-            self.set(CID_RED_BALANCE, (settings.colour_gains[0] * 256.0).round() as i64)?;
-            self.set(CID_BLUE_BALANCE, (settings.colour_gains[1] * 256.0).round() as i64)?;
-        }
+        self.lock_controls(settings)?;
         let mut stream = v4l::io::mmap::Stream::with_buffers(&self.device, Type::VideoCapture, 4)
             .map_err(|e| CameraError::Device(format!("cannot map buffers: {e}").into()))?;
         stream.set_timeout(Duration::from_secs(2));

@@ -67,63 +67,7 @@ pub fn phase(name: &str, dir: &Path, captures: usize, width: u32, height: u32, r
     let session_dir = dir.join("session");
     let t0 = Instant::now();
     match name {
-        "setup" => {
-            if session_dir.exists() {
-                std::fs::remove_dir_all(&session_dir)?;
-            }
-            let manifest = Manifest::for_camera(width, height, Rect { x: 0, y: 0, w: 64, h: 64 }, None, "bench".into());
-            let mut s = Session::create(&session_dir, manifest)?;
-            let mask = probelight::probe::mask_indices();
-            let data = bench::probe_data(mask.len(), captures, 3);
-            let grid_of = |i: usize| {
-                let mut grid = vec![0.0f32; PROBE_LEN];
-                for (j, &g) in mask.iter().enumerate() {
-                    for c in 0..3 {
-                        grid[g * 3 + c] = data[i * mask.len() + j] as f32;
-                    }
-                }
-                grid
-            };
-            if raw {
-                // The capture bench's sensor frames, the spotlight's pool moving over the sweep;
-                for i in 0..captures {
-                    let t = i as f64 / captures.max(1) as f64;
-                    let spot = (0.2 + 0.6 * t, 0.5 + 0.3 * (12.0 * t).sin());
-                    let mosaic = bench::capture::sensor_frame(width, height, i as u64, spot);
-                    s.add_frame(Source::Bayer(&mosaic), &grid_of(i), CaptureMeta::default())?;
-                }
-            } else {
-                // Smooth frames: a few low-frequency patterns mixed per capture.
-                let (w, h) = (width as usize, height as usize);
-                let patterns: Vec<Vec<f32>> = (0..4)
-                    .map(|q| {
-                        (0..w * h)
-                            .map(|i| {
-                                let (x, y) = ((i % w) as f32 / w as f32, (i / w) as f32 / h as f32);
-                                0.5 + 0.5 * ((q as f32 + 1.0) * 3.1 * x + (q as f32 * 1.7 + 0.5) * y).sin()
-                            })
-                            .collect()
-                    })
-                    .collect();
-                for i in 0..captures {
-                    let wts: Vec<f32> = (0..4).map(|q| ((i * 7 + q * 13) % 17) as f32 / 17.0 / 4.0).collect();
-                    let mut frame = LinearImage::new(width, height);
-                    for (p, px) in frame.data.chunks_exact_mut(3).enumerate() {
-                        let v: f32 = (0..4).map(|q| wts[q] * patterns[q][p]).sum();
-                        px.copy_from_slice(&[v, 0.9 * v, 0.8 * v]);
-                    }
-                    s.add_capture(&frame, &grid_of(i), CaptureMeta::default())?;
-                }
-            }
-            let bytes: u64 =
-                s.captures.iter().filter_map(|c| std::fs::metadata(s.dir.join(&c.frame)).ok()).map(|m| m.len()).sum();
-            println!(
-                "  frames on disk: {:.1} MB ({:.2} MB a capture)",
-                bytes as f64 / 1e6,
-                bytes as f64 / 1e6 / captures.max(1) as f64
-            );
-            report(&format!("setup: {captures} captures of {width}x{height} written"), t0.elapsed().as_secs_f64());
-        }
+        "setup" => setup(&session_dir, captures, width, height, raw)?,
         "train" => {
             let s = Session::open(&session_dir)?;
             // At the fixed rank the figures have always been given at (the frames are synthetic
@@ -162,5 +106,68 @@ pub fn phase(name: &str, dir: &Path, captures: usize, width: u32, height: u32, r
         }
         other => return Err(format!("unknown bench phase {other}").into()),
     }
+    Ok(())
+}
+
+/// The bench's session: `captures` frames of `width` × `height`, raw sensor frames with the
+/// spotlight's pool moving over the sweep, or smooth RGB frames of a few low-frequency patterns
+/// mixed per capture; probes from [`bench::probe_data`].
+fn setup(session_dir: &Path, captures: usize, width: u32, height: u32, raw: bool) -> CliResult {
+    let t0 = Instant::now();
+    if session_dir.exists() {
+        std::fs::remove_dir_all(session_dir)?;
+    }
+    let manifest = Manifest::for_camera(width, height, Rect { x: 0, y: 0, w: 64, h: 64 }, None, "bench".into());
+    let mut s = Session::create(session_dir, manifest)?;
+    let mask = probelight::probe::mask_indices();
+    let data = bench::probe_data(mask.len(), captures, 3);
+    let grid_of = |i: usize| {
+        let mut grid = vec![0.0f32; PROBE_LEN];
+        for (j, &g) in mask.iter().enumerate() {
+            for c in 0..3 {
+                grid[g * 3 + c] = data[i * mask.len() + j] as f32;
+            }
+        }
+        grid
+    };
+    if raw {
+        // The capture bench's sensor frames, the spotlight's pool moving over the sweep;
+        for i in 0..captures {
+            let t = i as f64 / captures.max(1) as f64;
+            let spot = (0.2 + 0.6 * t, 0.5 + 0.3 * (12.0 * t).sin());
+            let mosaic = bench::capture::sensor_frame(width, height, i as u64, spot);
+            s.add_frame(Source::Bayer(&mosaic), &grid_of(i), CaptureMeta::default())?;
+        }
+    } else {
+        // Smooth frames: a few low-frequency patterns mixed per capture.
+        let (w, h) = (width as usize, height as usize);
+        let patterns: Vec<Vec<f32>> = (0..4)
+            .map(|q| {
+                (0..w * h)
+                    .map(|i| {
+                        let (x, y) = ((i % w) as f32 / w as f32, (i / w) as f32 / h as f32);
+                        0.5 + 0.5 * ((q as f32 + 1.0) * 3.1 * x + (q as f32 * 1.7 + 0.5) * y).sin()
+                    })
+                    .collect()
+            })
+            .collect();
+        for i in 0..captures {
+            let wts: Vec<f32> = (0..4).map(|q| ((i * 7 + q * 13) % 17) as f32 / 17.0 / 4.0).collect();
+            let mut frame = LinearImage::new(width, height);
+            for (p, px) in frame.data.chunks_exact_mut(3).enumerate() {
+                let v: f32 = (0..4).map(|q| wts[q] * patterns[q][p]).sum();
+                px.copy_from_slice(&[v, 0.9 * v, 0.8 * v]);
+            }
+            s.add_capture(&frame, &grid_of(i), CaptureMeta::default())?;
+        }
+    }
+    let bytes: u64 =
+        s.captures.iter().filter_map(|c| std::fs::metadata(s.dir.join(&c.frame)).ok()).map(|m| m.len()).sum();
+    println!(
+        "  frames on disk: {:.1} MB ({:.2} MB a capture)",
+        bytes as f64 / 1e6,
+        bytes as f64 / 1e6 / captures.max(1) as f64
+    );
+    report(&format!("setup: {captures} captures of {width}x{height} written"), t0.elapsed().as_secs_f64());
     Ok(())
 }

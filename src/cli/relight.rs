@@ -86,7 +86,7 @@ pub(super) fn relight_cmd(args: RelightArgs) -> CliResult {
     let grid = relight::probe_grid(&s, &trained, &source)?;
     let relit = relight::relight_grid(&s, &trained, &source, &grid, &opts, &out)?;
     if let Some(csv) = coefficients {
-        relight::write_coefficients(&csv, &s, &trained, &relit.solutions)?;
+        relight::write_coefficients(&csv, &s, &trained, &relit.solved.solutions)?;
     }
     report(&relit, sum != Default::default());
     Ok(())
@@ -131,12 +131,13 @@ fn report(relit: &relight::Relit, sum_asked: bool) {
         relit.written.preview.display(),
         relit.probe.display(),
         relit.etas(),
-        relit.eta_by,
+        relit.solved.eta_by,
         relit.written.error_bound.iter().cloned().fold(0.0, f64::max)
     );
-    if relit.sum == probelight::solver::SumRule::Free || sum_asked {
-        let sums: Vec<String> = relit.solutions.iter().map(|s| format!("{:.3}", s.mean_weight + s.c_sum)).collect();
-        println!("{} (Σλ per channel {})", relit.sum_by, sums.join("/"));
+    if relit.solved.sum == probelight::solver::SumRule::Free || sum_asked {
+        let sums: Vec<String> =
+            relit.solved.solutions.iter().map(|s| format!("{:.3}", s.mean_weight + s.c_sum)).collect();
+        println!("{} (Σλ per channel {})", relit.solved.sum_by, sums.join("/"));
     }
     if let Some(c) = relit.written.clip {
         println!(
@@ -147,10 +148,10 @@ fn report(relit: &relight::Relit, sum_asked: bool) {
             if c.none_left > 0 { format!(", {} clipped in every capture", c.none_left) } else { String::new() }
         );
     }
-    if relit.censored.bounds > 0 {
+    if relit.solved.censored.bounds > 0 {
         println!(
             "{} probe values at the clip taken as lower bounds of the light; the fit puts {} of them above it",
-            relit.censored.bounds, relit.censored.raised
+            relit.solved.censored.bounds, relit.solved.censored.raised
         );
     }
     if let Some(w) = relit.warning() {

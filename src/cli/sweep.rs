@@ -4,11 +4,11 @@
 
 use super::CliResult;
 use probelight::appliance::sweep::{Event, Mode, Sweep};
-use probelight::appliance::{run_sweep, Clock, RealClock, Rig, SimClock};
+use probelight::appliance::{run_sweep, Clock, RealClock, Rig, SimClock, SweepReport};
 use probelight::base::Rect;
 use probelight::board::{Board, SweepMode};
 use probelight::camera::lock::ExposureLock;
-use probelight::camera::{self, CameraSpec};
+use probelight::camera::{self, Camera, CameraSpec};
 use probelight::hw;
 use probelight::session::Session;
 use std::io::{BufRead, Write};
@@ -45,37 +45,7 @@ pub fn run(a: SweepArgs) -> CliResult {
     let mut settings = board.camera_settings();
     settings.allow_unlocked |= a.allow_unlocked_exposure;
     cam.start(&settings)?;
-    let chosen = match a.probe_box {
-        BoxChoice::Given(b) => Some(b),
-        BoxChoice::Default => hints.probe_box,
-        BoxChoice::Auto => {
-            let timeout = Duration::from_millis(board.camera.frame_timeout_ms);
-            let found = probelight::appliance::setup::locate_probe(cam.as_mut(), timeout)?
-                .ok_or("could not find the ball in the first frames: give --probe-box X,Y,SIZE")?;
-            eprintln!("found the probe at {found} (correct it with --probe-box X,Y,SIZE if it is off)");
-            Some(found)
-        }
-    };
-    let mut session = if probelight::session::store::is_session(&a.session) {
-        let s = Session::open(&a.session)?;
-        if let Some(bytes) = s.dropped_tail {
-            eprintln!(
-                "resuming {}: dropped a torn record of {bytes} bytes from an interrupted capture",
-                a.session.display()
-            );
-        }
-        s
-    } else {
-        probelight::appliance::setup::open_or_create(
-            &a.session,
-            (board.camera.width, board.camera.height),
-            &spec,
-            chosen,
-            a.target_box,
-            format!("sweep on board {}", board.name),
-            "give --probe-box X,Y,SIZE or --probe-box auto",
-        )?
-    };
+    let mut session = open_session(&a, &board, &spec, cam.as_mut())?;
     if probelight::appliance::setup::note_exposure(&mut session, cam.as_ref())? {
         eprintln!("warning: {} cannot lock its exposure; the session is recorded as unlocked", cam.describe());
     }
@@ -126,6 +96,51 @@ pub fn run(a: SweepArgs) -> CliResult {
         let _ = out.flush();
     })?;
     cam.stop()?;
+    finish(&report, &session)
+}
+
+/// The session to sweep into: the one at `a.session`, resumed, or a new one with the probe box
+/// given, the camera's hint, or found in its first frames.
+fn open_session(
+    a: &SweepArgs,
+    board: &Board,
+    spec: &CameraSpec,
+    cam: &mut dyn Camera,
+) -> Result<Session, Box<dyn std::error::Error + Send + Sync>> {
+    if probelight::session::store::is_session(&a.session) {
+        let s = Session::open(&a.session)?;
+        if let Some(bytes) = s.dropped_tail {
+            eprintln!(
+                "resuming {}: dropped a torn record of {bytes} bytes from an interrupted capture",
+                a.session.display()
+            );
+        }
+        return Ok(s);
+    }
+    let chosen = match a.probe_box {
+        BoxChoice::Given(b) => Some(b),
+        BoxChoice::Default => spec.hints().probe_box,
+        BoxChoice::Auto => {
+            let timeout = Duration::from_millis(board.camera.frame_timeout_ms);
+            let found = probelight::appliance::setup::locate_probe(cam, timeout)?
+                .ok_or("could not find the ball in the first frames: give --probe-box X,Y,SIZE")?;
+            eprintln!("found the probe at {found} (correct it with --probe-box X,Y,SIZE if it is off)");
+            Some(found)
+        }
+    };
+    Ok(probelight::appliance::setup::open_or_create(
+        &a.session,
+        (board.camera.width, board.camera.height),
+        spec,
+        chosen,
+        a.target_box,
+        format!("sweep on board {}", board.name),
+        "give --probe-box X,Y,SIZE or --probe-box auto",
+    )?)
+}
+
+/// What the sweep did, in the lines it prints; an error if it stopped on one.
+fn finish(report: &SweepReport, session: &Session) -> CliResult {
     eprintln!(
         "sweep {:?}: {} stored, {} frames rejected by the exposure lock, {:.0} % of the probe lit (coverage map: {})",
         report.state,
@@ -140,7 +155,7 @@ pub fn run(a: SweepArgs) -> CliResult {
             session.captures.len()
         );
     }
-    match report.error {
+    match &report.error {
         Some(e) => {
             Err(format!("the sweep stopped: {e} ({} captures were stored and kept)", session.captures.len()).into())
         }

@@ -178,34 +178,7 @@ pub fn parse(line: &str) -> Result<Command, ParseError> {
         ("sweep", ["pause"]) => Ok(Command::Sweep(SweepCmd::Pause)),
         ("sweep", ["resume"]) => Ok(Command::Sweep(SweepCmd::Resume)),
         ("sweep", ["stop"]) => Ok(Command::Sweep(SweepCmd::Stop)),
-        ("sweep", ["start", opts @ ..]) => {
-            let (mut interval_ms, mut step, mut captures) = (None, false, None);
-            let mut i = 0;
-            while i < opts.len() {
-                match (opts[i], opts.get(i + 1)) {
-                    ("continuous", Some(t)) => {
-                        interval_ms = Some(count(t, "the interval (ms)")?);
-                        i += 2;
-                    }
-                    ("step", _) => {
-                        step = true;
-                        i += 1;
-                    }
-                    ("n", Some(n)) => {
-                        captures = Some(count(n, "the number of captures")?);
-                        i += 2;
-                    }
-                    _ => return Err(usage("sweep")),
-                }
-            }
-            if step && interval_ms.is_some() {
-                return Err(err(Code::Syntax, "choose continuous MS or step, not both"));
-            }
-            if interval_ms == Some(0) {
-                return Err(err(Code::Range, "the interval must be at least 1 ms"));
-            }
-            Ok(Command::Sweep(SweepCmd::Start { interval_ms, step, captures }))
-        }
+        ("sweep", ["start", opts @ ..]) => sweep_start(opts).ok_or_else(|| usage("sweep"))?,
         ("probe", ["box", "auto"]) => Ok(Command::Rect(None)),
         ("probe", ["box", numbers @ ..]) => probe_box(numbers).ok_or_else(|| usage("probe"))?,
         ("train", []) => Ok(Command::Train { rank: None }),
@@ -215,16 +188,7 @@ pub fn parse(line: &str) -> Result<Command, ParseError> {
         },
         ("relight", ["light", x, y, z, e @ ..]) if e.len() <= 1 => relight_light([x, y, z], e.first().copied()),
         // The command line's spelling, X,Y,Z[:SPREAD].
-        ("relight", ["light", spec]) => {
-            let (dir, spread) = match spec.split_once(':') {
-                Some((d, e)) => (d, Some(e)),
-                None => (*spec, None),
-            };
-            match dir.split(',').collect::<Vec<_>>()[..] {
-                [x, y, z] => relight_light([x, y, z], spread),
-                _ => Err(usage("relight")),
-            }
-        }
+        ("relight", ["light", spec]) => relight_spec(spec).ok_or_else(|| usage("relight"))?,
         ("relight", ["envmap", name]) => Ok(Command::RelightEnvmap(valid_name(name)?)),
         ("relight", ["last-probe"]) => Ok(Command::RelightLastProbe),
         ("eta", ["gcv"]) => Ok(Command::Eta(EtaChoice::Gcv)),
@@ -246,6 +210,55 @@ pub fn parse(line: &str) -> Result<Command, ParseError> {
             Code::Unknown,
             format!("unknown command `{}`; type `help`", name.chars().take(32).collect::<String>()),
         )),
+    }
+}
+
+/// `sweep start [continuous MS | step] [n N]`; `None` where the words are not of that form.
+fn sweep_start(opts: &[&str]) -> Option<Result<Command, ParseError>> {
+    let (mut interval_ms, mut step, mut captures) = (None, false, None);
+    let mut i = 0;
+    while i < opts.len() {
+        match (opts[i], opts.get(i + 1)) {
+            ("continuous", Some(t)) => {
+                interval_ms = Some(match count(t, "the interval (ms)") {
+                    Ok(v) => v,
+                    Err(e) => return Some(Err(e)),
+                });
+                i += 2;
+            }
+            ("step", _) => {
+                step = true;
+                i += 1;
+            }
+            ("n", Some(n)) => {
+                captures = Some(match count(n, "the number of captures") {
+                    Ok(v) => v,
+                    Err(e) => return Some(Err(e)),
+                });
+                i += 2;
+            }
+            _ => return None,
+        }
+    }
+    Some(if step && interval_ms.is_some() {
+        Err(err(Code::Syntax, "choose continuous MS or step, not both"))
+    } else if interval_ms == Some(0) {
+        Err(err(Code::Range, "the interval must be at least 1 ms"))
+    } else {
+        Ok(Command::Sweep(SweepCmd::Start { interval_ms, step, captures }))
+    })
+}
+
+/// `relight light X,Y,Z[:SPREAD]`, the command line's spelling; `None` where it is not of that
+/// form.
+fn relight_spec(spec: &str) -> Option<Result<Command, ParseError>> {
+    let (dir, spread) = match spec.split_once(':') {
+        Some((d, e)) => (d, Some(e)),
+        None => (spec, None),
+    };
+    match dir.split(',').collect::<Vec<_>>()[..] {
+        [x, y, z] => Some(relight_light([x, y, z], spread)),
+        _ => None,
     }
 }
 

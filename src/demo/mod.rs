@@ -45,6 +45,21 @@ pub struct DemoOutput {
 /// Renders the fidelity tables as Markdown.
 pub fn format_report(r: &EvalReport) -> String {
     let mut s = String::new();
+    write_choices(&mut s, r);
+    let _ = writeln!(s, "## Leave-one-out over the {} captures ({} target pixels)\n", r.n, r.pixels);
+    let _ = writeln!(s, "| method | mean PSNR (dB) | worst PSNR (dB) |\n|---|---|---|");
+    for row in &r.loo {
+        let _ = writeln!(s, "| {} | {:.2} | {:.2} |", row.method, row.psnr, row.worst);
+    }
+    if !r.truth.is_empty() {
+        write_truth_table(&mut s, r);
+    }
+    s
+}
+
+/// What training chose, each with the curve it was chosen on: the rank and η, the clipped
+/// values' η, and λ's η along relight's route.
+fn write_choices(s: &mut String, r: &EvalReport) {
     if r.rank_curve.is_empty() {
         let _ = writeln!(s, "Rank {} (given to `train`).\n", r.rank);
     } else {
@@ -90,14 +105,10 @@ pub fn format_report(r: &EvalReport) -> String {
             r.loo_eta_trained.map_or("no η".to_owned(), |e| format!("{e:.1e}"))
         );
     }
-    let _ = writeln!(s, "## Leave-one-out over the {} captures ({} target pixels)\n", r.n, r.pixels);
-    let _ = writeln!(s, "| method | mean PSNR (dB) | worst PSNR (dB) |\n|---|---|---|");
-    for row in &r.loo {
-        let _ = writeln!(s, "| {} | {:.2} | {:.2} |", row.method, row.psnr, row.worst);
-    }
-    if r.truth.is_empty() {
-        return s;
-    }
+}
+
+/// The truth table: a row a method, a column a truth light, and the mean.
+fn write_truth_table(s: &mut String, r: &EvalReport) {
     let _ = writeln!(s, "\n## Fidelity against ground truth (PSNR in dB, peak = sensor white)\n");
     if let Some(c) = r.clip {
         let _ = writeln!(
@@ -125,7 +136,6 @@ pub fn format_report(r: &EvalReport) -> String {
         }
         let _ = writeln!(s, " {} |", mean_cell(r.truth.iter().map(|l| l.scores[i].psnr)));
     }
-    s
 }
 
 /// The mean of a row's scores over the lights that have one, with their count when some lack

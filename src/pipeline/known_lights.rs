@@ -24,10 +24,11 @@ use crate::pipeline::relight::{self, Trained};
 use crate::pipeline::train::{train_priors, TrainError};
 use crate::probe::calibrate::{self, CalibOptions, RENDER_DIRECTIONS};
 use crate::probe::directions::DirectionSet;
+use crate::probe::geometry::BallView;
 use crate::session::{Session, SessionError};
 use crate::solver::factors::CHANNELS;
 use crate::solver::map::{MapOptions, MapWorkspace};
-use crate::solver::{Eta, PriorParams};
+use crate::solver::{ChannelPrior, Eta, PriorParams};
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, thiserror::Error)]
@@ -173,7 +174,6 @@ pub fn evaluate(
     let raw = crate::pipeline::grams::target_gram(session, n, 1)?;
     let region = session.manifest.region();
     let values = (region.w as usize * region.h as usize * CHANNELS) as f64;
-    let set = DirectionSet::fibonacci(RENDER_DIRECTIONS);
     let view = cal.view(session);
     let params = PriorParams { max_rank: trained.meta.k.max(1), ..PriorParams::default() };
     let mut psnr = vec![Vec::with_capacity(n); ROUTES.len()];
@@ -181,55 +181,14 @@ pub fn evaluate(
         let rest: Vec<usize> = (0..n).filter(|&i| i != j).collect();
         let rest_grids: Vec<Vec<f32>> = rest.iter().map(|&i| grids[i].clone()).collect();
         let priors = train_priors(&rest_grids, &params)?;
-        let score = |lambdas: &[Vec<f64>]| -> f64 {
-            let (mut a, mut b, mut c) = (0.0, 0.0, 0.0);
-            for (ch, lam) in lambdas.iter().enumerate() {
-                let r = &raw[ch];
-                for (x, &p) in rest.iter().enumerate() {
-                    b += lam[x] * r[p * n + j];
-                    for (y, &q) in rest.iter().enumerate() {
-                        a += lam[x] * r[p * n + q] * lam[y];
-                    }
-                }
-                c += r[j * n + j];
-            }
-            let err = if a > 0.0 { c - b * b / a } else { c };
-            crate::pipeline::eval::psnr_of(err.max(0.0) / values)
-        };
+        let score = |lambdas: &[Vec<f64>]| held_out_psnr(&raw, &rest, j, values, lambdas);
         let lambdas = |sols: &[crate::solver::MapSolution]| -> Vec<Vec<f64>> {
             sols.iter().zip(&priors).map(|(s, p)| s.lambda(p)).collect()
         };
-        // The probe photo, its clipped values lower bounds as `relight` takes them.
-        let photo = (0..CHANNELS)
-            .map(|c| {
-                let s = crate::probe::channel_vector(&grids[j], &trained.mask, c);
-                crate::solver::bounded::solve_bounded(
-                    &priors[c],
-                    &s,
-                    f64::from(crate::probe::model::CENSOR_LEVEL),
-                    &MapOptions { eta: Eta::Relative(eta), ..MapOptions::default() },
-                    &mut MapWorkspace::new(&priors[c]),
-                )
-                .map(|b| b.solution)
-                .map_err(|source| relight::RelightError::Solver { channel: c, source })
-            })
-            .collect::<Result<Vec<_>, _>>()?;
+        let photo = photo_solutions(&priors, &grids[j], &trained.mask, eta)?;
         psnr[0].push(score(&lambdas(&photo)));
-        // `--light`, from a ball calibrated without capture j.
-        let ball = calibrate::calibrate(&rest_grids, &view, &CalibOptions { preset: cal.ball.preset, ..*opts })
-            .map_err(|source| KnownLightsError::Calibrate { held: j, source })?;
-        let mut fold = SessionCalibration { ball, typed_light_misfit: None, typed_light_gain: None, ..cal.clone() };
-        let check = crate::pipeline::typed_light::check(session, &fold, &rest_grids);
-        fold.typed_light_misfit = check.map(|c| c.misfit);
-        fold.typed_light_gain = check.map(|c| c.gain);
-        // As `relight --light` renders and solves it: at the fold's exposure and η, cut to where
-        // the other captures' lights reached, `Σλ` the share kept.
-        let (radiance, kept) = fold.ball.reached(&set, &set.disc_light(dirs[j], 0.0, [1.0; 3], fold.exposure()));
-        let grid = relight::synthetic_grid(session, &fold, &set, &radiance, false);
-        let keep = crate::pipeline::calib::ball_rows(session, &fold);
-        let light = relight::solve_at_power(&grid, kept, |unit| {
-            relight::solve_on_ball(&priors, &trained.mask, &keep, unit, Some(rendered_eta), 0.0, rendered_eta)
-        })?;
+        let held = HeldOut { index: j, direction: dirs[j], grids: &rest_grids };
+        let light = light_solutions(session, cal, &view, opts, &held, &priors, &trained.mask, rendered_eta)?;
         psnr[1].push(score(&lambdas(&light)));
         // PTM, the nearest light and the mean.
         let rest_dirs: Vec<Vec3> = rest.iter().map(|&i| dirs[i]).collect();
@@ -243,6 +202,86 @@ pub fn evaluate(
         psnr[4].push(score(&vec![vec![1.0 / rest.len() as f64; rest.len()]; CHANNELS]));
     }
     Ok(KnownLightsReport { n, psnr })
+}
+
+/// PSNR of capture `j` predicted as `Σ_x λ_x I_{rest_x}` (λ per channel, after one best gain),
+/// in closed form from the uncentred Gram `raw` (n × n per channel, row-major) over `values`
+/// samples: `‖I_j‖² − (λᵀb)²/(λᵀRλ)` with `R` the rest's Gram and `b` their products with `I_j`.
+fn held_out_psnr(raw: &[Vec<f64>], rest: &[usize], j: usize, values: f64, lambdas: &[Vec<f64>]) -> f64 {
+    let n = rest.len() + 1;
+    let (mut a, mut b, mut c) = (0.0, 0.0, 0.0);
+    for (ch, lam) in lambdas.iter().enumerate() {
+        let r = &raw[ch];
+        for (x, &p) in rest.iter().enumerate() {
+            b += lam[x] * r[p * n + j];
+            for (y, &q) in rest.iter().enumerate() {
+                a += lam[x] * r[p * n + q] * lam[y];
+            }
+        }
+        c += r[j * n + j];
+    }
+    let err = if a > 0.0 { c - b * b / a } else { c };
+    crate::pipeline::eval::psnr_of(err.max(0.0) / values)
+}
+
+/// The probe photo's MAP solutions on the rest's priors, its clipped values lower bounds as
+/// `relight` takes them.
+fn photo_solutions(
+    priors: &[ChannelPrior],
+    grid: &[f32],
+    mask: &[usize],
+    eta: f64,
+) -> Result<Vec<crate::solver::MapSolution>, KnownLightsError> {
+    (0..CHANNELS)
+        .map(|c| {
+            let s = crate::probe::channel_vector(grid, mask, c);
+            crate::solver::bounded::solve_bounded(
+                &priors[c],
+                &s,
+                f64::from(crate::probe::model::CENSOR_LEVEL),
+                &MapOptions { eta: Eta::Relative(eta), ..MapOptions::default() },
+                &mut MapWorkspace::new(&priors[c]),
+            )
+            .map(|b| b.solution)
+            .map_err(|source| relight::RelightError::Solver { channel: c, source }.into())
+        })
+        .collect()
+}
+
+/// The capture left out: its index and known light direction, and the other captures' probes.
+struct HeldOut<'a> {
+    index: usize,
+    direction: Vec3,
+    grids: &'a [Vec<f32>],
+}
+
+/// `--light` at the held-out capture's known direction, from a ball calibrated without it, as
+/// `relight --light` renders and solves it: at the fold's exposure and η, cut to where the
+/// other captures' lights reached, `Σλ` the share kept.
+#[allow(clippy::too_many_arguments)]
+fn light_solutions(
+    session: &Session,
+    cal: &SessionCalibration,
+    view: &BallView,
+    opts: &CalibOptions,
+    held: &HeldOut,
+    priors: &[ChannelPrior],
+    mask: &[usize],
+    rendered_eta: f64,
+) -> Result<Vec<crate::solver::MapSolution>, KnownLightsError> {
+    let ball = calibrate::calibrate(held.grids, view, &CalibOptions { preset: cal.ball.preset, ..*opts })
+        .map_err(|source| KnownLightsError::Calibrate { held: held.index, source })?;
+    let mut fold = SessionCalibration { ball, typed_light_misfit: None, typed_light_gain: None, ..cal.clone() };
+    let check = crate::pipeline::typed_light::check(session, &fold, held.grids);
+    fold.typed_light_misfit = check.map(|c| c.misfit);
+    fold.typed_light_gain = check.map(|c| c.gain);
+    let set = DirectionSet::fibonacci(RENDER_DIRECTIONS);
+    let (radiance, kept) = fold.ball.reached(&set, &set.disc_light(held.direction, 0.0, [1.0; 3], fold.exposure()));
+    let grid = relight::synthetic_grid(session, &fold, &set, &radiance, false);
+    let keep = crate::pipeline::calib::ball_rows(session, &fold);
+    Ok(relight::solve_at_power(&grid, kept, |unit| {
+        relight::solve_on_ball(priors, mask, &keep, unit, Some(rendered_eta), 0.0, rendered_eta)
+    })?)
 }
 
 #[cfg(test)]

@@ -148,28 +148,7 @@ fn fold_sums(
         let fill = |a: usize, col: &mut [f64]| col.copy_from_slice(&ch.probes[train[a] * m..(train[a] + 1) * m]);
         priors.push(ChannelPrior::train_with(fill, m, nt, &params, &mut PriorWorkspace::new(m, nt))?);
     }
-    // z[(c · P + x) · nt + a]: the training half's values with its clipped ones filled.
-    let mut z = vec![0.0f64; 3 * px * nt];
-    let mut values = vec![0.0f32; nt];
-    let mut short = Vec::new();
-    for (c, prior) in priors.iter().enumerate() {
-        let restriction = route.clip_eta.map(|rel| Restriction::new(prior, rel * prior.sigma[0] * prior.sigma[0]));
-        for x in 0..px {
-            values.iter_mut().zip(&train).for_each(|(v, &i)| *v = samples.value(c, x, i));
-            let row = &mut z[(c * px + x) * nt..(c * px + x + 1) * nt];
-            row.iter_mut().zip(&values).for_each(|(z, &v)| *z = f64::from(v));
-            let Some(r) = &restriction else { continue };
-            let clipped: Vec<u16> = (0..nt).filter(|&a| samples.is_clipped(c, x, train[a])).map(|a| a as u16).collect();
-            // A pixel clipped in the whole half, or a singular system, keeps its stored values.
-            if clipped.is_empty() || r.shortfall(&clipped, &values, &mut short).is_err() {
-                continue;
-            }
-            for (&a, d) in clipped.iter().zip(&short) {
-                let a = usize::from(a);
-                row[a] = (row[a] - d).max(row[a]);
-            }
-        }
-    }
+    let z = filled_values(&priors, samples, &train, route.clip_eta);
     let mut sums = vec![0.0; grid.len()];
     let mut centred: Vec<Vec<f64>> = priors.iter().map(|p| vec![0.0; p.m]).collect();
     let mut projected: Vec<Vec<f64>> = priors.iter().map(|p| vec![0.0; p.rank()]).collect();
@@ -212,6 +191,35 @@ fn fold_sums(
         }
     }
     Ok(sums)
+}
+
+/// `z[(c · P + x) · nt + a]`: the training half's values (captures `train`), each clipped one
+/// raised to what the restricted MAP at `clip_eta` (relative to σ₁²) predicts where that is
+/// above it, as relight's clip-aware pass fills them; the stored values without a clip η.
+fn filled_values(priors: &[ChannelPrior], samples: &PixelSamples, train: &[usize], clip_eta: Option<f64>) -> Vec<f64> {
+    let (px, nt) = (samples.pixels, train.len());
+    let mut z = vec![0.0f64; 3 * px * nt];
+    let mut values = vec![0.0f32; nt];
+    let mut short = Vec::new();
+    for (c, prior) in priors.iter().enumerate() {
+        let restriction = clip_eta.map(|rel| Restriction::new(prior, rel * prior.sigma[0] * prior.sigma[0]));
+        for x in 0..px {
+            values.iter_mut().zip(train).for_each(|(v, &i)| *v = samples.value(c, x, i));
+            let row = &mut z[(c * px + x) * nt..(c * px + x + 1) * nt];
+            row.iter_mut().zip(&values).for_each(|(z, &v)| *z = f64::from(v));
+            let Some(r) = &restriction else { continue };
+            let clipped: Vec<u16> = (0..nt).filter(|&a| samples.is_clipped(c, x, train[a])).map(|a| a as u16).collect();
+            // A pixel clipped in the whole half, or a singular system, keeps its stored values.
+            if clipped.is_empty() || r.shortfall(&clipped, &values, &mut short).is_err() {
+                continue;
+            }
+            for (&a, d) in clipped.iter().zip(&short) {
+                let a = usize::from(a);
+                row[a] = (row[a] - d).max(row[a]);
+            }
+        }
+    }
+    z
 }
 
 /// `−10 log₁₀ mse`, at most 100 dB (an exact fit scores the cap, so means stay finite).

@@ -89,7 +89,7 @@ impl Appliance {
             Ok((rel, relit)) => {
                 self.relit += 1;
                 let warning = relit.warning().map_or(String::new(), |w| format!(" (warning: {w})"));
-                let sum = if relit.sum == crate::solver::SumRule::Free {
+                let sum = if relit.solved.sum == crate::solver::SumRule::Free {
                     " (Σλ fitted: the probe's power is not the captures')"
                 } else {
                     ""

@@ -30,7 +30,6 @@ pub use crate::pipeline::relight::warnings::{
 };
 use crate::probe::{self, ProbeError};
 use crate::session::{Session, SessionError};
-use crate::solver::map::SumRule;
 use crate::solver::{MapSolution, SolverError};
 pub use output::{preview_path, probe_path, relight_to_file, write_coefficients, write_probe, Written};
 use std::path::{Path, PathBuf};
@@ -42,28 +41,20 @@ pub struct Relit {
     pub written: Written,
     /// The probe actually used, beside the output (`NAME.probe.png`).
     pub probe: PathBuf,
-    pub solutions: Vec<MapSolution>,
-    /// How η was chosen ("the session's leave-one-out", "GCV", ...).
-    pub eta_by: &'static str,
-    pub sum: SumRule,
-    /// Why the sum rule is what it is.
-    pub sum_by: String,
+    /// The probe solved: its coefficients, what chose η and the sum rule, the share of a typed
+    /// light cut, and how a photo's clipped values entered.
+    pub solved: Solved,
     /// Share of the probe outside what the captures span ([`Trained::outside_span`]).
     pub outside: f64,
-    /// Share of a typed light's power left out, coming from where no captured light reached
-    /// the ball ([`light_cut`]).
-    pub cut: f64,
     /// Cells of a probe photo or picture at white ([`clipped_cells`]); 0 for rendered probes.
     pub clipped: usize,
-    /// How the clipped values entered the solve, as lower bounds ([`Trained::solve_photo`]).
-    pub censored: Censored,
 }
 
 impl Relit {
     /// The warning to show when the probe lies mostly outside the captured span, a typed light
     /// was partly cut, or a probe photo's highlight clipped.
     pub fn warning(&self) -> Option<String> {
-        match (clipped_warning(self.clipped), probe_warning(self.outside, self.cut)) {
+        match (clipped_warning(self.clipped), probe_warning(self.outside, self.solved.cut)) {
             (Some(a), Some(b)) => Some(format!("{a}; {b}")),
             (a, b) => a.or(b),
         }
@@ -71,7 +62,7 @@ impl Relit {
 
     /// η per channel, relative to σ₁², as `a/b/c`.
     pub fn etas(&self) -> String {
-        etas(&self.solutions)
+        etas(&self.solved.solutions)
     }
 }
 
@@ -90,12 +81,12 @@ pub fn relight_grid(
     opts: &RelightOptions,
     out: &Path,
 ) -> Result<Relit, RelightError> {
-    let Solved { solutions, eta_by, sum, sum_by, cut, censored } = solve_source(session, trained, source, grid, opts)?;
-    let written = relight_to_file(session, trained, opts, &solutions, out)?;
+    let solved = solve_source(session, trained, source, grid, opts)?;
+    let written = relight_to_file(session, trained, opts, &solved.solutions, out)?;
     let probe = write_probe(out, grid)?;
     let outside = trained.outside_span(grid);
     let clipped = source.clip_level().map_or(0, |level| clipped_cells(grid, level));
-    Ok(Relit { written, probe, solutions, eta_by, sum, sum_by, outside, cut, clipped, censored })
+    Ok(Relit { written, probe, solved, outside, clipped })
 }
 
 /// Where the novel illumination comes from.
