@@ -98,7 +98,4 @@ impl Pass for SamplePass {
         }
         Ok(())
     }
-    fn end(&mut self) -> Result<(), SessionError> {
-        Ok(())
-    }
 }

@@ -16,12 +16,17 @@ use crate::solver::factors::CHANNELS;
 /// What a pass does with the frames.
 pub trait Pass {
     type Error: From<SessionError>;
-    /// A band begins: `first` is its first row, relative to the region, and it holds `pixels`.
-    fn begin(&mut self, first: u32, pixels: usize) -> Result<(), Self::Error>;
     /// Capture `i`'s values over the band and their clip bits.
     fn capture(&mut self, i: usize, rgb: &[f32], clipped: &[u8]) -> Result<(), Self::Error>;
+    /// A band begins: `first` is its first row, relative to the region, and it holds `pixels`.
+    fn begin(&mut self, first: u32, pixels: usize) -> Result<(), Self::Error> {
+        let _ = (first, pixels);
+        Ok(())
+    }
     /// Every capture of the band has been seen.
-    fn end(&mut self) -> Result<(), Self::Error>;
+    fn end(&mut self) -> Result<(), Self::Error> {
+        Ok(())
+    }
 }
 
 /// How the region is cut into bands.

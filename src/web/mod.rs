@@ -15,6 +15,7 @@
 pub mod auth;
 pub mod http;
 mod images;
+pub mod listen;
 pub mod relight;
 pub mod routes;
 pub mod server;

@@ -3,8 +3,9 @@
 //! connection is answered 503 at once, so a burst of clients cannot grow threads or memory.
 
 use super::http::{self, Head, Request, Response};
+use super::listen::resolve;
 use std::io::Write;
-use std::net::{SocketAddr, TcpListener, TcpStream, ToSocketAddrs};
+use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{self, Receiver, SyncSender, TrySendError};
 use std::sync::{Arc, Mutex};
@@ -26,53 +27,6 @@ const POLL: Duration = Duration::from_millis(50);
 pub trait Handler: Send + Sync + 'static {
     fn max_body(&self, head: &Head) -> usize;
     fn handle(&self, req: &Request) -> Response;
-}
-
-/// Resolves `ADDR:PORT`, where ADDR is an IP address, a host name, or a network interface's
-/// name (`usb0:8080`: the interface's IPv4 address, for the USB gadget link).
-pub fn resolve(spec: &str) -> Result<Vec<SocketAddr>, String> {
-    if let Ok(a) = spec.parse::<SocketAddr>() {
-        return Ok(vec![a]);
-    }
-    let (host, port) = spec.rsplit_once(':').ok_or_else(|| format!("`{spec}` is not ADDR:PORT"))?;
-    let port: u16 = port.parse().map_err(|_| format!("`{spec}`: the port must be 0 to 65535"))?;
-    if let Some(ip) = interface_ipv4(host) {
-        return Ok(vec![SocketAddr::from((ip, port))]);
-    }
-    let found: Vec<SocketAddr> =
-        (host, port).to_socket_addrs().map_err(|e| format!("`{spec}`: {e}"))?.filter(SocketAddr::is_ipv4).collect();
-    if found.is_empty() {
-        return Err(format!("`{spec}`: no IPv4 address (is the interface up?)"));
-    }
-    Ok(found)
-}
-
-/// The first IPv4 address of the network interface `name`, if it exists and has one.
-fn interface_ipv4(name: &str) -> Option<std::net::Ipv4Addr> {
-    let mut list: *mut libc::ifaddrs = std::ptr::null_mut();
-    // SAFETY: getifaddrs fills `list` with a linked list we free below with freeifaddrs; every
-    // pointer is checked for null before it is read.
-    unsafe {
-        if libc::getifaddrs(&mut list) != 0 {
-            return None;
-        }
-        let mut found = None;
-        let mut cur = list;
-        while !cur.is_null() {
-            let ifa = &*cur;
-            if !ifa.ifa_addr.is_null()
-                && i32::from((*ifa.ifa_addr).sa_family) == libc::AF_INET
-                && std::ffi::CStr::from_ptr(ifa.ifa_name).to_bytes() == name.as_bytes()
-            {
-                let sin = &*(ifa.ifa_addr as *const libc::sockaddr_in);
-                found = Some(std::net::Ipv4Addr::from(u32::from_be(sin.sin_addr.s_addr)));
-                break;
-            }
-            cur = ifa.ifa_next;
-        }
-        libc::freeifaddrs(list);
-        found
-    }
 }
 
 /// Bound listeners, not yet serving.
@@ -99,7 +53,7 @@ impl Server {
                     Ok(l) => listeners.push(l),
                     Err(e) => failed.push((spec.clone(), e.to_string())),
                 },
-                Err(e) => failed.push((spec.clone(), e)),
+                Err(e) => failed.push((spec.clone(), e.to_string())),
             }
         }
         (Server { listeners }, failed)
@@ -251,13 +205,5 @@ mod tests {
         assert!(get(addr, b"GET /c HTTP/1.1\r\n\r\n").ends_with("/c 0"));
         running.shutdown();
         assert!(TcpStream::connect(addr).is_err(), "the listener closed");
-    }
-
-    #[test]
-    fn interfaces_resolve_by_name() {
-        assert_eq!(resolve("lo:8080").unwrap(), vec!["127.0.0.1:8080".parse().unwrap()]);
-        assert_eq!(resolve("127.0.0.1:9").unwrap(), vec!["127.0.0.1:9".parse().unwrap()]);
-        assert!(resolve("lo:99999").is_err());
-        assert!(resolve("8080").is_err());
     }
 }
