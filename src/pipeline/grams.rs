@@ -16,6 +16,8 @@ struct GramPass<'a> {
     gram: GramAccumulator,
     truths: &'a [LinearImage],
     rhs: Vec<Vec<Vec<f64>>>,
+    /// The region's width, for the truth's pixel at a band's.
+    width: usize,
     /// The band's first pixel in the region (row-major), for the truth's values.
     start: usize,
     pixels: usize,
@@ -25,7 +27,7 @@ impl Pass for GramPass<'_> {
     type Error = SessionError;
     fn begin(&mut self, first: u32, pixels: usize) -> Result<(), SessionError> {
         self.gram.begin_band(pixels);
-        self.start = first as usize * self.truths.first().map_or(0, |t| t.width as usize);
+        self.start = first as usize * self.width;
         self.pixels = pixels;
         Ok(())
     }
@@ -60,6 +62,7 @@ pub fn gram_and_rhs(session: &Session, n: usize, truths: &[LinearImage]) -> Resu
         gram: GramAccumulator::new(n),
         truths,
         rhs: vec![vec![vec![0.0f64; n]; truths.len()]; CHANNELS],
+        width: region.w as usize,
         start: 0,
         pixels: 0,
     };
@@ -74,7 +77,14 @@ pub fn target_gram(session: &Session, n: usize, stride: u32) -> Result<Vec<Vec<f
     let (_, cols) = frames::lattice(region, stride);
     // Up to sixteen picked rows a band, the band's samples (pixels × n × 3 f64) at most 12.6 MB.
     let rows = ((1usize << 19) / (cols.len() * n).max(1)).clamp(1, 16);
-    let mut pass = GramPass { gram: GramAccumulator::new(n), truths: &[], rhs: Vec::new(), start: 0, pixels: 0 };
+    let mut pass = GramPass {
+        gram: GramAccumulator::new(n),
+        truths: &[],
+        rhs: Vec::new(),
+        width: region.w as usize,
+        start: 0,
+        pixels: 0,
+    };
     frames::run(session, n, Bands::Lattice { stride, rows }, &mut pass)?;
     Ok(pass.gram.into_rows())
 }

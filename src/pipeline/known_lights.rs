@@ -174,7 +174,15 @@ pub fn evaluate(
     let raw = crate::pipeline::grams::target_gram(session, n, 1)?;
     let region = session.manifest.region();
     let values = (region.w as usize * region.h as usize * CHANNELS) as f64;
-    let view = cal.view(session);
+    let route = LightRoute {
+        session,
+        cal,
+        view: cal.view(session),
+        opts,
+        set: DirectionSet::fibonacci(RENDER_DIRECTIONS),
+        mask: &trained.mask,
+        eta: rendered_eta,
+    };
     let params = PriorParams { max_rank: trained.meta.k.max(1), ..PriorParams::default() };
     let mut psnr = vec![Vec::with_capacity(n); ROUTES.len()];
     for j in 0..n {
@@ -188,7 +196,7 @@ pub fn evaluate(
         let photo = photo_solutions(&priors, &grids[j], &trained.mask, eta)?;
         psnr[0].push(score(&lambdas(&photo)));
         let held = HeldOut { index: j, direction: dirs[j], grids: &rest_grids };
-        let light = light_solutions(session, cal, &view, opts, &held, &priors, &trained.mask, rendered_eta)?;
+        let light = route.solutions(&held, &priors)?;
         psnr[1].push(score(&lambdas(&light)));
         // PTM, the nearest light and the mean.
         let rest_dirs: Vec<Vec3> = rest.iter().map(|&i| dirs[i]).collect();
@@ -255,33 +263,43 @@ struct HeldOut<'a> {
     grids: &'a [Vec<f32>],
 }
 
-/// `--light` at the held-out capture's known direction, from a ball calibrated without it, as
-/// `relight --light` renders and solves it: at the fold's exposure and η, cut to where the
-/// other captures' lights reached, `Σλ` the share kept.
-#[allow(clippy::too_many_arguments)]
-fn light_solutions(
-    session: &Session,
-    cal: &SessionCalibration,
-    view: &BallView,
-    opts: &CalibOptions,
-    held: &HeldOut,
-    priors: &[ChannelPrior],
-    mask: &[usize],
-    rendered_eta: f64,
-) -> Result<Vec<crate::solver::MapSolution>, KnownLightsError> {
-    let ball = calibrate::calibrate(held.grids, view, &CalibOptions { preset: cal.ball.preset, ..*opts })
-        .map_err(|source| KnownLightsError::Calibrate { held: held.index, source })?;
-    let mut fold = SessionCalibration { ball, typed_light_misfit: None, typed_light_gain: None, ..cal.clone() };
-    let check = crate::pipeline::typed_light::check(session, &fold, held.grids);
-    fold.typed_light_misfit = check.map(|c| c.misfit);
-    fold.typed_light_gain = check.map(|c| c.gain);
-    let set = DirectionSet::fibonacci(RENDER_DIRECTIONS);
-    let (radiance, kept) = fold.ball.reached(&set, &set.disc_light(held.direction, 0.0, [1.0; 3], fold.exposure()));
-    let grid = relight::synthetic_grid(session, &fold, &set, &radiance, false);
-    let keep = crate::pipeline::calib::ball_rows(session, &fold);
-    Ok(relight::solve_at_power(&grid, kept, |unit| {
-        relight::solve_on_ball(priors, mask, &keep, unit, Some(rendered_eta), 0.0, rendered_eta)
-    })?)
+/// What the `--light` route needs of the session, the same for every held-out capture: its
+/// calibration and view of the ball, the calibration options, the render directions, the
+/// probe mask and the rendered probes' η.
+struct LightRoute<'a> {
+    session: &'a Session,
+    cal: &'a SessionCalibration,
+    view: BallView,
+    opts: &'a CalibOptions,
+    set: DirectionSet,
+    mask: &'a [usize],
+    eta: f64,
+}
+
+impl LightRoute<'_> {
+    /// `--light` at the held-out capture's known direction, from a ball calibrated without it,
+    /// as `relight --light` renders and solves it: at the fold's exposure and η, cut to where
+    /// the other captures' lights reached, `Σλ` the share kept.
+    fn solutions(
+        &self,
+        held: &HeldOut,
+        priors: &[ChannelPrior],
+    ) -> Result<Vec<crate::solver::MapSolution>, KnownLightsError> {
+        let (session, cal, set) = (self.session, self.cal, &self.set);
+        let ball =
+            calibrate::calibrate(held.grids, &self.view, &CalibOptions { preset: cal.ball.preset, ..*self.opts })
+                .map_err(|source| KnownLightsError::Calibrate { held: held.index, source })?;
+        let mut fold = SessionCalibration { ball, typed_light_misfit: None, typed_light_gain: None, ..cal.clone() };
+        let check = crate::pipeline::typed_light::check(session, &fold, held.grids);
+        fold.typed_light_misfit = check.map(|c| c.misfit);
+        fold.typed_light_gain = check.map(|c| c.gain);
+        let (radiance, kept) = fold.ball.reached(set, &set.disc_light(held.direction, 0.0, [1.0; 3], fold.exposure()));
+        let grid = relight::synthetic_grid(session, &fold, set, &radiance, false);
+        let keep = crate::pipeline::calib::ball_rows(session, &fold);
+        Ok(relight::solve_at_power(&grid, kept, |unit| {
+            relight::solve_on_ball(priors, self.mask, &keep, unit, Some(self.eta), 0.0, self.eta)
+        })?)
+    }
 }
 
 #[cfg(test)]
