@@ -236,3 +236,52 @@ fn a_pixel_clipped_in_k_captures_is_relit_as_the_solve_over_the_other_n_minus_k(
         "pixels clipped in one and in several captures were checked: {checked:?}"
     );
 }
+
+#[test]
+fn a_relight_that_reuses_the_last_ones_predictions_writes_what_a_cold_one_writes() {
+    // The clipped values' predictions depend on the captures and η, not on the probe: the second
+    // relight of one loaded session takes the first one's, and must write, for its own probe,
+    // exactly what a freshly loaded session computes from scratch.
+    let tmp = tempfile::tempdir().unwrap();
+    let cap = tmp.path().join("cap");
+    let (out, session) = synth_session(tmp.path(), |_| {});
+    train::train(&session, &TrainOptions { rank: train::Rank::Fixed(12), ..TrainOptions::default() }).unwrap();
+    let trained = Trained::load(&session).unwrap();
+    assert!(trained.meta.clip.is_some_and(|c| c.fraction() > 0.05), "this exposure clips the bright parts");
+    let relit = |trained: &Trained, truth: usize, mode: ClipMode, name: &str| {
+        let source = ProbeSource::Photo(cap.join(&out.truth[truth].frame));
+        let grid = relight::probe_grid(&session, trained, &source).unwrap();
+        let opts = RelightOptions { clip_mode: mode, ..RelightOptions::default() };
+        let sols = relight::solve_source(&session, trained, &source, &grid, &opts).unwrap().solutions;
+        let path = tmp.path().join(format!("{name}.exr"));
+        let stats = relight::relight_to_file(&session, trained, &opts, &sols, &path).unwrap().clip.unwrap();
+        (stats, image_io::load(&path, Transfer::Linear).unwrap().data)
+    };
+    let (first, a) = relit(&trained, 0, ClipMode::Censored, "a");
+    assert!(!first.reused && first.solves > 0, "{first:?}");
+    let (second, b) = relit(&trained, 1, ClipMode::Censored, "b");
+    assert!(second.reused && second.solves == 0, "the same η: the predictions are kept, {second:?}");
+    assert_eq!((second.pixels, second.none_left), (first.pixels, first.none_left));
+    let (cold, b_cold) = relit(&Trained::load(&session).unwrap(), 1, ClipMode::Censored, "b-cold");
+    assert!(!cold.reused && cold.solves == first.solves, "{cold:?}");
+    assert_ne!(a, b, "two probes relight differently");
+    assert!(b.iter().zip(&b_cold).all(|(x, y)| x.to_bits() == y.to_bits()), "reused and cold relights differ");
+    // The kept predictions serve the other mode too (the bound is applied after): restricted,
+    // reused, equals restricted, cold.
+    let (r, restricted) = relit(&trained, 1, ClipMode::Restricted, "r");
+    assert!(r.reused, "{r:?}");
+    let (_, restricted_cold) = relit(&Trained::load(&session).unwrap(), 1, ClipMode::Restricted, "r-cold");
+    assert!(restricted.iter().zip(&restricted_cold).all(|(x, y)| x.to_bits() == y.to_bits()));
+    assert_ne!(restricted, b, "the bound changes some pixels");
+    // Another η is another set of predictions: computed again, and kept in place of the first.
+    let clone = trained.clone();
+    let (same_eta, _) = relit(&clone, 2, ClipMode::Censored, "c");
+    assert!(same_eta.reused, "clones share what was kept");
+    let other = RelightOptions { clip_eta: ClipEta::Same, ..RelightOptions::default() };
+    let source = ProbeSource::Photo(cap.join(&out.truth[2].frame));
+    let grid = relight::probe_grid(&session, &trained, &source).unwrap();
+    let sols = relight::solve_source(&session, &trained, &source, &grid, &other).unwrap().solutions;
+    let path = tmp.path().join("same.exr");
+    let stats = relight::relight_to_file(&session, &trained, &other, &sols, &path).unwrap().clip.unwrap();
+    assert!(!stats.reused && stats.solves > 0, "{stats:?}");
+}

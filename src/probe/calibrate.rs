@@ -45,11 +45,14 @@ pub use super::calibration::{Calibration, LightEstimate};
 use super::directions::DirectionSet;
 use super::geometry::BallView;
 use super::light_estimate::{estimates, in_region, lit_region, median_of, variance_about_mean, Estimates};
-use super::model::{diffuse_matrix, lobe_matrix, solve_grey_lights, BallModel, Data, Pixels, CHANNELS};
-pub use super::model::{fit_cells, FIT_RADIUS};
-use super::nnls::{frob_dot, golden, nnls2, product};
+pub use super::model::fit_cells;
+use super::model::{lobe_matrix, BallModel, Data};
+use super::nnls::product;
 use crate::base::PROBE_LEN;
 use faer::Mat;
+use problem::{Lobe, Params, Problem};
+
+mod problem;
 
 /// Directions of the calibration's lights (6.3° apart).
 pub const DIRECTIONS: usize = 1024;
@@ -105,79 +108,6 @@ pub enum CalibError {
     TooFew(usize),
     #[error("the captured probes are black (or not finite): check the probe box and the exposure")]
     NoSignal,
-}
-
-/// The current material: `a_c`, `b_c`, `e`, `ior`.
-#[derive(Debug, Clone, Copy)]
-struct Params {
-    a: [f64; 3],
-    b: [f64; 3],
-    exponent: f64,
-    ior: f64,
-    /// No lobe at all (`b = 0`): a matte ball, whose diffuse and a broad lobe would otherwise
-    /// trade against each other under lights the ball cannot resolve.
-    matte: bool,
-}
-
-/// The fixed parts of the problem: geometry, `D` and `DᵀD`.
-struct Problem {
-    px: Pixels,
-    set: DirectionSet,
-    d: Mat<f32>,
-    dtd: Mat<f32>,
-}
-
-impl Problem {
-    fn new(view: &BallView, mask: &[usize], set: DirectionSet) -> Self {
-        let px = Pixels::new(view, mask);
-        let d = diffuse_matrix(&px, &set);
-        let dtd = product(d.transpose(), d.as_ref());
-        Problem { px, set, d, dtd }
-    }
-
-    /// Solves the lights of `data` for `params`, warm-starting from `l`.
-    fn lights(&self, data: &Data, params: &Params, g: &Mat<f32>, l: &mut Mat<f32>, iterations: usize) {
-        solve_grey_lights(&self.d, &self.dtd, g, params.a, params.b, data, l, iterations);
-    }
-
-    /// Best `a, b` for fixed lights and `(e, ior)`, and the residual `Σ_c ‖S_c − a_c X_D − b_c X_G‖²`.
-    fn scales(&self, data: &Data, xd: &Mat<f32>, l: &Mat<f32>, exponent: f64, ior: f64, matte: bool) -> (Params, f64) {
-        let g = lobe_matrix(&self.px, &self.set, exponent, ior);
-        let xg = product(g.as_ref(), l.as_ref());
-        let (g11, g12, g22) = (frob_dot(xd, xd), frob_dot(xd, &xg), frob_dot(&xg, &xg));
-        let mut params = Params { a: [0.0; 3], b: [0.0; 3], exponent, ior, matte };
-        let mut resid = 0.0;
-        for c in 0..CHANNELS {
-            let (r1, r2, ss) = (frob_dot(&data.s[c], xd), frob_dot(&data.s[c], &xg), frob_dot(&data.s[c], &data.s[c]));
-            let (a, b) = if matte {
-                (if g11 > 0.0 { (r1 / g11).max(0.0) } else { 0.0 }, 0.0)
-            } else {
-                nnls2(g11, g12, g22, r1, r2)
-            };
-            params.a[c] = a;
-            params.b[c] = b;
-            resid += ss - 2.0 * (a * r1 + b * r2) + a * a * g11 + 2.0 * a * b * g12 + b * b * g22;
-        }
-        (params, resid.max(0.0))
-    }
-
-    /// Material for fixed lights: golden-section search of `e` in log (the index stays the
-    /// preset's: see [`calibrate`]).
-    fn material(&self, data: &Data, l: &Mat<f32>, start: &Params) -> (Params, f64) {
-        let xd = product(self.d.as_ref(), l.as_ref());
-        let matte = start.matte;
-        let mut best = self.scales(data, &xd, l, start.exponent, start.ior, matte);
-        if matte {
-            return best;
-        }
-        let ior = best.0.ior;
-        let (e, _) = golden(1f64.ln(), 20000f64.ln(), 11, |x| self.scales(data, &xd, l, x.exp(), ior, false).1);
-        let cand = self.scales(data, &xd, l, e.exp(), ior, false);
-        if cand.1 < best.1 {
-            best = cand;
-        }
-        best
-    }
 }
 
 /// Calibrates the ball from the captured probe grids (64 × 64 × 3 each) as `view` sees them.
@@ -315,14 +245,14 @@ fn walk_to_prior(problem: &Problem, fitted: &mut Fitted, energy: f64, opts: &Cal
         for _ in 0..2 {
             problem.lights(&cand_data, &cand, &g, &mut cand_l, opts.light_iterations / 2 + 1);
             let xd = product(problem.d.as_ref(), cand_l.as_ref());
-            cand = problem.scales(&cand_data, &xd, &cand_l, e, cand.ior, false).0;
+            cand = problem.scales_with(&cand_data, &xd, &cand_l, &g, Lobe { exponent: e, ior: cand.ior }, false).0;
             if cand_data.censored() > 0 {
                 let xg = product(g.as_ref(), cand_l.as_ref());
                 cand_data.uncensor(cand.a, cand.b, &xd, &xg);
             }
         }
         let xd = product(problem.d.as_ref(), cand_l.as_ref());
-        let (scaled, r) = problem.scales(&cand_data, &xd, &cand_l, e, cand.ior, false);
+        let (scaled, r) = problem.scales_with(&cand_data, &xd, &cand_l, &g, Lobe { exponent: e, ior: cand.ior }, false);
         if r > tolerance {
             break;
         }
@@ -344,15 +274,23 @@ fn rounds(
     iterations: usize,
 ) -> f64 {
     let mut resid = f64::INFINITY;
+    // The lobe matrix of the last lobe made, which the next step often needs again.
+    let mut last: Option<(Lobe, Mat<f32>)> = None;
+    fn lobe_at<'a>(problem: &Problem, last: &'a mut Option<(Lobe, Mat<f32>)>, lobe: Lobe) -> &'a Mat<f32> {
+        if last.as_ref().is_some_and(|(at, _)| *at != lobe) {
+            *last = None;
+        }
+        &last.get_or_insert_with(|| (lobe, lobe_matrix(&problem.px, &problem.set, lobe.exponent, lobe.ior))).1
+    }
     for _ in 0..count {
-        let g = lobe_matrix(&problem.px, &problem.set, params.exponent, params.ior);
-        problem.lights(data, params, &g, l, iterations);
-        let (next, r) = problem.material(data, l, params);
+        let g = lobe_at(problem, &mut last, Lobe::of(params));
+        problem.lights(data, params, g, l, iterations);
+        let (next, r) = problem.material(data, l, params, g);
         *params = next;
         resid = r;
         normalise(params, l, problem.set.solid_angle);
         if data.censored() > 0 {
-            let g = lobe_matrix(&problem.px, &problem.set, params.exponent, params.ior);
+            let g = lobe_at(problem, &mut last, Lobe::of(params));
             let (xd, xg) = (product(problem.d.as_ref(), l.as_ref()), product(g.as_ref(), l.as_ref()));
             data.uncensor(params.a, params.b, &xd, &xg);
         }

@@ -33,7 +33,7 @@ pub mod loo;
 pub mod map;
 pub mod masked;
 pub mod prior;
-mod testutil;
+pub(crate) mod testutil;
 pub mod twofold;
 
 pub use map::{Eta, MapOptions, MapSolution, SumRule, ETA_AUTO_RETIRED};

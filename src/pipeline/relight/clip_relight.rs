@@ -19,18 +19,21 @@
 //! The predictions depend on the captures and η only, not on the novel probe, so they apply to
 //! any λ: for a probe solved on the ball's cells alone (`--light`, `--envmap`), `restricted` is
 //! the prediction form, not exactly the masked solve without S. Predictors are cached per
-//! (channel, clipping pattern): neighbouring pixels of a highlight usually share one.
+//! (channel, clipping pattern) and computed on two threads; the predictions themselves are kept
+//! for the loaded session's next relight at the same η ([`super::predictors`]).
 //!
 //! What the output means there: the estimate of the pixel's radiance under the new light, which
 //! may lie above white (a 16-bit PNG clips it at white as the camera would; EXR keeps it). A pixel
 //! that clipped in every capture has nothing to be relit from and keeps the factors' value.
 
+use super::predictors::{EstimateCache, Estimates, Local, Pattern, ESTIMATE_BYTES};
+use super::Trained;
 use crate::session::clip_map::{ClipDamaged, ClipEntry, ClipMeta, ClipReader};
 use crate::session::{Session, SessionError};
 use crate::solver::clipped::Restriction;
 use crate::solver::factors::CHANNELS;
 use crate::solver::{ChannelPrior, MapSolution};
-use std::collections::HashMap;
+use std::sync::Arc;
 
 /// How pixels that clipped in some captures are relit.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -68,9 +71,8 @@ impl std::fmt::Display for ClipMode {
     }
 }
 
-/// Bytes of predictors the cache may hold before it is emptied (a pattern of q captures takes
-/// `4nq`: 4.4 kB for q = 4 at n = 272).
-const CACHE_BYTES: usize = 16 << 20;
+/// Entries gathered before their missing predictors are computed together (on two threads).
+const CHUNK: usize = 1024;
 
 /// What the clip-aware pass did in one relight.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -79,6 +81,8 @@ pub struct ClipStats {
     pub pixels: u64,
     /// Distinct restricted solves computed.
     pub solves: u64,
+    /// Whether the predictions were an earlier relight's of the loaded session (no solve needed).
+    pub reused: bool,
     /// Pixels that clipped in every capture (left as the factors relit them).
     pub none_left: u64,
     /// The η (relative to σ₁², of the first channel) the clipped values were predicted at.
@@ -88,121 +92,199 @@ pub struct ClipStats {
 /// The clip-aware pass of one relight, fed band by band in row order.
 pub struct ClipRelight {
     reader: ClipReader,
+    patcher: Patcher,
+}
+
+/// Everything of the pass but the clip map's reader.
+struct Patcher {
     n: usize,
-    lambdas: Vec<Vec<f64>>,
-    restrictions: Vec<Restriction>,
-    /// Per (channel, pattern): the predictors of the excluded captures, n × |S| f32.
-    cache: HashMap<(usize, Vec<u16>), Option<Vec<f32>>>,
-    cache_bytes: usize,
+    lambdas: Vec<Vec<f32>>,
+    source: Source,
+    cache: Arc<EstimateCache>,
     /// Keep each excluded capture's prediction at least its clipped value (it was at least white).
     censored: bool,
-    pub stats: ClipStats,
+    /// Entries read whose pixels are not yet rewritten.
+    stash: Vec<ClipEntry>,
+    /// Scratch of [`Patcher::apply`]: the pattern looked up and its predictions.
+    key: Pattern,
+    est: Vec<f32>,
+    stats: ClipStats,
+}
+
+/// Where the predictions of the excluded values come from.
+enum Source {
+    /// An earlier relight's at the same η, read in order from `at`.
+    Kept { all: Arc<Estimates>, at: usize },
+    /// Made here from the predictors; collected for the next relight when the cache can take them.
+    Made { local: Local, etas: Vec<f64>, made: Option<Vec<f32>> },
 }
 
 impl ClipRelight {
-    /// The pass for `solutions` (one per channel, of `priors`), reading the session's clip map;
-    /// clipped values are predicted at `eta` (relative to σ₁², [`crate::pipeline::clip_eta`]) or, for
-    /// `None`, at each solution's own η.
+    /// The pass for `solutions` (one per channel, of `trained`'s priors), reading the session's
+    /// clip map; clipped values are predicted at `eta` (relative to σ₁², [`crate::pipeline::clip_eta`])
+    /// or, for `None`, at each solution's own η, and the predictions kept in `trained`'s cache.
     pub fn new(
         session: &Session,
+        trained: &Trained,
         meta: ClipMeta,
-        priors: &[ChannelPrior],
         solutions: &[MapSolution],
         mode: ClipMode,
         eta: Option<f64>,
     ) -> Result<Self, SessionError> {
-        Self::open(&session.dir.join(crate::session::factors::DIR), meta, priors, solutions, mode, eta)
+        let dir = session.dir.join(crate::session::factors::DIR);
+        Self::open(&dir, meta, &trained.priors, Arc::clone(&trained.estimates), solutions, mode, eta)
     }
 
-    /// As [`ClipRelight::new`], reading the clip map in `dir`.
+    /// As [`ClipRelight::new`], reading the clip map in `dir`, with `cache` for the predictions.
     pub fn open(
         dir: &std::path::Path,
         meta: ClipMeta,
         priors: &[ChannelPrior],
+        cache: Arc<EstimateCache>,
         solutions: &[MapSolution],
         mode: ClipMode,
         eta: Option<f64>,
     ) -> Result<Self, SessionError> {
         let n = priors[0].n;
         let reader = ClipReader::open(dir, meta, n)?;
-        Ok(ClipRelight {
-            reader,
+        let etas: Vec<f64> =
+            solutions.iter().zip(priors).map(|(s, p)| eta.map_or(s.eta, |rel| rel * p.sigma[0] * p.sigma[0])).collect();
+        let source = match cache.get(&etas) {
+            Some(all) => Source::Kept { all, at: 0 },
+            None => {
+                let restrictions = priors.iter().zip(&etas).map(|(p, &eta)| Restriction::new(p, eta)).collect();
+                // At most every clipped capture in every channel.
+                let most = meta.clipped_samples.saturating_mul(4 * CHANNELS as u64);
+                let made = (most <= ESTIMATE_BYTES as u64).then(Vec::new);
+                Source::Made { local: Local::new(restrictions), etas, made }
+            }
+        };
+        let patcher = Patcher {
             n,
-            lambdas: solutions.iter().zip(priors).map(|(s, p)| s.lambda(p)).collect(),
-            restrictions: solutions
+            lambdas: solutions
                 .iter()
                 .zip(priors)
-                .map(|(s, p)| Restriction::new(p, eta.map_or(s.eta, |rel| rel * p.sigma[0] * p.sigma[0])))
+                .map(|(s, p)| s.lambda(p).iter().map(|&x| x as f32).collect())
                 .collect(),
-            cache: HashMap::new(),
-            cache_bytes: 0,
+            source,
+            cache,
             censored: mode == ClipMode::Censored,
+            stash: Vec::with_capacity(CHUNK),
+            key: (0, Vec::new()),
+            est: Vec::new(),
             stats: ClipStats {
                 eta_relative: eta.or(solutions.first().map(|s| s.eta_relative)).unwrap_or(0.0),
                 ..ClipStats::default()
             },
-        })
+        };
+        Ok(ClipRelight { reader, patcher })
     }
 
     /// Rewrites the clipped pixels of the band that starts at region pixel `first` (`out`:
     /// interleaved RGB of whole rows, as the factors relit them).
     pub fn patch(&mut self, first: u32, out: &mut [f32]) -> Result<(), ClipDamaged> {
         let end = first + (out.len() / CHANNELS) as u32;
-        let (n, restrictions, censored) = (self.n, &self.restrictions, self.censored);
-        let lambdas32: Vec<Vec<f32>> = self.lambdas.iter().map(|l| l.iter().map(|&x| x as f32).collect()).collect();
-        let (cache, cache_bytes, stats) = (&mut self.cache, &mut self.cache_bytes, &mut self.stats);
-        let mut pattern: Vec<u16> = Vec::new();
-        let mut scratch: Vec<f64> = Vec::new();
+        let patcher = &mut self.patcher;
         self.reader.until(end, |e: &ClipEntry| {
-            let at = (e.pixel - first) as usize * CHANNELS;
-            let mut relit = false;
-            for c in 0..CHANNELS {
-                pattern.clear();
-                pattern.extend(e.clipped_in(c));
-                if pattern.is_empty() {
-                    continue;
-                }
-                let key = (c, std::mem::take(&mut pattern));
-                if !cache.contains_key(&key) {
-                    let bytes = 4 * n * key.1.len() + 2 * key.1.len() + 64;
-                    if *cache_bytes + bytes > CACHE_BYTES {
-                        cache.clear();
-                        *cache_bytes = 0;
-                    }
-                    *cache_bytes += bytes;
-                    scratch.resize(n * key.1.len(), 0.0);
-                    let p = restrictions[c].predictors(&key.1, &mut scratch).ok();
-                    stats.solves += 1;
-                    cache.insert(key.clone(), p.map(|_| scratch.iter().map(|&x| x as f32).collect()));
-                }
-                let Some(Some(pred)) = cache.get(&key) else {
-                    pattern = key.1;
-                    stats.none_left += 1;
-                    continue;
-                };
-                let lam = &lambdas32[c];
-                let vals = &e.values[c * n..(c + 1) * n];
-                let mut v = dot32(lam, vals);
-                for (a, &s) in key.1.iter().enumerate() {
-                    let s = usize::from(s);
-                    let mut est = dot32(&pred[a * n..(a + 1) * n], vals);
-                    if censored {
-                        est = est.max(vals[s]);
-                    }
-                    v += lam[s] * (est - vals[s]);
-                }
-                out[at + c] = v;
-                relit = true;
-                pattern = key.1;
+            if matches!(patcher.source, Source::Kept { .. }) {
+                // Nothing to compute: each pixel is rewritten as it is read.
+                patcher.apply(e, first, out);
+                return;
             }
-            stats.pixels += u64::from(relit);
-        })
+            patcher.stash.push(e.clone());
+            if patcher.stash.len() >= CHUNK {
+                patcher.flush(first, out);
+            }
+        })?;
+        patcher.flush(first, out);
+        Ok(())
     }
 
-    /// After the last band: checks the clip map's checksum; returns what the pass did.
+    /// After the last band: checks the clip map's checksum, keeps the predictions made for the
+    /// next relight; returns what the pass did.
     pub fn finish(self) -> Result<ClipStats, ClipDamaged> {
         self.reader.finish()?;
-        Ok(self.stats)
+        let Patcher { source, cache, mut stats, .. } = self.patcher;
+        match source {
+            Source::Kept { .. } => stats.reused = true,
+            Source::Made { local, etas, made } => {
+                stats.solves = local.computed;
+                if let Some(values) = made {
+                    cache.put(Estimates { etas, values });
+                }
+            }
+        }
+        Ok(stats)
+    }
+}
+
+impl Patcher {
+    /// Rewrites the stashed entries' pixels of the band starting at region pixel `first`, their
+    /// missing predictors computed together first.
+    fn flush(&mut self, first: u32, out: &mut [f32]) {
+        if let Source::Made { local, .. } = &mut self.source {
+            let needed = self
+                .stash
+                .iter()
+                .flat_map(|e| (0..CHANNELS).map(move |c| (c, e.clipped_in(c).collect::<Vec<u16>>())))
+                .filter(|p| !p.1.is_empty());
+            local.prepare(needed);
+        }
+        let stash = std::mem::take(&mut self.stash);
+        for e in &stash {
+            self.apply(e, first, out);
+        }
+        self.stash = stash;
+        self.stash.clear();
+    }
+
+    /// Rewrites entry `e`'s pixel in the band starting at region pixel `first`, its predictors
+    /// prepared (or its predictions kept).
+    fn apply(&mut self, e: &ClipEntry, first: u32, out: &mut [f32]) {
+        let n = self.n;
+        let (key, est) = (&mut self.key, &mut self.est);
+        let at = (e.pixel - first) as usize * CHANNELS;
+        let mut relit = false;
+        for c in 0..CHANNELS {
+            key.0 = c;
+            key.1.clear();
+            key.1.extend(e.clipped_in(c));
+            if key.1.is_empty() {
+                continue;
+            }
+            let vals = &e.values[c * n..(c + 1) * n];
+            est.clear();
+            match &mut self.source {
+                Source::Kept { all, at } => {
+                    let q = key.1.len();
+                    est.extend((*at..*at + q).map(|i| all.values.get(i).copied().unwrap_or(f32::NAN)));
+                    *at += q;
+                }
+                Source::Made { local, made, .. } => {
+                    match local.get(key) {
+                        Some(pred) => est.extend((0..key.1.len()).map(|a| dot32(&pred[a * n..(a + 1) * n], vals))),
+                        None => est.resize(key.1.len(), f32::NAN),
+                    }
+                    if let Some(m) = made {
+                        m.extend_from_slice(est);
+                    }
+                }
+            }
+            if est[0].is_nan() {
+                self.stats.none_left += 1;
+                continue;
+            }
+            let lam = &self.lambdas[c];
+            let mut v = dot32(lam, vals);
+            for (&s, &e) in key.1.iter().zip(est.iter()) {
+                let s = usize::from(s);
+                let e = if self.censored { e.max(vals[s]) } else { e };
+                v += lam[s] * (e - vals[s]);
+            }
+            out[at + c] = v;
+            relit = true;
+        }
+        self.stats.pixels += u64::from(relit);
     }
 }
 

@@ -8,6 +8,7 @@
 pub mod clip_relight;
 pub mod options;
 pub mod output;
+pub mod predictors;
 pub mod solve;
 pub mod stream;
 pub mod sum_rule;
@@ -26,12 +27,11 @@ pub use crate::pipeline::relight::synthetic::{envmap_grid, light_cut, solve_at_p
 pub use crate::pipeline::relight::trained::{Censored, Trained};
 pub use crate::pipeline::relight::warnings::{
     clipped_cells, clipped_warning, probe_warning, span_warning, CLIPPED_PROBE_WARNING, LIGHT_CUT_WARNING,
-    OUTSIDE_SPAN_WARNING,
 };
 use crate::probe::{self, ProbeError};
 use crate::session::{Session, SessionError};
 use crate::solver::{MapSolution, SolverError};
-pub use output::{preview_path, probe_path, relight_to_file, write_coefficients, write_probe, Written};
+pub use output::{relight_to_file, write_coefficients, write_probe, Written};
 use std::path::{Path, PathBuf};
 pub use stream::{relight_image, relight_stream, Streamed};
 
@@ -143,15 +143,20 @@ impl ProbeSource {
     }
 }
 
+/// An exposure time that is not one.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("an exposure time is seconds > 0, such as 1/250 or 0.004, got `{given}`")]
+pub struct ExposureError {
+    pub given: String,
+}
+
 /// An exposure time in seconds as a camera states it: `1/250`, `0.004` or `4e-3`.
-pub fn parse_exposure(s: &str) -> Result<f64, String> {
+pub fn parse_exposure(s: &str) -> Result<f64, ExposureError> {
     let value = match s.split_once('/') {
         Some((a, b)) => a.trim().parse::<f64>().ok().zip(b.trim().parse::<f64>().ok()).map(|(a, b)| a / b),
         None => s.trim().parse::<f64>().ok(),
     };
-    value
-        .filter(|t| t.is_finite() && *t > 0.0)
-        .ok_or_else(|| format!("an exposure time is seconds > 0, such as 1/250 or 0.004, got `{s}`"))
+    value.filter(|t| t.is_finite() && *t > 0.0).ok_or_else(|| ExposureError { given: s.to_owned() })
 }
 
 #[derive(Debug, thiserror::Error)]

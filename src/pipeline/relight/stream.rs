@@ -37,7 +37,7 @@ pub fn relight_stream(
     let mut clip = match meta.clip.filter(|_| opts.clip_mode != ClipMode::Off) {
         Some(cm) => {
             let clip_eta = opts.clip_eta_for(meta);
-            Some(ClipRelight::new(session, cm, &trained.priors, solutions, opts.clip_mode, clip_eta)?)
+            Some(ClipRelight::new(session, trained, cm, solutions, opts.clip_mode, clip_eta)?)
         }
         None => None,
     };

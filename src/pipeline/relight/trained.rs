@@ -3,6 +3,7 @@
 //! probe on the ball's own cells). What one relight asks for apart from that is
 //! [`crate::pipeline::relight::options::RelightOptions`].
 
+use super::predictors::EstimateCache;
 use crate::pipeline::calib::{self, SessionCalibration};
 use crate::pipeline::relight::synthetic::{solve_at_power, solve_on_ball};
 use crate::pipeline::relight::RelightError;
@@ -13,6 +14,7 @@ use crate::solver::bounded;
 use crate::solver::factors::CHANNELS;
 use crate::solver::map::{self, MapOptions, MapWorkspace};
 use crate::solver::{ChannelPrior, MapSolution};
+use std::sync::Arc;
 
 /// A trained session, ready to relight: what `train` wrote, loaded once.
 #[derive(Clone)]
@@ -21,6 +23,9 @@ pub struct Trained {
     pub priors: Vec<ChannelPrior>,
     pub mask: Vec<usize>,
     pub calibration: Option<SessionCalibration>,
+    /// The clip-aware pass's last predictions, for the next relight of this load (and its
+    /// clones) at the same η.
+    pub estimates: Arc<EstimateCache>,
 }
 
 impl Trained {
@@ -28,7 +33,7 @@ impl Trained {
         let meta = factors::load_meta(&session.dir)?;
         let priors = factors::load_priors(&session.dir, &meta)?;
         let calibration = calib::load(session)?;
-        Ok(Trained { meta, priors, mask: probe::mask_indices(), calibration })
+        Ok(Trained { meta, priors, mask: probe::mask_indices(), calibration, estimates: Arc::default() })
     }
 
     /// Per element of the channel probe vectors, whether it lies on the ball as the calibration
