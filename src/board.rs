@@ -144,7 +144,7 @@ pub enum BoardError {
     #[error("board profile {path}: {source}")]
     Parse { path: PathBuf, source: toml::de::Error },
     #[error("board profile {path}: `{key}` {why}")]
-    Invalid { path: PathBuf, key: &'static str, why: String },
+    Invalid { path: PathBuf, key: &'static str, why: &'static str },
     #[error("board file {path}: {source}")]
     Select { path: PathBuf, source: select::SelectError },
     #[error(transparent)]
@@ -190,7 +190,7 @@ impl Board {
     }
 
     fn validate(&self, path: &Path) -> Result<(), BoardError> {
-        let invalid = |key, why: &str| Err(BoardError::Invalid { path: path.to_owned(), key, why: why.to_owned() });
+        let invalid = |key, why| Err(BoardError::Invalid { path: path.to_owned(), key, why });
         let c = &self.camera;
         if c.backend.parse::<CameraSpec>().is_err() {
             return invalid("camera.backend", "must be libcamera[:ID], v4l:/dev/videoN or replay:DIR");

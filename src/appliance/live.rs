@@ -158,11 +158,6 @@ impl LiveHandle {
         lock(&self.shared).clone()
     }
 
-    /// The version of the latest snapshot, without copying it.
-    pub fn version(&self) -> u64 {
-        lock(&self.shared).version
-    }
-
     /// Runs `cmd` on the appliance's loop and waits up to `timeout` for its reply.
     pub fn command(&self, cmd: Command, timeout: Duration) -> Result<Reply, LiveError> {
         let (tx, rx) = mpsc::sync_channel(1);

@@ -20,7 +20,7 @@ pub fn evenly(n: usize, count: usize) -> Vec<usize> {
 }
 
 pub use image::LinearImage;
-pub use rect::{BadRect, BadSquare, Rect};
+pub use rect::{BadRect, Rect};
 pub use transfer::Transfer;
 
 /// A point, direction or normal in camera space (x right, y up, z towards the camera):

@@ -61,11 +61,6 @@ impl Rect {
         u64::from(self.x) + u64::from(self.w) <= u64::from(width)
             && u64::from(self.y) + u64::from(self.h) <= u64::from(height)
     }
-
-    /// Number of pixels.
-    pub fn area(&self) -> u64 {
-        u64::from(self.w) * u64::from(self.h)
-    }
 }
 
 #[cfg(test)]

@@ -62,12 +62,12 @@ pub fn model_of_profile(profile: &str) -> Option<&'static Model> {
     MODELS.iter().find(|m| m.profile == profile)
 }
 
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[derive(Debug, thiserror::Error)]
 pub enum SelectError {
     #[error(
-        "`board = \"auto\"` cannot read the machine's model from {MODEL_PATH} ({why}): this is not a Raspberry Pi; name a profile (`board = \"rpi5\"`) or write a whole profile (see /usr/share/probelight/board/)"
+        "`board = \"auto\"` cannot read the machine's model from {MODEL_PATH} ({source}): this is not a Raspberry Pi; name a profile (`board = \"rpi5\"`) or write a whole profile (see /usr/share/probelight/board/)"
     )]
-    NoModel { why: String },
+    NoModel { source: std::io::Error },
     #[error("`board = \"auto\"`: this machine is a \"{model}\", which has no shipped profile ({}); name one or write a whole profile", known())]
     UnknownModel { model: String },
     #[error("`board` must be \"auto\" or a profile name of letters, digits and `-` ({known}), got \"{name}\"", known = known())]
@@ -93,7 +93,7 @@ pub fn choose(
     model: impl FnOnce() -> std::io::Result<String>,
 ) -> Result<Choice, SelectError> {
     if board == "auto" {
-        let text = model().map_err(|e| SelectError::NoModel { why: e.to_string() })?;
+        let text = model().map_err(|source| SelectError::NoModel { source })?;
         let text = text.trim_end_matches('\0').trim().to_owned();
         let m = model_named(&text).ok_or_else(|| SelectError::UnknownModel { model: text.clone() })?;
         let path = profiles.join(format!("{}.toml", m.profile));
@@ -149,9 +149,10 @@ mod tests {
         let missing = || Err(std::io::Error::from(std::io::ErrorKind::NotFound));
         let e = choose("auto", dir, missing).unwrap_err();
         assert!(matches!(e, SelectError::NoModel { .. }), "{e}");
+        assert!(std::error::Error::source(&e).is_some(), "the read's error is kept as the source");
         assert!(e.to_string().contains("board = \"rpi5\""), "{e}");
         let e = choose("auto", dir, || Ok("Raspberry Pi 3 Model B Rev 1.2".into())).unwrap_err();
-        assert_eq!(e, SelectError::UnknownModel { model: "Raspberry Pi 3 Model B Rev 1.2".into() });
+        assert!(matches!(&e, SelectError::UnknownModel { model } if model == "Raspberry Pi 3 Model B Rev 1.2"), "{e}");
         assert_eq!(choose("rpi4", dir, missing).unwrap().path, dir.join("rpi4.toml"));
         assert!(matches!(choose("../etc/passwd", dir, missing), Err(SelectError::BadName { .. })));
     }

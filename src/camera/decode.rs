@@ -7,7 +7,6 @@
 
 use crate::base::transfer::srgb8_table;
 use crate::base::LinearImage;
-pub use crate::sensor::mosaic::{apply_matrix, demosaic, demosaic_window};
 
 /// Packed 24-bit RGB (`bgr`: bytes in B, G, R order), sRGB-encoded, rows `stride` bytes apart, to
 /// linear RGB.

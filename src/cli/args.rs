@@ -144,28 +144,35 @@ pub enum Command {
     Eval(EvalArgs),
 }
 
-fn parse_box(s: &str) -> Result<Rect, String> {
-    s.parse::<Rect>().map_err(|e| e.to_string())
+/// A `--light` that is not `X,Y,Z[:SPREAD]`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum LightArgError {
+    #[error("bad spread in `{0}`: degrees 0 to 90")]
+    Spread(String),
+    #[error("bad light `{0}`: expected X,Y,Z[:SPREAD]")]
+    Syntax(String),
+    #[error("bad light `{0}`: expected X,Y,Z[:SPREAD], a non-zero direction and 0 ≤ SPREAD ≤ 90 degrees")]
+    Range(String),
 }
 
 /// Parses `X,Y,Z[:SPREAD]` (spread in degrees, 0 to 90).
-pub fn parse_light(s: &str) -> Result<([f64; 3], f64), String> {
+pub fn parse_light(s: &str) -> Result<([f64; 3], f64), LightArgError> {
     let (dir, spread) = match s.split_once(':') {
-        Some((d, e)) => (d, e.trim().parse::<f64>().map_err(|_| format!("bad spread in `{s}`: degrees 0 to 90"))?),
+        Some((d, e)) => (d, e.trim().parse::<f64>().map_err(|_| LightArgError::Spread(s.to_owned()))?),
         None => (s, 0.0),
     };
     let v: Vec<f64> = dir
         .split(',')
         .map(|x| x.trim().parse::<f64>())
         .collect::<Result<_, _>>()
-        .map_err(|_| format!("bad light `{s}`: expected X,Y,Z[:SPREAD]"))?;
+        .map_err(|_| LightArgError::Syntax(s.to_owned()))?;
     match v[..] {
         [x, y, z]
             if v.iter().all(|c| c.is_finite()) && (0.0..=90.0).contains(&spread) && v.iter().any(|c| *c != 0.0) =>
         {
             Ok(([x, y, z], spread))
         }
-        _ => Err(format!("bad light `{s}`: expected X,Y,Z[:SPREAD], a non-zero direction and 0 ≤ SPREAD ≤ 90 degrees")),
+        _ => Err(LightArgError::Range(s.to_owned())),
     }
 }
 
@@ -230,7 +237,7 @@ pub struct ImportArgs {
     #[arg(long)]
     pub session: PathBuf,
     /// The region to relight, X,Y,W,H in pixels (default: the whole frame, or the recording's).
-    #[arg(long, value_parser = parse_box)]
+    #[arg(long)]
     pub target_box: Option<Rect>,
     /// How pixel values map to light: auto (8-bit files are sRGB, deeper ones linear), linear, srgb.
     #[arg(long, default_value = "auto")]
@@ -356,7 +363,7 @@ pub struct SweepArgs {
     /// (default: the session's, or a replayed recording's scene.json).
     #[arg(long)]
     pub probe_box: Option<String>,
-    #[arg(long, value_parser = parse_box)]
+    #[arg(long)]
     pub target_box: Option<Rect>,
     /// Captures in the sweep (default: the board's).
     #[arg(long)]

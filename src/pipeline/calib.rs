@@ -25,8 +25,6 @@ pub enum CalibrateError {
     Session(#[from] SessionError),
     #[error("calibrating the probe of {path}: {source}")]
     Fit { path: PathBuf, source: CalibError },
-    #[error("{path}: {source}")]
-    Write { path: PathBuf, source: std::io::Error },
 }
 
 /// What `calibration.json` holds.

@@ -13,7 +13,6 @@
 //! the model's own version of capture `i` is `Ŝ_ic = κ_ic M_c L_i`.
 
 use super::brdf::{fresnel_dielectric, reflect, Vec3};
-use super::calibrate::Calibration;
 use super::directions::DirectionSet;
 use super::geometry::BallView;
 use super::mask_indices;
@@ -272,16 +271,7 @@ pub struct BallModel {
 }
 
 impl BallModel {
-    /// The model of a calibration as `view` sees the ball, on the calibration's direction set.
-    pub fn new(cal: &Calibration, view: &BallView) -> Self {
-        let set = DirectionSet::fibonacci(cal.directions.max(64));
-        let cells = fit_cells(view);
-        let px = Pixels::new(view, &cells);
-        let d = diffuse_matrix(&px, &set);
-        let g = lobe_matrix(&px, &set, cal.exponent, cal.ior);
-        Self::from_parts(cells, set, d, g, cal.diffuse, cal.tint)
-    }
-
+    #[cfg(test)]
     pub(crate) fn from_parts(
         cells: Vec<usize>,
         set: DirectionSet,
@@ -294,7 +284,8 @@ impl BallModel {
         Self::with_gram(cells, set, d, dtd, g, a, b)
     }
 
-    /// As [`Self::from_parts`], with `DᵀD` already formed (the calibration has it).
+    /// The model from its parts: the fitted cells, the direction set, `D`, `G`, the scales, and
+    /// `DᵀD` already formed (the calibration has it).
     pub(crate) fn with_gram(
         cells: Vec<usize>,
         set: DirectionSet,

@@ -1,5 +1,6 @@
 use super::*;
-use crate::camera::decode::{demosaic, unpack_raw};
+use crate::camera::decode::unpack_raw;
+use crate::sensor::mosaic::demosaic;
 
 /// The 12-bit codes of `tests/fixtures/raw/` (8 × 2), written out by hand.
 const CODES_12: [[u16; 8]; 2] = [

@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 
 pub mod white;
 use white::{apply_white, white_for};
-pub use white::{plateau, white_level, DetectedWhite, Plateau, PLATEAU_SHARE};
+pub use white::{plateau, DetectedWhite, Plateau};
 
 /// Extensions taken as images.
 pub const IMAGE_EXTENSIONS: &[&str] = &["png", "tif", "tiff", "jpg", "jpeg", "exr", "hdr", "ppm", "pgm", "pnm"];
