@@ -1,11 +1,10 @@
 //! The sweep as a pure state machine: events in, actions out, no I/O, no clock of its own.
 //!
 //! ```text
-//!   Idle ──arm──► Armed ──start──► Capturing ◄──resume── Paused
-//!     └────────────start──────────────┘ │  └──pause──────────┘
-//!                                       ├─ n captures stored / stop ─► Done
-//!                                       ├─ abort ─► Aborted   (stored captures are kept)
-//!                                       └─ capture failed ─► Failed
+//!   Idle ──start──► Capturing ◄──resume── Paused
+//!                      │  └──pause──────────┘
+//!                      ├─ n captures stored / stop ─► Done   (stored captures are kept)
+//!                      └─ capture failed ─► Failed
 //! ```
 //!
 //! Continuous mode asks for a capture every `interval_ms` (on [`Event::Tick`]) while the operator
@@ -24,24 +23,20 @@ pub enum Mode {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum State {
     Idle,
-    Armed,
     Capturing,
     Paused,
     Done,
-    Aborted,
     Failed,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Event {
-    Arm,
     Start { now_ms: u64 },
     Tick { now_ms: u64 },
     Trigger,
     Pause,
     Resume { now_ms: u64 },
     Stop,
-    Abort,
     Stored { now_ms: u64 },
     CaptureFailed,
 }
@@ -51,7 +46,7 @@ pub enum Action {
     /// Take and store one capture.
     Capture,
     Signal(Signal),
-    /// The sweep ended (done, aborted or failed); the driver may train.
+    /// The sweep ended (done or failed); the driver may train.
     Finished(State),
 }
 
@@ -96,7 +91,7 @@ impl Sweep {
 
     /// Whether the sweep has ended.
     pub fn finished(&self) -> bool {
-        matches!(self.state, State::Done | State::Aborted | State::Failed)
+        matches!(self.state, State::Done | State::Failed)
     }
 
     pub fn handle(&mut self, event: Event) -> Outcome {
@@ -104,16 +99,12 @@ impl Sweep {
         use State::*;
         let reject = Outcome::Rejected { state: self.state, event };
         let actions = match (self.state, event) {
-            (Idle, Event::Arm) => {
-                self.state = Armed;
-                vec![Signal(crate::hw::Signal::Idle)]
-            }
             // A session that already holds the captures asked for is done: nothing more is stored.
-            (Idle | Armed, Event::Start { .. }) if self.taken >= self.target => {
+            (Idle, Event::Start { .. }) if self.taken >= self.target => {
                 self.state = Done;
                 vec![Signal(crate::hw::Signal::Done), Finished(Done)]
             }
-            (Idle | Armed, Event::Start { now_ms }) => {
+            (Idle, Event::Start { now_ms }) => {
                 self.state = Capturing;
                 self.next_due_ms = now_ms;
                 let mut a = vec![Signal(crate::hw::Signal::MoveOn)];
@@ -158,16 +149,12 @@ impl Sweep {
                 self.state = Failed;
                 vec![Signal(crate::hw::Signal::Error), Finished(Failed)]
             }
-            (Capturing | Paused | Armed, Event::Stop) => {
+            (Capturing | Paused, Event::Stop) => {
                 self.state = Done;
                 vec![Signal(crate::hw::Signal::Done), Finished(Done)]
             }
-            (Idle | Armed | Capturing | Paused, Event::Abort) => {
-                self.state = Aborted;
-                vec![Signal(crate::hw::Signal::Idle), Finished(Aborted)]
-            }
-            // A capture still in flight after stop/abort completes; nothing more to do.
-            (Done | Aborted, Event::Stored { .. } | Event::CaptureFailed) if self.in_flight => {
+            // A capture still in flight after stop completes; nothing more to do.
+            (Done, Event::Stored { .. } | Event::CaptureFailed) if self.in_flight => {
                 self.in_flight = false;
                 vec![]
             }
@@ -252,7 +239,7 @@ mod tests {
     }
 
     #[test]
-    fn pause_resume_abort_and_failure() {
+    fn pause_resume_stop_and_failure() {
         let mut s = Sweep::new(Mode::Continuous { interval_ms: 100 }, 10, 4);
         accepted(s.handle(Event::Start { now_ms: 0 }));
         assert_eq!(accepted(s.handle(Event::Pause)), vec![Signal(crate::hw::Signal::Paused)]);
@@ -270,7 +257,7 @@ mod tests {
     fn rejections_and_terminal_states() {
         let mut s = Sweep::new(Mode::Step, 5, 0);
         assert!(matches!(s.handle(Event::Pause), Outcome::Rejected { state: State::Idle, .. }));
-        assert_eq!(accepted(s.handle(Event::Arm)), vec![Signal(crate::hw::Signal::Idle)]);
+        assert!(matches!(s.handle(Event::Stop), Outcome::Rejected { state: State::Idle, .. }), "nothing to stop");
         accepted(s.handle(Event::Start { now_ms: 0 }));
         accepted(s.handle(Event::Trigger));
         assert_eq!(
@@ -281,7 +268,8 @@ mod tests {
         let mut a = Sweep::new(Mode::Step, 5, 0);
         accepted(a.handle(Event::Start { now_ms: 0 }));
         accepted(a.handle(Event::Trigger));
-        assert_eq!(accepted(a.handle(Event::Abort)), vec![Signal(crate::hw::Signal::Idle), Finished(State::Aborted)]);
-        assert_eq!(accepted(a.handle(Event::Stored { now_ms: 3 })), vec![], "a late capture after abort is absorbed");
+        assert_eq!(accepted(a.handle(Event::Stop)), vec![Signal(crate::hw::Signal::Done), Finished(State::Done)]);
+        assert_eq!(accepted(a.handle(Event::Stored { now_ms: 3 })), vec![], "a late capture after stop is absorbed");
+        assert!(matches!(a.handle(Event::Stored { now_ms: 4 }), Outcome::Rejected { .. }), "only the one in flight");
     }
 }

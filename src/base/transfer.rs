@@ -97,10 +97,6 @@ impl Srgb8Inverse {
             None
         }
     }
-
-    pub fn table(&self) -> &[f32; 256] {
-        &self.table
-    }
 }
 
 impl Default for Srgb8Inverse {

@@ -10,6 +10,7 @@ use crate::base::LinearImage;
 
 /// Packed 24-bit RGB (`bgr`: bytes in B, G, R order), sRGB-encoded, rows `stride` bytes apart, to
 /// linear RGB.
+#[cfg_attr(not(feature = "v4l"), allow(dead_code))]
 pub fn rgb24(buf: &[u8], width: u32, height: u32, stride: usize, bgr: bool) -> Option<LinearImage> {
     let row = width as usize * 3;
     if height == 0 || stride < row || buf.len() < stride * (height as usize - 1) + row {
@@ -29,6 +30,7 @@ pub fn rgb24(buf: &[u8], width: u32, height: u32, stride: usize, bgr: bool) -> O
 }
 
 /// YUYV 4:2:2, BT.601 limited range, to linear RGB.
+#[cfg_attr(not(feature = "v4l"), allow(dead_code))]
 pub fn yuyv(buf: &[u8], width: u32, height: u32) -> Option<LinearImage> {
     if buf.len() < width as usize * height as usize * 2 || !width.is_multiple_of(2) {
         return None;
@@ -52,6 +54,7 @@ pub fn yuyv(buf: &[u8], width: u32, height: u32) -> Option<LinearImage> {
 }
 
 /// MJPEG (a JPEG per frame) to linear RGB.
+#[cfg_attr(not(feature = "v4l"), allow(dead_code))]
 pub fn mjpeg(buf: &[u8]) -> Result<LinearImage, image::ImageError> {
     let img = image::load_from_memory_with_format(buf, image::ImageFormat::Jpeg)?.to_rgb8();
     let table = srgb8_table();
@@ -102,7 +105,9 @@ mod tests {
 }
 
 /// How raw samples are packed in a buffer.
+/// (The replay of raw recordings reads `Sixteen`; the others are the libcamera backend's.)
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(not(feature = "libcamera"), allow(dead_code))]
 pub enum RawPacking {
     /// One byte per sample.
     Eight,

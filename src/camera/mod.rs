@@ -13,6 +13,8 @@ pub mod decode;
 #[cfg(feature = "libcamera")]
 mod libcamera_backend;
 pub mod lock;
+/// The libcamera backend's (tested in every build).
+#[cfg_attr(not(feature = "libcamera"), allow(dead_code))]
 pub mod raw_format;
 pub mod replay;
 /// The sensor profile, now on the floor below ([`crate::sensor::profile`]), under its old path.
@@ -67,10 +69,6 @@ pub enum Pixels {
 }
 
 impl Frame {
-    pub fn rgb_frame(image: LinearImage, meta: FrameMeta) -> Self {
-        Frame { pixels: Pixels::Rgb(image), meta }
-    }
-
     pub fn size(&self) -> (u32, u32) {
         match &self.pixels {
             Pixels::Rgb(img) => (img.width, img.height),
@@ -105,7 +103,9 @@ impl Frame {
     }
 }
 
+/// What a camera can fail with; the hardware backends' own cases are built with them.
 #[derive(Debug, thiserror::Error)]
+#[cfg_attr(not(any(feature = "v4l", feature = "libcamera")), allow(dead_code))]
 pub enum CameraError {
     #[error("no camera found by {backend}: {hint}")]
     NoCamera { backend: &'static str, hint: String },

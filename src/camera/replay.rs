@@ -95,15 +95,6 @@ impl ReplayCamera {
     pub fn frame_size(&self) -> Option<(u32, u32)> {
         image::image_dimensions(&self.frames[0]).ok()
     }
-
-    /// Number of recorded frames.
-    pub fn len(&self) -> usize {
-        self.frames.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.frames.is_empty()
-    }
 }
 
 /// A raw mosaic recording (a one-channel image of sensor codes with its CFA and levels in the

@@ -38,7 +38,6 @@ pub struct DemoOptions {
 pub struct DemoOutput {
     pub contact_sheet: PathBuf,
     pub table: PathBuf,
-    pub relit: Vec<PathBuf>,
     pub report: EvalReport,
 }
 
@@ -218,7 +217,7 @@ pub fn run(
     let tile_w = (tile_h as f64 * f64::from(region.w) / f64::from(region.h)).round() as u32;
     let bar = contact::error_bar(tile_w, ERROR_SCALE);
     contact::save_sheet(&sheet, &rows, tile_w, tile_h, Some(&bar))?;
-    Ok(DemoOutput { contact_sheet: sheet, table, relit, report: eval })
+    Ok(DemoOutput { contact_sheet: sheet, table, report: eval })
 }
 
 /// What the demo relights, each with its name and ground truth: every truth light's photo (and

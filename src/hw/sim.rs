@@ -1,7 +1,6 @@
 //! Software twins of the button and the indicator.
 
 use super::{Button, HwError, Indicator, Press, Signal};
-use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -25,26 +24,6 @@ impl Indicator for SimIndicator {
             .push(s);
         tracing::debug!(?s, "indicator");
         Ok(())
-    }
-}
-
-/// Plays scripted presses; clones share the script.
-#[derive(Debug, Clone, Default)]
-pub struct SimButton {
-    pub presses: Arc<Mutex<VecDeque<Press>>>,
-}
-
-impl SimButton {
-    pub fn press(&self, p: Press) {
-        if let Ok(mut q) = self.presses.lock() {
-            q.push_back(p);
-        }
-    }
-}
-
-impl Button for SimButton {
-    fn poll(&mut self, _wait: Duration) -> Result<Option<Press>, HwError> {
-        Ok(self.presses.lock().ok().and_then(|mut q| q.pop_front()))
     }
 }
 

@@ -36,6 +36,7 @@ impl Circle {
     }
 
     /// The integer box that holds the circle (rounded outwards), clipped to the frame.
+    #[cfg(test)]
     pub fn bounding_box(&self, width: u32, height: u32) -> Rect {
         let x0 = (self.cx - self.r).floor().max(0.0) as u32;
         let y0 = (self.cy - self.r).floor().max(0.0) as u32;
@@ -63,6 +64,7 @@ impl Circle {
     }
 
     /// Intersection over union of the two circles' squares.
+    #[cfg(test)]
     pub fn iou(&self, other: &Circle) -> f64 {
         let span =
             |a: &Circle, b: &Circle, ca: f64, cb: f64| ((ca + a.r).min(cb + b.r) - (ca - a.r).max(cb - b.r)).max(0.0);
@@ -96,7 +98,7 @@ pub struct Sample {
 /// Sample points and how each grid cell averages them.
 ///
 /// A view of a frame samples the ball at the centres of the frame pixels under the crop and gives
-/// each cell the same area weights as the probe crop ([`super::extract_circle`]), so a rendered
+/// each cell the same area weights as the probe crop ([`super::extract`] of the square the circle is inscribed in), so a rendered
 /// probe is sampled exactly as a captured one (a sharp highlight falls on the same pixels). The
 /// view of a probe picture ([`BallView::orthographic`]) samples each cell `SUB × SUB` times.
 #[derive(Debug, Clone, PartialEq)]
@@ -112,11 +114,13 @@ pub struct BallView {
 impl BallView {
     /// The view of a ball whose outline is `circle`; with a focal length, the sphere is derived
     /// from the circle (see [`BallView::with_cone`] for the exact one).
+    #[cfg(test)]
     pub fn new(circle: &Circle, camera: &CameraModel) -> Self {
         Self::with_outline(circle, camera, circle, None)
     }
 
     /// The view of the sphere `cone` (fitted to the outline's edge rays), cropped by `circle`.
+    #[cfg(test)]
     pub fn with_cone(circle: &Circle, camera: &CameraModel, cone: &Cone) -> Self {
         Self::with_outline(circle, camera, circle, Some(cone))
     }

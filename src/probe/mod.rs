@@ -86,6 +86,7 @@ pub fn extract(frame: &LinearImage, bx: Rect) -> Result<Vec<f32>, ProbeError> {
 }
 
 /// Area-resamples the square around a sub-pixel circle (the ball's fitted outline) to the grid.
+#[cfg(test)]
 pub fn extract_circle(frame: &LinearImage, circle: &geometry::Circle) -> Result<Vec<f32>, ProbeError> {
     let bx = circle.bounding_box(frame.width, frame.height);
     if !circle.inside(frame.width, frame.height) {

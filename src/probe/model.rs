@@ -7,7 +7,7 @@
 //! `Ŝ_c = M_c L_c`,   `M_c = a_c D + b_c G(e, ior)`
 //!
 //! with `D` the Lambertian and `G` the Fresnel-weighted Phong lobe matrices (see
-//! [`super::calibrate`] for their entries). [`BallModel::fit`] solves grey lights `L_i ≥ 0`
+//! [`super::calibrate`] for their entries). The light fit solves grey lights `L_i ≥ 0`
 //! for given probes, all captures at once (`min Σ_c ‖S_ic − M_c L_i‖²`, FISTA on
 //! `Q = Σ_c M_cᵀ M_c`), then a gain `κ_ic` per channel and capture (the light's colour), so
 //! the model's own version of capture `i` is `Ŝ_ic = κ_ic M_c L_i`.
@@ -250,6 +250,7 @@ pub struct LightFit {
 impl LightFit {
     /// The model's version of capture `i`, channel `c`, on the model's cells:
     /// `κ_ic (a_c X_D + b_c X_G)_i`.
+    #[cfg(test)]
     pub fn probe(&self, model: &BallModel, i: usize, c: usize) -> Vec<f64> {
         let k = self.kappa[i][c];
         (0..self.xd.nrows())
@@ -299,6 +300,7 @@ impl BallModel {
     }
 
     /// `Ŝ_c = M_c L_c` for radiance on the model's set, per channel on [`Self::cells`].
+    #[cfg(test)]
     pub fn render(&self, radiance: &[[f32; 3]]) -> [Vec<f64>; 3] {
         assert_eq!(radiance.len(), self.set.len(), "radiance on the model's direction set");
         [0, 1, 2].map(|c| {
@@ -311,11 +313,12 @@ impl BallModel {
     }
 
     /// Grey lights and per-channel gains for the probe grids (64 × 64 × 3 each), from zero.
+    #[cfg(test)]
     pub fn fit(&self, grids: &[&[f32]], iterations: usize) -> LightFit {
         self.fit_data(&mut Data::new(grids, &self.cells, true), iterations)
     }
 
-    /// As [`Self::fit`], for probes already gathered on the model's cells. Clipped entries are
+    /// Grey lights and per-channel gains, from zero, for probes gathered on the model's cells. Clipped entries are
     /// lower bounds in the light fit ([`solve_grey_lights`]); `data` keeps them raised to the
     /// fitted model where it lies above them ([`Data::uncensor`]).
     pub(crate) fn fit_data(&self, data: &mut Data, iterations: usize) -> LightFit {

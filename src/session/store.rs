@@ -2,7 +2,7 @@
 //! `--sessions` root). A name is a session when its directory holds a manifest; nothing else
 //! under the root is listed, opened or deleted.
 
-use super::{Session, SessionError, MANIFEST};
+use super::{SessionError, MANIFEST};
 use std::path::{Path, PathBuf};
 
 /// Whether `dir` holds a session (its manifest).
@@ -54,13 +54,6 @@ impl Store {
             .collect();
         names.sort();
         Ok(names)
-    }
-
-    pub fn open(&self, name: &str) -> Result<Session, StoreError> {
-        if !self.exists(name) {
-            return Err(StoreError::NoSuchSession { name: name.to_owned(), root: self.root.clone() });
-        }
-        Ok(Session::open(&self.path(name))?)
     }
 
     /// The session last added to (its capture log, else its manifest, written last), if any.
@@ -116,10 +109,10 @@ fn civil_from_days(days: u64) -> (u64, u64, u64) {
 mod tests {
     use super::*;
     use crate::base::Rect;
-    use crate::session::Manifest;
+    use crate::session::{Manifest, Session};
 
     #[test]
-    fn the_store_lists_opens_and_deletes_only_sessions() {
+    fn the_store_lists_and_deletes_only_sessions() {
         let tmp = tempfile::tempdir().unwrap();
         let store = Store::new(tmp.path().join("sessions")).unwrap();
         assert_eq!(store.list().unwrap(), Vec::<String>::new());
@@ -132,8 +125,7 @@ mod tests {
         std::fs::write(store.path("notes.txt"), "x").unwrap();
         assert_eq!(store.list().unwrap(), vec!["a".to_string(), "b".to_string()]);
         assert!(store.exists("a") && !store.exists("stray") && !store.exists("missing"));
-        assert_eq!(store.open("a").unwrap().manifest.probe_box, Some(bx));
-        assert!(matches!(store.open("stray"), Err(StoreError::NoSuchSession { .. })));
+        assert_eq!(Session::open(&store.path("a")).unwrap().manifest.probe_box, Some(bx));
         assert!(matches!(store.delete("stray"), Err(StoreError::NoSuchSession { .. })));
         assert!(store.path("stray").exists(), "a directory that is no session is left alone");
         store.delete("a").unwrap();

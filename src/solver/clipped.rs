@@ -70,6 +70,7 @@ impl Restriction {
     }
 
     /// `λ'` into `out`: `λ` with the captures `excluded` (distinct, ascending or not) left out.
+    #[cfg(test)]
     pub fn restrict(&self, lambda: &[f64], excluded: &[u16], out: &mut [f64]) -> Result<(), RestrictError> {
         let n = self.n;
         assert_eq!(lambda.len(), n);

@@ -15,6 +15,7 @@ use crate::base::{PROBE_LEN, PROBE_RES};
 /// Full scale of the Q format.
 pub const Q_ONE: f64 = 65535.0;
 /// Largest round-trip error for values in `[0, 1]`.
+#[cfg(test)]
 pub const Q_ERROR_BOUND: f64 = 0.5 / Q_ONE;
 
 /// Encoding refused a value.
@@ -65,18 +66,13 @@ impl ProbeVector {
         Ok(Encoded { vector, clamped })
     }
 
-    pub fn from_raw(raw: &[u16]) -> Self {
-        assert_eq!(raw.len(), PROBE_LEN);
-        let mut vector = ProbeVector::zeros();
-        vector.values.copy_from_slice(raw);
-        vector
-    }
-
+    #[cfg(test)]
     pub fn raw(&self) -> &[u16] {
         &self.values[..]
     }
 
     /// Decoded value of element i.
+    #[cfg(test)]
     pub fn get(&self, i: usize) -> f64 {
         f64::from(self.values[i]) / Q_ONE
     }

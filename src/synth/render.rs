@@ -120,7 +120,8 @@ impl Prepared {
         })
     }
 
-    /// Whether pixel (x, y) sees direction k (for tests).
+    /// Whether pixel (x, y) sees direction k.
+    #[cfg(test)]
     pub fn sees(&self, x: u32, y: u32, k: usize) -> Option<bool> {
         self.pixels[(y * self.width + x) as usize].as_ref().map(|p| p.visible[k / 64] >> (k % 64) & 1 == 1)
     }

@@ -64,7 +64,6 @@ pub struct EvalReport {
     pub pixels: usize,
     /// Where the captures clipped, if the factors record it.
     pub clip: Option<crate::session::clip_map::ClipMeta>,
-    pub loo_eta: f64,
     pub loo: Vec<Score>,
     pub truth: Vec<LightScores>,
     /// The factors' rank, and the leave-one-out curve training chose it on (empty when the rank
@@ -186,7 +185,6 @@ pub fn evaluate_rows(session: &Session, trained: &Trained, eta: LooEta, rows: Ro
         n,
         pixels,
         clip: meta.clip,
-        loo_eta,
         loo,
         truth,
         rank: meta.k,
