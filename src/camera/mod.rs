@@ -13,7 +13,7 @@ pub mod decode;
 #[cfg(feature = "libcamera")]
 mod libcamera_backend;
 pub mod lock;
-/// The libcamera backend's (tested in every build).
+// The libcamera backend's, tested in every build.
 #[cfg_attr(not(feature = "libcamera"), allow(dead_code))]
 pub mod raw_format;
 pub mod replay;

@@ -5,7 +5,7 @@ use probelight::appliance::live::{self, Live};
 use probelight::appliance::Appliance;
 use probelight::session::store::Store;
 use probelight::session::Session;
-use probelight::web::server::{Running, Server};
+use probelight::web::service::{Running, Server};
 use probelight::web::{auth, Web};
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};

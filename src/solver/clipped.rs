@@ -110,7 +110,7 @@ impl Restriction {
     /// so `P_aᵀ I` predicts capture `s_a`'s value from the captures outside S (the restricted
     /// solve for that capture's own probe, whose MAP weights are `e_i − αM e_i`). With those
     /// predictions in place of the excluded values, `λ` relights exactly as `λ'` does:
-    /// `Σ_{j∉S} λ_j I_j + Σ_a λ_{s_a} (P_aᵀ I) = λ'ᵀ I` ([`Restriction::restrict`]).
+    /// `Σ_{j∉S} λ_j I_j + Σ_a λ_{s_a} (P_aᵀ I) = λ'ᵀ I` (the tests hold it to `λ'` computed directly).
     pub fn predictors(&self, excluded: &[u16], out: &mut [f64]) -> Result<(), RestrictError> {
         let n = self.n;
         let s: Vec<usize> = excluded.iter().map(|&i| usize::from(i)).collect();

@@ -2,30 +2,33 @@
 //! (one session, on a laptop) answer HTTP with plain HTML, CSS and JavaScript built into the
 //! binary, and a small JSON and image API under `/api/`.
 //!
-//! * [`http`]: bounded request parsing and responses; [`server`]: listeners and a fixed pool
-//!   of workers.
+//! * [`message`]: a request as the routes see it and their response; [`service`]: the
+//!   server (hyper on a current-thread runtime), its limits, and where each route runs.
 //! * [`routes`]: every path and parameter checked into a [`routes::Route`].
 //! * [`relight`]: a session's preview factors held in memory, relit per request.
 //! * [`auth`]: the token actions need; pages that only read need none.
+//!
+//! The page follows the box through `/api/events`, the status as server-sent events (one each
+//! time it changes), so a tab costs one idle connection instead of a request every 500 ms.
 //!
 //! Actions (start and stop a sweep, train, select, delete) are console commands carried out on
 //! the appliance's own loop ([`crate::appliance::live`]); the page never touches a session the
 //! appliance is writing except through read-only opens.
 
 pub mod auth;
-pub mod http;
 mod images;
 pub mod listen;
+pub mod message;
 pub mod relight;
 pub mod routes;
-pub mod server;
+pub mod service;
 
 use crate::appliance::live::{LiveError, LiveHandle};
 use crate::console::command::{Command, SweepCmd};
 use crate::console::{Code, Reply};
 use crate::session::store::Store;
 use crate::session::Session;
-use http::{Head, Request, Response};
+use message::{Head, Request, Response};
 use routes::{Action, Route};
 use std::sync::Mutex;
 use std::time::Duration;
@@ -74,20 +77,7 @@ impl Web {
     }
 
     fn status(&self) -> Response {
-        match &self.live {
-            Some(live) => {
-                let snap = live.snapshot();
-                let mut v = serde_json::to_value(&snap).unwrap_or_default();
-                v["mode"] = "serve".into();
-                v["actions"] = self.token.is_some().into();
-                Response::json(&v)
-            }
-            None => Response::json(&serde_json::json!({
-                "mode": "view",
-                "session": self.only,
-                "actions": false,
-            })),
-        }
+        Response::json(&status_value(self.live.as_ref(), self.token.is_some(), self.only.as_deref()))
     }
 
     fn coverage(&self) -> Response {
@@ -226,6 +216,20 @@ impl Web {
     }
 }
 
+/// What `/api/status` answers: the appliance's snapshot (`serve`) or the one session shown
+/// (`view`), and whether actions are open.
+fn status_value(live: Option<&LiveHandle>, actions: bool, only: Option<&str>) -> serde_json::Value {
+    match live {
+        Some(live) => {
+            let mut v = serde_json::to_value(live.snapshot()).unwrap_or_default();
+            v["mode"] = "serve".into();
+            v["actions"] = actions.into();
+            v
+        }
+        None => serde_json::json!({ "mode": "view", "session": only, "actions": false }),
+    }
+}
+
 /// A console reply as a response: `ok` is 200, a state conflict 409, a bad name 404.
 fn reply_response(reply: &Reply) -> Response {
     match reply {
@@ -242,9 +246,33 @@ fn reply_response(reply: &Reply) -> Response {
     }
 }
 
-impl server::Handler for Web {
+impl service::Handler for Web {
     fn max_body(&self, head: &Head) -> usize {
         routes::max_body(head)
+    }
+
+    fn work(&self, head: &Head) -> service::Work {
+        match routes::route(head) {
+            // A refusal, a file built in, the status: answered at once.
+            Err(_) | Ok(Route::Asset(_) | Route::Status | Route::Events) => service::Work::Inline,
+            Ok(Route::Relight { .. }) => service::Work::Exclusive,
+            Ok(_) => service::Work::Blocking,
+        }
+    }
+
+    fn events(&self, head: &Head) -> Option<service::EventSource> {
+        if !matches!(routes::route(head), Ok(Route::Events)) {
+            return None;
+        }
+        let (live, actions, only) = (self.live.clone(), self.token.is_some(), self.only.clone());
+        let mut last = String::new();
+        Some(Box::new(move || {
+            let now = status_value(live.as_ref(), actions, only.as_deref()).to_string();
+            (now != last).then(|| {
+                last.clone_from(&now);
+                now
+            })
+        }))
     }
 
     fn handle(&self, req: &Request) -> Response {
@@ -256,7 +284,7 @@ impl server::Handler for Web {
             Route::Asset("index.html") => Response::new(200, "text/html; charset=utf-8", INDEX.into()),
             Route::Asset("app.js") => Response::new(200, "text/javascript; charset=utf-8", APP_JS.into()),
             Route::Asset(_) => Response::new(200, "text/css; charset=utf-8", STYLE.into()),
-            Route::Status => self.status(),
+            Route::Status | Route::Events => self.status(),
             Route::Coverage => self.coverage(),
             Route::LastCapture => self.last_capture(),
             Route::Sessions => self.sessions(),

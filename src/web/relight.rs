@@ -3,8 +3,8 @@
 //! of the light costs a probe render, a MAP solve and one pass over the preview factors. A
 //! retrained session is noticed by its factor checksums and loaded again.
 
-use super::http::Response;
 use super::images;
+use super::message::Response;
 use super::routes::{Light, RelightSpec, Size};
 use crate::base::LinearImage;
 use crate::image_io::{self, ImageIoError};

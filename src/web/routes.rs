@@ -2,7 +2,7 @@
 //! console takes them (no path ever comes from a request), numbers finite and in range, formats
 //! from a fixed list. Pure: a request head in, a [`Route`] or a refusal out.
 
-use super::http::{refuse, Head, Method, Refusal};
+use super::message::{refuse, Head, Method, Refusal};
 use crate::console::command::valid_name;
 use crate::pipeline::relight::EtaChoice;
 
@@ -16,6 +16,8 @@ pub enum Route {
     /// A file of the page: `index.html`, `app.js`, `style.css`.
     Asset(&'static str),
     Status,
+    /// The status as server-sent events, one each time it changes.
+    Events,
     Coverage,
     /// The thumbnail of the current session's last capture.
     LastCapture,
@@ -190,6 +192,7 @@ pub fn route(head: &Head) -> Result<Route, Refusal> {
         ["app.js"] => Route::Asset("app.js"),
         ["style.css"] => Route::Asset("style.css"),
         ["api", "status"] => Route::Status,
+        ["api", "events"] => Route::Events,
         ["api", "coverage.png"] => Route::Coverage,
         ["api", "last.jpg"] => Route::LastCapture,
         ["api", "sessions"] => Route::Sessions,
@@ -232,11 +235,10 @@ pub fn max_body(head: &Head) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::web::http::HeadReader;
 
     fn head(line: &str) -> Head {
-        let raw = format!("{line} HTTP/1.1\r\n\r\n");
-        HeadReader::default().feed(raw.as_bytes()).unwrap().unwrap().0
+        let (method, target) = line.split_once(' ').unwrap();
+        Head::from_parts(method, target, []).unwrap()
     }
 
     fn status(line: &str) -> u16 {
@@ -250,6 +252,7 @@ mod tests {
     fn routes_take_what_the_page_sends() {
         assert_eq!(route(&head("GET /")).unwrap(), Route::Asset("index.html"));
         assert_eq!(route(&head("HEAD /api/status")).unwrap(), Route::Status);
+        assert_eq!(route(&head("GET /api/events")).unwrap(), Route::Events);
         assert_eq!(route(&head("POST /api/sessions/s1/delete")).unwrap(), Route::Action(Action::Delete("s1".into())));
         let r = route(&head(
             "GET /api/sessions/s1/relight?light=0,1,1&spread=10&colour=1,0.5,0.2&power=2&size=full&format=exr",

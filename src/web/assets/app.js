@@ -1,4 +1,4 @@
-// probelight's page: status polling, sessions, and relighting by dragging the light.
+// probelight's page: the status as it changes, sessions, and relighting by dragging the light.
 // Plain JavaScript, no libraries; everything it loads comes from the box.
 "use strict";
 
@@ -17,44 +17,47 @@ function showTab(name) {
 }
 
 // ---- status ----
-async function poll() {
-  try {
-    const r = await fetch("/api/status");
-    const s = await r.json();
-    state.mode = s.mode;
-    $("mode").textContent = s.mode === "view" ? "viewing " + (s.session || "") : "on the box";
-    $("actions").hidden = !s.actions;
-    if (s.mode === "serve" && s.version !== state.version) {
-      state.version = s.version;
-      $("state").textContent = s.state;
-      $("count").textContent = s.taken;
-      $("target").textContent = s.target;
-      $("stored").textContent = s.stored;
-      $("rejected").textContent = s.rejected;
-      $("session").textContent = s.session;
-      $("lit").textContent = Math.round(100 * s.lit_share) + " %";
-      $("indicator").className = "dot " + s.indicator;
-      $("indicator-text").textContent = s.indicator;
-      if (s.stored !== state.lastSeen) {
-        state.lastSeen = s.stored;
-        $("coverage").src = "/api/coverage.png?v=" + s.version;
-        if (s.stored > 0) $("last").src = "/api/last.jpg?v=" + s.version;
-      }
-      const list = $("events");
-      for (const [n, line] of s.events) {
-        if (n <= state.lastEvent) continue;
-        state.lastEvent = n;
-        const li = document.createElement("li");
-        li.value = n;
-        li.textContent = line;
-        list.appendChild(li);
-        list.scrollTop = list.scrollHeight;
-      }
+// The box sends its status as server-sent events, one each time it changes; the browser
+// reconnects by itself when the stream drops (the box restarting, the Wi-Fi gone a while).
+function showStatus(s) {
+  state.mode = s.mode;
+  $("mode").textContent = s.mode === "view" ? "viewing " + (s.session || "") : "on the box";
+  $("actions").hidden = !s.actions;
+  if (s.mode === "serve" && s.version !== state.version) {
+    state.version = s.version;
+    $("state").textContent = s.state;
+    $("count").textContent = s.taken;
+    $("target").textContent = s.target;
+    $("stored").textContent = s.stored;
+    $("rejected").textContent = s.rejected;
+    $("session").textContent = s.session;
+    $("lit").textContent = Math.round(100 * s.lit_share) + " %";
+    $("indicator").className = "dot " + s.indicator;
+    $("indicator-text").textContent = s.indicator;
+    if (s.stored !== state.lastSeen) {
+      state.lastSeen = s.stored;
+      $("coverage").src = "/api/coverage.png?v=" + s.version;
+      if (s.stored > 0) $("last").src = "/api/last.jpg?v=" + s.version;
     }
-  } catch (e) {
-    $("mode").textContent = "the box does not answer";
+    const list = $("events");
+    for (const [n, line] of s.events) {
+      if (n <= state.lastEvent) continue;
+      state.lastEvent = n;
+      const li = document.createElement("li");
+      li.value = n;
+      li.textContent = line;
+      list.appendChild(li);
+      list.scrollTop = list.scrollHeight;
+    }
   }
-  setTimeout(poll, 500);
+}
+
+function follow() {
+  const events = new EventSource("/api/events");
+  events.onmessage = (e) => showStatus(JSON.parse(e.data));
+  events.onerror = () => {
+    $("mode").textContent = "the box does not answer";
+  };
 }
 
 async function act(path) {
@@ -267,4 +270,4 @@ $("upload").addEventListener("change", () => {
 
 const start = new URLSearchParams(location.search).get("tab");
 if (start) showTab(start);
-poll();
+follow();
