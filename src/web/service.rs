@@ -332,13 +332,9 @@ fn event_stream(source: EventSource, stopping: Arc<AtomicBool>) -> hyper::Respon
     let mut tick = tokio::time::interval(EVENT_TICK);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let body = EventBody { source, tick, quiet: Duration::ZERO, stopping };
-    let mut r = hyper::Response::new(Either::Right(body));
-    let headers = r.headers_mut();
-    use hyper::header::{HeaderValue, CACHE_CONTROL, CONTENT_TYPE, X_CONTENT_TYPE_OPTIONS};
-    headers.insert(CONTENT_TYPE, HeaderValue::from_static("text/event-stream"));
-    headers.insert(CACHE_CONTROL, HeaderValue::from_static("no-store"));
-    headers.insert(X_CONTENT_TYPE_OPTIONS, HeaderValue::from_static("nosniff"));
-    r
+    // The headers every answer carries, from the one place that says them.
+    let (parts, _) = reply(Response::new(200, "text/event-stream", Vec::new())).into_parts();
+    hyper::Response::from_parts(parts, Either::Right(body))
 }
 
 /// A stream of server-sent events: `data: …` whenever the source has news, a comment when it
