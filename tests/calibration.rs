@@ -202,9 +202,14 @@ fn a_synthetic_sweep_calibrates_its_ball_and_relights_synthetic_lights() {
     for t in out.truth.iter().filter(|t| t.light.is_some()) {
         let spec = t.light.unwrap();
         let photo = relight::probe_grid(&session, &trained, &ProbeSource::Photo(cap.join(&t.frame))).unwrap();
+        // The calibrated model ball's render (whatever route `train` chose for typed lights).
+        let mut model = trained.clone();
+        if let Some(cal) = model.calibration.as_mut() {
+            cal.typed_route = None;
+        }
         let ours = relight::probe_grid(
             &session,
-            &trained,
+            &model,
             &ProbeSource::Light { direction: spec.direction, spread_deg: spec.spread_deg },
         )
         .unwrap();
@@ -234,6 +239,26 @@ fn a_synthetic_sweep_calibrates_its_ball_and_relights_synthetic_lights() {
     // `auto`, the discrepancy principle, never below leave-one-out's.
     let floor = trained.meta.rendered_eta().unwrap();
     assert_eq!(trained.meta.loo_eta, Some(floor));
+    // Off the model ball, the route's own η, under either choice.
+    let routed = trained.calibration.as_ref().and_then(|c| c.route_eta());
+    for eta in [EtaChoice::Gcv, EtaChoice::Session] {
+        let s = relight::solve_source(
+            &session,
+            &trained,
+            &source,
+            &grid,
+            &RelightOptions { eta, ..RelightOptions::default() },
+        )
+        .unwrap();
+        if let Some(v) = routed {
+            assert!(s.solutions.iter().all(|x| (x.eta_relative - v).abs() <= 1e-12 * v), "{}", s.eta_by);
+        }
+    }
+    // On the model ball:
+    let mut trained = trained.clone();
+    if let Some(cal) = trained.calibration.as_mut() {
+        cal.typed_route = None;
+    }
     let relight::Solved { solutions: auto, eta_by: which, sum, .. } = relight::solve_source(
         &session,
         &trained,
@@ -316,6 +341,14 @@ fn a_dome_of_known_lights_is_found_and_relit_by_direction() {
     for route in 0..3 {
         assert!(report.mean(route) > mean + 1.0, "{}\n{}", known_lights::ROUTES[route], report.table());
     }
+    // `--light` is the row of the route `train` chose for typed lights, which is named in it.
+    let own = match cal.route() {
+        probelight::pipeline::typed_route::TypedRoute::Model => 5,
+        probelight::pipeline::typed_route::TypedRoute::Learnt => 6,
+        probelight::pipeline::typed_route::TypedRoute::Captured => 7,
+    };
+    assert_eq!(report.psnr[1], report.psnr[own]);
+    assert!(report.table().contains(&format!("known direction ({})", cal.route().describe())));
     // A file that lists another capture set is refused with the capture it lacks.
     let other = tmp.path().join("other.lp");
     std::fs::write(&other, "1\nelsewhere.ppm 0 0 1\n").unwrap();

@@ -187,6 +187,7 @@ fn train_cmd(args: TrainArgs) -> CliResult {
     let calibration = CalibOptions { preset: ball, directions, ..CalibOptions::default() };
     let report = train::train(&s, &TrainOptions { rank, calibration, ..TrainOptions::default() })?;
     print_calibration(&report.calibration);
+    super::route::print_route(&report.calibration, report.route_seconds);
     let m = &report.meta;
     if m.rank_curve.is_empty() {
         println!("η = {:.2e} σ₁² by leave-one-out over the captures ({:.2} s)", report.loo_eta, report.eta_seconds);

@@ -5,6 +5,7 @@ mod bench;
 mod board;
 mod commands;
 mod relight;
+mod route;
 mod sweep;
 mod web;
 

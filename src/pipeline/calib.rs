@@ -3,6 +3,7 @@
 //! [`crate::probe::calibrate`]). `train` writes it first; `probelight calibrate` re-runs it.
 
 use super::typed_light;
+use super::typed_route::TypedRoute;
 use crate::probe;
 use crate::probe::calibrate::{self, CalibError, CalibOptions, Calibration};
 use crate::probe::geometry::{BallView, CameraModel, Circle, Cone};
@@ -47,6 +48,13 @@ pub struct SessionCalibration {
     /// The exposure of a typed light relative to the captures ([`typed_light::TypedLightCheck`]).
     #[serde(default)]
     pub typed_light_gain: Option<f64>,
+    /// The ball learnt from the captures ([`crate::probe::learnt`]), fitted by `train`.
+    #[serde(default)]
+    pub learnt: Option<crate::probe::learnt::LearntBall>,
+    /// The route typed lights take and its η, as `train`'s leave-one-out chose
+    /// ([`super::typed_route`]); `None`: the model ball.
+    #[serde(default)]
+    pub typed_route: Option<super::typed_route::RouteChoice>,
     pub seconds: f64,
 }
 
@@ -70,6 +78,22 @@ impl SessionCalibration {
             (Some(g), Some(d2)) if d2.sqrt() < EXPOSURE_MISFIT && g.is_finite() && g > 0.0 => g,
             _ => 1.0,
         }
+    }
+
+    /// The route a typed light takes ([`super::typed_route`]): the model ball unless `train`
+    /// chose another (and, for the learnt ball, fitted it).
+    pub fn route(&self) -> TypedRoute {
+        match &self.typed_route {
+            Some(c) if c.route == TypedRoute::Learnt && self.learnt.is_none() => TypedRoute::Model,
+            Some(c) => c.route,
+            None => TypedRoute::Model,
+        }
+    }
+
+    /// The η `train` chose for typed lights off the model ball; `None` on the model ball (which
+    /// keeps the session's rendered-probe η).
+    pub fn route_eta(&self) -> Option<f64> {
+        self.typed_route.as_ref().filter(|_| self.route() != TypedRoute::Model).map(|c| c.eta)
     }
 
     /// How the camera sees the ball.
@@ -103,7 +127,7 @@ pub fn load(session: &Session) -> Result<Option<SessionCalibration>, SessionErro
     })
 }
 
-fn save(session: &Session, cal: &SessionCalibration) -> Result<(), SessionError> {
+pub(crate) fn save(session: &Session, cal: &SessionCalibration) -> Result<(), SessionError> {
     let path = session.dir.join(FILE);
     let bytes = serde_json::to_vec_pretty(cal).expect("calibration serialises");
     atomic::write_bytes(&path, &bytes).map_err(|e| SessionError::io(&path, e))
@@ -157,6 +181,8 @@ pub fn calibrate_session(
         ball,
         typed_light_misfit: None,
         typed_light_gain: None,
+        learnt: None,
+        typed_route: None,
         seconds: 0.0,
     };
     let check = typed_light::check(session, &cal, &grids);
@@ -190,6 +216,8 @@ mod tests {
             ball: Calibration::for_tests(BallPreset::Gray, [0.5; 3], [0.0; 3], 1.0),
             typed_light_misfit: misfit,
             typed_light_gain: gain,
+            learnt: None,
+            typed_route: None,
             seconds: 0.0,
         }
     }
@@ -210,5 +238,20 @@ mod tests {
         json["ball"].as_object_mut().unwrap().remove("region");
         let old: SessionCalibration = serde_json::from_value(json).unwrap();
         assert_eq!((old.exposure(), old.ball.region.len()), (1.0, 0));
+        // A calibration from before the learnt ball takes the model ball.
+        assert_eq!((old.route(), old.route_eta()), (TypedRoute::Model, None));
+    }
+
+    #[test]
+    fn the_learnt_route_needs_its_ball_and_the_model_route_keeps_the_sessions_eta() {
+        use crate::pipeline::typed_route::RouteChoice;
+        let choose = |route| Some(RouteChoice { route, eta: 3e-2, held_out: 12, scores: Vec::new() });
+        let mut cal = with(None, None);
+        cal.typed_route = choose(TypedRoute::Learnt);
+        assert_eq!((cal.route(), cal.route_eta()), (TypedRoute::Model, None), "no learnt ball was stored");
+        cal.typed_route = choose(TypedRoute::Captured);
+        assert_eq!((cal.route(), cal.route_eta()), (TypedRoute::Captured, Some(3e-2)));
+        cal.typed_route = choose(TypedRoute::Model);
+        assert_eq!(cal.route_eta(), None);
     }
 }

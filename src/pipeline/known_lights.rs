@@ -22,6 +22,7 @@ use crate::base::Vec3;
 use crate::pipeline::calib::SessionCalibration;
 use crate::pipeline::relight::{self, Trained};
 use crate::pipeline::train::{train_priors, TrainError};
+use crate::pipeline::typed_route::{self, TypedRoute};
 use crate::probe::calibrate::{self, CalibOptions, RENDER_DIRECTIONS};
 use crate::probe::directions::DirectionSet;
 use crate::probe::geometry::BallView;
@@ -122,13 +123,27 @@ fn solve6(mut m: [[f64; 6]; 6], mut b: [f64; 6]) -> Option<[f64; 6]> {
 }
 
 /// The routes compared, in table order.
-pub const ROUTES: [&str; 5] =
-    ["probe photo", "--light at the known direction", "PTM", "nearest light", "mean of the others"];
+pub const ROUTES: [&str; 8] = [
+    "probe photo",
+    "--light at the known direction",
+    "PTM",
+    "nearest light",
+    "mean of the others",
+    "--light on the model ball",
+    "--light on the learnt ball",
+    "--light from the captured probes",
+];
+
+/// The rows of [`ROUTES`] for each typed-light route, in [`TypedRoute`] order.
+const ROUTE_ROWS: [(TypedRoute, usize); 3] =
+    [(TypedRoute::Model, 5), (TypedRoute::Learnt, 6), (TypedRoute::Captured, 7)];
 
 /// PSNR (dB, peak 1) per route and held-out capture.
 #[derive(Debug, Clone)]
 pub struct KnownLightsReport {
     pub n: usize,
+    /// The route `--light` takes in this session (row 1 is its row).
+    pub route: TypedRoute,
     /// `psnr[route][capture]`.
     pub psnr: Vec<Vec<f64>>,
 }
@@ -146,6 +161,7 @@ impl KnownLightsReport {
         );
         for (r, name) in ROUTES.iter().enumerate() {
             let worst = self.psnr[r].iter().cloned().fold(f64::INFINITY, f64::min);
+            let name = if r == 1 { format!("{name} ({})", self.route.describe()) } else { (*name).to_owned() };
             s.push_str(&format!("| {name} | {:.2} | {:.2} |\n", self.mean(r), worst));
         }
         s
@@ -197,7 +213,7 @@ pub fn evaluate(
         psnr[0].push(score(&lambdas(&photo)));
         let held = HeldOut { index: j, direction: dirs[j], grids: &rest_grids };
         let light = route.solutions(&held, &priors)?;
-        psnr[1].push(score(&lambdas(&light)));
+        psnr[5].push(score(&lambdas(&light)));
         // PTM, the nearest light and the mean.
         let rest_dirs: Vec<Vec3> = rest.iter().map(|&i| dirs[i]).collect();
         let ptm = ptm_weights(&rest_dirs, dirs[j]).unwrap_or_else(|| vec![1.0 / rest.len() as f64; rest.len()]);
@@ -208,14 +224,33 @@ pub fn evaluate(
         let one_hot: Vec<f64> = (0..rest.len()).map(|i| if i == near { 1.0 } else { 0.0 }).collect();
         psnr[3].push(score(&vec![one_hot; CHANNELS]));
         psnr[4].push(score(&vec![vec![1.0 / rest.len() as f64; rest.len()]; CHANNELS]));
+        let refs: Vec<&[f32]> = rest_grids.iter().map(Vec::as_slice).collect();
+        let learnt = typed_route::fit_learnt(session, cal, &refs, &rest_dirs, false).map(|(b, _)| b);
+        let probes = [
+            learnt.as_ref().map(|b| b.render(&route.set, &route.set.disc_light(dirs[j], 0.0, [1.0; 3], 1.0))),
+            typed_route::captured_weights(&rest_dirs, dirs[j]).map(|w| typed_route::combine(&refs, &w)),
+        ];
+        for ((r, row), grid) in ROUTE_ROWS[1..].iter().zip(probes) {
+            let Some(grid) = grid else {
+                psnr[*row].push(f64::NAN);
+                continue;
+            };
+            let eta = route_eta(cal, *r);
+            let keep = typed_route::rows(session, cal, *r, learnt.as_ref());
+            let sols = relight::solve_on_ball(&priors, &trained.mask, &keep, &grid, Some(eta), 0.0, eta)?;
+            psnr[*row].push(score(&lambdas(&sols)));
+        }
+        let own = ROUTE_ROWS.iter().find(|(r, _)| *r == cal.route()).map_or(5, |(_, row)| *row);
+        let v = psnr[own][j];
+        psnr[1].push(v);
     }
-    Ok(KnownLightsReport { n, psnr })
+    Ok(KnownLightsReport { n, route: cal.route(), psnr })
 }
 
 /// PSNR of capture `j` predicted as `Σ_x λ_x I_{rest_x}` (λ per channel, after one best gain),
 /// in closed form from the uncentred Gram `raw` (n × n per channel, row-major) over `values`
 /// samples: `‖I_j‖² − (λᵀb)²/(λᵀRλ)` with `R` the rest's Gram and `b` their products with `I_j`.
-fn held_out_psnr(raw: &[Vec<f64>], rest: &[usize], j: usize, values: f64, lambdas: &[Vec<f64>]) -> f64 {
+pub(crate) fn held_out_psnr(raw: &[Vec<f64>], rest: &[usize], j: usize, values: f64, lambdas: &[Vec<f64>]) -> f64 {
     let n = rest.len() + 1;
     let (mut a, mut b, mut c) = (0.0, 0.0, 0.0);
     for (ch, lam) in lambdas.iter().enumerate() {
@@ -230,6 +265,16 @@ fn held_out_psnr(raw: &[Vec<f64>], rest: &[usize], j: usize, values: f64, lambda
     }
     let err = if a > 0.0 { c - b * b / a } else { c };
     crate::pipeline::eval::psnr_of(err.max(0.0) / values)
+}
+
+/// The η a route's probes are solved at: the one `train` chose for the session's route, else
+/// that route's best in `train`'s comparison, else `1e-2`.
+fn route_eta(cal: &SessionCalibration, route: TypedRoute) -> f64 {
+    match &cal.typed_route {
+        Some(c) if c.route == route => c.eta,
+        Some(c) => c.best_of(route).map_or(1e-2, |s| s.eta),
+        None => 1e-2,
+    }
 }
 
 /// The probe photo's MAP solutions on the rest's priors, its clipped values lower bounds as
@@ -289,7 +334,13 @@ impl LightRoute<'_> {
         let ball =
             calibrate::calibrate(held.grids, &self.view, &CalibOptions { preset: cal.ball.preset, ..*self.opts })
                 .map_err(|source| KnownLightsError::Calibrate { held: held.index, source })?;
-        let mut fold = SessionCalibration { ball, typed_light_misfit: None, typed_light_gain: None, ..cal.clone() };
+        let mut fold = SessionCalibration {
+            ball,
+            typed_light_misfit: None,
+            typed_light_gain: None,
+            typed_route: None,
+            ..cal.clone()
+        };
         let check = crate::pipeline::typed_light::check(session, &fold, held.grids);
         fold.typed_light_misfit = check.map(|c| c.misfit);
         fold.typed_light_gain = check.map(|c| c.gain);

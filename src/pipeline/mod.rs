@@ -23,3 +23,4 @@ pub mod relight;
 pub mod rti;
 pub mod train;
 pub mod typed_light;
+pub mod typed_route;

@@ -18,6 +18,7 @@ mod calibration;
 pub mod directions;
 pub mod envmap;
 pub mod geometry;
+pub mod learnt;
 pub mod light_estimate;
 pub mod locate;
 pub mod model;

@@ -169,7 +169,7 @@ impl Light<'_> {
         let at = |eta: Option<f64>| -> Result<f64, EvalError> {
             let Some((src, g)) = synthetic else { return Ok(f64::NAN) };
             let power = 1.0 - relight::light_cut(trained, src);
-            let sols = trained.solve_synthetic(session, g, eta, rendered_eta, power)?;
+            let sols = trained.solve_synthetic(session, src, g, eta, rendered_eta, power)?;
             Ok(self.closed_form(&sols.iter().zip(&trained.priors).map(|(s, p)| s.lambda(p)).collect::<Vec<_>>()))
         };
         let mut rows = vec![

@@ -22,8 +22,9 @@ pub use crate::pipeline::clip_eta::ClipEta;
 pub use crate::pipeline::relight::clip_relight::{ClipMode, ClipRelight, ClipStats};
 pub use crate::pipeline::relight::options::RelightOptions;
 pub use crate::pipeline::relight::solve::{solve_source, EtaChoice, Solved};
-use crate::pipeline::relight::synthetic::typed_light;
-pub use crate::pipeline::relight::synthetic::{envmap_grid, light_cut, solve_at_power, solve_on_ball, synthetic_grid};
+pub use crate::pipeline::relight::synthetic::{
+    envmap_grid, light_cut, solve_at_power, solve_on_ball, source_route, synthetic_grid,
+};
 pub use crate::pipeline::relight::trained::{Censored, Trained};
 pub use crate::pipeline::relight::warnings::{
     clipped_cells, clipped_warning, probe_warning, span_warning, CLIPPED_PROBE_WARNING, LIGHT_CUT_WARNING,
@@ -215,9 +216,7 @@ pub fn probe_grid(session: &Session, trained: &Trained, source: &ProbeSource) ->
             probe::extract_whole(&img).map_err(|source| RelightError::Probe { path: path.clone(), source })
         }
         ProbeSource::Light { direction, spread_deg } => {
-            let cal = calibrated()?;
-            let (set, radiance, _) = typed_light(cal, *direction, *spread_deg)?;
-            Ok(synthetic_grid(session, cal, &set, &radiance, false))
+            synthetic::typed_light_grid(session, trained, *direction, *spread_deg)
         }
         ProbeSource::Envmap { path, yaw } => {
             let map = image_io::load(path, crate::base::transfer::Transfer::Linear)?;

@@ -3,6 +3,7 @@
 use crate::pipeline::relight::options::RelightOptions;
 use crate::pipeline::relight::sum_rule::{self, SumChoice};
 use crate::pipeline::relight::{Censored, ProbeSource, RelightError, Trained};
+use crate::pipeline::typed_route::TypedRoute;
 use crate::session::{Session, SessionError};
 use crate::solver::map::{MapOptions, SumRule};
 use crate::solver::{Eta, MapSolution};
@@ -89,14 +90,18 @@ pub fn solve_source(
         let floor = meta.rendered_eta().ok_or_else(untrained)?;
         let cut = crate::pipeline::relight::light_cut(trained, source);
         let power = 1.0 - cut;
-        let (solutions, eta_by) = match choice {
-            EtaChoice::Given(v) => (trained.solve_synthetic(session, grid, Some(v), floor, power)?, "given"),
-            EtaChoice::Session => (
-                trained.solve_synthetic(session, grid, Some(floor), floor, power)?,
-                "the session's leave-one-out η (rendered probes keep it)",
-            ),
-            EtaChoice::Gcv => (
-                trained.solve_synthetic(session, grid, None, floor, power)?,
+        let route = crate::pipeline::relight::source_route(trained, source);
+        let route_eta =
+            trained.calibration.as_ref().and_then(|c| c.route_eta()).filter(|_| route != Some(TypedRoute::Model));
+        let solve = |eta| trained.solve_synthetic(session, source, grid, eta, floor, power);
+        let (solutions, eta_by) = match (choice, route_eta) {
+            (EtaChoice::Given(v), _) => (solve(Some(v))?, "given"),
+            (_, Some(v)) => (solve(Some(v))?, "the η train chose for typed lights on this route (leave-one-out)"),
+            (EtaChoice::Session, None) => {
+                (solve(Some(floor))?, "the session's leave-one-out η (rendered probes keep it)")
+            }
+            (EtaChoice::Gcv, None) => (
+                solve(None)?,
                 "the discrepancy principle at a typed light's misfit, at least the session's leave-one-out η",
             ),
         };

@@ -5,6 +5,7 @@
 use crate::base::LinearImage;
 use crate::pipeline::calib::SessionCalibration;
 use crate::pipeline::relight::{ProbeSource, RelightError, Trained};
+use crate::pipeline::typed_route::{self, TypedRoute};
 use crate::probe::calibrate::RENDER_DIRECTIONS;
 use crate::probe::{self, ball, directions::DirectionSet, envmap};
 use crate::session::Session;
@@ -76,7 +77,10 @@ pub fn synthetic_grid(
     let (covered, kept) = if weigh { cal.ball.covered(set, radiance) } else { (radiance.to_vec(), 1.0) };
     let gain = (1.0 / kept.max(MIN_KEPT)) as f32;
     let covered: Vec<[f32; 3]> = covered.iter().map(|r| r.map(|x| x * gain)).collect();
-    let mut grid = ball::render_view(&cal.ball.material(), &cal.view(session), set, &covered);
+    let mut grid = match (cal.route(), &cal.learnt) {
+        (TypedRoute::Learnt, Some(learnt)) => learnt.render(set, &covered),
+        _ => ball::render_view(&cal.ball.material(), &cal.view(session), set, &covered),
+    };
     // The camera clips at white, and so did every captured probe: a rendered highlight above it
     // would lie far outside their span.
     grid.iter_mut().for_each(|x| *x = x.min(1.0));
@@ -107,10 +111,64 @@ pub(super) fn typed_light(
         return Err(RelightError::BadLight);
     }
     let set = DirectionSet::fibonacci(RENDER_DIRECTIONS);
-    let radiance =
-        set.disc_light(crate::base::Vec3::from(direction), spread_deg.to_radians(), [1.0; 3], cal.exposure());
+    // The learnt ball is fitted at the captures' median power; the model ball at its exposure.
+    let power = if cal.route() == TypedRoute::Learnt { 1.0 } else { cal.exposure() };
+    let radiance = set.disc_light(crate::base::Vec3::from(direction), spread_deg.to_radians(), [1.0; 3], power);
     let (reached, kept) = cal.ball.reached(&set, &radiance);
     Ok((set, reached, kept))
+}
+
+/// The route a source's probe takes ([`crate::pipeline::typed_route`]): a typed light the
+/// session's, except that a light cut where no captured light reached takes the model ball
+/// (interpolating the captured probes there would extrapolate them); a map the learnt ball
+/// when typed lights take it, else the model ball; `None` for photos and pictures.
+pub fn source_route(trained: &Trained, source: &ProbeSource) -> Option<TypedRoute> {
+    let cal = trained.calibration.as_ref()?;
+    match source {
+        ProbeSource::Light { .. } => Some(match cal.route() {
+            TypedRoute::Captured if light_cut(trained, source) > 1e-3 => TypedRoute::Model,
+            route => route,
+        }),
+        ProbeSource::Envmap { .. } | ProbeSource::BuiltinEnvmap { .. } => {
+            Some(if cal.route() == TypedRoute::Learnt { TypedRoute::Learnt } else { TypedRoute::Model })
+        }
+        _ => None,
+    }
+}
+
+/// The probe of a typed light along its route ([`source_route`]): the learnt or the model
+/// ball rendered, or the captured probes interpolated at its direction (its spread ignored).
+pub fn typed_light_grid(
+    session: &Session,
+    trained: &Trained,
+    direction: [f64; 3],
+    spread_deg: f64,
+) -> Result<Vec<f32>, RelightError> {
+    let cal = trained.calibration.as_ref().ok_or_else(|| RelightError::NotCalibrated { path: session.dir.clone() })?;
+    let (set, radiance, _) = typed_light(cal, direction, spread_deg)?;
+    let source = ProbeSource::Light { direction, spread_deg };
+    if source_route(trained, &source) == Some(TypedRoute::Captured) {
+        let dirs: Vec<crate::base::Vec3> = match &cal.learnt {
+            Some(b) if b.lights.len() == cal.ball.lights.len() => b.lights.clone(),
+            _ => cal.ball.lights.iter().map(|l| l.direction).collect(),
+        };
+        let at = crate::base::Vec3::from(direction).normalize();
+        if let Some(w) = typed_route::captured_weights(&dirs, at) {
+            let grids = (0..session.captures.len()).map(|i| session.probe(i)).collect::<Result<Vec<_>, _>>()?;
+            let refs: Vec<&[f32]> = grids.iter().map(Vec::as_slice).collect();
+            // Radiance is not negative (PTM's weights may be), and the probe is its mask.
+            let mut grid = typed_route::combine(&refs, &w);
+            let mask: std::collections::HashSet<usize> = probe::mask_indices().into_iter().collect();
+            for (cell, px) in grid.chunks_exact_mut(3).enumerate() {
+                let keep = mask.contains(&cell);
+                px.iter_mut().for_each(|x| *x = if keep { x.max(0.0) } else { 0.0 });
+            }
+            return Ok(grid);
+        }
+    }
+    let model_only = SessionCalibration { typed_route: None, ..cal.clone() };
+    let cal = if source_route(trained, &source) == Some(TypedRoute::Learnt) { cal } else { &model_only };
+    Ok(synthetic_grid(session, cal, &set, &radiance, false))
 }
 
 /// The share of a typed light's power left out because no captured light reached the ball

@@ -5,8 +5,9 @@
 
 use super::predictors::EstimateCache;
 use crate::pipeline::calib::{self, SessionCalibration};
-use crate::pipeline::relight::synthetic::{solve_at_power, solve_on_ball};
-use crate::pipeline::relight::RelightError;
+use crate::pipeline::relight::synthetic::{solve_at_power, solve_on_ball, source_route};
+use crate::pipeline::relight::{ProbeSource, RelightError};
+use crate::pipeline::typed_route;
 use crate::probe;
 use crate::session::factors::{self, FactorMeta};
 use crate::session::{Session, SessionError};
@@ -53,15 +54,22 @@ impl Trained {
     /// closer than that, and never with a smaller η than leave-one-out's (`floor`, [`FactorMeta::rendered_eta`]).
     ///
     /// `power` is the probe's light power relative to the captures' ([`solve_at_power`]).
+    ///
+    /// A probe off the model ball ([`crate::pipeline::typed_route`]) is fitted on the rows of
+    /// its route: the learnt ball's cells, or every cell for interpolated captured probes.
     pub fn solve_synthetic(
         &self,
         session: &Session,
+        source: &ProbeSource,
         grid: &[f32],
         eta_relative: Option<f64>,
         floor: f64,
         power: f64,
     ) -> Result<Vec<MapSolution>, RelightError> {
-        let keep = self.ball_rows(session);
+        let keep = match (&self.calibration, source_route(self, source)) {
+            (Some(cal), Some(route)) => typed_route::rows(session, cal, route, cal.learnt.as_ref()),
+            _ => self.ball_rows(session),
+        };
         let delta2 = self.calibration.as_ref().map(SessionCalibration::probe_misfit);
         solve_at_power(grid, power, |unit| match delta2 {
             Some(d2) => solve_on_ball(&self.priors, &self.mask, &keep, unit, eta_relative, d2, floor),

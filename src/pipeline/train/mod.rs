@@ -92,6 +92,8 @@ pub enum TrainError {
     TooManyCaptures { got: usize },
     #[error(transparent)]
     FoldEta(#[from] FoldEtaError),
+    #[error("choosing the route of typed lights: {0}")]
+    Route(Box<crate::pipeline::relight::RelightError>),
 }
 
 /// What chose the session's η.
@@ -128,6 +130,8 @@ pub struct TrainReport {
     pub rank_cap: usize,
     /// Seconds the clip-aware pass's η took to choose ([`clip_eta::choose`]; in `factor_seconds`).
     pub clip_eta_seconds: f64,
+    /// Seconds the learnt ball and the typed lights' route took ([`crate::pipeline::typed_route`]).
+    pub route_seconds: f64,
 }
 
 /// Learns the prior for the three channels from the probe grids (in parallel, one thread each).
@@ -163,7 +167,7 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
     if n > usize::from(u16::MAX) {
         return Err(TrainError::TooManyCaptures { got: n });
     }
-    let (calibration, grids) = calib::calibrate_session(session, &opts.calibration)?;
+    let (mut calibration, grids) = calib::calibrate_session(session, &opts.calibration)?;
     let t0 = Instant::now();
     let region = session.manifest.region();
     let cap = match opts.rank {
@@ -177,8 +181,13 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
     let prior_seconds = t0.elapsed().as_secs_f64();
 
     let t2 = Instant::now();
-    let (priors, rank_curve, loo_eta) = rank_and_eta(session, priors, opts)?;
+    let (priors, rank_curve, loo_eta, raw) = rank_and_eta(session, priors, opts)?;
     let eta_seconds = t2.elapsed().as_secs_f64();
+    let t5 = Instant::now();
+    let rank = priors.iter().map(ChannelPrior::rank).max().unwrap_or(1);
+    choose_typed_route(session, &mut calibration, &raw, rank, loo_eta, opts.eta_pixels)?;
+    drop(raw);
+    let route_seconds = t5.elapsed().as_secs_f64();
 
     let t1 = Instant::now();
     let basis = FactorBasis::new(&priors);
@@ -230,27 +239,63 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
         fold_seconds,
         rank_cap: cap,
         clip_eta_seconds,
+        route_seconds,
     })
 }
 
+/// The learnt ball and the route of typed lights ([`crate::pipeline::typed_route`]), written into
+/// `calibration.json`.
+fn choose_typed_route(
+    session: &Session,
+    cal: &mut SessionCalibration,
+    raw: &[Vec<f64>],
+    rank: usize,
+    model_eta: f64,
+    eta_pixels: usize,
+) -> Result<(), TrainError> {
+    use crate::pipeline::typed_route;
+    let grids = (0..session.captures.len()).map(|i| session.probe(i)).collect::<Result<Vec<_>, _>>()?;
+    let refs: Vec<&[f32]> = grids.iter().map(Vec::as_slice).collect();
+    let dirs: Vec<crate::base::Vec3> = cal.ball.lights.iter().map(|l| l.direction).collect();
+    // Fitted at the estimated lights first; where it describes the ball better than the model
+    // (a matte ball), again with the lights refined on it, which it keeps.
+    let model_misfit = cal.probe_misfit();
+    cal.learnt = match typed_route::fit_learnt(session, cal, &refs, &dirs, false) {
+        Some((ball, _)) if ball.misfit < model_misfit => {
+            typed_route::fit_learnt(session, cal, &refs, &dirs, true).map(|(mut ball, lights)| {
+                ball.lights = lights;
+                ball
+            })
+        }
+        other => other.map(|(ball, _)| ball),
+    };
+    let region = session.manifest.region();
+    let (rows, cols) =
+        crate::pipeline::frames::lattice(region, crate::pipeline::frames::stride_for(region, eta_pixels));
+    let values = (rows.len() * cols.len() * CHANNELS) as f64;
+    let inputs = typed_route::Inputs { session, cal, grids: &grids, raw, values, rank, model_eta };
+    cal.typed_route = typed_route::choose(&inputs)?;
+    calib::save(session, cal)?;
+    Ok(())
+}
+
+/// The priors cut to the chosen rank, the rank curve, leave-one-out's η and the strided Gram.
+type RankAndEta = (Vec<ChannelPrior>, Vec<loo::RankPoint>, f64, Vec<Vec<f64>>);
+
 /// Rank and η by leave-one-out, from the target Gram over a strided subset of the pixels,
 /// before the factor pass (which writes `B` at the chosen rank): the priors cut to the rank,
-/// the curve it was chosen on (empty when the rank was given) and the η.
-fn rank_and_eta(
-    session: &Session,
-    priors: Vec<ChannelPrior>,
-    opts: &TrainOptions,
-) -> Result<(Vec<ChannelPrior>, Vec<loo::RankPoint>, f64), TrainError> {
+/// the curve it was chosen on (empty when the rank was given), the η and the Gram.
+fn rank_and_eta(session: &Session, priors: Vec<ChannelPrior>, opts: &TrainOptions) -> Result<RankAndEta, TrainError> {
     let raw = crate::pipeline::grams::strided_gram(session, session.captures.len(), opts.eta_pixels)?;
     Ok(match opts.rank {
         Rank::Fixed(_) => {
             let eta = loo::session_eta(&priors, &raw);
-            (priors, Vec::new(), eta)
+            (priors, Vec::new(), eta, raw)
         }
         Rank::Auto => {
             let top = priors.iter().map(ChannelPrior::rank).max().unwrap_or(1);
             let (curve, chosen) = loo::choose_rank_eta(&priors, &raw, &loo::rank_grid(top));
-            (priors.iter().map(|p| p.truncated(chosen.rank)).collect(), curve, chosen.eta)
+            (priors.iter().map(|p| p.truncated(chosen.rank)).collect(), curve, chosen.eta, raw)
         }
     })
 }
