@@ -207,6 +207,8 @@ pub fn choose(inp: &Inputs) -> Result<Option<RouteChoice>, TrainError> {
         let learnt = ball.map(|b| b.render(&set, &set.disc_light(at, 0.0, [1.0; 3], 1.0)));
         let seen = fitted.as_ref().filter(|_| sees.is_some()).map_or(&rest_dirs, |(_, d)| d);
         let captured = captured_weights(seen, at).map(|w| combine(&refs, &w));
+        let route_rows = [TypedRoute::Model, TypedRoute::Learnt, TypedRoute::Captured]
+            .map(|r| (r, rows(inp.session, inp.cal, r, ball)));
         for (slot, &(route, eta)) in candidates.iter().enumerate() {
             let grid = match route {
                 TypedRoute::Model => Some(&model),
@@ -217,10 +219,10 @@ pub fn choose(inp: &Inputs) -> Result<Option<RouteChoice>, TrainError> {
                 sums[slot] = f64::NEG_INFINITY;
                 continue;
             };
-            let keep = rows(inp.session, inp.cal, route, ball);
+            let keep = route_rows.iter().find(|(r, _)| *r == route).map_or(&[][..], |(_, k)| k.as_slice());
             let power = if route == TypedRoute::Model { kept } else { 1.0 };
             let sols = relight::solve_at_power(grid, power, |unit| {
-                relight::solve_on_ball(&priors, &mask, &keep, unit, Some(eta), 0.0, eta)
+                relight::solve_on_ball(&priors, &mask, keep, unit, Some(eta), 0.0, eta)
             })
             .map_err(|e: RelightError| TrainError::Route(Box::new(e)))?;
             let lambdas: Vec<Vec<f64>> = sols.iter().zip(&priors).map(|(s, p)| s.lambda(p)).collect();

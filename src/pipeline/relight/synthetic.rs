@@ -166,8 +166,6 @@ pub fn typed_light_grid(
             return Ok(grid);
         }
     }
-    let model_only = SessionCalibration { typed_route: None, ..cal.clone() };
-    let cal = if source_route(trained, &source) == Some(TypedRoute::Learnt) { cal } else { &model_only };
     Ok(synthetic_grid(session, cal, &set, &radiance, false))
 }
 
