@@ -8,8 +8,11 @@
 //! and only the picked columns reach the pass). Within a band the captures come in order
 //! `0..n`, each as `pixels × 3` values (row-major over the band's rows, then its columns) with
 //! one clip byte per pixel (bit c: the sensor clipped channel c, [`crate::session::frame`]).
+//! The captures of a band are decoded first, on two threads (decoding is most of a pass's
+//! time), so a pass holds every capture's band once more as decoded values.
 
-use crate::base::Rect;
+use crate::base::{bands, Rect};
+use crate::session::frame::{FrameError, FrameReader};
 use crate::session::{Session, SessionError};
 use crate::solver::factors::CHANNELS;
 
@@ -51,67 +54,102 @@ pub fn lattice(region: Rect, stride: u32) -> (Vec<u32>, Vec<usize>) {
     ((0..region.h).step_by(s as usize).collect(), (0..region.w as usize).step_by(s as usize).collect())
 }
 
-/// Runs `pass` over the first `n` captures of `session`, over its relit region.
+/// Runs `pass` over the first `n` captures of `session`, over its relit region. Each band's
+/// captures are decoded on two threads (the readers split in halves), then
+/// handed to the pass in order.
 pub fn run<P: Pass>(session: &Session, n: usize, bands: Bands, pass: &mut P) -> Result<(), P::Error> {
     let region = session.manifest.region();
     let mut readers = (0..n).map(|i| session.frame_reader(i)).collect::<Result<Vec<_>, _>>()?;
     let w = region.w as usize;
     let read_err = |e| P::Error::from(SessionError::from(e));
+    let (mut rgb, mut bits) = (Vec::new(), Vec::new());
+    let feed = |pass: &mut P, p: usize, rgb: &[f32], bits: &[u8]| -> Result<(), P::Error> {
+        for i in 0..n {
+            pass.capture(i, &rgb[i * p * CHANNELS..(i + 1) * p * CHANNELS], &bits[i * p..(i + 1) * p])?;
+        }
+        pass.end()
+    };
     match bands {
         Bands::Contiguous { rows: band_rows } => {
             let band_rows = band_rows.clamp(1, region.h.max(1));
-            let mut rgb = vec![0.0f32; band_rows as usize * w * CHANNELS];
-            let mut bits = vec![0u8; band_rows as usize * w];
             let mut y = 0;
             while y < region.h {
                 let rows = band_rows.min(region.h - y);
                 let p = rows as usize * w;
                 pass.begin(y, p)?;
-                for (i, r) in readers.iter_mut().enumerate() {
-                    let (band, flags) = (&mut rgb[..p * CHANNELS], &mut bits[..p]);
-                    r.read_rows_clipped(region.y + y, region.y + y + rows, region.x, region.w, band, flags)
-                        .map_err(read_err)?;
-                    pass.capture(i, band, flags)?;
-                }
-                pass.end()?;
+                let (y0, y1) = (region.y + y, region.y + y + rows);
+                decode_band(&mut readers, p, &mut rgb, &mut bits, |r, band, flags, _| {
+                    r.read_rows_clipped(y0, y1, region.x, region.w, band, flags)
+                })
+                .map_err(read_err)?;
+                feed(pass, p, &rgb, &bits)?;
                 y += rows;
             }
         }
         Bands::Lattice { stride, rows: per_band } => {
             let (rows, cols) = lattice(region, stride);
-            let mut row = vec![0.0f32; w * CHANNELS];
-            let mut row_bits = vec![0u8; w];
-            let per_band = per_band.max(1);
-            let mut rgb = vec![0.0f32; per_band * cols.len() * CHANNELS];
-            let mut bits = vec![0u8; per_band * cols.len()];
-            for band in rows.chunks(per_band) {
+            for band in rows.chunks(per_band.max(1)) {
                 let p = band.len() * cols.len();
                 pass.begin(band[0], p)?;
-                for (i, r) in readers.iter_mut().enumerate() {
+                decode_band(&mut readers, p, &mut rgb, &mut bits, |r, out, flags, (row, row_bits)| {
+                    row.resize(w * CHANNELS, 0.0);
+                    row_bits.resize(w, 0);
                     for (a, &ry) in band.iter().enumerate() {
-                        r.read_rows_clipped(
-                            region.y + ry,
-                            region.y + ry + 1,
-                            region.x,
-                            region.w,
-                            &mut row,
-                            &mut row_bits,
-                        )
-                        .map_err(read_err)?;
+                        let (y0, y1) = (region.y + ry, region.y + ry + 1);
+                        r.read_rows_clipped(y0, y1, region.x, region.w, row, row_bits)?;
                         for (b, &cx) in cols.iter().enumerate() {
                             let at = a * cols.len() + b;
-                            rgb[at * CHANNELS..(at + 1) * CHANNELS]
+                            out[at * CHANNELS..(at + 1) * CHANNELS]
                                 .copy_from_slice(&row[cx * CHANNELS..(cx + 1) * CHANNELS]);
-                            bits[at] = row_bits[cx];
+                            flags[at] = row_bits[cx];
                         }
                     }
-                    pass.capture(i, &rgb[..p * CHANNELS], &bits[..p])?;
-                }
-                pass.end()?;
+                    Ok(())
+                })
+                .map_err(read_err)?;
+                feed(pass, p, &rgb, &bits)?;
             }
         }
     }
     Ok(())
+}
+
+/// A thread's scratch for [`decode_band`]'s reads: a row of values and its clip bits.
+type Scratch = (Vec<f32>, Vec<u8>);
+
+/// Every reader's band of `p` pixels, read by `read` on two threads (the first half of the
+/// readers on this one): capture i's values at `rgb[i·3p..]`, its clip bits at `bits[i·p..]`.
+/// The error of the earliest capture that failed, if any.
+fn decode_band(
+    readers: &mut [FrameReader],
+    p: usize,
+    rgb: &mut Vec<f32>,
+    bits: &mut Vec<u8>,
+    read: impl Fn(&mut FrameReader, &mut [f32], &mut [u8], &mut Scratch) -> Result<(), FrameError> + Sync,
+) -> Result<(), FrameError> {
+    let n = readers.len();
+    rgb.resize(n * p * CHANNELS, 0.0);
+    bits.resize(n * p, 0);
+    if p == 0 {
+        return Ok(());
+    }
+    let split = bands::first_half(n);
+    let (ra, rb) = readers.split_at_mut(split);
+    let (ga, gb) = rgb.split_at_mut(split * p * CHANNELS);
+    let (ba, bb) = bits.split_at_mut(split * p);
+    let read = &read;
+    let half = move |(rs, g, b): (&mut [FrameReader], &mut [f32], &mut [u8])| -> Result<(), FrameError> {
+        let mut scratch = (Vec::new(), Vec::new());
+        for ((r, g), b) in rs.iter_mut().zip(g.chunks_exact_mut(p * CHANNELS)).zip(b.chunks_exact_mut(p)) {
+            read(r, g, b, &mut scratch)?;
+        }
+        Ok(())
+    };
+    let (first, second) = std::thread::scope(|s| {
+        let second = s.spawn(move || half((rb, gb, bb)));
+        (half((ra, ga, ba)), second.join())
+    });
+    first.and(second.unwrap_or_else(|panic| std::panic::resume_unwind(panic)))
 }
 
 #[cfg(test)]

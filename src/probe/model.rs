@@ -205,11 +205,23 @@ pub(crate) fn solve_grey_lights(
     // `(Σ_c δ_c a_c) D_p + (Σ_c δ_c b_c) G_p`: one pair of row products per cell and capture,
     // not per channel (a white highlight clips all three).
     let groups = censored_by_cell(&data.censored);
-    // The rows of D and G as contiguous columns (N × m each), for the clipped entries' products.
-    let (dt, gt) = (d.transpose().to_owned(), g.transpose().to_owned());
+    // The rows of D and G at the clipped cells as contiguous columns (N × cells each), for the
+    // clipped entries' products: only those cells, not the whole ball (11 MB each on a
+    // 300-pixel ball).
+    let mut col_of = vec![usize::MAX; d.nrows()];
+    let mut cells = Vec::new();
+    for group in &groups {
+        if col_of[group.p] == usize::MAX {
+            col_of[group.p] = cells.len();
+            cells.push(group.p);
+        }
+    }
+    let rows_of = |m: &Mat<f32>| Mat::<f32>::from_fn(nd, cells.len(), |k, j| m[(cells[j], k)]);
+    let (dt, gt) = (rows_of(d), rows_of(g));
     fista_adjusted(&q, &rhs, l, iterations, |y, r| {
         for &ClippedCell { p, i, ref channels } in &groups {
-            let (dp, gp, yi) = (dt.col_as_slice(p), gt.col_as_slice(p), y.col_as_slice(i));
+            let at = col_of[p];
+            let (dp, gp, yi) = (dt.col_as_slice(at), gt.col_as_slice(at), y.col_as_slice(i));
             let (mut yd, mut yg) = (0.0f32, 0.0f32);
             for ((x, z), w) in dp.iter().zip(gp).zip(yi) {
                 yd += x * w;

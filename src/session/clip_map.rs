@@ -17,7 +17,7 @@
 //! ([`ClipMeta`]), checked by [`ClipReader::finish`] after the last entry.
 
 use super::SessionError;
-use crate::solver::factors::CHANNELS;
+use crate::solver::factors::{round_i16, CHANNELS};
 use serde::{Deserialize, Serialize};
 use std::fs::File;
 use std::io::{BufReader, BufWriter, Read, Write};
@@ -58,7 +58,7 @@ pub struct ClipWriter {
     n: usize,
     meta: ClipMeta,
     last: Option<u32>,
-    buf: Vec<u8>,
+    buf: ClipRecords,
 }
 
 impl ClipWriter {
@@ -72,7 +72,7 @@ impl ClipWriter {
             n,
             meta: ClipMeta { pixels: 0, clipped_samples: 0, region_pixels, crc: 0 },
             last: None,
-            buf: Vec::new(),
+            buf: ClipRecords::new(n),
         };
         let mut head = MAGIC.to_vec();
         head.extend((n as u32).to_le_bytes());
@@ -94,31 +94,25 @@ impl ClipWriter {
         clipped: &[(u16, u8)],
         value: impl Fn(usize, usize) -> f32,
     ) -> Result<(), SessionError> {
-        assert!(!clipped.is_empty() && self.last.is_none_or(|l| l < pixel), "pixels in order, each clipped");
-        self.last = Some(pixel);
-        let n = self.n;
-        let mut scale = [0.0f32; CHANNELS];
-        for (c, s) in scale.iter_mut().enumerate() {
-            *s = (0..n).map(|i| value(i, c).abs()).fold(0.0, f32::max) / 32767.0;
-        }
-        let mut buf = std::mem::take(&mut self.buf);
-        buf.clear();
-        buf.extend(pixel.to_le_bytes());
-        buf.extend((clipped.len() as u16).to_le_bytes());
-        clipped.iter().for_each(|(i, _)| buf.extend(i.to_le_bytes()));
-        buf.extend(clipped.iter().map(|&(_, m)| m));
-        scale.iter().for_each(|s| buf.extend(s.to_le_bytes()));
-        for (c, &s) in scale.iter().enumerate() {
-            for i in 0..n {
-                let q = if s > 0.0 { (value(i, c) / s).round().clamp(-32767.0, 32767.0) as i16 } else { 0 };
-                buf.extend(q.to_le_bytes());
-            }
-        }
-        let r = self.emit(&buf);
-        self.buf = buf;
-        r?;
-        self.meta.pixels += 1;
-        self.meta.clipped_samples += clipped.len() as u64;
+        let mut one = std::mem::replace(&mut self.buf, ClipRecords::new(self.n));
+        one.clear();
+        one.push(pixel, clipped, value);
+        let r = self.append(&one);
+        self.buf = one;
+        r
+    }
+
+    /// Adds the pixels of `records` (each after the last one added), as [`ClipWriter::push`]
+    /// would one by one: records are built where the values are (a thread's half of a band)
+    /// and appended in pixel order.
+    pub fn append(&mut self, records: &ClipRecords) -> Result<(), SessionError> {
+        assert_eq!(records.n, self.n, "records of the session's captures");
+        let Some((first, last)) = records.span else { return Ok(()) };
+        assert!(self.last.is_none_or(|l| l < first), "pixels in order");
+        self.last = Some(last);
+        self.emit(&records.bytes)?;
+        self.meta.pixels += records.pixels;
+        self.meta.clipped_samples += records.clipped_samples;
         Ok(())
     }
 
@@ -127,6 +121,59 @@ impl ClipWriter {
         let f = self.out.into_inner().map_err(|e| SessionError::io(&self.path, e.into_error()))?;
         f.sync_all().map_err(|e| SessionError::io(&self.path, e))?;
         Ok(ClipMeta { crc: self.hasher.finalize(), ..self.meta })
+    }
+}
+
+/// Clipped pixels encoded as the clip map stores them, in pixel order, for
+/// [`ClipWriter::append`].
+#[derive(Debug, Clone)]
+pub struct ClipRecords {
+    n: usize,
+    bytes: Vec<u8>,
+    /// The first and the last pixel held.
+    span: Option<(u32, u32)>,
+    pixels: u64,
+    clipped_samples: u64,
+}
+
+impl ClipRecords {
+    /// No pixels yet, of `n` captures.
+    pub fn new(n: usize) -> Self {
+        ClipRecords { n, bytes: Vec::new(), span: None, pixels: 0, clipped_samples: 0 }
+    }
+
+    /// Empties the records, keeping the buffer.
+    pub fn clear(&mut self) {
+        self.bytes.clear();
+        self.span = None;
+        self.pixels = 0;
+        self.clipped_samples = 0;
+    }
+
+    /// Pixel `pixel` (after the last one held), clipped in the captures `clipped` (non-empty,
+    /// with the channels that clipped as bits), with `value(i, c)` its value in capture i,
+    /// channel c: its per-channel step `t_c = max_i |value| / 32767`, then every value in steps.
+    pub fn push(&mut self, pixel: u32, clipped: &[(u16, u8)], value: impl Fn(usize, usize) -> f32) {
+        assert!(!clipped.is_empty() && self.span.is_none_or(|(_, l)| l < pixel), "pixels in order, each clipped");
+        self.span = Some((self.span.map_or(pixel, |(f, _)| f), pixel));
+        let (n, buf) = (self.n, &mut self.bytes);
+        let mut scale = [0.0f32; CHANNELS];
+        for (c, s) in scale.iter_mut().enumerate() {
+            *s = (0..n).map(|i| value(i, c).abs()).fold(0.0, f32::max) / 32767.0;
+        }
+        buf.extend(pixel.to_le_bytes());
+        buf.extend((clipped.len() as u16).to_le_bytes());
+        clipped.iter().for_each(|(i, _)| buf.extend(i.to_le_bytes()));
+        buf.extend(clipped.iter().map(|&(_, m)| m));
+        scale.iter().for_each(|s| buf.extend(s.to_le_bytes()));
+        for (c, &s) in scale.iter().enumerate() {
+            for i in 0..n {
+                let q = if s > 0.0 { round_i16(value(i, c) / s) } else { 0 };
+                buf.extend(q.to_le_bytes());
+            }
+        }
+        self.pixels += 1;
+        self.clipped_samples += clipped.len() as u64;
     }
 }
 
@@ -305,6 +352,29 @@ mod tests {
             }
         }
         r.finish().unwrap();
+    }
+
+    #[test]
+    fn records_built_apart_append_to_the_file_pushes_write() {
+        let tmp = tempfile::tempdir().unwrap();
+        let meta = write(tmp.path(), 5);
+        let pushed = std::fs::read(tmp.path().join(FILE)).unwrap();
+        let other = tmp.path().join("appended.bin");
+        let mut w = ClipWriter::create(&other, 5, 1000).unwrap();
+        let (mut a, mut b) = (ClipRecords::new(5), ClipRecords::new(5));
+        a.push(3, &[(1, 0b001)], value(3));
+        a.push(17, &[(0, 0b111), (4, 0b010)], value(17));
+        b.push(999, &[(2, 0b100), (3, 0b011), (4, 0b101)], value(999));
+        w.append(&a).unwrap();
+        w.append(&ClipRecords::new(5)).unwrap();
+        w.append(&b).unwrap();
+        assert_eq!(w.finish().unwrap(), meta);
+        assert_eq!(std::fs::read(&other).unwrap(), pushed);
+        // Out of order across appends is refused.
+        let mut w = ClipWriter::create(&other, 5, 1000).unwrap();
+        w.append(&b).unwrap();
+        let late = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| w.append(&a)));
+        assert!(late.is_err(), "pixel 3 after 999");
     }
 
     #[test]

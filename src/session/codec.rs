@@ -101,11 +101,45 @@ impl<'a> BitReader<'a> {
     }
 
     fn refill(&mut self) {
+        // Eight bytes at once where eight remain: the whole bytes that fit below the bits held,
+        // as the byte loop below would add them.
+        if let Some(word) = self.bytes.get(self.pos..self.pos + 8) {
+            let take = (64 - self.n) / 8;
+            if take > 0 {
+                let word = u64::from_be_bytes(word.try_into().expect("eight bytes"));
+                let keep = (word >> self.n) & !(u64::MAX.checked_shr(self.n + take * 8).unwrap_or(0));
+                self.acc |= keep;
+                self.pos += take as usize;
+                self.n += take * 8;
+            }
+            return;
+        }
         while self.n <= 56 && self.pos < self.bytes.len() {
             self.acc |= u64::from(self.bytes[self.pos]) << (56 - self.n);
             self.pos += 1;
             self.n += 8;
         }
+    }
+
+    /// One Rice code of parameter `k` (a unary quotient of at most `limit`, then `k` bits):
+    /// from the bits held when the whole code is among them (nearly always), else through
+    /// [`BitReader::unary`] and [`BitReader::get`].
+    #[inline]
+    fn rice(&mut self, k: u32, limit: u32) -> Result<u32, CodecError> {
+        if self.n < 32 {
+            self.refill();
+        }
+        let z = self.acc.leading_zeros();
+        if z + 1 + k <= self.n && z <= limit {
+            // z + 1 ≤ n ≤ 64, and the shifts below take the code's bits off the top.
+            let rest = (self.acc << z) << 1;
+            let low = if k == 0 { 0 } else { (rest >> (64 - k)) as u32 };
+            self.acc = rest.checked_shl(k).unwrap_or(0);
+            self.n -= z + 1 + k;
+            return Ok((z << k) | low);
+        }
+        let q = self.unary(limit)?;
+        Ok((q << k) | self.get(k)?)
     }
 
     fn get(&mut self, count: u32) -> Result<u32, CodecError> {
@@ -158,21 +192,26 @@ fn predict(samples: &[u16], layout: &Layout, r: usize, x: usize) -> i32 {
     let has_a = x >= layout.left;
     let has_b = r >= layout.up;
     match (has_a, has_b) {
-        (true, true) => {
-            let a = i32::from(samples[i - layout.left]);
-            let b = i32::from(samples[i - layout.up * layout.row_len]);
-            let c = i32::from(samples[i - layout.up * layout.row_len - layout.left]);
-            if c >= a.max(b) {
-                a.min(b)
-            } else if c <= a.min(b) {
-                a.max(b)
-            } else {
-                a + b - c
-            }
-        }
+        (true, true) => med(
+            i32::from(samples[i - layout.left]),
+            i32::from(samples[i - layout.up * layout.row_len]),
+            i32::from(samples[i - layout.up * layout.row_len - layout.left]),
+        ),
         (true, false) => i32::from(samples[i - layout.left]),
         (false, true) => i32::from(samples[i - layout.up * layout.row_len]),
         (false, false) => 0,
+    }
+}
+
+/// The median edge detector of LOCO-I from the left `a`, above `b` and above-left `c`.
+#[inline]
+fn med(a: i32, b: i32, c: i32) -> i32 {
+    if c >= a.max(b) {
+        a.min(b)
+    } else if c <= a.min(b) {
+        a.max(b)
+    } else {
+        a + b - c
     }
 }
 
@@ -264,13 +303,19 @@ pub fn decode(bytes: &[u8], layout: &Layout, out: &mut [u16]) -> Result<(), Code
             Ok(())
         }
         RICE => {
-            let rows = out.len() / layout.row_len.max(1);
+            let row_len = layout.row_len;
+            let rows = out.len() / row_len.max(1);
             // A sample's folded residual is below 2^(bits + 1).
             let limit = 1u32 << (layout.bits + 1);
             let mut left_in_block = 0;
             let mut k = 0;
             for row in 0..rows {
-                for x in 0..layout.row_len {
+                // The rows decoded so far, and this one: `predict`'s neighbours without its
+                // index arithmetic.
+                let (done, rest) = out.split_at_mut(row * row_len);
+                let cur = &mut rest[..row_len];
+                let above = row.checked_sub(layout.up).map(|r| &done[r * row_len..(r + 1) * row_len]);
+                for x in 0..row_len {
                     if left_in_block == 0 {
                         k = r.get(K_BITS)?;
                         if k > MAX_K {
@@ -279,13 +324,19 @@ pub fn decode(bytes: &[u8], layout: &Layout, out: &mut [u16]) -> Result<(), Code
                         left_in_block = BLOCK;
                     }
                     left_in_block -= 1;
-                    let q = r.unary(limit >> k)?;
-                    let u = (q << k) | r.get(k)?;
-                    let v = predict(out, layout, row, x) + unfold(u);
+                    let u = r.rice(k, limit >> k)?;
+                    let a = x.checked_sub(layout.left);
+                    let pred = match (a, above) {
+                        (Some(xa), Some(b)) => med(i32::from(cur[xa]), i32::from(b[x]), i32::from(b[xa])),
+                        (Some(xa), None) => i32::from(cur[xa]),
+                        (None, Some(b)) => i32::from(b[x]),
+                        (None, None) => 0,
+                    };
+                    let v = pred + unfold(u);
                     if v < 0 || v as u32 > max {
                         return Err(CodecError::OutOfRange);
                     }
-                    out[row * layout.row_len + x] = v as u16;
+                    cur[x] = v as u16;
                 }
             }
             Ok(())

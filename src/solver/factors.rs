@@ -27,6 +27,24 @@ pub const CHANNELS: usize = 3;
 /// Pixels in a storage block of `B`.
 pub const LANES: usize = 8;
 
+/// `v` to the nearest i16 in ±32767, halves away from zero: exactly
+/// `v.round().clamp(-32767.0, 32767.0) as i16` (NaN to 0), without the library call `round`
+/// is on baseline x86-64 (no SSE4.1), where it took a tenth of the factor pass. `|v| − ⌊|v|⌋`
+/// is exact in f32 below 2²³, so the half is told exactly.
+#[inline]
+pub fn round_i16(v: f32) -> i16 {
+    let a = v.abs();
+    let q = if a < 32767.0 {
+        let t = a as i32;
+        t + i32::from(a - t as f32 >= 0.5)
+    } else if a >= 32767.0 {
+        32767
+    } else {
+        0
+    };
+    (if v < 0.0 { -q } else { q }) as i16
+}
+
 /// Blocks in a row of `width` pixels.
 pub fn blocks_per_row(width: usize) -> usize {
     width.div_ceil(LANES)
@@ -94,7 +112,12 @@ impl FactorBasis {
 
     /// Scratch for one band of `pixels` pixels.
     pub fn band_workspace(&self, pixels: usize) -> BandWorkspace {
-        BandWorkspace { pixels, x: vec![0.0; pixels * self.n * CHANNELS], prod: vec![0.0; pixels * (self.k + 1)] }
+        BandWorkspace {
+            pixels,
+            n: self.n,
+            x: vec![0.0; pixels * self.n * CHANNELS],
+            prod: vec![0.0; pixels * (self.k + 1)],
+        }
     }
 
     /// Turns one band of rows `width` pixels wide into factors. `ws` must hold every capture's
@@ -118,7 +141,7 @@ impl FactorBasis {
                     let row_base = b_index(row, 0, width, c, j, k);
                     for (col, &val) in vals.iter().enumerate() {
                         let at = row_base + (col / LANES) * block_len(k) + (col % LANES) * 2;
-                        b[at] = (val * inv).round().clamp(-32767.0, 32767.0) as i16;
+                        b[at] = round_i16(val * inv);
                     }
                 }
             }
@@ -132,6 +155,8 @@ impl FactorBasis {
 /// The band of every capture, planar per channel: `x[c][capture][pixel]`.
 pub struct BandWorkspace {
     pixels: usize,
+    /// Captures.
+    n: usize,
     x: Vec<f32>,
     prod: Vec<f32>,
 }
@@ -144,15 +169,14 @@ impl BandWorkspace {
 
     /// Capture i's value at pixel `px`, channel c, as stored by [`BandWorkspace::set_capture`].
     pub fn value(&self, c: usize, i: usize, px: usize) -> f32 {
-        let n = self.x.len() / (self.pixels * CHANNELS);
-        self.x[(c * n + i) * self.pixels + px]
+        self.x[(c * self.n + i) * self.pixels + px]
     }
 
     /// Stores capture i's band, given interleaved RGB (pixels × 3) relative to white.
     pub fn set_capture(&mut self, i: usize, rgb: &[f32]) {
         let p = self.pixels;
         assert_eq!(rgb.len(), p * CHANNELS);
-        let n = self.x.len() / (p * CHANNELS);
+        let n = self.n;
         for c in 0..CHANNELS {
             let dst = &mut self.x[(c * n + i) * p..(c * n + i + 1) * p];
             for (d, px) in dst.iter_mut().zip(rgb.chunks_exact(CHANNELS)) {
@@ -214,8 +238,7 @@ impl Relighter {
         for c in 0..CHANNELS {
             let ec = &e[c * kp..(c + 1) * kp];
             let t = ec.iter().fold(0.0f32, |m, x| m.max(x.abs())) / 32767.0;
-            let q: Vec<i16> =
-                ec.iter().map(|&x| if t > 0.0 { (x / t).round().clamp(-32767.0, 32767.0) as i16 } else { 0 }).collect();
+            let q: Vec<i16> = ec.iter().map(|&x| if t > 0.0 { round_i16(x / t) } else { 0 }).collect();
             for (dst, pair) in q_pairs[c * kp / 2..(c + 1) * kp / 2].iter_mut().zip(q.chunks_exact(2)) {
                 *dst = i32::from(pair[0] as u16) | (i32::from(pair[1]) << 16);
             }

@@ -4,15 +4,16 @@
 
 use crate::base::bands;
 use crate::pipeline::frames::{self, Bands, Pass};
-use crate::session::clip_map::{self, ClipMeta, ClipWriter};
+use crate::session::clip_map::{self, ClipMeta, ClipRecords, ClipWriter};
 use crate::session::factors::FactorWriter;
 use crate::session::{Session, SessionError};
 use crate::solver::factors::{b_len, BandWorkspace, FactorBasis, CHANNELS};
 
-/// Bytes a band row costs the pass (the captures' values in the halves, `B` and `Ī`), for
+/// Bytes a band row costs the pass (the captures' values as decoded and in the halves with
+/// their clip bits, `B` and `Ī`, and the clip records where every pixel clips), for
 /// [`band_rows`].
 fn per_row(width: usize, n: usize, k: usize) -> usize {
-    width * CHANNELS * 4 * (n + k + 2) + width * CHANNELS * (2 * k + 8)
+    width * CHANNELS * 4 * (2 * n + k + 2) + width * CHANNELS * (2 * k + 8) + width * n * (1 + 2 * CHANNELS)
 }
 
 /// Rows a band of the pass holds within `budget` bytes: even (two halves), at least 2.
@@ -33,6 +34,8 @@ struct FactorPass<'a> {
     /// Per pixel of the band, the captures that clipped there and in which channels (most stay
     /// empty).
     clipped_at: Vec<Vec<(u16, u8)>>,
+    /// Each half's clipped pixels, encoded on its thread.
+    records: [ClipRecords; 2],
 }
 
 impl Pass for FactorPass<'_> {
@@ -62,26 +65,29 @@ impl Pass for FactorPass<'_> {
     }
 
     fn end(&mut self) -> Result<(), SessionError> {
-        let (width, k, basis) = (self.width, self.basis.k, self.basis);
+        let (width, k, basis, first) = (self.width, self.basis.k, self.basis, self.first);
         let [p0, p1] = self.pixels;
         let mut b_band = vec![0i16; b_len((p0 + p1) / width, width, k)];
         let mut mean_band = vec![0.0f32; (p0 + p1) * CHANNELS];
         {
+            // Each half on its thread: its `B`, its `Ī` and its clipped pixels' records.
             let (b0, b1) = b_band.split_at_mut(b_len(p0 / width, width, k));
             let (m0, m1) = mean_band.split_at_mut(p0 * CHANNELS);
+            let (l0, l1) = self.clipped_at.split_at_mut(p0);
             let [h0, h1] = &mut self.halves;
-            bands::on_two_threads(((h0, b0, m0), (h1, b1, m1)), |(h, b, m)| basis.build_band(h, width, b, m));
+            let [r0, r1] = &mut self.records;
+            let halves = ((h0, b0, m0, l0, r0, first), (h1, b1, m1, &mut l1[..p1], r1, first + p0));
+            bands::on_two_threads(halves, |(h, b, m, lists, records, at)| {
+                basis.build_band(h, width, b, m);
+                records.clear();
+                for (px, list) in lists.iter_mut().enumerate().filter(|(_, l)| !l.is_empty()) {
+                    records.push((at + px) as u32, list, |i, c| h.value(c, i, px));
+                    list.clear();
+                }
+            });
         }
         self.writer.write_band(&b_band, &mean_band)?;
-        for (px, list) in self.clipped_at.iter_mut().enumerate().take(p0 + p1) {
-            if list.is_empty() {
-                continue;
-            }
-            let (half, at) = if px < p0 { (&self.halves[0], px) } else { (&self.halves[1], px - p0) };
-            self.clip_writer.push((self.first + px) as u32, list, |i, c| half.value(c, i, at))?;
-            list.clear();
-        }
-        Ok(())
+        self.records.iter().try_for_each(|r| self.clip_writer.append(r))
     }
 }
 
@@ -108,6 +114,7 @@ pub fn run(
         writer,
         clip_writer,
         clipped_at: vec![Vec::new(); rows as usize * width],
+        records: [ClipRecords::new(n), ClipRecords::new(n)],
     };
     frames::run(session, n, Bands::Contiguous { rows }, &mut pass)?;
     // The band buffers are let go before the η passes read again.

@@ -1,6 +1,7 @@
 //! Training a session in two streaming passes: the probe prior from the probe vectors, then `B`
 //! and `Ī` band by band over the frames (see [`crate::solver::factors`]). Memory is bounded by the
-//! band: `rows × width × 3 × (n + k + 1) × 4` bytes plus the prior, whatever the frame count or size.
+//! band (about `rows × width × 3 × (2n + k + 2) × 4` bytes: the band as decoded and as the product
+//! takes it, the product, `B` and the clip records) plus the prior, whatever the frame count or size.
 
 mod factor_pass;
 

@@ -97,3 +97,25 @@ fn block_dots_match_scalar_for_odd_ranks() {
         }
     }
 }
+
+#[test]
+fn round_i16_is_round_then_clamp_everywhere() {
+    let reference = |v: f32| v.round().clamp(-32767.0, 32767.0) as i16;
+    let mut values =
+        vec![0.0, -0.0, 0.5, -0.5, 1.5, -2.5, 0.49999997, -0.49999997, 32766.5, 32767.0, 32767.5, 1e9, -1e9];
+    values.extend([f32::INFINITY, f32::NEG_INFINITY, f32::MIN_POSITIVE, 8388607.5, 16777216.0]);
+    // Every half between ±40000, the floats on each side of it, and a spread of others.
+    for h in -80_000..80_000 {
+        let v = h as f32 * 0.5;
+        values.extend([v, f32::from_bits(v.to_bits() + 1), f32::from_bits(v.to_bits().saturating_sub(1))]);
+    }
+    let mut x = 0.1f32;
+    for _ in 0..100_000 {
+        x = (x * 1.618_034 + 0.37).fract();
+        values.push((x - 0.5) * 80_000.0);
+    }
+    for v in values {
+        assert_eq!(round_i16(v), reference(v), "{v:e}");
+    }
+    assert_eq!(round_i16(f32::NAN), 0);
+}
