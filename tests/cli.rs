@@ -428,3 +428,33 @@ fn a_bracket_of_probe_photos_is_merged_with_its_times_from_exif_or_as_given() {
     let alone_times = probelight(dir, &["relight", "s", "--light", "0,0,1", "--exposures", "1", "--out", "o.png"]);
     assert!(stderr(&alone_times).contains("--probe-photo"), "{}", stderr(&alone_times));
 }
+
+#[test]
+fn the_store_bench_prints_the_factor_bytes_and_the_relight_for_scripts() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (w, h) = (128u32, 96u32);
+    let size = ["--captures", "24", "--width", "128", "--height", "96"];
+    let mut text = String::new();
+    for phase in ["setup", "train", "relight"] {
+        let mut args = vec!["bench-phase", phase, "--raw", "--dir", "scratch"];
+        args.extend(size);
+        let out = probelight(tmp.path(), &args);
+        assert!(out.status.success(), "{phase}: {}", stderr(&out));
+        text += &String::from_utf8_lossy(&out.stdout);
+    }
+    let value = |prefix: &str| -> f64 {
+        let line = text
+            .lines()
+            .find(|l| l.trim_start().starts_with(prefix))
+            .unwrap_or_else(|| panic!("no `{prefix}` in {text}"));
+        line[line.find(':').unwrap() + 1..].split_whitespace().next().unwrap().parse().unwrap()
+    };
+    // What a relight streams: `B` at the rank trained (n − 1 = 23, stored as 24) over every pixel
+    // in blocks of 8, and `Ī` in f32.
+    let k = 24.0;
+    let pixels = f64::from(w * h);
+    assert_eq!(value("factor bytes:"), pixels * 3.0 * k * 2.0 + pixels * 3.0 * 4.0, "{text}");
+    assert!(value(&format!("relight {w}x{h}:")) > 0.0, "{text}");
+    let first: f64 = std::fs::read_to_string(tmp.path().join("scratch/first-image.seconds")).unwrap().parse().unwrap();
+    assert!(first > 0.0 && tmp.path().join("scratch/relit.png").exists());
+}

@@ -40,10 +40,18 @@ pub fn clip(dir: &Path) -> CliResult {
     Ok(())
 }
 
-/// Runs the store phases in child processes.
+/// Where the relight phase leaves the seconds from its start to its first relit image, for
+/// [`store`]'s "last capture to first relit image".
+const FIRST_IMAGE: &str = "first-image.seconds";
+
+/// Runs the store phases in child processes; closes with the time from the last capture stored
+/// (the setup phase's end) to the first relit image written: the training phase's whole time,
+/// then the relight phase's to its first image.
 pub fn store(dir: &Path, captures: usize, width: u32, height: u32, raw: bool) -> CliResult {
     let exe = std::env::current_exe()?;
+    let mut train_s = 0.0;
     for phase in ["setup", "train", "relight"] {
+        let t0 = Instant::now();
         let status = std::process::Command::new(&exe)
             .args(["bench-phase", phase, "--dir"])
             .arg(dir)
@@ -53,7 +61,12 @@ pub fn store(dir: &Path, captures: usize, width: u32, height: u32, raw: bool) ->
         if !status.success() {
             return Err(format!("bench phase {phase} failed ({status})").into());
         }
+        if phase == "train" {
+            train_s = t0.elapsed().as_secs_f64();
+        }
     }
+    let first: f64 = std::fs::read_to_string(dir.join(FIRST_IMAGE))?.trim().parse()?;
+    println!("  last capture to first relit image: {:.1} s", train_s + first);
     Ok(())
 }
 
@@ -96,6 +109,7 @@ pub fn phase(name: &str, dir: &Path, captures: usize, width: u32, height: u32, r
             let sols = trained.solve(&grid, &MapOptions::default())?;
             let t1 = Instant::now();
             relight::relight_to_file(&s, &trained, &Default::default(), &sols, &dir.join("relit.png"))?;
+            std::fs::write(dir.join(FIRST_IMAGE), t0.elapsed().as_secs_f64().to_string())?;
             report(
                 &format!(
                     "relight {width}x{height} to 16-bit PNG + preview, streamed from disk ({:.2} s in the stream)",
@@ -103,6 +117,16 @@ pub fn phase(name: &str, dir: &Path, captures: usize, width: u32, height: u32, r
                 ),
                 t0.elapsed().as_secs_f64(),
             );
+            // The relight itself: the stored factors streamed (from the page cache after the
+            // first pass) and relit, the clipped pixels patched, nothing encoded; best of 3.
+            let mut best = f64::INFINITY;
+            for _ in 0..3 {
+                let t = Instant::now();
+                relight::stream::relight_stream(&s, &trained, &Default::default(), &sols, 32, |_, _| Ok(()))?;
+                best = best.min(t.elapsed().as_secs_f64());
+            }
+            println!("  factor bytes: {}", probelight::session::factors::streamed_bytes(&s.dir)?);
+            println!("  relight {width}x{height}: {:.1} ms", best * 1e3);
         }
         other => return Err(format!("unknown bench phase {other}").into()),
     }

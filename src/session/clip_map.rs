@@ -130,6 +130,8 @@ impl ClipWriter {
 pub struct ClipRecords {
     n: usize,
     bytes: Vec<u8>,
+    /// A pixel's values, `(channel, capture)`, while it is encoded.
+    values: Vec<f32>,
     /// The first and the last pixel held.
     span: Option<(u32, u32)>,
     pixels: u64,
@@ -139,7 +141,7 @@ pub struct ClipRecords {
 impl ClipRecords {
     /// No pixels yet, of `n` captures.
     pub fn new(n: usize) -> Self {
-        ClipRecords { n, bytes: Vec::new(), span: None, pixels: 0, clipped_samples: 0 }
+        ClipRecords { n, bytes: Vec::new(), values: Vec::new(), span: None, pixels: 0, clipped_samples: 0 }
     }
 
     /// Empties the records, keeping the buffer.
@@ -156,20 +158,28 @@ impl ClipRecords {
     pub fn push(&mut self, pixel: u32, clipped: &[(u16, u8)], value: impl Fn(usize, usize) -> f32) {
         assert!(!clipped.is_empty() && self.span.is_none_or(|(_, l)| l < pixel), "pixels in order, each clipped");
         self.span = Some((self.span.map_or(pixel, |(f, _)| f), pixel));
-        let (n, buf) = (self.n, &mut self.bytes);
+        let n = self.n;
+        // The pixel's values channel by channel, gathered once: the step is the largest of
+        // each channel's, and every value is stored in steps.
+        self.values.clear();
+        self.values.extend((0..CHANNELS).flat_map(|c| (0..n).map(move |i| (c, i))).map(|(c, i)| value(i, c)));
         let mut scale = [0.0f32; CHANNELS];
-        for (c, s) in scale.iter_mut().enumerate() {
-            *s = (0..n).map(|i| value(i, c).abs()).fold(0.0, f32::max) / 32767.0;
+        for (s, vals) in scale.iter_mut().zip(self.values.chunks_exact(n.max(1))) {
+            *s = vals.iter().map(|v| v.abs()).fold(0.0, f32::max) / 32767.0;
         }
+        let buf = &mut self.bytes;
         buf.extend(pixel.to_le_bytes());
         buf.extend((clipped.len() as u16).to_le_bytes());
         clipped.iter().for_each(|(i, _)| buf.extend(i.to_le_bytes()));
         buf.extend(clipped.iter().map(|&(_, m)| m));
         scale.iter().for_each(|s| buf.extend(s.to_le_bytes()));
+        let start = buf.len();
+        buf.resize(start + CHANNELS * n * 2, 0);
         for (c, &s) in scale.iter().enumerate() {
-            for i in 0..n {
-                let q = if s > 0.0 { round_i16(value(i, c) / s) } else { 0 };
-                buf.extend(q.to_le_bytes());
+            let out = &mut buf[start + c * n * 2..start + (c + 1) * n * 2];
+            for (dst, &v) in out.chunks_exact_mut(2).zip(&self.values[c * n..(c + 1) * n]) {
+                let q = if s > 0.0 { round_i16(v / s) } else { 0 };
+                dst.copy_from_slice(&q.to_le_bytes());
             }
         }
         self.pixels += 1;

@@ -96,6 +96,7 @@ struct BitReader<'a> {
 }
 
 impl<'a> BitReader<'a> {
+    #[cfg(test)]
     fn new(bytes: &'a [u8]) -> Self {
         BitReader { bytes, pos: 0, acc: 0, n: 0 }
     }
@@ -290,26 +291,53 @@ fn best_k(block: &[u32]) -> u32 {
     k
 }
 
+/// How far [`decode_rows`] has decoded a band: its rows done, where its bits stand and the block
+/// it is in, so that a later call goes on from there.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Progress {
+    /// Rows decoded.
+    pub rows: usize,
+    pos: usize,
+    acc: u64,
+    n: u32,
+    left_in_block: usize,
+    k: u32,
+}
+
 /// Decodes a band of `out.len()` samples.
 pub fn decode(bytes: &[u8], layout: &Layout, out: &mut [u16]) -> Result<(), CodecError> {
+    let rows = out.len().div_ceil(layout.row_len.max(1));
+    decode_rows(bytes, layout, out, rows, &mut Progress::default())
+}
+
+/// Decodes the band's rows from `progress.rows` up to `rows` into `out` (the whole band's
+/// samples, the rows before `progress.rows` as an earlier call left them): a read of a band's
+/// first rows decodes only those (every row is predicted from the rows above it). On success
+/// `progress` stands at `rows`; on an error it is left as it was.
+pub fn decode_rows(
+    bytes: &[u8],
+    layout: &Layout,
+    out: &mut [u16],
+    rows: usize,
+    progress: &mut Progress,
+) -> Result<(), CodecError> {
     let (&code, body) = bytes.split_first().ok_or(CodecError::Truncated)?;
-    let mut r = BitReader::new(body);
+    let mut r = BitReader { bytes: body, pos: progress.pos, acc: progress.acc, n: progress.n };
     let max = (1u32 << layout.bits) - 1;
+    let row_len = layout.row_len;
+    let (mut left_in_block, mut k) = (progress.left_in_block, progress.k);
     match code {
         PACKED => {
-            for s in out.iter_mut() {
+            let end = (rows * row_len).min(out.len());
+            for s in out[(progress.rows * row_len).min(end)..end].iter_mut() {
                 *s = r.get(layout.bits)? as u16;
             }
-            Ok(())
         }
         RICE => {
-            let row_len = layout.row_len;
-            let rows = out.len() / row_len.max(1);
+            let rows = rows.min(out.len() / row_len.max(1));
             // A sample's folded residual is below 2^(bits + 1).
             let limit = 1u32 << (layout.bits + 1);
-            let mut left_in_block = 0;
-            let mut k = 0;
-            for row in 0..rows {
+            for row in progress.rows..rows {
                 // The rows decoded so far, and this one: `predict`'s neighbours without its
                 // index arithmetic.
                 let (done, rest) = out.split_at_mut(row * row_len);
@@ -339,10 +367,11 @@ pub fn decode(bytes: &[u8], layout: &Layout, out: &mut [u16]) -> Result<(), Code
                     cur[x] = v as u16;
                 }
             }
-            Ok(())
         }
-        other => Err(CodecError::UnknownCode(other)),
+        other => return Err(CodecError::UnknownCode(other)),
     }
+    *progress = Progress { rows: rows.max(progress.rows), pos: r.pos, acc: r.acc, n: r.n, left_in_block, k };
+    Ok(())
 }
 
 #[cfg(test)]

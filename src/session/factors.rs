@@ -127,6 +127,14 @@ pub fn save_meta(dir: &Path, meta: &FactorMeta) -> Result<(), SessionError> {
     atomic::write_bytes(&path, &bytes).map_err(|e| SessionError::io(&path, e))
 }
 
+/// The bytes a relight streams from the session's factors: `b.i16` and `mean.f32`.
+pub fn streamed_bytes(session: &Path) -> Result<u64, SessionError> {
+    [B_FILE, MEAN_FILE].iter().try_fold(0, |sum, name| {
+        let path = session.join(DIR).join(name);
+        Ok(sum + std::fs::metadata(&path).map_err(|e| SessionError::io(&path, e))?.len())
+    })
+}
+
 /// Serialises the three channel priors.
 pub fn encode_priors(priors: &[ChannelPrior]) -> Vec<u8> {
     let mut out = MAGIC.to_vec();

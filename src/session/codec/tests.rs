@@ -115,3 +115,42 @@ fn corrupt_and_truncated_bands_are_errors_not_panics() {
         let _ = decode(&bad, &lay, &mut out);
     }
 }
+
+#[test]
+fn a_band_decoded_a_few_rows_at_a_time_is_the_band_decoded_at_once() {
+    for (bits, sigma) in [(16u32, 40.0), (12, 3.0), (8, 0.5)] {
+        for lay in [layout(bits, 30, 3, 1), layout(bits, 24, 2, 2)] {
+            let rows = 7;
+            let s = noisy(rows, lay.row_len, bits, sigma, u64::from(bits));
+            for bytes in [
+                {
+                    let mut b = Vec::new();
+                    encode(&s, &lay, &mut b);
+                    b
+                },
+                encode_packed(&s, bits, Vec::new()),
+            ] {
+                for steps in [vec![1, 2, 7], vec![3, 3, 7], vec![7], vec![2, 1, 5, 6, 7]] {
+                    let mut back = vec![0u16; s.len()];
+                    let mut progress = Progress::default();
+                    for &upto in &steps {
+                        decode_rows(&bytes, &lay, &mut back, upto, &mut progress).unwrap();
+                        let done = progress.rows * lay.row_len;
+                        assert_eq!(progress.rows, upto.max(progress.rows));
+                        assert_eq!(&back[..done], &s[..done], "bits {bits} steps {steps:?}");
+                    }
+                    assert_eq!(back, s);
+                }
+            }
+            // An error leaves the progress where it stood.
+            let mut cut = Vec::new();
+            encode(&s, &lay, &mut cut);
+            cut.truncate(cut.len() / 2);
+            let (mut back, mut progress) = (vec![0u16; s.len()], Progress::default());
+            decode_rows(&cut, &lay, &mut back, 1, &mut progress).unwrap();
+            let before = progress;
+            assert!(decode_rows(&cut, &lay, &mut back, rows, &mut progress).is_err());
+            assert_eq!(progress, before);
+        }
+    }
+}

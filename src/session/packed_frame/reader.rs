@@ -19,10 +19,19 @@ pub struct PackedReader {
     file: File,
     pub header: Header,
     data_offset: u64,
-    /// The last decoded band: (region, band) and its samples; training reads bands of its own
-    /// height, so neighbouring reads share bands. (The rows a read gathers from it are not kept:
-    /// 272 readers kept 5.6 MB of them at 2592 wide.)
-    cache: Option<((usize, usize), Vec<u16>)>,
+    /// The last band read: (region, band), its samples and how far they are decoded. Training
+    /// reads bands of its own height, so neighbouring reads share bands; a lattice's rows need
+    /// only a band's first rows, and only those are decoded. (The rows a read gathers from it
+    /// are not kept: 272 readers kept 5.6 MB of them at 2592 wide; nor are the band's bytes,
+    /// read again where a later read needs more of its rows.)
+    cache: Option<Box<Cached>>,
+}
+
+/// [`PackedReader`]'s last band.
+struct Cached {
+    key: (usize, usize),
+    samples: Vec<u16>,
+    progress: codec::Progress,
 }
 
 /// What is wrong with a stored frame (`.plf`): its header, its index or a band.
@@ -175,34 +184,47 @@ impl PackedReader {
         for b in b0..b1 {
             let band_y0 = rect.y + b * band_rows;
             let rows = band_rows.min(rect.y + rect.h - band_y0);
-            let decoded = self.band(ri, b as usize, rows, &lay)?;
             let from = y0.max(band_y0) - band_y0;
             let to = y1.min(band_y0 + rows) - band_y0;
+            let decoded = self.band(ri, b as usize, rows, to, &lay)?;
             out.extend_from_slice(&decoded[from as usize * lay.row_len..to as usize * lay.row_len]);
         }
         Ok(())
     }
 
-    /// Band `b` of region `ri`, decoded (from the cache when it was the last one).
-    fn band(&mut self, ri: usize, b: usize, rows: u32, lay: &codec::Layout) -> Result<&[u16], FrameError> {
-        if self.cache.as_ref().is_none_or(|(key, _)| *key != (ri, b)) {
+    /// Band `b` of region `ri` (`rows` rows), decoded at least to row `need` (from the cache
+    /// when it was the last one and got that far).
+    fn band(&mut self, ri: usize, b: usize, rows: u32, need: u32, lay: &codec::Layout) -> Result<&[u16], FrameError> {
+        let key = (ri, b);
+        let done = self.cache.as_ref().filter(|c| c.key == key).map_or(0, |c| c.progress.rows);
+        if self.cache.as_ref().is_none_or(|c| c.key != key) || done < need as usize {
             let band = self.header.regions[ri].bands[b];
-            // Read, checked and decoded, then let go: only the decoded band is kept.
+            // Read and checked, decoded as far as asked, then let go: only the decoded rows are
+            // kept.
             let rect = self.header.regions[ri].rect;
             let row0 = rect.y + b as u32 * self.header.band_rows;
             let bytes = self.band_bytes(band).map_err(|e| match e {
                 BandRead::Io(source) => FrameError::Io { path: self.path.clone(), source },
                 BandRead::Crc => FrameError::Checksum { path: self.path.clone(), row0, row1: row0 + rows },
             })?;
-            let mut samples = self.cache.take().map(|(_, v)| v).unwrap_or_default();
-            samples.resize(rows as usize * lay.row_len, 0);
-            codec::decode(&bytes, lay, &mut samples).map_err(|source: CodecError| FrameError::Packed {
-                path: self.path.clone(),
-                why: PackedError::Rows { row0, row1: row0 + rows, source },
-            })?;
-            self.cache = Some(((ri, b), samples));
+            let mut cached = match self.cache.take() {
+                Some(c) if c.key == key => c,
+                other => Box::new(Cached {
+                    key,
+                    samples: other.map(|c| c.samples).unwrap_or_default(),
+                    progress: codec::Progress::default(),
+                }),
+            };
+            cached.samples.resize(rows as usize * lay.row_len, 0);
+            codec::decode_rows(&bytes, lay, &mut cached.samples, need as usize, &mut cached.progress).map_err(
+                |source: CodecError| FrameError::Packed {
+                    path: self.path.clone(),
+                    why: PackedError::Rows { row0, row1: row0 + rows, source },
+                },
+            )?;
+            self.cache = Some(cached);
         }
-        Ok(self.cache.as_ref().map(|(_, v)| v.as_slice()).unwrap_or(&[]))
+        Ok(self.cache.as_ref().map(|c| c.samples.as_slice()).unwrap_or(&[]))
     }
 
     /// A band's bytes, checked against its CRC.
