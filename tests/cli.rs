@@ -449,11 +449,12 @@ fn the_store_bench_prints_the_factor_bytes_and_the_relight_for_scripts() {
             .unwrap_or_else(|| panic!("no `{prefix}` in {text}"));
         line[line.find(':').unwrap() + 1..].split_whitespace().next().unwrap().parse().unwrap()
     };
-    // What a relight streams: `B` at the rank trained (n − 1 = 23, stored as 24) over every pixel
-    // in blocks of 8, and `Ī` in f32.
+    // What a relight streams: the raw session's factors in its mosaic, `B` at the rank trained
+    // (n − 1 = 23, stored as 24) over every sample (128 wide: two phases of 64, whole blocks of
+    // 8), and `Ī` in f32, one value a sample: a third of three channels a pixel.
     let k = 24.0;
-    let pixels = f64::from(w * h);
-    assert_eq!(value("factor bytes:"), pixels * 3.0 * k * 2.0 + pixels * 3.0 * 4.0, "{text}");
+    let samples = f64::from(w * h);
+    assert_eq!(value("factor bytes:"), samples * k * 2.0 + samples * 4.0, "{text}");
     assert!(value(&format!("relight {w}x{h}:")) > 0.0, "{text}");
     let first: f64 = std::fs::read_to_string(tmp.path().join("scratch/first-image.seconds")).unwrap().parse().unwrap();
     assert!(first > 0.0 && tmp.path().join("scratch/relit.png").exists());

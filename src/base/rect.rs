@@ -61,6 +61,14 @@ impl Rect {
         u64::from(self.x) + u64::from(self.w) <= u64::from(width)
             && u64::from(self.y) + u64::from(self.h) <= u64::from(height)
     }
+
+    /// Whether `inner` lies inside this rectangle.
+    pub fn contains(&self, inner: &Rect) -> bool {
+        inner.x >= self.x
+            && inner.y >= self.y
+            && u64::from(inner.x) + u64::from(inner.w) <= u64::from(self.x) + u64::from(self.w)
+            && u64::from(inner.y) + u64::from(inner.h) <= u64::from(self.y) + u64::from(self.h)
+    }
 }
 
 #[cfg(test)]

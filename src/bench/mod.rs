@@ -108,6 +108,59 @@ pub fn relight_in_memory(
     (t[0], t[t.len() / 2], b.len() * 2 + mean.len() * 4)
 }
 
+/// Relights a `width × height` raw frame from random rank-`k` mosaic factors with two threads
+/// as `relight` does, 32 rows a band: the relit mosaic, then its demosaic to RGB. Returns (best
+/// seconds, median seconds, best seconds of the relit mosaic alone, bytes of factors read).
+pub fn relight_mosaic_in_memory(
+    width: usize,
+    height: usize,
+    k: usize,
+    priors: &[ChannelPrior],
+    sols: &[MapSolution],
+) -> (f64, f64, f64, usize) {
+    use crate::pipeline::relight::mosaic::Demosaic;
+    use crate::session::factors::MosaicFactors;
+    use crate::solver::factors::plane;
+    let basis = FactorBasis::new(priors);
+    assert_eq!(basis.k, k, "priors must have rank k");
+    let relighter = Relighter::new(&basis, sols);
+    let mut rng = crate::rng::Rng::new(9);
+    let b: Vec<i16> = (0..plane::b_len(height, width, k)).map(|_| ((rng.uniform() - 0.5) * 20000.0) as i16).collect();
+    let mean: Vec<f32> = (0..width * height).map(|_| rng.uniform() as f32).collect();
+    let frame = crate::base::Rect { x: 0, y: 0, w: width as u32, h: height as u32 };
+    let mosaic = MosaicFactors {
+        plane: frame,
+        cfa: crate::sensor::profile::Cfa::Rggb,
+        colour_matrix: None,
+        range: [(0.0, 1.0); CHANNELS],
+    };
+    let cell = mosaic.cell();
+    let mut out = vec![0.0f32; width * 32];
+    let bands = |demosaic: bool, out: &mut Vec<f32>| {
+        let mut d = Demosaic::new(&mosaic, frame);
+        let mut y = 0;
+        while y < height {
+            let rows = 32.min(height - y);
+            let o = &mut out[..rows * width];
+            let (bb, mb) =
+                (&b[plane::b_len(y, width, k)..plane::b_len(y + rows, width, k)], &mean[y * width..(y + rows) * width]);
+            relighter.relight_plane_par(bb, mb, o, width, plane::shifted(cell, y));
+            if demosaic {
+                d.push(o, &mut |_, rgb| {
+                    std::hint::black_box(rgb);
+                    Ok(())
+                })
+                .expect("the sink takes every row");
+            }
+            y += rows;
+        }
+    };
+    let t = sorted_seconds(REPS, || bands(true, &mut out));
+    let alone = sorted_seconds(REPS, || bands(false, &mut out));
+    std::hint::black_box(&out);
+    (t[0], t[t.len() / 2], alone[0], b.len() * 2 + mean.len() * 4)
+}
+
 /// A line of the report.
 pub struct Figure {
     pub what: String,
@@ -174,6 +227,19 @@ pub fn run_compute(mut report: impl FnMut(Figure)) {
             ),
         );
     }
+    let (w, h) = (2592usize, 1944usize);
+    let (best, median, alone, bytes) = relight_mosaic_in_memory(w, h, 64, &priors, &sols);
+    fig(
+        format!("relight {w}x{h} from i16 mosaic factors and demosaic, k = 64, 2 threads, best / median of {REPS}"),
+        format!(
+            "{:.1} / {:.1} ms ({:.2} GB read; the relit mosaic alone {:.1} ms, {:.0} % of the 2-thread bandwidth)",
+            best * 1e3,
+            median * 1e3,
+            bytes as f64 / 1e9,
+            alone * 1e3,
+            100.0 * bytes as f64 / alone / bw2
+        ),
+    );
 }
 
 /// Peak resident memory of this process so far, in bytes (Linux `VmHWM`).

@@ -266,6 +266,10 @@ pub struct TrainArgs {
     /// cost grows with their square).
     #[arg(long, default_value_t = probelight::probe::calibrate::DIRECTIONS)]
     pub directions: usize,
+    /// Keep a raw session's factors as three channels a pixel (its frames demosaiced first),
+    /// not in the sensor's mosaic at a third of the bytes; for comparing the two.
+    #[arg(long)]
+    pub rgb_factors: bool,
 }
 
 // The arguments of `probelight export` (its about text is the variant's doc).

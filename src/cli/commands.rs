@@ -182,10 +182,11 @@ fn import_dir(args: ImportArgs) -> CliResult {
 
 /// `probelight train`.
 fn train_cmd(args: TrainArgs) -> CliResult {
-    let TrainArgs { session, rank, ball, directions } = args;
+    let TrainArgs { session, rank, ball, directions, rgb_factors } = args;
     let s = Session::open_read_only(&session)?;
     let calibration = CalibOptions { preset: ball, directions, ..CalibOptions::default() };
-    let report = train::train(&s, &TrainOptions { rank, calibration, ..TrainOptions::default() })?;
+    let opts = TrainOptions { rank, calibration, mosaic: !rgb_factors, ..TrainOptions::default() };
+    let report = train::train(&s, &opts)?;
     print_calibration(&report.calibration);
     super::route::print_route(&report.calibration, report.route_seconds);
     let m = &report.meta;
@@ -205,19 +206,21 @@ fn train_cmd(args: TrainArgs) -> CliResult {
         );
     }
     println!(
-        "trained {} captures: rank {} (per channel {:?}, variance kept {}), prior {:.1} ms, factors {:.2} s ({} rows a band)",
+        "trained {} captures: rank {} (per channel {:?}, variance kept {}), prior {:.1} ms, factors {:.2} s ({} rows a band{})",
         m.n,
         m.k,
         m.ranks,
         m.energy.iter().map(|e| format!("{:.4}", e)).collect::<Vec<_>>().join("/"),
         report.prior_seconds * 1e3,
         report.factor_seconds,
-        report.band_rows
+        report.band_rows,
+        if m.mosaic.is_some() { ", in the sensor's mosaic: one value a sample" } else { "" }
     );
     if let Some(eta) = m.clip_eta {
         let clip = m.clip.map(|c| c.fraction() * 100.0).unwrap_or(0.0);
+        let what = if m.mosaic.is_some() { "samples" } else { "pixels" };
         println!(
-            "clipped values ({clip:.1} % of pixels clip in some capture) predicted at η = {eta:.2e} σ₁² (least shortfall below the clipped values, {:.2} s)",
+            "clipped values ({clip:.1} % of {what} clip in some capture) predicted at η = {eta:.2e} σ₁² (least shortfall below the clipped values, {:.2} s)",
             report.clip_eta_seconds
         );
     }

@@ -63,12 +63,7 @@ pub fn run<P: Pass>(session: &Session, n: usize, bands: Bands, pass: &mut P) -> 
     let w = region.w as usize;
     let read_err = |e| P::Error::from(SessionError::from(e));
     let (mut rgb, mut bits) = (Vec::new(), Vec::new());
-    let feed = |pass: &mut P, p: usize, rgb: &[f32], bits: &[u8]| -> Result<(), P::Error> {
-        for i in 0..n {
-            pass.capture(i, &rgb[i * p * CHANNELS..(i + 1) * p * CHANNELS], &bits[i * p..(i + 1) * p])?;
-        }
-        pass.end()
-    };
+    let feed = |pass: &mut P, p: usize, rgb: &[f32], bits: &[u8]| feed(pass, n, p, CHANNELS, rgb, bits);
     match bands {
         Bands::Contiguous { rows: band_rows } => {
             let band_rows = band_rows.clamp(1, region.h.max(1));
@@ -78,7 +73,7 @@ pub fn run<P: Pass>(session: &Session, n: usize, bands: Bands, pass: &mut P) -> 
                 let p = rows as usize * w;
                 pass.begin(y, p)?;
                 let (y0, y1) = (region.y + y, region.y + y + rows);
-                decode_band(&mut readers, p, &mut rgb, &mut bits, |r, band, flags, _| {
+                decode_band(&mut readers, p, CHANNELS, &mut rgb, &mut bits, |r, band, flags, _| {
                     r.read_rows_clipped(y0, y1, region.x, region.w, band, flags)
                 })
                 .map_err(read_err)?;
@@ -91,7 +86,7 @@ pub fn run<P: Pass>(session: &Session, n: usize, bands: Bands, pass: &mut P) -> 
             for band in rows.chunks(per_band.max(1)) {
                 let p = band.len() * cols.len();
                 pass.begin(band[0], p)?;
-                decode_band(&mut readers, p, &mut rgb, &mut bits, |r, out, flags, (row, row_bits)| {
+                decode_band(&mut readers, p, CHANNELS, &mut rgb, &mut bits, |r, out, flags, (row, row_bits)| {
                     row.resize(w * CHANNELS, 0.0);
                     row_bits.resize(w, 0);
                     for (a, &ry) in band.iter().enumerate() {
@@ -114,33 +109,67 @@ pub fn run<P: Pass>(session: &Session, n: usize, bands: Bands, pass: &mut P) -> 
     Ok(())
 }
 
+/// Runs `pass` over the raw mosaics of the first `n` captures, over `plane` (frame coordinates,
+/// inside the stored regions), `rows` rows a band: each capture's band as one value a sample
+/// ([`FrameReader::read_mosaic`]: relative to white, white-balanced, unclamped) with its clip
+/// bits, decoded on two threads as [`run`] does. Nothing is demosaiced.
+pub fn run_mosaic<P: Pass>(session: &Session, n: usize, plane: Rect, rows: u32, pass: &mut P) -> Result<(), P::Error> {
+    let mut readers = (0..n).map(|i| session.frame_reader(i)).collect::<Result<Vec<_>, _>>()?;
+    let read_err = |e| P::Error::from(SessionError::from(e));
+    let (mut values, mut bits) = (Vec::new(), Vec::new());
+    let band_rows = rows.clamp(1, plane.h.max(1));
+    let mut y = 0;
+    while y < plane.h {
+        let rows = band_rows.min(plane.h - y);
+        let p = rows as usize * plane.w as usize;
+        pass.begin(y, p)?;
+        let (y0, y1) = (plane.y + y, plane.y + y + rows);
+        decode_band(&mut readers, p, 1, &mut values, &mut bits, |r, band, flags, _| {
+            r.read_mosaic(y0, y1, plane.x, plane.w, band, flags)
+        })
+        .map_err(read_err)?;
+        feed(pass, n, p, 1, &values, &bits)?;
+        y += rows;
+    }
+    Ok(())
+}
+
+/// Hands every capture's band (`p` pixels of `spp` values) to the pass in order, then ends it.
+fn feed<P: Pass>(pass: &mut P, n: usize, p: usize, spp: usize, values: &[f32], bits: &[u8]) -> Result<(), P::Error> {
+    for i in 0..n {
+        pass.capture(i, &values[i * p * spp..(i + 1) * p * spp], &bits[i * p..(i + 1) * p])?;
+    }
+    pass.end()
+}
+
 /// A thread's scratch for [`decode_band`]'s reads: a row of values and its clip bits.
 type Scratch = (Vec<f32>, Vec<u8>);
 
-/// Every reader's band of `p` pixels, read by `read` on two threads (the first half of the
-/// readers on this one): capture i's values at `rgb[i·3p..]`, its clip bits at `bits[i·p..]`.
-/// The error of the earliest capture that failed, if any.
+/// Every reader's band of `p` pixels of `spp` values, read by `read` on two threads (the first
+/// half of the readers on this one): capture i's values at `rgb[i·spp·p..]`, its clip bits at
+/// `bits[i·p..]`. The error of the earliest capture that failed, if any.
 fn decode_band(
     readers: &mut [FrameReader],
     p: usize,
+    spp: usize,
     rgb: &mut Vec<f32>,
     bits: &mut Vec<u8>,
     read: impl Fn(&mut FrameReader, &mut [f32], &mut [u8], &mut Scratch) -> Result<(), FrameError> + Sync,
 ) -> Result<(), FrameError> {
     let n = readers.len();
-    rgb.resize(n * p * CHANNELS, 0.0);
+    rgb.resize(n * p * spp, 0.0);
     bits.resize(n * p, 0);
     if p == 0 {
         return Ok(());
     }
     let split = bands::first_half(n);
     let (ra, rb) = readers.split_at_mut(split);
-    let (ga, gb) = rgb.split_at_mut(split * p * CHANNELS);
+    let (ga, gb) = rgb.split_at_mut(split * p * spp);
     let (ba, bb) = bits.split_at_mut(split * p);
     let read = &read;
     let half = move |(rs, g, b): (&mut [FrameReader], &mut [f32], &mut [u8])| -> Result<(), FrameError> {
         let mut scratch = (Vec::new(), Vec::new());
-        for ((r, g), b) in rs.iter_mut().zip(g.chunks_exact_mut(p * CHANNELS)).zip(b.chunks_exact_mut(p)) {
+        for ((r, g), b) in rs.iter_mut().zip(g.chunks_exact_mut(p * spp)).zip(b.chunks_exact_mut(p)) {
             read(r, g, b, &mut scratch)?;
         }
         Ok(())

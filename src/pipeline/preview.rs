@@ -12,8 +12,9 @@
 use crate::base::LinearImage;
 use crate::pipeline::relight::{RelightError, Trained};
 use crate::session::factors::FactorReader;
+use crate::session::factors::MosaicFactors;
 use crate::session::Session;
-use crate::solver::factors::{b_index, b_len, FactorBasis, Relighter, CHANNELS};
+use crate::solver::factors::{b_index, b_len, plane, round_i16, FactorBasis, Relighter, CHANNELS};
 use crate::solver::MapSolution;
 
 /// Factors averaged over `factor × factor` pixel blocks.
@@ -39,6 +40,9 @@ impl Preview {
     /// `factor` pixels a side; a partial last block averages the pixels it has.
     pub fn load(session: &Session, trained: &Trained, factor: u32) -> Result<Self, RelightError> {
         let meta = &trained.meta;
+        if let Some(m) = &meta.mosaic {
+            return Self::load_mosaic(session, trained, m, factor.max(2));
+        }
         let f = factor.max(1) as usize;
         let (w, h) = (meta.region.w as usize, meta.region.h as usize);
         let (pw, ph) = (w.div_ceil(f), h.div_ceil(f));
@@ -84,6 +88,85 @@ impl Preview {
             height: ph as u32,
             factor: f as u32,
             basis: FactorBasis::new(&trained.priors),
+            k,
+            b: out_b,
+            mean: out_mean,
+        })
+    }
+
+    /// [`Preview::load`] of factors kept in the mosaic: each preview pixel's channel c the mean
+    /// of the colour-c samples of its block (whole CFA tiles where the block is 2 or more a
+    /// side, so `factor` is at least 2). A colour a block lacks (a last block one sample wide or
+    /// tall) is taken from the block to its left, else the one above. Relit by the RGB
+    /// relighter at the mosaic's scales: a sample's `B` is its colour's channel.
+    fn load_mosaic(session: &Session, trained: &Trained, m: &MosaicFactors, f: u32) -> Result<Self, RelightError> {
+        let meta = &trained.meta;
+        let (f, k) = (f as usize, meta.k);
+        let (region, plane) = (meta.region, m.plane);
+        let (w, h, pwid) = (region.w as usize, region.h as usize, plane.w as usize);
+        let (ox, oy) = ((region.x - plane.x) as usize, (region.y - plane.y) as usize);
+        let (pw, ph) = (w.div_ceil(f), h.div_ceil(f));
+        let damaged = |d: crate::session::factors::Damaged| RelightError::Factors { path: d.path, why: d.why };
+        let mut reader = FactorReader::open(&session.dir, meta)?;
+        let mut out_b = vec![0i16; b_len(ph, pw, k)];
+        let mut out_mean = vec![0f32; ph * pw * CHANNELS];
+        let (mut b, mut mean) = (Vec::new(), Vec::new());
+        // The plane's rows above the region are read and dropped.
+        reader.read_band(oy, &mut b, &mut mean).map_err(damaged)?;
+        let cell = m.cell();
+        let mut sum_b = vec![0f32; pw * CHANNELS * k];
+        let mut sum_m = vec![0f32; pw * CHANNELS];
+        let mut count = vec![0u32; pw * CHANNELS];
+        for py in 0..ph {
+            let rows = f.min(h - py * f);
+            reader.read_band(rows, &mut b, &mut mean).map_err(damaged)?;
+            sum_b.iter_mut().for_each(|x| *x = 0.0);
+            sum_m.iter_mut().for_each(|x| *x = 0.0);
+            count.iter_mut().for_each(|x| *x = 0);
+            for r in 0..rows {
+                let prow = oy + py * f + r;
+                for x in 0..w {
+                    let (px, col) = (x / f, ox + x);
+                    let c = cell[prow & 1][col & 1];
+                    let at = px * CHANNELS + c;
+                    sum_m[at] += mean[r * pwid + col];
+                    count[at] += 1;
+                    for j in 0..k {
+                        sum_b[at * k + j] += f32::from(b[plane::b_index(r, col, pwid, j, k)]);
+                    }
+                }
+            }
+            for px in 0..pw {
+                for c in 0..CHANNELS {
+                    let at = px * CHANNELS + c;
+                    let from = match count[at] {
+                        0 if px > 0 => Some((py, px - 1)),
+                        0 if py > 0 => Some((py - 1, px)),
+                        _ => None,
+                    };
+                    if let Some((qy, qx)) = from {
+                        out_mean[(py * pw + px) * CHANNELS + c] = out_mean[(qy * pw + qx) * CHANNELS + c];
+                        for j in 0..k {
+                            out_b[b_index(py, px, pw, c, j, k)] = out_b[b_index(qy, qx, pw, c, j, k)];
+                        }
+                        continue;
+                    }
+                    let n = count[at].max(1) as f32;
+                    out_mean[(py * pw + px) * CHANNELS + c] = sum_m[at] / n;
+                    for j in 0..k {
+                        out_b[b_index(py, px, pw, c, j, k)] = round_i16(sum_b[at * k + j] / n);
+                    }
+                }
+            }
+        }
+        // The rows below the region, so that the checksums cover the whole file.
+        reader.read_band(plane.h as usize - oy - h, &mut b, &mut mean).map_err(damaged)?;
+        reader.finish().map_err(damaged)?;
+        Ok(Preview {
+            width: pw as u32,
+            height: ph as u32,
+            factor: f as u32,
+            basis: meta.basis(&trained.priors),
             k,
             b: out_b,
             mean: out_mean,

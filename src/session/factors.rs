@@ -1,6 +1,7 @@
 //! Trained factors on disk, `factors/`:
 //!
-//! * `meta.json`: sizes, ranks, checksums, the η chosen for the session (if any);
+//! * `meta.json`: sizes, ranks, checksums, the η chosen for the session (if any), and for
+//!   factors kept in a raw sensor's mosaic where its samples are (`meta.rs`);
 //! * `prior.bin`: per channel `S̄`, `σ`, `U_k`, `V_k` as little-endian f64 (magic `PLPRIOR1`);
 //! * `b.i16`: `B` as little-endian i16 (scales from `V_k`, see [`crate::solver::factors`]),
 //!   band after band of whole rows; within a row, blocks of 8 pixels, each block laid out
@@ -8,6 +9,8 @@
 //!   to 8 lanes). Factors written before as `(channel, j, lane)` ([`LEGACY_B_LAYOUT`]) are
 //!   rearranged band by band as they are read;
 //! * `mean.f32`: `Ī` pixel-major `(pixel, channel)`, little-endian f32;
+//! * a raw session's `b.i16` and `mean.f32` hold one value a sample of the mosaic instead
+//!   ([`MOSAIC_B_LAYOUT`], [`crate::solver::factors::plane`]);
 //! * `clip.bin`: where the captures clipped ([`super::clip_map`]).
 //!
 //! This module owns the format: the names, the layout, the checksums. [`FactorWriter`] writes a
@@ -16,10 +19,9 @@
 //! checksums at the end.
 
 use super::{atomic, BadFile, SessionError};
-use crate::base::Rect;
+use crate::solver::factors::plane;
 use crate::solver::factors::{b_index, b_len, blocks_per_row, CHANNELS, LANES};
 use crate::solver::ChannelPrior;
-use serde::{Deserialize, Serialize};
 use std::fs::File;
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
@@ -36,96 +38,13 @@ const MEAN_FILE: &str = "mean.f32";
 pub const B_LAYOUT: &str = "blocks8-c-jpair-lane";
 /// The layout of earlier builds, `(channel, j, lane)`, which this build reads.
 pub const LEGACY_B_LAYOUT: &str = "blocks8-c-j-lane";
+/// The layout of factors kept in a raw sensor's mosaic ([`MosaicFactors`],
+/// [`crate::solver::factors::plane`]): one value a sample, each row's two colour phases in
+/// blocks of 8, `(j / 2, lane, j % 2)`.
+pub const MOSAIC_B_LAYOUT: &str = "mosaic-phases-blocks8-jpair-lane";
 const MAGIC: &[u8; 8] = b"PLPRIOR1";
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FactorMeta {
-    /// Captures the factors were trained on.
-    pub n: usize,
-    /// Common rank of `B`.
-    pub k: usize,
-    pub ranks: Vec<usize>,
-    /// Probe length per channel (masked pixels).
-    pub m: usize,
-    /// The relit region of the frame.
-    pub region: Rect,
-    pub prior_crc: u32,
-    pub b_crc: u32,
-    pub mean_crc: u32,
-    /// σ_1 per channel, for reports.
-    pub sigma1: Vec<f64>,
-    /// Share of probe variance the kept components hold, per channel.
-    pub energy: Vec<f64>,
-    /// How `b.i16` is laid out ([`B_LAYOUT`]); factors of another layout must be retrained.
-    #[serde(default)]
-    pub b_layout: String,
-    /// λ's η (relative to σ_1²) for probe photos under `--eta session`: chosen by `train`
-    /// (two-fold; leave-one-out below 24 captures or when a half's probes do not vary), or given
-    /// to `eval --eta VALUE`.
-    #[serde(default)]
-    pub session_eta: Option<f64>,
-    /// The η closed-form leave-one-out chose with the rank, when `session_eta` is the two-fold
-    /// choice (recorded for `eval`; absent in sessions trained before it).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub loo_eta: Option<f64>,
-    /// The two-fold criterion's curve ([`crate::solver::twofold`]): mean PSNR of the held-out
-    /// captures per η. Empty when leave-one-out chose `session_eta`.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub eta_curve: Vec<crate::solver::twofold::FoldPoint>,
-    /// Where the captures clipped (`clip.bin`, [`super::clip_map`]); factors trained before it
-    /// have none and relight every pixel through the factors.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub clip: Option<super::clip_map::ClipMeta>,
-    /// Leave-one-out error and best η per rank tried when training chose the rank
-    /// ([`crate::solver::loo::choose_rank_eta`]); empty when the rank was given.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub rank_curve: Vec<crate::solver::loo::RankPoint>,
-    /// η (relative to σ₁²) at which the clip-aware pass predicts clipped values, chosen by
-    /// [`crate::pipeline::clip_eta::choose`]; factors trained before it predict at λ's η.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub clip_eta: Option<f64>,
-    /// The criterion's curve that choice was made on.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub clip_curve: Vec<crate::solver::censored::ShortfallPoint>,
-}
-
-impl FactorMeta {
-    /// The η rendered probes (`--light`, `--envmap`) take under `--eta session`, relative to
-    /// σ₁²: leave-one-out's. The two-fold η is measured on probe photos; on still-life it cost the
-    /// rendered lights and maps 0.15 dB (22.75 against 22.90 over 15), so they keep the η their
-    /// route was measured at (docs/history.md). Sessions trained before the two-fold choice
-    /// have only `session_eta`, which was leave-one-out's.
-    pub fn rendered_eta(&self) -> Option<f64> {
-        self.loo_eta.or(self.session_eta)
-    }
-}
-
-pub fn meta_path(session: &Path) -> PathBuf {
-    session.join(DIR).join(META)
-}
-
-pub fn load_meta(session: &Path) -> Result<FactorMeta, SessionError> {
-    let path = meta_path(session);
-    if !path.exists() {
-        return Err(SessionError::NotTrained { path: session.to_owned() });
-    }
-    let bytes = std::fs::read(&path).map_err(|e| SessionError::io(&path, e))?;
-    let meta: FactorMeta =
-        serde_json::from_slice(&bytes).map_err(|e| SessionError::BadManifest { path: path.clone(), why: e.into() })?;
-    if meta.b_layout != B_LAYOUT && meta.b_layout != LEGACY_B_LAYOUT {
-        return Err(SessionError::BadManifest {
-            path,
-            why: BadFile::Layout { found: meta.b_layout.clone(), reads: B_LAYOUT },
-        });
-    }
-    Ok(meta)
-}
-
-pub fn save_meta(dir: &Path, meta: &FactorMeta) -> Result<(), SessionError> {
-    let path = dir.join(META);
-    let bytes = serde_json::to_vec_pretty(meta).expect("meta serialises");
-    atomic::write_bytes(&path, &bytes).map_err(|e| SessionError::io(&path, e))
-}
+pub use meta::{load_meta, meta_path, save_meta, FactorMeta, MosaicFactors};
 
 /// The bytes a relight streams from the session's factors: `b.i16` and `mean.f32`.
 pub fn streamed_bytes(session: &Path) -> Result<u64, SessionError> {
@@ -274,7 +193,7 @@ impl FactorWriter {
             prior_crc: crc32fast::hash(&prior_bytes),
             b_crc,
             mean_crc,
-            b_layout: B_LAYOUT.to_owned(),
+            b_layout: if meta.mosaic.is_some() { MOSAIC_B_LAYOUT } else { B_LAYOUT }.to_owned(),
             ..meta
         };
         save_meta(&dir, &meta)?;
@@ -300,6 +219,8 @@ pub struct FactorReader {
     bytes: Vec<u8>,
     /// Factors in [`LEGACY_B_LAYOUT`], rearranged as read.
     legacy: bool,
+    /// Factors in [`MOSAIC_B_LAYOUT`]: `width` samples a row, one value each.
+    mosaic: bool,
 }
 
 impl FactorReader {
@@ -313,11 +234,12 @@ impl FactorReader {
         Ok(FactorReader {
             b: open(B_FILE)?,
             mean: open(MEAN_FILE)?,
-            width: meta.region.w as usize,
+            width: meta.mosaic.as_ref().map_or(meta.region.w, |m| m.plane.w) as usize,
             k: meta.k,
             crcs: (meta.b_crc, meta.mean_crc),
             bytes: Vec::new(),
             legacy: meta.b_layout == LEGACY_B_LAYOUT,
+            mosaic: meta.mosaic.is_some(),
         })
     }
 
@@ -326,7 +248,13 @@ impl FactorReader {
         let short = |p: &Path| Damaged { path: p.to_owned(), why: "shorter than its header says" };
         let (width, k) = (self.width, self.k);
         let blocks = rows * blocks_per_row(width);
-        let stored = if self.legacy { blocks * LANES * CHANNELS * k } else { b_len(rows, width, k) };
+        let stored = if self.legacy {
+            blocks * LANES * CHANNELS * k
+        } else if self.mosaic {
+            plane::b_len(rows, width, k)
+        } else {
+            b_len(rows, width, k)
+        };
         self.bytes.resize(stored * 2, 0);
         self.b.1.read_exact(&mut self.bytes).map_err(|_| short(&self.b.0))?;
         self.b.2.update(&self.bytes);
@@ -348,7 +276,8 @@ impl FactorReader {
         } else {
             b.extend((0..stored).map(value));
         }
-        self.bytes.resize(rows * self.width * CHANNELS * 4, 0);
+        let spp = if self.mosaic { 1 } else { CHANNELS };
+        self.bytes.resize(rows * self.width * spp * 4, 0);
         self.mean.1.read_exact(&mut self.bytes).map_err(|_| short(&self.mean.0))?;
         self.mean.2.update(&self.bytes);
         mean.clear();
@@ -385,6 +314,8 @@ fn swap_in(session: &Path) -> Result<(), SessionError> {
     }
     Ok(())
 }
+
+mod meta;
 
 #[cfg(test)]
 mod tests;

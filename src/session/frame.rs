@@ -115,6 +115,25 @@ impl FrameReader {
         }
     }
 
+    /// A raw mosaic's samples and clip bits ([`PackedReader::read_mosaic`]); any other frame is
+    /// refused.
+    pub fn read_mosaic(
+        &mut self,
+        y0: u32,
+        y1: u32,
+        x0: u32,
+        w: u32,
+        out: &mut [f32],
+        clipped: &mut [u8],
+    ) -> Result<(), FrameError> {
+        match self {
+            FrameReader::Ppm(r) => {
+                Err(FrameError::Packed { path: r.path.clone(), why: packed_frame::PackedError::NotMosaic })
+            }
+            FrameReader::Packed(r) => r.read_mosaic(y0, y1, x0, w, out, clipped),
+        }
+    }
+
     /// Reads the whole frame (a packed frame that stores only some regions: black elsewhere).
     pub fn read_all(&mut self) -> Result<LinearImage, FrameError> {
         match self {

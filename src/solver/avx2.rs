@@ -12,6 +12,7 @@
 //! bandwidth over the same buffer, against 128–153 ms (56–65 %) for the f32 loop.
 //! aarch64 needs no such entry point: its f32 loop is NEON, the baseline.
 
+use super::factors::plane::{self, for_each_plane_block, Cell};
 use super::factors::{block_len, for_each_block, stored_rank, Relighter, CHANNELS, LANES};
 use std::arch::x86_64::{
     __m256i, _mm256_add_ps, _mm256_cvtepi32_ps, _mm256_loadu_si256, _mm256_madd_epi16, _mm256_mul_ps,
@@ -26,47 +27,89 @@ const PREFETCH_BLOCKS: usize = 16;
 fn block_dots(r: &Relighter, block: &[i16]) -> [[f32; LANES]; CHANNELS] {
     let pairs = stored_rank(r.k) / 2;
     assert_eq!(block.len(), block_len(r.k));
-    assert_eq!(r.q_pairs.len(), CHANNELS * pairs);
     let mut out = [[0.0f32; LANES]; CHANNELS];
     for (c, out_c) in out.iter_mut().enumerate() {
-        let rows = block[c * pairs * 2 * LANES..].as_ptr().cast::<__m256i>();
-        let q = &r.q_pairs[c * pairs..(c + 1) * pairs];
-        let (mut a0, mut a1) = (_mm256_setzero_ps(), _mm256_setzero_ps());
-        let mut p = 0;
-        // SAFETY (both loads): row `p < pairs` of channel `c` is the 16 i16 (32 bytes) at
-        // `(c · pairs + p) · 16` of the block, inside it (its length is asserted above);
-        // `loadu` has no alignment requirement.
-        while p + 1 < pairs {
-            let x0 = _mm256_madd_epi16(unsafe { _mm256_loadu_si256(rows.add(p)) }, _mm256_set1_epi32(q[p]));
-            let x1 = _mm256_madd_epi16(unsafe { _mm256_loadu_si256(rows.add(p + 1)) }, _mm256_set1_epi32(q[p + 1]));
-            a0 = _mm256_add_ps(a0, _mm256_cvtepi32_ps(x0));
-            a1 = _mm256_add_ps(a1, _mm256_cvtepi32_ps(x1));
-            p += 2;
-        }
-        if p < pairs {
-            let x0 = _mm256_madd_epi16(unsafe { _mm256_loadu_si256(rows.add(p)) }, _mm256_set1_epi32(q[p]));
-            a0 = _mm256_add_ps(a0, _mm256_cvtepi32_ps(x0));
-        }
-        let sum = _mm256_mul_ps(_mm256_add_ps(a0, a1), _mm256_set1_ps(r.q_step[c]));
-        // SAFETY: `out_c` is 8 f32, the 32 bytes stored; `storeu` has no alignment requirement.
-        unsafe { _mm256_storeu_ps(out_c.as_mut_ptr(), sum) };
+        *out_c = channel_dots(r, &block[c * pairs * 2 * LANES..(c + 1) * pairs * 2 * LANES], c);
     }
     out
+}
+
+/// `t_c Σ_j B[lane, j] q_cj` for the 8 lanes of one channel's rows of a block (`rows`: the
+/// stored rank's pairs, 16 i16 each).
+#[target_feature(enable = "avx2")]
+fn channel_dots(r: &Relighter, rows: &[i16], c: usize) -> [f32; LANES] {
+    let pairs = stored_rank(r.k) / 2;
+    assert_eq!(rows.len(), pairs * 2 * LANES);
+    assert_eq!(r.q_pairs.len(), CHANNELS * pairs);
+    let ptr = rows.as_ptr().cast::<__m256i>();
+    let q = &r.q_pairs[c * pairs..(c + 1) * pairs];
+    let (mut a0, mut a1) = (_mm256_setzero_ps(), _mm256_setzero_ps());
+    let mut p = 0;
+    // SAFETY (both loads): row `p < pairs` is the 16 i16 (32 bytes) at `p · 16` of `rows`,
+    // inside it (its length is asserted above); `loadu` has no alignment requirement.
+    while p + 1 < pairs {
+        let x0 = _mm256_madd_epi16(unsafe { _mm256_loadu_si256(ptr.add(p)) }, _mm256_set1_epi32(q[p]));
+        let x1 = _mm256_madd_epi16(unsafe { _mm256_loadu_si256(ptr.add(p + 1)) }, _mm256_set1_epi32(q[p + 1]));
+        a0 = _mm256_add_ps(a0, _mm256_cvtepi32_ps(x0));
+        a1 = _mm256_add_ps(a1, _mm256_cvtepi32_ps(x1));
+        p += 2;
+    }
+    if p < pairs {
+        let x0 = _mm256_madd_epi16(unsafe { _mm256_loadu_si256(ptr.add(p)) }, _mm256_set1_epi32(q[p]));
+        a0 = _mm256_add_ps(a0, _mm256_cvtepi32_ps(x0));
+    }
+    let sum = _mm256_mul_ps(_mm256_add_ps(a0, a1), _mm256_set1_ps(r.q_step[c]));
+    let mut out = [0.0f32; LANES];
+    // SAFETY: `out` is 8 f32, the 32 bytes stored; `storeu` has no alignment requirement.
+    unsafe { _mm256_storeu_ps(out.as_mut_ptr(), sum) };
+    out
+}
+
+/// Asks for the block `PREFETCH_BLOCKS` ahead of `start` (blocks of `len`) into L2.
+#[inline(always)]
+fn prefetch_ahead(b: &[i16], start: usize, len: usize) {
+    let ahead = start + PREFETCH_BLOCKS * len;
+    if ahead + len <= b.len() {
+        for off in (ahead..ahead + len).step_by(32) {
+            // SAFETY: `off < b.len()`; a prefetch only hints and never faults.
+            unsafe { _mm_prefetch::<_MM_HINT_T1>(b.as_ptr().add(off).cast()) };
+        }
+    }
 }
 
 #[target_feature(enable = "avx2")]
 fn relight_rows_avx2(r: &Relighter, b: &[i16], mean: &[f32], out: &mut [f32], width: usize) {
     let len = block_len(r.k);
     for_each_block(r, b, mean, out, width, |block, start| {
-        let ahead = start + PREFETCH_BLOCKS * len;
-        if ahead + len <= b.len() {
-            for off in (ahead..ahead + len).step_by(32) {
-                // SAFETY: `off < b.len()`; a prefetch only hints and never faults.
-                unsafe { _mm_prefetch::<_MM_HINT_T1>(b.as_ptr().add(off).cast()) };
-            }
-        }
+        prefetch_ahead(b, start, len);
         block_dots(r, block)
     });
+}
+
+#[target_feature(enable = "avx2")]
+fn relight_plane_rows_avx2(r: &Relighter, b: &[i16], mean: &[f32], out: &mut [f32], width: usize, cell: Cell) {
+    let len = plane::block_len(r.k);
+    for_each_plane_block(r, b, mean, out, width, cell, |block, start, c| {
+        prefetch_ahead(b, start, len);
+        channel_dots(r, block, c)
+    });
+}
+
+/// The mosaic's loop ([`Relighter::relight_plane`]) if this CPU has AVX2; returns whether it ran.
+pub(super) fn relight_plane_rows(
+    r: &Relighter,
+    b: &[i16],
+    mean: &[f32],
+    out: &mut [f32],
+    width: usize,
+    cell: Cell,
+) -> bool {
+    if !std::arch::is_x86_feature_detected!("avx2") {
+        return false;
+    }
+    // SAFETY: as for `relight_rows`: AVX2 only, checked just above; safe references.
+    unsafe { relight_plane_rows_avx2(r, b, mean, out, width, cell) };
+    true
 }
 
 /// Runs the AVX2 loop if this CPU has AVX2; returns whether it ran.

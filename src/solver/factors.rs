@@ -84,21 +84,29 @@ pub struct FactorBasis {
 }
 
 impl FactorBasis {
-    /// The basis of three channel priors; `k` is the largest of their ranks.
+    /// The basis of three channel priors for values in [0, 1]; `k` is the largest of their ranks.
     pub fn new(priors: &[ChannelPrior]) -> Self {
+        Self::with_range(priors, [(0.0, 1.0); CHANNELS])
+    }
+
+    /// As [`FactorBasis::new`] for values of channel c in `range[c] = (lo, hi)`, `lo ≤ 0 ≤ hi`:
+    /// the scales `s_j = max(hi ΣV⁺ + |lo| ΣV⁻, hi ΣV⁻ + |lo| ΣV⁺) / 32767`, which no such value
+    /// overflows (for [0, 1], `max(ΣV⁺, ΣV⁻) / 32767`).
+    pub fn with_range(priors: &[ChannelPrior], range: [(f64, f64); CHANNELS]) -> Self {
         assert_eq!(priors.len(), CHANNELS);
         let n = priors[0].n;
         let k = priors.iter().map(ChannelPrior::rank).max().unwrap_or(0);
         let mut v_ext = Vec::with_capacity(CHANNELS);
         let mut scales = Vec::with_capacity(CHANNELS);
-        for prior in priors {
+        for (prior, &(lo, hi)) in priors.iter().zip(&range) {
             assert_eq!(prior.n, n);
+            let lo = -lo.min(0.0);
             let mut v = vec![0.0f32; n * (k + 1)];
             let mut s = vec![0.0f32; k];
             for j in 0..prior.rank() {
                 let col = prior.v_col(j);
                 let (pos, neg) = col.iter().fold((0.0, 0.0), |(p, q), &x| (p + x.max(0.0), q + (-x).max(0.0)));
-                s[j] = (f64::max(pos, neg) / 32767.0) as f32;
+                s[j] = (f64::max(hi * pos + lo * neg, hi * neg + lo * pos) / 32767.0) as f32;
                 for (dst, &x) in v[j * n..(j + 1) * n].iter_mut().zip(col) {
                     *dst = x as f32;
                 }
@@ -333,6 +341,8 @@ fn block_dots(b: &[i16], e: &[f32], kp: usize) -> [[f32; LANES]; CHANNELS] {
     }
     acc
 }
+
+pub mod plane;
 
 #[cfg(test)]
 mod tests;

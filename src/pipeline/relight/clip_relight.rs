@@ -183,20 +183,31 @@ impl ClipRelight {
     /// Rewrites the clipped pixels of the band that starts at region pixel `first` (`out`:
     /// interleaved RGB of whole rows, as the factors relit them).
     pub fn patch(&mut self, first: u32, out: &mut [f32]) -> Result<(), ClipDamaged> {
-        let end = first + (out.len() / CHANNELS) as u32;
+        self.patch_strided(first, out, CHANNELS)
+    }
+
+    /// As [`ClipRelight::patch`] for mosaic factors: `out` one value a sample (the sample's
+    /// colour is the one channel its entry clipped in), `first` the band's first sample.
+    pub fn patch_samples(&mut self, first: u32, out: &mut [f32]) -> Result<(), ClipDamaged> {
+        self.patch_strided(first, out, 1)
+    }
+
+    fn patch_strided(&mut self, first: u32, out: &mut [f32], stride: usize) -> Result<(), ClipDamaged> {
+        let end = first + (out.len() / stride) as u32;
         let patcher = &mut self.patcher;
+        let mut band = Band { first, out, stride };
         self.reader.until(end, |e: &ClipEntry| {
             if matches!(patcher.source, Source::Kept { .. }) {
                 // Nothing to compute: each pixel is rewritten as it is read.
-                patcher.apply(e, first, out);
+                patcher.apply(e, &mut band);
                 return;
             }
             patcher.stash.push(e.clone());
             if patcher.stash.len() >= CHUNK {
-                patcher.flush(first, out);
+                patcher.flush(&mut band);
             }
         })?;
-        patcher.flush(first, out);
+        patcher.flush(&mut band);
         Ok(())
     }
 
@@ -218,10 +229,24 @@ impl ClipRelight {
     }
 }
 
+/// The band being patched: its first pixel (or sample), its values and how many a pixel.
+struct Band<'a> {
+    first: u32,
+    out: &'a mut [f32],
+    stride: usize,
+}
+
+impl Band<'_> {
+    /// Where entry `e`'s channel c is: a pixel's c-th value, or a sample's one.
+    fn at(&self, e: &ClipEntry, c: usize) -> usize {
+        (e.pixel - self.first) as usize * self.stride + if self.stride == 1 { 0 } else { c }
+    }
+}
+
 impl Patcher {
-    /// Rewrites the stashed entries' pixels of the band starting at region pixel `first`, their
-    /// missing predictors computed together first.
-    fn flush(&mut self, first: u32, out: &mut [f32]) {
+    /// Rewrites the stashed entries' pixels of `band`, their missing predictors computed
+    /// together first.
+    fn flush(&mut self, band: &mut Band<'_>) {
         if let Source::Made { local, .. } = &mut self.source {
             let needed = self
                 .stash
@@ -232,18 +257,16 @@ impl Patcher {
         }
         let stash = std::mem::take(&mut self.stash);
         for e in &stash {
-            self.apply(e, first, out);
+            self.apply(e, band);
         }
         self.stash = stash;
         self.stash.clear();
     }
 
-    /// Rewrites entry `e`'s pixel in the band starting at region pixel `first`, its predictors
-    /// prepared (or its predictions kept).
-    fn apply(&mut self, e: &ClipEntry, first: u32, out: &mut [f32]) {
+    /// Rewrites entry `e`'s pixel in `band`, its predictors prepared (or its predictions kept).
+    fn apply(&mut self, e: &ClipEntry, band: &mut Band<'_>) {
         let n = self.n;
         let (key, est) = (&mut self.key, &mut self.est);
-        let at = (e.pixel - first) as usize * CHANNELS;
         let mut relit = false;
         for c in 0..CHANNELS {
             key.0 = c;
@@ -281,7 +304,8 @@ impl Patcher {
                 let e = if self.censored { e.max(vals[s]) } else { e };
                 v += lam[s] * (e - vals[s]);
             }
-            out[at + c] = v;
+            let at = band.at(e, c);
+            band.out[at] = v;
             relit = true;
         }
         self.stats.pixels += u64::from(relit);

@@ -6,6 +6,7 @@
 //! preview, probe and coefficients ([`output`]), and what it warns of ([`warnings`]).
 
 pub mod clip_relight;
+pub mod mosaic;
 pub mod options;
 pub mod output;
 pub mod predictors;

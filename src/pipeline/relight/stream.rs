@@ -1,13 +1,15 @@
 //! The relit region streamed from the factors band by band: `Ī + B·c` per pixel
 //! ([`crate::solver::factors::Relighter`]), the pixels that clipped in some captures patched by
-//! the clip-aware pass ([`super::clip_relight`]).
+//! the clip-aware pass ([`super::clip_relight`]); factors kept in the mosaic relit per sample
+//! and demosaiced once ([`super::mosaic`]).
 
+use super::mosaic::{rgb_bound, Demosaic};
 use super::{ClipMode, ClipRelight, ClipStats, RelightError, RelightOptions, Trained};
 use crate::base::LinearImage;
 use crate::session::clip_map::ClipDamaged;
 use crate::session::factors;
 use crate::session::{Session, SessionError};
-use crate::solver::factors::{FactorBasis, Relighter, CHANNELS};
+use crate::solver::factors::{plane, Relighter, CHANNELS};
 use crate::solver::MapSolution;
 
 /// What a streamed relight did besides its pixels.
@@ -31,7 +33,7 @@ pub fn relight_stream(
     mut sink: impl FnMut(u32, &[f32]) -> Result<(), RelightError>,
 ) -> Result<Streamed, RelightError> {
     let meta = &trained.meta;
-    let basis = FactorBasis::new(&trained.priors);
+    let basis = meta.basis(&trained.priors);
     let relighter = Relighter::new(&basis, solutions);
     let mut reader = factors::FactorReader::open(&session.dir, meta)?;
     let mut clip = match meta.clip.filter(|_| opts.clip_mode != ClipMode::Off) {
@@ -42,11 +44,32 @@ pub fn relight_stream(
         None => None,
     };
     let clip_damaged = |d: ClipDamaged| RelightError::Session(SessionError::ClipMap(d));
+    let damaged = |d: factors::Damaged| RelightError::Factors { path: d.path, why: d.why };
+    if let Some(m) = &meta.mosaic {
+        // The mosaic's samples relit band by band, their clipped ones patched, then demosaiced.
+        let (w, h, cell) = (m.plane.w as usize, m.plane.h, m.cell());
+        let mut demosaic = Demosaic::new(m, meta.region);
+        let (mut b, mut mean, mut out) = (Vec::new(), Vec::new(), Vec::new());
+        let mut y = 0;
+        while y < h {
+            let rows = band_rows.max(1).min(h - y) as usize;
+            reader.read_band(rows, &mut b, &mut mean).map_err(damaged)?;
+            out.resize(rows * w, 0.0);
+            relighter.relight_plane_par(&b, &mean, &mut out, w, plane::shifted(cell, y as usize));
+            if let Some(c) = clip.as_mut() {
+                c.patch_samples(y * w as u32, &mut out).map_err(clip_damaged)?;
+            }
+            demosaic.push(&out, &mut sink)?;
+            y += rows as u32;
+        }
+        reader.finish().map_err(damaged)?;
+        let clip = clip.map(ClipRelight::finish).transpose().map_err(clip_damaged)?;
+        return Ok(Streamed { error_bound: rgb_bound(m, relighter.error_bound()), clip });
+    }
     let (w, h) = (meta.region.w as usize, meta.region.h);
     let mut b = Vec::new();
     let mut mean = Vec::new();
     let mut out = Vec::new();
-    let damaged = |d: factors::Damaged| RelightError::Factors { path: d.path, why: d.why };
     let mut y = 0;
     while y < h {
         let rows = band_rows.max(1).min(h - y) as usize;

@@ -4,6 +4,7 @@
 //! takes it, the product, `B` and the clip records) plus the prior, whatever the frame count or size.
 
 mod factor_pass;
+pub mod mosaic;
 
 use crate::pipeline::calib::{self, CalibrateError, SessionCalibration};
 use crate::pipeline::clip_eta;
@@ -13,7 +14,7 @@ use crate::probe::calibrate::CalibOptions;
 use crate::probe::mask_indices;
 use crate::session::factors::{FactorMeta, FactorWriter};
 use crate::session::{Session, SessionError};
-use crate::solver::factors::{FactorBasis, CHANNELS};
+use crate::solver::factors::CHANNELS;
 use crate::solver::twofold::Route;
 use crate::solver::{loo, ChannelPrior, PcaMethod, PriorParams, PriorWorkspace, SolverError, MIN_CAPTURES};
 use std::time::Instant;
@@ -67,6 +68,9 @@ pub struct TrainOptions {
     pub calibration: CalibOptions,
     /// Target pixels the leave-one-out rank and η are chosen on (a strided subset).
     pub eta_pixels: usize,
+    /// Keep a raw session's factors in its sensor's mosaic ([`mosaic`]); `false`: three
+    /// channels a pixel, as for RGB sessions (`train --rgb-factors`).
+    pub mosaic: bool,
 }
 
 impl Default for TrainOptions {
@@ -77,6 +81,7 @@ impl Default for TrainOptions {
             band_budget: 16 << 20,
             calibration: CalibOptions::default(),
             eta_pixels: 1 << 16,
+            mosaic: true,
         }
     }
 }
@@ -191,10 +196,8 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
     let route_seconds = t5.elapsed().as_secs_f64();
 
     let t1 = Instant::now();
-    let basis = FactorBasis::new(&priors);
-    let band_rows = factor_pass::band_rows(region.w, region.h, n, basis.k, opts.band_budget);
     let mut writer = FactorWriter::create(&session.dir)?;
-    let clip = factor_pass::run(session, &basis, &mut writer, band_rows)?;
+    let (basis, band_rows, clip, mosaic) = factor_pass::write(session, &priors, opts, &mut writer)?;
     let t3 = Instant::now();
     let (clip_eta, clip_curve) = match clip_eta::choose(&writer.dir(), clip, &priors)? {
         Some((best, curve)) => (Some(best.eta), curve),
@@ -224,6 +227,7 @@ pub fn train(session: &Session, opts: &TrainOptions) -> Result<TrainReport, Trai
         rank_curve,
         clip_eta,
         clip_curve,
+        mosaic,
     };
     let factor_seconds = t1.elapsed().as_secs_f64();
     let meta = writer.commit(&priors, meta)?;

@@ -1,4 +1,6 @@
 //! Tests of [`super`].
+use crate::base::Rect;
+use crate::sensor::profile::Cfa;
 
 use super::*;
 
@@ -29,6 +31,7 @@ fn meta(region: Rect, k: usize) -> FactorMeta {
         rank_curve: Vec::new(),
         clip_eta: None,
         clip_curve: Vec::new(),
+        mosaic: None,
     }
 }
 
@@ -133,4 +136,47 @@ fn factors_in_the_earlier_layout_read_back_rearranged() {
     save_meta(&session.join(DIR), &written).unwrap();
     let e = load_meta(session).unwrap_err().to_string();
     assert!(e.contains("run `probelight train` again"), "{e}");
+}
+
+/// Mosaic factors (one value a sample, [`MOSAIC_B_LAYOUT`]) read back band by band over the
+/// plane's width; a flipped byte is refused by the checksum, and the layout without its
+/// mosaic record is refused as unreadable.
+#[test]
+fn mosaic_factors_read_back_and_a_damaged_file_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let session = tmp.path();
+    let (plane, k) = (Rect { x: 3, y: 2, w: 9, h: 3 }, 3);
+    let region = Rect { x: 4, y: 3, w: 7, h: 1 };
+    let band: Vec<i16> = (0..plane::b_len(3, 9, k)).map(|i| (i as i16).wrapping_mul(53) - 999).collect();
+    let mean: Vec<f32> = (0..27).map(|i| i as f32 * 0.5 - 2.0).collect();
+    let mut w = FactorWriter::create(session).unwrap();
+    w.write_band(&band, &mean).unwrap();
+    let mosaic = MosaicFactors { plane, cfa: Cfa::Gbrg, colour_matrix: None, range: [(-0.1, 2.0); CHANNELS] };
+    let meta = FactorMeta { mosaic: Some(mosaic.clone()), ..meta(region, k) };
+    let written = w.commit(&vec![tiny_prior(); CHANNELS], meta).unwrap();
+    assert_eq!(written.b_layout, MOSAIC_B_LAYOUT);
+    assert_eq!(load_meta(session).unwrap(), written);
+    // The plane's corner (3, 2) of GBRG: row 2 is G B G B…, starting at an odd column.
+    assert_eq!(mosaic.cell(), [[2, 1], [1, 0]]);
+    let read = |meta: &FactorMeta| -> Result<(Vec<i16>, Vec<f32>), Damaged> {
+        let mut r = FactorReader::open(session, meta).unwrap();
+        let (mut b, mut m, mut b2, mut m2) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        r.read_band(2, &mut b, &mut m)?;
+        r.read_band(1, &mut b2, &mut m2)?;
+        r.finish()?;
+        b.extend(b2);
+        m.extend(m2);
+        Ok((b, m))
+    };
+    assert_eq!(read(&written).unwrap(), (band, mean));
+    let b_path = session.join(DIR).join(B_FILE);
+    let mut bytes = std::fs::read(&b_path).unwrap();
+    bytes[11] ^= 0x08;
+    std::fs::write(&b_path, &bytes).unwrap();
+    let e = read(&written).unwrap_err();
+    assert_eq!((e.path, e.why), (b_path, "checksum mismatch"));
+
+    let orphan = FactorMeta { mosaic: None, ..written };
+    save_meta(&session.join(DIR), &orphan).unwrap();
+    assert!(load_meta(session).unwrap_err().to_string().contains("run `probelight train` again"));
 }

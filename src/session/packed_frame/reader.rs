@@ -67,6 +67,8 @@ pub enum PackedError {
     Checksum { what: &'static str },
     #[error("the preview: {0}")]
     Preview(CodecError),
+    #[error("holds RGB, not a raw sensor mosaic (train it with RGB factors)")]
+    NotMosaic,
 }
 
 impl PackedReader {
@@ -128,13 +130,7 @@ impl PackedReader {
     ) -> Result<(), FrameError> {
         let want = Rect { x: x0, y: y0, w, h: y1 - y0 };
         assert_eq!(out.len(), want.w as usize * want.h as usize * 3);
-        let Some(ri) = self.header.regions.iter().position(|r| contains(&r.rect, &want)) else {
-            return Err(FrameError::NotStored {
-                path: self.path.clone(),
-                rect: want,
-                stored: self.header.regions.iter().map(|r| r.rect).collect(),
-            });
-        };
+        let ri = self.region_holding(want)?;
         let rect = self.header.regions[ri].rect;
         match self.header.layout.clone() {
             layout @ (Layout::Rgb { .. } | Layout::Srgb8) => {
@@ -172,6 +168,56 @@ impl PackedReader {
             }
         }
         Ok(())
+    }
+
+    /// The raw mosaic's samples of rows `y0..y1`, columns `x0..x0+w`, into `out` (w × rows):
+    /// each relative to white with its colour's white-balance gain, `g_c (code − black) /
+    /// (white − black)`, nothing clamped (what the mosaic factors are built from); in `clipped`
+    /// bit c of each sample of colour c at or above the sensor's white level. A frame that is not
+    /// a raw mosaic is refused.
+    pub fn read_mosaic(
+        &mut self,
+        y0: u32,
+        y1: u32,
+        x0: u32,
+        w: u32,
+        out: &mut [f32],
+        clipped: &mut [u8],
+    ) -> Result<(), FrameError> {
+        let want = Rect { x: x0, y: y0, w, h: y1 - y0 };
+        assert_eq!(out.len(), want.w as usize * want.h as usize);
+        assert_eq!(clipped.len(), out.len());
+        let Layout::Bayer { profile, gains } = self.header.layout.clone() else {
+            return Err(FrameError::Packed { path: self.path.clone(), why: PackedError::NotMosaic });
+        };
+        let ri = self.region_holding(want)?;
+        let rect = self.header.regions[ri].rect;
+        let mut window = Vec::new();
+        self.samples(ri, y0, y1, &mut window)?;
+        let span = 1.0 / (profile.white_level - profile.black_level);
+        let gain = [gains[0] * span, span, gains[1] * span];
+        let (black, white) = (profile.black_level, profile.white_level);
+        for (r, (dst, flags)) in out.chunks_exact_mut(w as usize).zip(clipped.chunks_exact_mut(w as usize)).enumerate()
+        {
+            let y = y0 + r as u32;
+            let src = &window[r * rect.w as usize + (x0 - rect.x) as usize..][..w as usize];
+            for (col, ((d, f), &code)) in dst.iter_mut().zip(flags.iter_mut()).zip(src).enumerate() {
+                let c = profile.cfa.colour_at(x0 + col as u32, y);
+                let code = f64::from(code);
+                *d = ((code - black) * gain[c]) as f32;
+                *f = if code >= white { 1 << c } else { 0 };
+            }
+        }
+        Ok(())
+    }
+
+    /// The stored region that holds `want`.
+    fn region_holding(&self, want: Rect) -> Result<usize, FrameError> {
+        self.header.regions.iter().position(|r| r.rect.contains(&want)).ok_or_else(|| FrameError::NotStored {
+            path: self.path.clone(),
+            rect: want,
+            stored: self.header.regions.iter().map(|r| r.rect).collect(),
+        })
     }
 
     /// The samples of rows `y0..y1` of region `ri`, all its columns, into `out`.
@@ -277,13 +323,6 @@ impl PackedReader {
 enum BandRead {
     Io(io::Error),
     Crc,
-}
-
-fn contains(outer: &Rect, inner: &Rect) -> bool {
-    inner.x >= outer.x
-        && inner.y >= outer.y
-        && inner.x + inner.w <= outer.x + outer.w
-        && inner.y + inner.h <= outer.y + outer.h
 }
 
 /// Checks a header against itself and the `data_len` bytes that follow it.
