@@ -255,12 +255,12 @@ impl FactorReader {
         } else {
             b_len(rows, width, k)
         };
-        self.bytes.resize(stored * 2, 0);
-        self.b.1.read_exact(&mut self.bytes).map_err(|_| short(&self.b.0))?;
-        self.b.2.update(&self.bytes);
-        let value = |i: usize| i16::from_le_bytes([self.bytes[2 * i], self.bytes[2 * i + 1]]);
-        b.clear();
         if self.legacy {
+            self.bytes.resize(stored * 2, 0);
+            self.b.1.read_exact(&mut self.bytes).map_err(|_| short(&self.b.0))?;
+            self.b.2.update(&self.bytes);
+            let value = |i: usize| i16::from_le_bytes([self.bytes[2 * i], self.bytes[2 * i + 1]]);
+            b.clear();
             b.resize(b_len(rows, width, k), 0);
             for block in 0..blocks {
                 let (row, col) = (block / blocks_per_row(width), block % blocks_per_row(width) * LANES);
@@ -274,14 +274,24 @@ impl FactorReader {
                 }
             }
         } else {
-            b.extend((0..stored).map(value));
+            // Read straight into the values (little-endian on disk, as on every board), checked
+            // as they are: no copy of the band's bytes.
+            b.resize(stored, 0);
+            let bytes = bytemuck::cast_slice_mut::<i16, u8>(b);
+            self.b.1.read_exact(bytes).map_err(|_| short(&self.b.0))?;
+            self.b.2.update(bytes);
+            if cfg!(target_endian = "big") {
+                b.iter_mut().for_each(|v| *v = i16::from_le(*v));
+            }
         }
         let spp = if self.mosaic { 1 } else { CHANNELS };
-        self.bytes.resize(rows * self.width * spp * 4, 0);
-        self.mean.1.read_exact(&mut self.bytes).map_err(|_| short(&self.mean.0))?;
-        self.mean.2.update(&self.bytes);
-        mean.clear();
-        mean.extend(self.bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])));
+        mean.resize(rows * self.width * spp, 0.0);
+        let bytes = bytemuck::cast_slice_mut::<f32, u8>(mean);
+        self.mean.1.read_exact(bytes).map_err(|_| short(&self.mean.0))?;
+        self.mean.2.update(bytes);
+        if cfg!(target_endian = "big") {
+            mean.iter_mut().for_each(|v| *v = f32::from_bits(u32::from_le(v.to_bits())));
+        }
         Ok(())
     }
 

@@ -92,6 +92,9 @@ fn train_factors(s: &Session, priors: &[ChannelPrior], mosaic: bool) {
     writer.commit(priors, meta).unwrap();
 }
 
+/// A relit region and its i16 bound per channel.
+type Relit = (Vec<f32>, [f64; 3]);
+
 fn relit(s: &Session, sols: &[MapSolution], clip_mode: ClipMode) -> Relit {
     let trained = Trained::load(s).unwrap();
     let opts = RelightOptions { clip_mode, ..RelightOptions::default() };
@@ -105,12 +108,9 @@ fn relit(s: &Session, sols: &[MapSolution], clip_mode: ClipMode) -> Relit {
     (img, streamed.error_bound)
 }
 
-/// The same raw session trained both ways on the same priors, relit with the same λ: the
-/// mosaic route's image, then the RGB route's.
-/// A relit region and its i16 bound per channel.
-type Relit = (Vec<f32>, [f64; 3]);
-
-fn both_routes(cfa: Cfa, clamps: bool, clip_mode: ClipMode) -> (Relit, Relit) {
+/// The same raw session trained both ways on the same priors (the mosaic's first), and λ per
+/// channel for one probe.
+fn trained_pair(cfa: Cfa, clamps: bool) -> (tempfile::TempDir, Session, Session, Vec<MapSolution>) {
     let tmp = tempfile::tempdir().unwrap();
     let mut rng = Lcg::new(3);
     let m = 50;
@@ -129,7 +129,49 @@ fn both_routes(cfa: Cfa, clamps: bool, clip_mode: ClipMode) -> (Relit, Relit) {
     let (sa, sb) = (raw_session(&a, cfa, clamps, &data, m), raw_session(&b, cfa, clamps, &data, m));
     train_factors(&sa, &priors, true);
     train_factors(&sb, &priors, false);
+    (tmp, sa, sb, sols)
+}
+
+/// The mosaic route's relit image, then the RGB route's, with the same λ.
+fn both_routes(cfa: Cfa, clamps: bool, clip_mode: ClipMode) -> (Relit, Relit) {
+    let (_tmp, sa, sb, sols) = trained_pair(cfa, clamps);
     (relit(&sa, &sols, clip_mode), relit(&sb, &sols, clip_mode))
+}
+
+/// The page's preview of mosaic factors (each channel the mean of its colour's samples over
+/// whole CFA tiles) is the box-downsampled relight, up to what the demosaic's interpolation
+/// moves within a block; at a block side of 1 it takes 2 (a tile), and a last block one pixel
+/// wide or tall borrows the colours it lacks.
+#[test]
+fn the_preview_of_mosaic_factors_is_the_box_downsampled_relight() {
+    use crate::pipeline::preview::Preview;
+    let (_tmp, sa, _, sols) = trained_pair(Cfa::Bggr, false);
+    let (full, _) = relit(&sa, &sols, ClipMode::Off);
+    let trained = Trained::load(&sa).unwrap();
+    assert_eq!(Preview::load(&sa, &trained, 1).unwrap().factor, 2);
+    let preview = Preview::load(&sa, &trained, 4).unwrap();
+    assert_eq!((preview.width, preview.height, preview.factor), (7, 5, 4));
+    let img = preview.relight(&sols);
+    let (w, h) = (27usize, 19usize);
+    let mut worst = 0.0f32;
+    for py in 0..5 {
+        for px in 0..7 {
+            for c in 0..3 {
+                let (mut sum, mut count) = (0.0f32, 0);
+                for y in py * 4..(py * 4 + 4).min(h) {
+                    for x in px * 4..(px * 4 + 4).min(w) {
+                        sum += full[(y * w + x) * 3 + c];
+                        count += 1;
+                    }
+                }
+                let want = sum / count as f32;
+                let got = img.data[(py * 7 + px) * 3 + c];
+                worst = worst.max((got - want).abs() / want.abs().max(0.05));
+            }
+        }
+    }
+    eprintln!("preview against the box-downsampled relight: up to {:.1} %", worst * 100.0);
+    assert!(worst < 0.05, "{worst}");
 }
 
 #[test]
