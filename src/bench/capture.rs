@@ -101,6 +101,24 @@ fn timed<T>(reps: usize, mut f: impl FnMut() -> T) -> (f64, T) {
     (times[times.len() / 2], last.expect("at least one run"))
 }
 
+/// The median seconds of reading the stored frame `bytes` (written to `path`) back as the
+/// factor pass does: the mosaic's values, 8 rows a band.
+fn mosaic_read_seconds(path: &Path, bytes: &[u8], width: u32, height: u32) -> io::Result<f64> {
+    std::fs::write(path, bytes)?;
+    let (s, done) = timed(5, || -> Result<(), crate::session::frame::FrameError> {
+        let mut r = packed_frame::PackedReader::open(path, None)?;
+        let (mut values, mut clipped) = (vec![0.0f32; 8 * width as usize], vec![0u8; 8 * width as usize]);
+        for y in (0..height).step_by(8) {
+            let rows = 8.min(height - y) as usize * width as usize;
+            r.read_mosaic(y, y + (rows / width as usize) as u32, 0, width, &mut values[..rows], &mut clipped[..rows])?;
+        }
+        std::hint::black_box(&values);
+        Ok(())
+    });
+    done.map_err(io::Error::other)?;
+    Ok(s)
+}
+
 /// Writes `bytes` to `path` and fsyncs it: (write seconds, fsync seconds).
 fn write_synced(path: &Path, bytes: &[u8]) -> io::Result<(f64, f64)> {
     let t0 = Instant::now();
@@ -152,6 +170,7 @@ pub fn run(dir: &Path, width: u32, height: u32, mut emit: impl FnMut(&str, Strin
     let (demosaic_s, image) = timed(5, || raw.demosaic_within(ball));
     let (probe_s, _) = timed(5, || crate::probe::extract(&image, ball));
     let path = dir.join("bench-capture.plf");
+    let decode_s = mosaic_read_seconds(&path, &whole, width, height)?;
     let (write_s, sync_s) = median_write(&path, &halved, 5)?;
     let ms = |s: f64| format!("{:.1} ms", s * 1e3);
     emit("CPU per capture: unpack the camera's buffer", ms(unpack_s));
@@ -160,6 +179,7 @@ pub fn run(dir: &Path, width: u32, height: u32, mut emit: impl FnMut(&str, Strin
     emit("CPU per capture: crop the probe", ms(probe_s));
     emit("CPU per capture: pack + code, whole frame", ms(code_s));
     emit("CPU per capture: pack + code, half-frame target box", ms(half_code_s));
+    emit("CPU per capture: read + decode the whole frame's mosaic, 8 rows a band (what training reads)", ms(decode_s));
     emit(
         &format!("write + fsync of the half-frame capture to {}", dir.display()),
         format!("{} + {}", ms(write_s), ms(sync_s)),

@@ -104,15 +104,14 @@ impl<'a> BitReader<'a> {
     fn refill(&mut self) {
         // Eight bytes at once where eight remain: the whole bytes that fit below the bits held,
         // as the byte loop below would add them.
+        // No branch on how many: none fit when 57 or more bits are held, and then `keep` is 0.
         if let Some(word) = self.bytes.get(self.pos..self.pos + 8) {
             let take = (64 - self.n) / 8;
-            if take > 0 {
-                let word = u64::from_be_bytes(word.try_into().expect("eight bytes"));
-                let keep = (word >> self.n) & !(u64::MAX.checked_shr(self.n + take * 8).unwrap_or(0));
-                self.acc |= keep;
-                self.pos += take as usize;
-                self.n += take * 8;
-            }
+            let word = u64::from_be_bytes(word.try_into().expect("eight bytes"));
+            let keep = word.checked_shr(self.n).unwrap_or(0) & !(u64::MAX.checked_shr(self.n + take * 8).unwrap_or(0));
+            self.acc |= keep;
+            self.pos += take as usize;
+            self.n += take * 8;
             return;
         }
         while self.n <= 56 && self.pos < self.bytes.len() {
@@ -204,16 +203,13 @@ fn predict(samples: &[u16], layout: &Layout, r: usize, x: usize) -> i32 {
     }
 }
 
-/// The median edge detector of LOCO-I from the left `a`, above `b` and above-left `c`.
+/// The median edge detector of LOCO-I from the left `a`, above `b` and above-left `c`: `min(a,
+/// b)` when `c ≥ max(a, b)`, `max(a, b)` when `c ≤ min(a, b)`, else `a + b − c`, which is the
+/// median of `a`, `b` and `a + b − c`, taken here without branches (the three cases follow the
+/// image, which a branch predictor cannot).
 #[inline]
 fn med(a: i32, b: i32, c: i32) -> i32 {
-    if c >= a.max(b) {
-        a.min(b)
-    } else if c <= a.min(b) {
-        a.max(b)
-    } else {
-        a + b - c
-    }
+    (a + b - c).max(a.min(b)).min(a.max(b))
 }
 
 #[inline]

@@ -154,3 +154,26 @@ fn a_band_decoded_a_few_rows_at_a_time_is_the_band_decoded_at_once() {
         }
     }
 }
+
+/// The branchless predictor is LOCO-I's three cases, on every triple of a small range and on
+/// the extremes of 16-bit samples.
+#[test]
+fn the_median_edge_detector_is_locos_three_cases() {
+    let cases = |a: i32, b: i32, c: i32| {
+        if c >= a.max(b) {
+            a.min(b)
+        } else if c <= a.min(b) {
+            a.max(b)
+        } else {
+            a + b - c
+        }
+    };
+    let values: Vec<i32> = (-6..=6).chain([0, 1, 65534, 65535]).collect();
+    for &a in &values {
+        for &b in &values {
+            for &c in &values {
+                assert_eq!(med(a, b, c), cases(a, b, c), "({a}, {b}, {c})");
+            }
+        }
+    }
+}
