@@ -22,16 +22,15 @@ pub const SAMPLE_BYTES: usize = 24 << 20;
 /// Bytes a sampled pixel takes per capture (see [`SAMPLE_BYTES`]).
 const BYTES_PER_PIXEL: usize = 37;
 
-/// The curve over `grid` and its choice, from the probe `grids` the prior was learnt from, along
-/// `route` (the session's rank, the clip-aware pass's η, relight's sum rule). `None` below
-/// [`twofold::MIN_CAPTURES`] captures.
+/// The curve over `grid` and its choice, from the session's probes (what the prior was learnt
+/// from), along `route` (the session's rank, the clip-aware pass's η, relight's sum rule).
+/// `None` below [`twofold::MIN_CAPTURES`] captures.
 pub fn choose(
     session: &Session,
-    grids: &[Vec<f32>],
     route: &Route,
     grid: &[f64],
 ) -> Result<Option<(FoldPoint, Vec<FoldPoint>)>, FoldEtaError> {
-    let n = grids.len();
+    let n = session.captures.len();
     if n < twofold::MIN_CAPTURES {
         return Ok(None);
     }
@@ -39,8 +38,15 @@ pub fn choose(
     let samples = sample_pixels(session, n, max_pixels)?;
     let mask = probe::mask_indices();
     let m = mask.len();
-    let vectors: Vec<Vec<f64>> =
-        (0..CHANNELS).map(|c| grids.iter().flat_map(|g| probe::channel_vector(g, &mask, c)).collect()).collect();
+    // The probes' channel vectors at their size, read a capture at a time: collecting them
+    // from every grid held at once took 2.5 times their 18 MB at 272 captures.
+    let mut vectors: Vec<Vec<f64>> = (0..CHANNELS).map(|_| Vec::with_capacity(n * m)).collect();
+    for i in 0..n {
+        let g = session.probe(i)?;
+        for (c, v) in vectors.iter_mut().enumerate() {
+            v.extend(mask.iter().map(|&p| f64::from(g[p * 3 + c])));
+        }
+    }
     let channels = [
         ChannelProbes { m, probes: &vectors[0] },
         ChannelProbes { m, probes: &vectors[1] },

@@ -127,7 +127,7 @@ pub fn fit_learnt(
     let lights: Vec<learnt::Light> =
         pick.iter().map(|&i| learnt::Light { direction: dirs[i], colour: [1.0; 3] }).collect();
     let (ball, _) = LearntBall::fit(&view, &learnt::cells_of(&view), &g, &lights, refine)?;
-    let all = if refine { grids.iter().zip(dirs).map(|(g, &d)| ball.light_of(g, d)).collect() } else { dirs.to_vec() };
+    let all = if refine { ball.lights_of(grids, dirs) } else { dirs.to_vec() };
     Some((ball, all))
 }
 

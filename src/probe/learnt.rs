@@ -174,9 +174,7 @@ impl LearntBall {
                     misfit: 0.0,
                     lights: Vec::new(),
                 };
-                for (i, d) in dirs.iter_mut().enumerate() {
-                    *d = ball.light_of(grids[i], *d);
-                }
+                dirs = ball.lights_of(&grids[..n], &dirs);
                 a = moments_at(&dirs);
             }
         }
@@ -203,6 +201,21 @@ impl LearntBall {
             lights: Vec::new(),
         };
         Some((ball, dirs))
+    }
+
+    /// [`Self::light_of`] for each grid from its start, half of them on a second thread (each
+    /// light is fitted on its own: the same directions as one by one).
+    pub fn lights_of(&self, grids: &[&[f32]], starts: &[Vec3]) -> Vec<Vec3> {
+        let mut out: Vec<Vec3> = starts.iter().take(grids.len()).copied().collect();
+        let half = crate::base::bands::first_half(out.len());
+        let (d0, d1) = out.split_at_mut(half);
+        let (g0, g1) = grids[..d0.len() + d1.len()].split_at(d0.len());
+        crate::base::bands::on_two_threads(((d0, g0), (d1, g1)), |(d, g)| {
+            for (d, g) in d.iter_mut().zip(g) {
+                *d = self.light_of(g, *d);
+            }
+        });
+        out
     }
 
     /// The direction of the point light that renders `grid` best from `start`: Gauss–Newton

@@ -315,9 +315,8 @@ fn two_fold_eta(
     clip_eta: Option<f64>,
     loo_eta: f64,
 ) -> Result<(f64, Vec<crate::solver::twofold::FoldPoint>, SessionEtaBy), TrainError> {
-    let grids = (0..session.captures.len()).map(|i| session.probe(i)).collect::<Result<Vec<_>, _>>()?;
     let route = Route { rank: k, clip_eta, free_sum_beyond: Some(sum_rule::TOLERANCE) };
-    Ok(match fold_eta::choose(session, &grids, &route, &loo::session_grid()) {
+    Ok(match fold_eta::choose(session, &route, &loo::session_grid()) {
         Ok(Some((best, curve))) => (best.eta, curve, SessionEtaBy::TwoFold),
         Ok(None) => (loo_eta, Vec::new(), SessionEtaBy::TooFewCaptures),
         Err(FoldEtaError::Solver(e)) => {

@@ -200,9 +200,10 @@ impl PackedReader {
         for (r, (dst, flags)) in out.chunks_exact_mut(w as usize).zip(clipped.chunks_exact_mut(w as usize)).enumerate()
         {
             let y = y0 + r as u32;
+            let colours = [profile.cfa.colour_at(x0, y), profile.cfa.colour_at(x0 + 1, y)];
             let src = &window[r * rect.w as usize + (x0 - rect.x) as usize..][..w as usize];
             for (col, ((d, f), &code)) in dst.iter_mut().zip(flags.iter_mut()).zip(src).enumerate() {
-                let c = profile.cfa.colour_at(x0 + col as u32, y);
+                let c = colours[col & 1];
                 let code = f64::from(code);
                 *d = ((code - black) * gain[c]) as f32;
                 *f = if code >= white { 1 << c } else { 0 };

@@ -109,13 +109,22 @@ impl PlaneWorkspace {
         self.x[c][i * self.counts[c] + self.index[s] as usize]
     }
 
-    /// Stores capture i's band: one value a sample, row-major.
+    /// Stores capture i's band: one value a sample, row-major. Each colour's samples come in
+    /// scan order, so each goes to the next place of its colour's column.
     pub fn set_capture(&mut self, i: usize, values: &[f32]) {
         assert_eq!(values.len(), self.index.len());
-        let counts = self.counts;
-        for (s, &v) in values.iter().enumerate() {
-            let c = self.cell[(s / self.width) & 1][(s % self.width) & 1];
-            self.x[c][i * counts[c] + self.index[s] as usize] = v;
+        let mut at = [0usize; CHANNELS];
+        for c in 0..CHANNELS {
+            at[c] = i * self.counts[c];
+        }
+        for (r, row) in values.chunks_exact(self.width.max(1)).enumerate() {
+            let colours = self.cell[r & 1];
+            for chunk in row.chunks(2) {
+                for (&v, &c) in chunk.iter().zip(&colours) {
+                    self.x[c][at[c]] = v;
+                    at[c] += 1;
+                }
+            }
         }
     }
 }
