@@ -45,47 +45,40 @@ pub fn relight_stream(
     };
     let clip_damaged = |d: ClipDamaged| RelightError::Session(SessionError::ClipMap(d));
     let damaged = |d: factors::Damaged| RelightError::Factors { path: d.path, why: d.why };
-    if let Some(m) = &meta.mosaic {
-        // The mosaic's samples relit band by band, their clipped ones patched, then demosaiced.
-        let (w, h, cell) = (m.plane.w as usize, m.plane.h, m.cell());
-        let mut demosaic = Demosaic::new(m, meta.region);
-        let (mut b, mut mean, mut out) = (Vec::new(), Vec::new(), Vec::new());
-        let mut y = 0;
-        while y < h {
-            let rows = band_rows.max(1).min(h - y) as usize;
-            reader.read_band(rows, &mut b, &mut mean).map_err(damaged)?;
-            out.resize(rows * w, 0.0);
-            relighter.relight_plane_par(&b, &mean, &mut out, w, plane::shifted(cell, y as usize));
-            if let Some(c) = clip.as_mut() {
-                c.patch_samples(y * w as u32, &mut out).map_err(clip_damaged)?;
-            }
-            demosaic.push(&out, &mut sink)?;
-            y += rows as u32;
-        }
-        reader.finish().map_err(damaged)?;
-        let clip = clip.map(ClipRelight::finish).transpose().map_err(clip_damaged)?;
-        return Ok(Streamed { error_bound: rgb_bound(m, relighter.error_bound()), clip });
-    }
-    let (w, h) = (meta.region.w as usize, meta.region.h);
-    let mut b = Vec::new();
-    let mut mean = Vec::new();
-    let mut out = Vec::new();
+    // Factors kept in the mosaic are a plane of samples, relit and patched per sample, then
+    // demosaiced to the region's rows; RGB factors are the region's rows.
+    let mosaic = meta.mosaic.as_ref();
+    let (w, h) = mosaic.map_or((meta.region.w, meta.region.h), |m| (m.plane.w, m.plane.h));
+    let (w, spp) = (w as usize, if mosaic.is_some() { 1 } else { CHANNELS });
+    let mut demosaic = mosaic.map(|m| (Demosaic::new(m, meta.region), m.cell()));
+    let (mut b, mut mean, mut out) = (Vec::new(), Vec::new(), Vec::new());
     let mut y = 0;
     while y < h {
         let rows = band_rows.max(1).min(h - y) as usize;
-        let vals = rows * w * CHANNELS;
         reader.read_band(rows, &mut b, &mut mean).map_err(damaged)?;
-        out.resize(vals, 0.0);
-        relighter.relight_band_par(&b, &mean, &mut out, w);
-        if let Some(c) = clip.as_mut() {
-            c.patch(y * w as u32, &mut out).map_err(clip_damaged)?;
+        out.resize(rows * w * spp, 0.0);
+        match demosaic.as_mut() {
+            Some((d, cell)) => {
+                relighter.relight_plane_par(&b, &mean, &mut out, w, plane::shifted(*cell, y as usize));
+                if let Some(c) = clip.as_mut() {
+                    c.patch_samples(y * w as u32, &mut out).map_err(clip_damaged)?;
+                }
+                d.push(&out, &mut sink)?;
+            }
+            None => {
+                relighter.relight_band_par(&b, &mean, &mut out, w);
+                if let Some(c) = clip.as_mut() {
+                    c.patch(y * w as u32, &mut out).map_err(clip_damaged)?;
+                }
+                sink(y, &out)?;
+            }
         }
-        sink(y, &out)?;
         y += rows as u32;
     }
     reader.finish().map_err(damaged)?;
     let clip = clip.map(ClipRelight::finish).transpose().map_err(clip_damaged)?;
-    Ok(Streamed { error_bound: relighter.error_bound(), clip })
+    let error_bound = mosaic.map_or(relighter.error_bound(), |m| rgb_bound(m, relighter.error_bound()));
+    Ok(Streamed { error_bound, clip })
 }
 
 /// The whole relit region in memory (for encoders that take an image, and the dome).
