@@ -88,12 +88,14 @@ pub fn phase(name: &str, dir: &Path, captures: usize, width: u32, height: u32, r
             let r = train::train(&s, &TrainOptions { rank: train::Rank::Fixed(64), ..TrainOptions::default() })?;
             report(
                 &format!(
-                    "train {captures} x {width}x{height}, k = {} (calibration {:.1} s, prior {:.0} ms, factors {:.1} s, η {:.1} s)",
+                    "train {captures} x {width}x{height}, k = {} (calibration {:.1} s, prior {:.0} ms, rank and η {:.1} s, typed route {:.1} s, factors {:.1} s, two-fold η {:.1} s)",
                     r.meta.k,
                     r.calibration.seconds,
                     r.prior_seconds * 1e3,
-                    r.factor_seconds,
-                    r.eta_seconds
+                    r.eta_seconds,
+                    r.route_seconds,
+                    r.factor_seconds - r.fold_seconds,
+                    r.fold_seconds
                 ),
                 t0.elapsed().as_secs_f64(),
             );

@@ -25,7 +25,7 @@ use crate::base::Vec3;
 use crate::pipeline::calib::{self, SessionCalibration};
 use crate::pipeline::known_lights::{held_out_psnr, ptm_weights};
 use crate::pipeline::relight::{self, synthetic_grid, RelightError};
-use crate::pipeline::train::{train_priors, TrainError};
+use crate::pipeline::train::{train_priors_serially, TrainError};
 use crate::probe::calibrate::RENDER_DIRECTIONS;
 use crate::probe::directions::DirectionSet;
 use crate::probe::learnt::{self, LearntBall};
@@ -171,6 +171,65 @@ pub struct Inputs<'a> {
     pub model_eta: f64,
 }
 
+/// One held-out fold of [`choose`]: what it needs of the session and the candidates scored.
+struct Fold<'a> {
+    inp: &'a Inputs<'a>,
+    dirs: &'a [Vec3],
+    set: &'a DirectionSet,
+    params: &'a PriorParams,
+    mask: &'a [usize],
+    candidates: &'a [(TypedRoute, f64)],
+    learnt_ok: bool,
+}
+
+impl Fold<'_> {
+    /// Each candidate's held-out PSNR at capture `j` (the prior and the learnt ball learnt
+    /// from the other captures); `-∞` where the route gives no probe.
+    fn scores(&self, j: usize) -> Result<Vec<f64>, TrainError> {
+        let (inp, dirs) = (self.inp, self.dirs);
+        let n = inp.grids.len();
+        let rest: Vec<usize> = (0..n).filter(|&i| i != j).collect();
+        let refs: Vec<&[f32]> = rest.iter().map(|&i| inp.grids[i].as_slice()).collect();
+        let rest_dirs: Vec<Vec3> = rest.iter().map(|&i| dirs[i]).collect();
+        // A channel at a time: the folds run on two threads already.
+        let priors = train_priors_serially(&refs, self.params)?;
+        let fitted = self.learnt_ok.then(|| fit_learnt(inp.session, inp.cal, &refs, &rest_dirs, true)).flatten();
+        let ball = fitted.as_ref().map(|(b, _)| b);
+        // The learnt ball's view of the lights, where it describes the ball better than the model.
+        let sees = ball.filter(|b| b.misfit < inp.cal.probe_misfit());
+        // The held-out light as the calibration estimated it, and as the others' learnt ball
+        // sees it (what a user's typed light would be after `train`).
+        let (model, kept) = model_probe(inp.session, inp.cal, self.set, dirs[j]);
+        let at = sees.map_or(dirs[j], |b| b.light_of(&inp.grids[j], dirs[j]));
+        let learnt = ball.map(|b| b.render(self.set, &self.set.disc_light(at, 0.0, [1.0; 3], 1.0)));
+        let seen = fitted.as_ref().filter(|_| sees.is_some()).map_or(&rest_dirs, |(_, d)| d);
+        let captured = captured_weights(seen, at).map(|w| combine(&refs, &w));
+        let route_rows = [TypedRoute::Model, TypedRoute::Learnt, TypedRoute::Captured]
+            .map(|r| (r, rows(inp.session, inp.cal, r, ball)));
+        let mut out = Vec::with_capacity(self.candidates.len());
+        for &(route, eta) in self.candidates {
+            let grid = match route {
+                TypedRoute::Model => Some(&model),
+                TypedRoute::Learnt => learnt.as_ref(),
+                TypedRoute::Captured => captured.as_ref(),
+            };
+            let Some(grid) = grid else {
+                out.push(f64::NEG_INFINITY);
+                continue;
+            };
+            let keep = route_rows.iter().find(|(r, _)| *r == route).map_or(&[][..], |(_, k)| k.as_slice());
+            let power = if route == TypedRoute::Model { kept } else { 1.0 };
+            let sols = relight::solve_at_power(grid, power, |unit| {
+                relight::solve_on_ball(&priors, self.mask, keep, unit, Some(eta), 0.0, eta)
+            })
+            .map_err(|e: RelightError| TrainError::Route(Box::new(e)))?;
+            let lambdas: Vec<Vec<f64>> = sols.iter().zip(&priors).map(|(s, p)| s.lambda(p)).collect();
+            out.push(held_out_psnr(inp.raw, &rest, j, inp.values, &lambdas));
+        }
+        Ok(out)
+    }
+}
+
 /// Chooses the route (module docs); `None` below 8 captures.
 pub fn choose(inp: &Inputs) -> Result<Option<RouteChoice>, TrainError> {
     let n = inp.grids.len();
@@ -188,45 +247,21 @@ pub fn choose(inp: &Inputs) -> Result<Option<RouteChoice>, TrainError> {
     // The learnt ball is tried where, fitted to every capture, it describes the ball better
     // than the model (a glossy ball's highlights it cannot render).
     let learnt_ok = inp.cal.learnt.as_ref().is_some_and(|b| b.misfit < inp.cal.probe_misfit());
-    let mut sums = vec![0.0; candidates.len()];
     let held = crate::base::evenly(n, HELD);
-    for &j in &held {
-        let rest: Vec<usize> = (0..n).filter(|&i| i != j).collect();
-        let rest_grids: Vec<Vec<f32>> = rest.iter().map(|&i| inp.grids[i].clone()).collect();
-        let refs: Vec<&[f32]> = rest_grids.iter().map(Vec::as_slice).collect();
-        let rest_dirs: Vec<Vec3> = rest.iter().map(|&i| dirs[i]).collect();
-        let priors = train_priors(&rest_grids, &params)?;
-        let fitted = learnt_ok.then(|| fit_learnt(inp.session, inp.cal, &refs, &rest_dirs, true)).flatten();
-        let ball = fitted.as_ref().map(|(b, _)| b);
-        // The learnt ball's view of the lights, where it describes the ball better than the model.
-        let sees = ball.filter(|b| b.misfit < inp.cal.probe_misfit());
-        // The held-out light as the calibration estimated it, and as the others' learnt ball
-        // sees it (what a user's typed light would be after `train`).
-        let (model, kept) = model_probe(inp.session, inp.cal, &set, dirs[j]);
-        let at = sees.map_or(dirs[j], |b| b.light_of(&inp.grids[j], dirs[j]));
-        let learnt = ball.map(|b| b.render(&set, &set.disc_light(at, 0.0, [1.0; 3], 1.0)));
-        let seen = fitted.as_ref().filter(|_| sees.is_some()).map_or(&rest_dirs, |(_, d)| d);
-        let captured = captured_weights(seen, at).map(|w| combine(&refs, &w));
-        let route_rows = [TypedRoute::Model, TypedRoute::Learnt, TypedRoute::Captured]
-            .map(|r| (r, rows(inp.session, inp.cal, r, ball)));
-        for (slot, &(route, eta)) in candidates.iter().enumerate() {
-            let grid = match route {
-                TypedRoute::Model => Some(&model),
-                TypedRoute::Learnt => learnt.as_ref(),
-                TypedRoute::Captured => captured.as_ref(),
-            };
-            let Some(grid) = grid else {
-                sums[slot] = f64::NEG_INFINITY;
-                continue;
-            };
-            let keep = route_rows.iter().find(|(r, _)| *r == route).map_or(&[][..], |(_, k)| k.as_slice());
-            let power = if route == TypedRoute::Model { kept } else { 1.0 };
-            let sols = relight::solve_at_power(grid, power, |unit| {
-                relight::solve_on_ball(&priors, &mask, keep, unit, Some(eta), 0.0, eta)
-            })
-            .map_err(|e: RelightError| TrainError::Route(Box::new(e)))?;
-            let lambdas: Vec<Vec<f64>> = sols.iter().zip(&priors).map(|(s, p)| s.lambda(p)).collect();
-            sums[slot] += held_out_psnr(inp.raw, &rest, j, inp.values, &lambdas);
+    // The folds on two threads, every other one each; their scores summed in the folds' order.
+    let mut scores_of: Vec<Result<Vec<f64>, TrainError>> = held.iter().map(|_| Ok(Vec::new())).collect();
+    let (evens, odds): (Vec<_>, Vec<_>) =
+        held.iter().copied().zip(scores_of.iter_mut()).enumerate().partition(|(f, _)| f % 2 == 0);
+    let fold = Fold { inp, dirs: &dirs, set: &set, params: &params, mask: &mask, candidates: &candidates, learnt_ok };
+    crate::base::bands::on_two_threads((evens, odds), |folds| {
+        for (_, (j, out)) in folds {
+            *out = fold.scores(j);
+        }
+    });
+    let mut sums = vec![0.0; candidates.len()];
+    for fold_scores in scores_of {
+        for (sum, x) in sums.iter_mut().zip(fold_scores?) {
+            *sum += x;
         }
     }
     let scores: Vec<RouteScore> = candidates

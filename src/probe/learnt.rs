@@ -88,7 +88,8 @@ fn hats(x: f64) -> Option<[(usize, f64); 2]> {
         return None;
     }
     let t = ((x.min(1.0) - X0) / (1.0 - X0) * (KNOTS - 1) as f64).min((KNOTS - 1) as f64 - 1e-9);
-    let m = t.floor() as usize;
+    // t > 0 here: truncation is the floor (and not a call to libm's).
+    let m = t as usize;
     let u = t - m as f64;
     Some([(m, 1.0 - u), (m + 1, u)])
 }
@@ -151,10 +152,7 @@ impl LearntBall {
         }
         let normals = cell_normals(view, cells);
         let mut dirs: Vec<Vec3> = lights[..n].iter().map(|l| l.direction.normalize()).collect();
-        let moments_at = |dirs: &[Vec3]| -> Vec<Vec<[f32; KNOTS]>> {
-            dirs.iter().map(|&d| moments(&normals, &[(d, 1.0)])).collect()
-        };
-        let mut a = moments_at(&dirs);
+        let mut a: Vec<Vec<Hat>> = dirs.iter().map(|&d| hats_at(&normals, d)).collect();
         let s = |i: usize, p: usize, c: usize| grids[i][cells[p] * 3 + c];
         // Start from Lambert: f(x) = max(x, 0)/π, ρ = 1, κ = 1.
         let mut f: Vec<f64> = (0..KNOTS).map(|m| knot(m).max(0.0) / std::f64::consts::PI).collect();
@@ -175,13 +173,15 @@ impl LearntBall {
                     lights: Vec::new(),
                 };
                 dirs = ball.lights_of(&grids[..n], &dirs);
-                a = moments_at(&dirs);
+                for (ai, &d) in a.iter_mut().zip(&dirs) {
+                    *ai = hats_at(&normals, d);
+                }
             }
         }
         let (mut miss, mut energy) = (0.0, 0.0);
         for i in 0..n {
             for (p, ap) in a[i].iter().enumerate() {
-                let x = dot(&f, ap);
+                let x = steps::dot(&f, ap);
                 for c in 0..3 {
                     let v = f64::from(s(i, p, c));
                     if v < f64::from(CENSOR_LEVEL) {
@@ -234,20 +234,30 @@ impl LearntBall {
                 let Some(h) = hats(n.dot(&l)) else { continue };
                 let val: f64 = h.iter().map(|&(m, w)| w * self.shading[m]).sum();
                 let slope = (self.shading[h[1].0] - self.shading[h[0].0]) / step;
+                // Channel c's row of J is r_c q with q = (f, κ f′ n·u, κ f′ n·v): the channels
+                // enter JᵀJ through Σ_c r_c² and Jᵀr through Σ_c r_c res_c alone.
+                let (mut rr, mut rres) = (0.0f64, 0.0f64);
                 for c in 0..3 {
                     let y = grid[self.cells[p] * 3 + c];
                     if y >= CENSOR_LEVEL {
                         continue;
                     }
                     let r = f64::from(self.albedo[p][c]);
-                    let res = f64::from(y) - kappa * r * val;
-                    let j = [r * val, kappa * r * slope * n.dot(&u), kappa * r * slope * n.dot(&v)];
-                    for a in 0..3 {
-                        jtr[a] += j[a] * res;
-                        for b in 0..3 {
-                            jtj[a][b] += j[a] * j[b];
-                        }
+                    rr += r * r;
+                    rres += r * (f64::from(y) - kappa * r * val);
+                }
+                let q = [val, kappa * slope * n.dot(&u), kappa * slope * n.dot(&v)];
+                // JᵀJ's upper triangle (the lower one is the same products).
+                for a in 0..3 {
+                    jtr[a] += q[a] * rres;
+                    for b in a..3 {
+                        jtj[a][b] += rr * q[a] * q[b];
                     }
+                }
+            }
+            for a in 1..3 {
+                for b in 0..a {
+                    jtj[a][b] = jtj[b][a];
                 }
             }
             for (a, row) in jtj.iter_mut().enumerate() {
@@ -291,7 +301,7 @@ fn knot(m: usize) -> f64 {
 }
 
 mod steps;
-use steps::{fit_albedo, fit_gains, fit_shading, normalise, solve_dense};
+use steps::{fit_albedo, fit_gains, fit_shading, hats_at, normalise, solve_dense, Hat};
 
 #[cfg(test)]
 mod tests;

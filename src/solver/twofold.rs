@@ -34,6 +34,7 @@
 use super::clipped::Restriction;
 use super::map;
 use super::{ChannelPrior, PriorParams, PriorWorkspace, SolverError};
+use faer::{linalg::matmul::matmul, Accum, MatMut, MatRef, Par};
 
 /// The target values of n captures at P sampled pixels, and where the sensor clipped them.
 #[derive(Debug, Clone, PartialEq)]
@@ -153,6 +154,9 @@ fn fold_sums(
     let mut centred: Vec<Vec<f64>> = priors.iter().map(|p| vec![0.0; p.m]).collect();
     let mut projected: Vec<Vec<f64>> = priors.iter().map(|p| vec![0.0; p.rank()]).collect();
     let mut scratch = Vec::new();
+    // Per channel, λ at each η as the columns of an nt × |grid| matrix, and the relit samples.
+    let mut lambdas: Vec<Vec<f64>> = priors.iter().map(|_| vec![0.0; nt * grid.len()]).collect();
+    let mut relit = vec![0.0f64; px * grid.len()];
     for &j in &held {
         // The projection does not depend on η: once per capture and channel.
         for (c, prior) in priors.iter().enumerate() {
@@ -178,16 +182,25 @@ fn fold_sums(
                     }
                 }
             };
-            let mut err = 0.0;
             for (c, (prior, solution)) in priors.iter().zip(&solutions).enumerate() {
-                let lambda = solution.lambda(prior);
+                lambdas[c][g * nt..(g + 1) * nt].copy_from_slice(&solution.lambda(prior));
+            }
+        }
+        let mut err = vec![0.0; grid.len()];
+        for (c, lambda) in lambdas.iter().enumerate() {
+            // The relit samples at every η at once: Zᵀ Λ (px × |grid|).
+            let zc = MatRef::from_column_major_slice(&z[c * px * nt..(c + 1) * px * nt], nt, px);
+            let lam = MatRef::from_column_major_slice(lambda, nt, grid.len());
+            let out = MatMut::from_column_major_slice_mut(&mut relit, px, grid.len());
+            matmul(out, Accum::Replace, zc.transpose(), lam, 1.0, Par::Seq);
+            for (g, e) in err.iter_mut().enumerate() {
                 for x in 0..px {
-                    let row = &z[(c * px + x) * nt..(c * px + x + 1) * nt];
-                    let relit = super::dot(&lambda, row).clamp(0.0, 1.0);
-                    err += (relit - f64::from(samples.value(c, x, j))).powi(2);
+                    *e += (relit[g * px + x].clamp(0.0, 1.0) - f64::from(samples.value(c, x, j))).powi(2);
                 }
             }
-            sums[g] += psnr(err / (3 * px) as f64);
+        }
+        for (s, e) in sums.iter_mut().zip(err) {
+            *s += psnr(e / (3 * px) as f64);
         }
     }
     Ok(sums)

@@ -141,26 +141,36 @@ pub struct TrainReport {
 }
 
 /// Learns the prior for the three channels from the probe grids (in parallel, one thread each).
-pub fn train_priors(grids: &[Vec<f32>], params: &PriorParams) -> Result<Vec<ChannelPrior>, TrainError> {
-    let mask = mask_indices();
-    let (m, n) = (mask.len(), grids.len());
+pub fn train_priors<G: AsRef<[f32]> + Sync>(
+    grids: &[G],
+    params: &PriorParams,
+) -> Result<Vec<ChannelPrior>, TrainError> {
     std::thread::scope(|scope| {
-        let handles: Vec<_> = (0..CHANNELS)
-            .map(|c| {
-                let mask = &mask;
-                scope.spawn(move || {
-                    let fill = |i: usize, col: &mut [f64]| {
-                        for (d, &g) in col.iter_mut().zip(mask.iter()) {
-                            *d = f64::from(grids[i][g * CHANNELS + c]);
-                        }
-                    };
-                    ChannelPrior::train_with(fill, m, n, params, &mut PriorWorkspace::new(m, n))
-                        .map_err(|source| TrainError::Solver { channel: c, source })
-                })
-            })
-            .collect();
+        let handles: Vec<_> = (0..CHANNELS).map(|c| scope.spawn(move || channel_prior(grids, params, c))).collect();
         handles.into_iter().map(|h| h.join().expect("prior thread panicked")).collect()
     })
+}
+
+/// As [`train_priors`], a channel after another: one channel's workspace (`m × n` and `n × n`
+/// values) at a time, for callers that run on threads of their own.
+pub fn train_priors_serially<G: AsRef<[f32]>>(
+    grids: &[G],
+    params: &PriorParams,
+) -> Result<Vec<ChannelPrior>, TrainError> {
+    (0..CHANNELS).map(|c| channel_prior(grids, params, c)).collect()
+}
+
+/// Channel `c`'s prior from the probe grids.
+fn channel_prior<G: AsRef<[f32]>>(grids: &[G], params: &PriorParams, c: usize) -> Result<ChannelPrior, TrainError> {
+    let mask = mask_indices();
+    let (m, n) = (mask.len(), grids.len());
+    let fill = |i: usize, col: &mut [f64]| {
+        for (d, &g) in col.iter_mut().zip(mask.iter()) {
+            *d = f64::from(grids[i].as_ref()[g * CHANNELS + c]);
+        }
+    };
+    ChannelPrior::train_with(fill, m, n, params, &mut PriorWorkspace::new(m, n))
+        .map_err(|source| TrainError::Solver { channel: c, source })
 }
 
 /// Trains the session and writes its factors, in the steps the method takes: the ball's

@@ -1,18 +1,27 @@
 //! The alternating steps of the learnt ball's fit ([`super::LearntBall::fit`]).
 
-use super::{dot, Light, ALBEDO_SHRINK, CENSOR_LEVEL, KNOTS, SMOOTHING};
+use super::{hats, Light, ALBEDO_SHRINK, CENSOR_LEVEL, KNOTS, SMOOTHING};
+use crate::base::Vec3;
+
+/// One cell's moments `A_pm` under one light of unit power: zero but at the knots `m` and
+/// `m + 1`, whose weights are kept in f32 as a dense moment vector holds them; `None` where
+/// the light does not reach the cell. The fit's sums over it are the dense ones term for term.
+pub(super) type Hat = Option<(usize, [f32; 2])>;
+
+/// Each cell's [`Hat`] under a light from `d`.
+pub(super) fn hats_at(normals: &[Vec3], d: Vec3) -> Vec<Hat> {
+    normals.iter().map(|n| hats(n.dot(&d)).map(|[(m, w0), (_, w1)]| (m, [w0 as f32, w1 as f32]))).collect()
+}
+
+/// `Σ_m f_m A_pm`.
+pub(super) fn dot(f: &[f64], a: &Hat) -> f64 {
+    a.map_or(0.0, |(m, w)| f[m] * f64::from(w[0]) + f[m + 1] * f64::from(w[1]))
+}
 
 pub(super) type Probe<'a> = dyn Fn(usize, usize, usize) -> f32 + 'a;
 
 /// `ρ_pc`, shrunk towards the channel's mean where the cell saw little light.
-pub(super) fn fit_albedo(
-    a: &[Vec<[f32; KNOTS]>],
-    f: &[f64],
-    kappa: &[f64],
-    lights: &[Light],
-    s: &Probe,
-    rho: &mut [[f64; 3]],
-) {
+pub(super) fn fit_albedo(a: &[Vec<Hat>], f: &[f64], kappa: &[f64], lights: &[Light], s: &Probe, rho: &mut [[f64; 3]]) {
     let cells = rho.len();
     let mut num = vec![[0.0f64; 3]; cells];
     let mut den = vec![[0.0f64; 3]; cells];
@@ -40,32 +49,24 @@ pub(super) fn fit_albedo(
 }
 
 /// `f` by its normal equations with the smoothness penalty.
-pub(super) fn fit_shading(
-    a: &[Vec<[f32; KNOTS]>],
-    rho: &[[f64; 3]],
-    kappa: &[f64],
-    lights: &[Light],
-    s: &Probe,
-    f: &mut [f64],
-) {
+pub(super) fn fit_shading(a: &[Vec<Hat>], rho: &[[f64; 3]], kappa: &[f64], lights: &[Light], s: &Probe, f: &mut [f64]) {
     let mut ata = [[0.0f64; KNOTS]; KNOTS];
     let mut atb = [0.0f64; KNOTS];
     for (i, ai) in a.iter().enumerate() {
         for (p, ap) in ai.iter().enumerate() {
-            let nz: Vec<(usize, f64)> =
-                ap.iter().enumerate().filter(|(_, &x)| x != 0.0).map(|(m, &x)| (m, f64::from(x))).collect();
-            if nz.is_empty() {
-                continue;
-            }
+            let Some((m0, w)) = *ap else { continue };
+            // The knots the light reaches, in order (a zero weight adds nothing).
+            let pairs = [(m0, f64::from(w[0])), (m0 + 1, f64::from(w[1]))];
+            let nz = &pairs[..if w[1] != 0.0 { 2 } else { 1 }];
             for c in 0..3 {
                 let v = s(i, p, c);
                 if v >= CENSOR_LEVEL {
                     continue;
                 }
                 let g = kappa[i] * lights[i].colour[c] * rho[p][c];
-                for &(m, x) in &nz {
+                for &(m, x) in nz {
                     atb[m] += g * x * f64::from(v);
-                    for &(q, y) in &nz {
+                    for &(q, y) in nz {
                         ata[m][q] += g * g * x * y;
                     }
                 }
@@ -93,14 +94,7 @@ pub(super) fn fit_shading(
 }
 
 /// `κ_i`, the least-squares grey gain of each capture.
-pub(super) fn fit_gains(
-    a: &[Vec<[f32; KNOTS]>],
-    f: &[f64],
-    rho: &[[f64; 3]],
-    lights: &[Light],
-    s: &Probe,
-    kappa: &mut [f64],
-) {
+pub(super) fn fit_gains(a: &[Vec<Hat>], f: &[f64], rho: &[[f64; 3]], lights: &[Light], s: &Probe, kappa: &mut [f64]) {
     for (i, ai) in a.iter().enumerate() {
         let (mut num, mut den) = (0.0, 0.0);
         for (p, ap) in ai.iter().enumerate() {
