@@ -12,7 +12,8 @@
 //! time), so a pass holds every capture's band once more as decoded values.
 
 use crate::base::{bands, Rect};
-use crate::session::frame::{FrameError, FrameReader};
+use crate::session::frame::FrameReader;
+use crate::session::lattice::{self, LatticeFile};
 use crate::session::{Session, SessionError};
 use crate::solver::factors::CHANNELS;
 
@@ -41,31 +42,20 @@ pub enum Bands {
     Lattice { stride: u32, rows: usize },
 }
 
-/// The lattice stride that picks at most about `max_pixels` pixels of `region`:
-/// `⌈√(w·h / max_pixels)⌉`, at least 1.
-pub fn stride_for(region: Rect, max_pixels: usize) -> u32 {
-    let area = f64::from(region.w) * f64::from(region.h);
-    (area / max_pixels.max(1) as f64).sqrt().ceil().max(1.0) as u32
-}
-
-/// The rows and columns a lattice of `stride` picks in `region` (relative to its corner).
-pub fn lattice(region: Rect, stride: u32) -> (Vec<u32>, Vec<usize>) {
-    let s = stride.max(1);
-    ((0..region.h).step_by(s as usize).collect(), (0..region.w as usize).step_by(s as usize).collect())
-}
+pub use crate::session::lattice::{lattice, stride_for};
 
 /// Runs `pass` over the first `n` captures of `session`, over its relit region. Each band's
 /// captures are decoded on two threads (the readers split in halves), then
 /// handed to the pass in order.
 pub fn run<P: Pass>(session: &Session, n: usize, bands: Bands, pass: &mut P) -> Result<(), P::Error> {
     let region = session.manifest.region();
-    let mut readers = (0..n).map(|i| session.frame_reader(i)).collect::<Result<Vec<_>, _>>()?;
     let w = region.w as usize;
     let read_err = |e| P::Error::from(SessionError::from(e));
     let (mut rgb, mut bits) = (Vec::new(), Vec::new());
     let feed = |pass: &mut P, p: usize, rgb: &[f32], bits: &[u8]| feed(pass, n, p, CHANNELS, rgb, bits);
     match bands {
         Bands::Contiguous { rows: band_rows } => {
+            let mut readers = (0..n).map(|i| session.frame_reader(i)).collect::<Result<Vec<_>, _>>()?;
             let band_rows = band_rows.clamp(1, region.h.max(1));
             let mut y = 0;
             while y < region.h {
@@ -83,30 +73,75 @@ pub fn run<P: Pass>(session: &Session, n: usize, bands: Bands, pass: &mut P) -> 
         }
         Bands::Lattice { stride, rows: per_band } => {
             let (rows, cols) = lattice(region, stride);
-            for band in rows.chunks(per_band.max(1)) {
+            let mut sources = (0..n).map(|i| LatticeSource::open(session, i, stride)).collect::<Result<Vec<_>, _>>()?;
+            let per_band = per_band.max(1);
+            for (b, band) in rows.chunks(per_band).enumerate() {
                 let p = band.len() * cols.len();
                 pass.begin(band[0], p)?;
-                decode_band(&mut readers, p, CHANNELS, &mut rgb, &mut bits, |r, out, flags, (row, row_bits)| {
-                    row.resize(w * CHANNELS, 0.0);
-                    row_bits.resize(w, 0);
-                    for (a, &ry) in band.iter().enumerate() {
-                        let (y0, y1) = (region.y + ry, region.y + ry + 1);
-                        r.read_rows_clipped(y0, y1, region.x, region.w, row, row_bits)?;
-                        for (b, &cx) in cols.iter().enumerate() {
-                            let at = a * cols.len() + b;
-                            out[at * CHANNELS..(at + 1) * CHANNELS]
-                                .copy_from_slice(&row[cx * CHANNELS..(cx + 1) * CHANNELS]);
-                            flags[at] = row_bits[cx];
-                        }
-                    }
-                    Ok(())
-                })
-                .map_err(read_err)?;
+                let first = b * per_band;
+                decode_band(&mut sources, p, CHANNELS, &mut rgb, &mut bits, |src, out, flags, scratch| {
+                    src.read(session, region, (first, band), &cols, out, flags, scratch)
+                })?;
                 feed(pass, p, &rgb, &bits)?;
             }
         }
     }
     Ok(())
+}
+
+/// Where a lattice pass reads a capture's values: its lattice file ([`lattice`]), or its frame
+/// where the file is missing, made for another lattice or frame, or damaged (the same values).
+enum LatticeSource {
+    File { file: LatticeFile, capture: usize, stride: u32 },
+    Frame(Box<FrameReader>),
+}
+
+impl LatticeSource {
+    fn open(session: &Session, i: usize, stride: u32) -> Result<Self, SessionError> {
+        let rec = &session.captures[i];
+        let region = session.manifest.region();
+        if let [frame_crc] = rec.frame_crcs[..] {
+            let key = lattice::Key { stride, region, frame_crc };
+            match LatticeFile::open(&lattice::path(&session.dir, rec.seq), key) {
+                Ok(Some(file)) => return Ok(LatticeSource::File { file, capture: i, stride }),
+                Ok(None) => {}
+                Err(e) => tracing::warn!(capture = rec.seq, "its lattice file does not read ({e}); its frame is read"),
+            }
+        }
+        Ok(LatticeSource::Frame(Box::new(session.frame_reader(i)?)))
+    }
+
+    /// The lattice rows `rows` (the band's, the first of them the lattice's row `first`).
+    #[allow(clippy::too_many_arguments)]
+    fn read(
+        &mut self,
+        session: &Session,
+        region: Rect,
+        (first, rows): (usize, &[u32]),
+        cols: &[usize],
+        out: &mut [f32],
+        flags: &mut [u8],
+        scratch: &mut Scratch,
+    ) -> Result<(), SessionError> {
+        if let LatticeSource::File { file, capture, stride } = self {
+            match file.read_rows(first, first + rows.len(), out, flags) {
+                Ok(()) => return Ok(()),
+                Err(e) => {
+                    let seq = session.captures[*capture].seq;
+                    tracing::warn!(
+                        capture = seq,
+                        stride = *stride,
+                        "its lattice file does not read ({e}); its frame is read"
+                    );
+                    *self = LatticeSource::Frame(Box::new(session.frame_reader(*capture)?));
+                }
+            }
+        }
+        match self {
+            LatticeSource::Frame(r) => Ok(lattice::read_frame_lattice(r, region, rows, cols, out, flags, scratch)?),
+            LatticeSource::File { .. } => unreachable!("replaced by its frame above"),
+        }
+    }
 }
 
 /// Runs `pass` over the raw mosaics of the first `n` captures, over `plane` (frame coordinates,
@@ -148,14 +183,14 @@ type Scratch = (Vec<f32>, Vec<u8>);
 /// Every reader's band of `p` pixels of `spp` values, read by `read` on two threads (the first
 /// half of the readers on this one): capture i's values at `rgb[i·spp·p..]`, its clip bits at
 /// `bits[i·p..]`. The error of the earliest capture that failed, if any.
-fn decode_band(
-    readers: &mut [FrameReader],
+fn decode_band<R: Send, E: Send>(
+    readers: &mut [R],
     p: usize,
     spp: usize,
     rgb: &mut Vec<f32>,
     bits: &mut Vec<u8>,
-    read: impl Fn(&mut FrameReader, &mut [f32], &mut [u8], &mut Scratch) -> Result<(), FrameError> + Sync,
-) -> Result<(), FrameError> {
+    read: impl Fn(&mut R, &mut [f32], &mut [u8], &mut Scratch) -> Result<(), E> + Sync,
+) -> Result<(), E> {
     let n = readers.len();
     rgb.resize(n * p * spp, 0.0);
     bits.resize(n * p, 0);
@@ -167,7 +202,7 @@ fn decode_band(
     let (ga, gb) = rgb.split_at_mut(split * p * spp);
     let (ba, bb) = bits.split_at_mut(split * p);
     let read = &read;
-    let half = move |(rs, g, b): (&mut [FrameReader], &mut [f32], &mut [u8])| -> Result<(), FrameError> {
+    let half = move |(rs, g, b): (&mut [R], &mut [f32], &mut [u8])| -> Result<(), E> {
         let mut scratch = (Vec::new(), Vec::new());
         for ((r, g), b) in rs.iter_mut().zip(g.chunks_exact_mut(p * spp)).zip(b.chunks_exact_mut(p)) {
             read(r, g, b, &mut scratch)?;

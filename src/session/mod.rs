@@ -10,6 +10,8 @@
 //!                   sessions hold 16-bit linear PPM), band checksums in the log (see [`frame`])
 //! probes/NNNNNN.ppm the probe vectors, 64 × 64 16-bit PPM whose samples are the Q16 values
 //!                   (`x = v / 65535`, see [`crate::solver::fixed`])
+//! lattice/NNNNNN.bin each capture's values on training's lattice, read from its stored frame
+//!                   as it is captured (format 2; a cache the frames can rebuild, [`lattice`])
 //! factors/          the trained prior and low-rank factors (see [`factors`])
 //! ```
 //!
@@ -23,6 +25,7 @@ pub mod codec;
 pub mod factors;
 pub mod frame;
 pub mod frame_preview;
+pub mod lattice;
 pub mod log;
 pub mod lp;
 pub mod manifest;
@@ -157,7 +160,7 @@ impl Session {
             if !unfinished_creation(dir)? {
                 return Err(SessionError::Exists { path: dir.to_owned() });
             }
-            for sub in ["frames", "probes"] {
+            for sub in ["frames", "probes", lattice::DIR] {
                 let p = dir.join(sub);
                 if p.exists() {
                     std::fs::remove_dir_all(&p).map_err(|e| SessionError::io(&p, e))?;
@@ -169,7 +172,7 @@ impl Session {
         if staging.exists() {
             std::fs::remove_dir_all(&staging).map_err(|e| SessionError::io(&staging, e))?;
         }
-        for sub in ["frames", "probes"] {
+        for sub in ["frames", "probes", lattice::DIR] {
             let p = staging.join(sub);
             std::fs::create_dir_all(&p).map_err(|e| SessionError::io(&p, e))?;
         }
@@ -252,6 +255,7 @@ impl Session {
                 Ok(())
             })
             .map_err(|e| SessionError::io(&frame_path, e))?;
+            self.write_lattice(seq, &frame_path, crc)?;
             vec![crc]
         } else {
             match frame {
@@ -279,6 +283,21 @@ impl Session {
         })?;
         self.captures.push(record);
         Ok(self.captures.last().expect("just pushed"))
+    }
+
+    /// Writes capture `seq`'s lattice file ([`lattice`]) from its frame as stored at `frame`.
+    fn write_lattice(&self, seq: u32, frame: &Path, frame_crc: u32) -> Result<(), SessionError> {
+        let region = self.manifest.region();
+        let key = lattice::Key { stride: lattice::stride_for(region, lattice::LATTICE_PIXELS), region, frame_crc };
+        let bytes = lattice::bytes(&mut FrameReader::open(frame, vec![frame_crc])?, key)?;
+        let path = lattice::path(&self.dir, seq);
+        let sub = self.dir.join(lattice::DIR);
+        if !sub.is_dir() {
+            // A session an older build made.
+            std::fs::create_dir_all(&sub).map_err(|e| SessionError::io(&sub, e))?;
+            atomic::sync_dir(&self.dir).map_err(|e| SessionError::io(&self.dir, e))?;
+        }
+        atomic::write_bytes(&path, &bytes).map_err(|e| SessionError::io(&path, e))
     }
 
     /// Opens capture i's frame for band reads, checking its size and checksums.
@@ -321,14 +340,14 @@ impl Session {
     }
 }
 
-/// Whether `dir` holds nothing, or only the empty `frames/` and `probes/` of a creation that
+/// Whether `dir` holds nothing, or only the empty `frames/`, `probes/` (and `lattice/`) of a creation that
 /// never got its manifest (made by an older build before it was killed).
 fn unfinished_creation(dir: &Path) -> Result<bool, SessionError> {
     let io = |e| SessionError::io(dir, e);
     for entry in std::fs::read_dir(dir).map_err(io)? {
         let entry = entry.map_err(io)?;
         let name = entry.file_name();
-        if name != "frames" && name != "probes" {
+        if name != "frames" && name != "probes" && name != lattice::DIR {
             return Ok(false);
         }
         let p = entry.path();
