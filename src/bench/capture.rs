@@ -119,6 +119,14 @@ fn mosaic_read_seconds(path: &Path, bytes: &[u8], width: u32, height: u32) -> io
     Ok(s)
 }
 
+/// The capture's lattice file ([`crate::session::lattice`]) of the frame stored at `path`, read
+/// back over `region` as the session does after each capture.
+fn lattice_file(path: &Path, region: Rect) -> Result<Vec<u8>, crate::session::frame::FrameError> {
+    use crate::session::lattice;
+    let key = lattice::Key { stride: lattice::stride_for(region, lattice::LATTICE_PIXELS), region, frame_crc: 0 };
+    lattice::bytes(&mut crate::session::frame::FrameReader::open(path, Vec::new())?, key)
+}
+
 /// Writes `bytes` to `path` and fsyncs it: (write seconds, fsync seconds).
 fn write_synced(path: &Path, bytes: &[u8]) -> io::Result<(f64, f64)> {
     let t0 = Instant::now();
@@ -171,7 +179,13 @@ pub fn run(dir: &Path, width: u32, height: u32, mut emit: impl FnMut(&str, Strin
     let (probe_s, _) = timed(5, || crate::probe::extract(&image, ball));
     let path = dir.join("bench-capture.plf");
     let decode_s = mosaic_read_seconds(&path, &whole, width, height)?;
+    std::fs::write(&path, &halved)?;
+    let (lattice_s, lattice) = timed(5, || lattice_file(&path, target));
+    let lattice = lattice.map_err(io::Error::other)?;
     let (write_s, sync_s) = median_write(&path, &halved, 5)?;
+    let lattice_path = dir.join("bench-capture.lattice");
+    let (lattice_write_s, lattice_sync_s) = median_write(&lattice_path, &lattice, 5)?;
+    let _ = std::fs::remove_file(&lattice_path);
     let ms = |s: f64| format!("{:.1} ms", s * 1e3);
     emit("CPU per capture: unpack the camera's buffer", ms(unpack_s));
     emit("CPU per capture: demosaic the probe box (the probe is cropped from it)", ms(demosaic_s));
@@ -181,14 +195,18 @@ pub fn run(dir: &Path, width: u32, height: u32, mut emit: impl FnMut(&str, Strin
     emit("CPU per capture: pack + code, half-frame target box", ms(half_code_s));
     emit("CPU per capture: read + decode the whole frame's mosaic, 8 rows a band (what training reads)", ms(decode_s));
     emit(
-        &format!("write + fsync of the half-frame capture to {}", dir.display()),
-        format!("{} + {}", ms(write_s), ms(sync_s)),
+        "CPU per capture: training's lattice read back from the half-frame capture as stored",
+        format!("{} ({} bytes)", ms(lattice_s), lattice.len()),
     );
-    let cpu = unpack_s + demosaic_s + probe_s + half_code_s;
+    emit(
+        &format!("write + fsync of the half-frame capture and its lattice file to {}", dir.display()),
+        format!("{} + {}, {} + {}", ms(write_s), ms(sync_s), ms(lattice_write_s), ms(lattice_sync_s)),
+    );
+    let cpu = unpack_s + demosaic_s + probe_s + half_code_s + lattice_s;
     // Capture then store, one after the other: the CPU before coding, the coding, the bytes.
     let before_code = unpack_s + demosaic_s + probe_s;
     for mb in [10.0, 20.0, 40.0] {
-        let per = |bytes: usize, code: f64| before_code + code + bytes as f64 / (mb * 1e6);
+        let per = |bytes: usize, code: f64| before_code + code + lattice_s + (bytes + lattice.len()) as f64 / (mb * 1e6);
         let (w, h) = (1.0 / per(whole.len(), code_s), 1.0 / per(halved.len(), half_code_s));
         emit(
             &format!("sustained rate at {mb:.0} MB/s of storage (capture then store, one after the other)"),
@@ -196,8 +214,9 @@ pub fn run(dir: &Path, width: u32, height: u32, mut emit: impl FnMut(&str, Strin
         );
     }
     // The figure checked for real: captures through a writer held to 20 MB/s, fsynced each.
-    let measured = throttled_rate(&raw, ball, &buffer, &path, || encode(&half), 20e6, 6)?;
-    let predicted = 1.0 / (cpu + halved.len() as f64 / 20e6 + write_s + sync_s);
+    let measured = throttled_rate(&raw, (ball, target), &buffer, &path, || encode(&half), 20e6, 6)?;
+    let stored = (halved.len() + lattice.len()) as f64;
+    let predicted = 1.0 / (cpu + stored / 20e6 + write_s + sync_s + lattice_write_s + lattice_sync_s);
     emit(
         "checked: half-frame captures through a writer held to 20 MB/s, fsynced",
         format!("{measured:.2} captures/s measured over 6, {predicted:.2} predicted"),
@@ -251,10 +270,11 @@ fn eight_bit_camera(raw: &RawMosaic, full: Rect, size: &str, emit: &mut impl FnM
 }
 
 /// Captures a second through a writer held to `rate` bytes a second, each fsynced: the buffer
-/// unpacked, the ball demosaiced and cropped, the frame coded by `encode`, over `count` captures.
+/// unpacked, the ball demosaiced and cropped, the frame coded by `encode`, then its lattice over
+/// `target` read back and written, over `count` captures.
 fn throttled_rate(
     raw: &RawMosaic,
-    ball: Rect,
+    (ball, target): (Rect, Rect),
     buffer: &[u8],
     path: &Path,
     encode: impl Fn() -> io::Result<Vec<u8>>,
@@ -274,6 +294,13 @@ fn throttled_rate(
             out.write_all(chunk)?;
         }
         out.inner.sync_all()?;
+        let lattice = lattice_file(path, target).map_err(io::Error::other)?;
+        let mut out = Throttled::new(std::fs::File::create(path.with_extension("lattice"))?, rate);
+        for chunk in lattice.chunks(1 << 16) {
+            out.write_all(chunk)?;
+        }
+        out.inner.sync_all()?;
     }
+    let _ = std::fs::remove_file(path.with_extension("lattice"));
     Ok(f64::from(count) / t0.elapsed().as_secs_f64())
 }
