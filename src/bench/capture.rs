@@ -206,7 +206,8 @@ pub fn run(dir: &Path, width: u32, height: u32, mut emit: impl FnMut(&str, Strin
     // Capture then store, one after the other: the CPU before coding, the coding, the bytes.
     let before_code = unpack_s + demosaic_s + probe_s;
     for mb in [10.0, 20.0, 40.0] {
-        let per = |bytes: usize, code: f64| before_code + code + lattice_s + (bytes + lattice.len()) as f64 / (mb * 1e6);
+        let per =
+            |bytes: usize, code: f64| before_code + code + lattice_s + (bytes + lattice.len()) as f64 / (mb * 1e6);
         let (w, h) = (1.0 / per(whole.len(), code_s), 1.0 / per(halved.len(), half_code_s));
         emit(
             &format!("sustained rate at {mb:.0} MB/s of storage (capture then store, one after the other)"),
