@@ -119,12 +119,16 @@ fn mosaic_read_seconds(path: &Path, bytes: &[u8], width: u32, height: u32) -> io
     Ok(s)
 }
 
-/// The capture's lattice file ([`crate::session::lattice`]) of the frame stored at `path`, read
-/// back over `region` as the session does after each capture.
-fn lattice_file(path: &Path, region: Rect) -> Result<Vec<u8>, crate::session::frame::FrameError> {
+/// The capture's lattice file ([`crate::session::lattice`]) over `region` of the frame written
+/// from `raw` storing `rects`, formed from the mosaic in memory as the session forms it after
+/// each capture.
+fn lattice_file(raw: &RawMosaic, rects: &[Rect], region: Rect) -> Vec<u8> {
     use crate::session::lattice;
     let key = lattice::Key { stride: lattice::stride_for(region, lattice::LATTICE_PIXELS), region, frame_crc: 0 };
-    lattice::bytes(&mut crate::session::frame::FrameReader::open(path, Vec::new())?, key)
+    let read = |y, row: &mut [f32], bits: &mut [u8]| {
+        packed_frame::read_rows_of_mosaic(raw, rects, Rect { x: region.x, y, w: region.w, h: 1 }, row, bits).ok_or(())
+    };
+    lattice::bytes(key, read).unwrap_or_default()
 }
 
 /// Writes `bytes` to `path` and fsyncs it: (write seconds, fsync seconds).
@@ -179,9 +183,7 @@ pub fn run(dir: &Path, width: u32, height: u32, mut emit: impl FnMut(&str, Strin
     let (probe_s, _) = timed(5, || crate::probe::extract(&image, ball));
     let path = dir.join("bench-capture.plf");
     let decode_s = mosaic_read_seconds(&path, &whole, width, height)?;
-    std::fs::write(&path, &halved)?;
-    let (lattice_s, lattice) = timed(5, || lattice_file(&path, target));
-    let lattice = lattice.map_err(io::Error::other)?;
+    let (lattice_s, lattice) = timed(5, || lattice_file(&raw, &half, target));
     let (write_s, sync_s) = median_write(&path, &halved, 5)?;
     let lattice_path = dir.join("bench-capture.lattice");
     let (lattice_write_s, lattice_sync_s) = median_write(&lattice_path, &lattice, 5)?;
@@ -195,7 +197,7 @@ pub fn run(dir: &Path, width: u32, height: u32, mut emit: impl FnMut(&str, Strin
     emit("CPU per capture: pack + code, half-frame target box", ms(half_code_s));
     emit("CPU per capture: read + decode the whole frame's mosaic, 8 rows a band (what training reads)", ms(decode_s));
     emit(
-        "CPU per capture: training's lattice read back from the half-frame capture as stored",
+        "CPU per capture: training's lattice of the half-frame capture, from the mosaic in memory",
         format!("{} ({} bytes)", ms(lattice_s), lattice.len()),
     );
     emit(
@@ -215,7 +217,7 @@ pub fn run(dir: &Path, width: u32, height: u32, mut emit: impl FnMut(&str, Strin
         );
     }
     // The figure checked for real: captures through a writer held to 20 MB/s, fsynced each.
-    let measured = throttled_rate(&raw, (ball, target), &buffer, &path, || encode(&half), 20e6, 6)?;
+    let measured = throttled_rate(&raw, (ball, &half, target), &buffer, &path, || encode(&half), 20e6, 6)?;
     let stored = (halved.len() + lattice.len()) as f64;
     let predicted = 1.0 / (cpu + stored / 20e6 + write_s + sync_s + lattice_write_s + lattice_sync_s);
     emit(
@@ -271,11 +273,11 @@ fn eight_bit_camera(raw: &RawMosaic, full: Rect, size: &str, emit: &mut impl FnM
 }
 
 /// Captures a second through a writer held to `rate` bytes a second, each fsynced: the buffer
-/// unpacked, the ball demosaiced and cropped, the frame coded by `encode`, then its lattice over
-/// `target` read back and written, over `count` captures.
+/// unpacked, the ball demosaiced and cropped, the frame coded by `encode` (storing `half`), then
+/// its lattice over `target` formed and written, over `count` captures.
 fn throttled_rate(
     raw: &RawMosaic,
-    (ball, target): (Rect, Rect),
+    (ball, half, target): (Rect, &[Rect], Rect),
     buffer: &[u8],
     path: &Path,
     encode: impl Fn() -> io::Result<Vec<u8>>,
@@ -295,7 +297,7 @@ fn throttled_rate(
             out.write_all(chunk)?;
         }
         out.inner.sync_all()?;
-        let lattice = lattice_file(path, target).map_err(io::Error::other)?;
+        let lattice = lattice_file(raw, half, target);
         let mut out = Throttled::new(std::fs::File::create(path.with_extension("lattice"))?, rate);
         for chunk in lattice.chunks(1 << 16) {
             out.write_all(chunk)?;

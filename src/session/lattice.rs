@@ -2,9 +2,11 @@
 //! target Gram (which chooses the rank and η) reads these instead of decoding every frame again.
 //!
 //! The lattice is every `s`-th row and column of the relit region from its corner, `s =
-//! ⌈√(w·h / LATTICE_PIXELS)⌉` ([`stride_for`]); a capture's values there are read from its
-//! stored frame exactly as a pass over the frames reads them ([`read_frame_lattice`]), so a
-//! Gram from these files is the Gram from the frames, bit for bit.
+//! ⌈√(w·h / LATTICE_PIXELS)⌉` ([`stride_for`]); a capture's values there are exactly what a
+//! pass over the stored frames reads ([`read_frame_lattice`]): a raw mosaic's formed from its
+//! codes in memory by the reader's own demosaic of the same window
+//! ([`crate::session::packed_frame::read_rows_of_mosaic`]), an RGB frame's read back from the
+//! file. So a Gram from these files is the Gram from the frames, bit for bit.
 //!
 //! `lattice/NNNNNN.bin` (the capture's sequence number):
 //!
@@ -69,13 +71,17 @@ pub fn read_frame_lattice(
     for (a, &ry) in rows.iter().enumerate() {
         let (y0, y1) = (region.y + ry, region.y + ry + 1);
         reader.read_rows_clipped(y0, y1, region.x, region.w, row, row_bits)?;
-        for (b, &cx) in cols.iter().enumerate() {
-            let at = a * cols.len() + b;
-            out[at * CHANNELS..(at + 1) * CHANNELS].copy_from_slice(&row[cx * CHANNELS..(cx + 1) * CHANNELS]);
-            flags[at] = row_bits[cx];
-        }
+        pick(row, row_bits, cols, &mut out[a * cols.len() * CHANNELS..], &mut flags[a * cols.len()..]);
     }
     Ok(())
+}
+
+/// The columns `cols` of a row's values and clip bits.
+fn pick(row: &[f32], row_bits: &[u8], cols: &[usize], out: &mut [f32], flags: &mut [u8]) {
+    for (b, &cx) in cols.iter().enumerate() {
+        out[b * CHANNELS..(b + 1) * CHANNELS].copy_from_slice(&row[cx * CHANNELS..(cx + 1) * CHANNELS]);
+        flags[b] = row_bits[cx];
+    }
 }
 
 /// What a lattice file is for: its stride, the region and the frame it was read from.
@@ -93,16 +99,20 @@ impl Key {
     }
 }
 
-/// The lattice file of the frame `reader` reads, a lattice row at a time.
-pub fn bytes(reader: &mut FrameReader, key: Key) -> Result<Vec<u8>, FrameError> {
+/// The lattice file of `key`, each lattice row's values over the region's width read by
+/// `read_row(y, values, clip bits)` (`y` in frame coordinates): what a frame reader gives, or
+/// its equal from the mosaic in memory.
+pub fn bytes<E>(key: Key, mut read_row: impl FnMut(u32, &mut [f32], &mut [u8]) -> Result<(), E>) -> Result<Vec<u8>, E> {
     let (rows, cols) = lattice(key.region, key.stride);
     let mut out = Vec::with_capacity(HEADER_LEN as usize + rows.len() * LatticeFile::row_bytes(cols.len()));
     out.extend_from_slice(MAGIC);
     out.extend(key.words(rows.len(), cols.len()).iter().flat_map(|w| w.to_le_bytes()));
     let (mut values, mut bits) = (vec![0.0f32; cols.len() * CHANNELS], vec![0u8; cols.len()]);
-    let mut scratch = (Vec::new(), Vec::new());
+    let w = key.region.w as usize;
+    let (mut row, mut row_bits) = (vec![0.0f32; w * CHANNELS], vec![0u8; w]);
     for &ry in &rows {
-        read_frame_lattice(reader, key.region, &[ry], &cols, &mut values, &mut bits, &mut scratch)?;
+        read_row(key.region.y + ry, &mut row, &mut row_bits)?;
+        pick(&row, &row_bits, &cols, &mut values, &mut bits);
         let start = out.len();
         out.extend(values.iter().flat_map(|v| v.to_le_bytes()));
         out.extend_from_slice(&bits);

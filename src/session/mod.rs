@@ -255,7 +255,7 @@ impl Session {
                 Ok(())
             })
             .map_err(|e| SessionError::io(&frame_path, e))?;
-            self.write_lattice(seq, &frame_path, crc)?;
+            self.write_lattice(seq, &frame, &rects, (&frame_path, crc))?;
             vec![crc]
         } else {
             match frame {
@@ -285,11 +285,32 @@ impl Session {
         Ok(self.captures.last().expect("just pushed"))
     }
 
-    /// Writes capture `seq`'s lattice file ([`lattice`]) from its frame as stored at `frame`.
-    fn write_lattice(&self, seq: u32, frame: &Path, frame_crc: u32) -> Result<(), SessionError> {
+    /// Writes capture `seq`'s lattice file ([`lattice`]) of its frame as stored at `path`
+    /// (`rects` kept): a raw mosaic's from the codes in memory, which the frame holds exactly,
+    /// an RGB frame's read back from the file (its values are the stored codes').
+    fn write_lattice(
+        &self,
+        seq: u32,
+        source: &packed_frame::Source<'_>,
+        rects: &[crate::base::Rect],
+        (path, frame_crc): (&Path, u32),
+    ) -> Result<(), SessionError> {
         let region = self.manifest.region();
         let key = lattice::Key { stride: lattice::stride_for(region, lattice::LATTICE_PIXELS), region, frame_crc };
-        let bytes = lattice::bytes(&mut FrameReader::open(frame, vec![frame_crc])?, key)?;
+        let bytes = match source {
+            packed_frame::Source::Bayer(raw) => lattice::bytes(key, |y, row, bits| {
+                let want = crate::base::Rect { x: region.x, y, w: region.w, h: 1 };
+                packed_frame::read_rows_of_mosaic(raw, rects, want, row, bits).ok_or(FrameError::NotStored {
+                    path: path.to_owned(),
+                    rect: want,
+                    stored: rects.to_vec(),
+                })
+            })?,
+            packed_frame::Source::Rgb(_) => {
+                let mut reader = FrameReader::open(path, vec![frame_crc])?;
+                lattice::bytes(key, |y, row, bits| reader.read_rows_clipped(y, y + 1, region.x, region.w, row, bits))?
+            }
+        };
         let path = lattice::path(&self.dir, seq);
         let sub = self.dir.join(lattice::DIR);
         if !sub.is_dir() {

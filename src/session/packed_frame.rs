@@ -237,7 +237,7 @@ pub fn is_packed(path: &Path) -> bool {
 }
 
 mod reader;
-pub use reader::{PackedError, PackedReader};
+pub use reader::{read_rows_of_mosaic, PackedError, PackedReader};
 
 #[cfg(test)]
 mod tests;
