@@ -10,8 +10,9 @@
 //!                   sessions hold 16-bit linear PPM), band checksums in the log (see [`frame`])
 //! probes/NNNNNN.ppm the probe vectors, 64 × 64 16-bit PPM whose samples are the Q16 values
 //!                   (`x = v / 65535`, see [`crate::solver::fixed`])
-//! lattice/NNNNNN.bin each capture's values on training's lattice, read from its stored frame
-//!                   as it is captured (format 2; a cache the frames can rebuild, [`lattice`])
+//! lattice/NNNNNN.bin each capture's values on training's lattice, what a read of its stored
+//!                   frame gives there, written as it is captured (format 2; a cache the frames
+//!                   can rebuild, [`lattice`])
 //! factors/          the trained prior and low-rank factors (see [`factors`])
 //! ```
 //!
