@@ -131,6 +131,30 @@ fn lattice_file(raw: &RawMosaic, rects: &[Rect], region: Rect) -> Vec<u8> {
     lattice::bytes(key, read).unwrap_or_default()
 }
 
+/// The sustained capture rates at a few storage speeds, capture then store one after the
+/// other: `cpu` seconds besides the coding, then each of the whole frame and the half-frame box
+/// as (bytes stored, seconds to code).
+fn sustained_rates(cpu: f64, [whole, half]: [(usize, f64); 2], emit: &mut impl FnMut(&str, String)) {
+    for mb in [10.0, 20.0, 40.0] {
+        let per = |(bytes, code): (usize, f64)| cpu + code + bytes as f64 / (mb * 1e6);
+        let (w, h) = (1.0 / per(whole), 1.0 / per(half));
+        emit(
+            &format!("sustained rate at {mb:.0} MB/s of storage (capture then store, one after the other)"),
+            format!("{w:.2} captures/s whole frame, {h:.2} with the half-frame box"),
+        );
+    }
+}
+
+/// What the lattice file of a capture storing `rects` costs: the seconds to form it over
+/// `region`, its bytes, and the median write and fsync seconds in `dir`.
+fn lattice_cost(dir: &Path, raw: &RawMosaic, rects: &[Rect], region: Rect) -> io::Result<(f64, Vec<u8>, (f64, f64))> {
+    let (seconds, bytes) = timed(5, || lattice_file(raw, rects, region));
+    let path = dir.join("bench-capture.lattice");
+    let written = median_write(&path, &bytes, 5)?;
+    let _ = std::fs::remove_file(&path);
+    Ok((seconds, bytes, written))
+}
+
 /// Writes `bytes` to `path` and fsyncs it: (write seconds, fsync seconds).
 fn write_synced(path: &Path, bytes: &[u8]) -> io::Result<(f64, f64)> {
     let t0 = Instant::now();
@@ -183,11 +207,8 @@ pub fn run(dir: &Path, width: u32, height: u32, mut emit: impl FnMut(&str, Strin
     let (probe_s, _) = timed(5, || crate::probe::extract(&image, ball));
     let path = dir.join("bench-capture.plf");
     let decode_s = mosaic_read_seconds(&path, &whole, width, height)?;
-    let (lattice_s, lattice) = timed(5, || lattice_file(&raw, &half, target));
     let (write_s, sync_s) = median_write(&path, &halved, 5)?;
-    let lattice_path = dir.join("bench-capture.lattice");
-    let (lattice_write_s, lattice_sync_s) = median_write(&lattice_path, &lattice, 5)?;
-    let _ = std::fs::remove_file(&lattice_path);
+    let (lattice_s, lattice, (lattice_write_s, lattice_sync_s)) = lattice_cost(dir, &raw, &half, target)?;
     let ms = |s: f64| format!("{:.1} ms", s * 1e3);
     emit("CPU per capture: unpack the camera's buffer", ms(unpack_s));
     emit("CPU per capture: demosaic the probe box (the probe is cropped from it)", ms(demosaic_s));
@@ -206,16 +227,9 @@ pub fn run(dir: &Path, width: u32, height: u32, mut emit: impl FnMut(&str, Strin
     );
     let cpu = unpack_s + demosaic_s + probe_s + half_code_s + lattice_s;
     // Capture then store, one after the other: the CPU before coding, the coding, the bytes.
-    let before_code = unpack_s + demosaic_s + probe_s;
-    for mb in [10.0, 20.0, 40.0] {
-        let per =
-            |bytes: usize, code: f64| before_code + code + lattice_s + (bytes + lattice.len()) as f64 / (mb * 1e6);
-        let (w, h) = (1.0 / per(whole.len(), code_s), 1.0 / per(halved.len(), half_code_s));
-        emit(
-            &format!("sustained rate at {mb:.0} MB/s of storage (capture then store, one after the other)"),
-            format!("{w:.2} captures/s whole frame, {h:.2} with the half-frame box"),
-        );
-    }
+    let before_code = unpack_s + demosaic_s + probe_s + lattice_s;
+    let coded = [(whole.len() + lattice.len(), code_s), (halved.len() + lattice.len(), half_code_s)];
+    sustained_rates(before_code, coded, &mut emit);
     // The figure checked for real: captures through a writer held to 20 MB/s, fsynced each.
     let measured = throttled_rate(&raw, (ball, &half, target), &buffer, &path, || encode(&half), 20e6, 6)?;
     let stored = (halved.len() + lattice.len()) as f64;

@@ -236,8 +236,10 @@ pub fn is_packed(path: &Path) -> bool {
     File::open(path).and_then(|mut f| f.read_exact(&mut magic)).is_ok() && &magic == MAGIC
 }
 
+mod bayer;
 mod reader;
-pub use reader::{read_rows_of_mosaic, PackedError, PackedReader};
+pub use bayer::read_rows_of_mosaic;
+pub use reader::{PackedError, PackedReader};
 
 #[cfg(test)]
 mod tests;
