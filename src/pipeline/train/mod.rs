@@ -80,7 +80,7 @@ impl Default for TrainOptions {
             method: PcaMethod::Gram,
             band_budget: 16 << 20,
             calibration: CalibOptions::default(),
-            eta_pixels: 1 << 16,
+            eta_pixels: crate::session::lattice::LATTICE_PIXELS,
             mosaic: true,
         }
     }
